@@ -1,0 +1,138 @@
+"""``monocap eval``: synthesize mocap clips, reconstruct them, print the metrics."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import threading
+from pathlib import Path
+
+from tqdm import tqdm
+
+from recon.atomic import write_text_atomic
+from recon.evaluate import (INITS, MODES, EvalConditions, EvaluationError, format_table,
+                            iter_evaluate, mean_rows, results_to_json)
+
+SHARED_MOCAP = Path(__file__).resolve().parents[3] / "shared" / "mocap"
+"""../shared/mocap beside the repository: the project's mocap clips."""
+
+DESCRIPTION = """\
+For each clip: synthesize 2D tracks (a camera the reconstructor never sees), then
+reconstruct once per mode with the true first frame and once with --auto-init, and
+score the result against the truth: 2D residual against the noise-free projections
+(px), MPJPE (one rotation per clip, pelvis subtracted per frame) and PA-MPJPE (mm),
+root trajectory error (mm), jitter next to the truth's (m/s^2) and the limb-flip rate.
+Prints a table per clip and the mean over clips; --json writes every number."""
+
+
+def add_camera_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the synthesized-camera and noise options shared by eval and tune."""
+    p.add_argument("--fps", type=float, default=20.0, help="resample the clips to this rate (20)")
+    p.add_argument("--distance", type=float, help="camera distance, m (synth's default)")
+    p.add_argument("--azimuth", type=float, help="camera azimuth, degrees (synth's default)")
+    p.add_argument("--elevation", type=float, help="camera elevation, degrees (synth's default)")
+    p.add_argument("--focal-px", type=float, help="true focal length, px (default: 60 deg FOV)")
+    p.add_argument("--noise-px", type=float, default=1.0, help="label noise, px (1)")
+    p.add_argument("--drop-rate", type=float, default=0.0,
+                   help="fraction of labels dropped at random (0)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the noise (0)")
+
+
+def add_clip_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the clip list and --all-shared."""
+    p.add_argument("clips", nargs="*", type=Path, metavar="CLIP.bvh", help="mocap clips")
+    p.add_argument("--all-shared", action="store_true",
+                   help=f"every .bvh under {SHARED_MOCAP}")
+
+
+def resolve_clips(args: argparse.Namespace) -> list[Path]:
+    """Return the clips named on the command line, or every shared clip with --all-shared."""
+    clips = list(args.clips)
+    if args.all_shared:
+        if not SHARED_MOCAP.is_dir():
+            raise EvaluationError(f"--all-shared: {SHARED_MOCAP} does not exist; name the clips")
+        clips += sorted(SHARED_MOCAP.rglob("*.bvh"))
+    if not clips:
+        raise EvaluationError("no clips: name one or more CLIP.bvh files, or give --all-shared")
+    missing = [str(c) for c in clips if not c.is_file()]
+    if missing:
+        raise EvaluationError(f"clip(s) not found: {', '.join(missing)}")
+    return clips
+
+
+def _names(text: str, allowed: tuple[str, ...], what: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    bad = [n for n in names if n not in allowed]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown {what} {bad or text!r}; "
+                                         f"choose from {','.join(allowed)}")
+    return names
+
+
+def add_parser(subparsers) -> None:
+    """Register ``monocap eval``."""
+    p = subparsers.add_parser("eval", help="measure the reconstructor on synthesized mocap clips",
+                              description=DESCRIPTION,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_clip_arguments(p)
+    add_camera_arguments(p)
+    focal = p.add_mutually_exclusive_group()
+    focal.add_argument("--recon-focal-px", type=float,
+                       help="focal length the reconstructor assumes, px")
+    focal.add_argument("--focal-error", type=float, default=0.2,
+                       help="or: the reconstructor's focal is the true one times 1 + this (0.2)")
+    p.add_argument("--modes", type=lambda s: _names(s, MODES, "mode"), default=MODES,
+                   help=f"comma-separated modes ({','.join(MODES)})")
+    p.add_argument("--inits", type=lambda s: _names(s, INITS, "init"), default=INITS,
+                   help="comma-separated first-frame inits: true (the true 3D first frame), "
+                        "auto (--auto-init) (true,auto)")
+    p.add_argument("--height", type=float, default=1.75, help="body height for auto-init, m")
+    p.add_argument("--weights", type=Path, help="DF weights TOML (default: the shipped ones)")
+    p.add_argument("--json", type=Path, metavar="OUT.json", help="write all numbers here")
+    p.set_defaults(run=run)
+
+
+def conditions_from_args(args: argparse.Namespace) -> EvalConditions:
+    """Return the evaluation conditions the command line asks for."""
+    return EvalConditions(
+        fps=args.fps, distance=args.distance, azimuth=args.azimuth, elevation=args.elevation,
+        focal_px=args.focal_px, recon_focal_px=args.recon_focal_px,
+        focal_error=args.focal_error, noise_px=args.noise_px, drop_rate=args.drop_rate,
+        seed=args.seed, height=args.height, modes=tuple(args.modes), inits=tuple(args.inits))
+
+
+def load_weights_arg(path: Path | None):
+    """Return the weights named by --weights, or None for the shipped defaults."""
+    if path is None:
+        return None
+    from recon.mtp.weights import load_weights
+    return load_weights(path)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the evaluation and print its tables."""
+    clips = resolve_clips(args)
+    conditions = conditions_from_args(args)
+    weights = load_weights_arg(args.weights)
+    per_clip = len(conditions.modes) * len(conditions.inits)
+    results = []
+    cancel = threading.Event()
+    bar = tqdm(total=len(clips) * per_clip, desc="eval", unit="run", file=sys.stderr)
+    try:
+        for result in iter_evaluate(clips, conditions, weights=weights, cancel=cancel):
+            results.append(result)
+            bar.set_postfix_str(f"{result.clip} {result.mode}/{result.init}")
+            bar.update()
+            if len(results) % per_clip == 0:
+                tqdm.write(format_table(f"\n{result.clip}", results[-per_clip:]), file=sys.stdout)
+    finally:
+        cancel.set()
+        bar.close()
+    print(format_table(f"\nmean over {len(clips)} clip(s)", mean_rows(results), show_targets=True))
+    if args.json is not None:
+        command = shlex.join(["monocap"] + sys.argv[1:])
+        data = results_to_json(results, conditions, clips, command)
+        write_text_atomic(args.json, json.dumps(data, indent=1) + "\n")
+    return 0

@@ -1,0 +1,320 @@
+"""Evaluation of the reconstructor on synthesized clips: synth, reconstruct, metrics.
+
+One clip is projected once (:func:`recon.synth.synthesize`, the camera unseen by
+the reconstructor), then reconstructed for every mode and first-frame init, and
+each result is scored against the truth with :func:`recon.metrics.summarize`:
+
+* ``init="true"``: the first frame from the true 3D positions, as the operator
+  would set it (:func:`recon.mtp.init.first_frame_from_3d`);
+* ``init="auto"``: :func:`recon.mtp.init.auto_init`, sized to ``height``.
+
+The reconstructor assumes a focal length ``recon_focal_px``, by default 20 % off
+the true one (the issue's conditions); the principal point is the image centre.
+Predictions and truth are both in camera coordinates; the 2D residual is measured
+against the noise-free projections of the truth.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from . import metrics
+from .camera import Camera
+from .tracks import Tracks
+
+MODES: tuple[str, ...] = ("independent", "mtp", "mtp+")
+"""Reconstructor modes compared side by side: per-frame baseline, the paper, ours."""
+
+INITS: tuple[str, ...] = ("true", "auto")
+"""First-frame initialisations: the true 3D first frame, or ``auto_init``."""
+
+DEFAULT_FOCAL_ERROR = 0.2
+"""Relative error of the focal length the reconstructor assumes (issue 3, Targets)."""
+
+TARGETS: dict[str, tuple[str, float]] = {
+    "residual_2d_mean_px": ("<=", 0.5),
+    "residual_2d_max_px": ("<=", 3.0),
+    "mpjpe_mm": ("<=", 30.0),
+    "pa_mpjpe_mm": ("<=", 20.0),
+    "flip_rate": ("<=", 0.01),
+    "jitter_ratio": ("within", 0.2),
+}
+"""Issue 3's targets for the true first frame; auto-init's MPJPE target is 45 mm."""
+
+AUTO_INIT_MPJPE_TARGET_MM = 45.0
+
+
+class EvaluationError(ValueError):
+    """An evaluation that cannot run as asked; the message says what to change."""
+
+
+@dataclass(frozen=True)
+class EvalConditions:
+    """How clips are synthesized and reconstructed for an evaluation.
+
+    ``None`` for a camera option means the synthesizer's default. The reconstructor
+    gets ``recon_focal_px`` if given, else the true focal times ``1 + focal_error``.
+    """
+
+    fps: float = 20.0
+    distance: float | None = None
+    azimuth: float | None = None
+    elevation: float | None = None
+    focal_px: float | None = None
+    recon_focal_px: float | None = None
+    focal_error: float = DEFAULT_FOCAL_ERROR
+    noise_px: float = 1.0
+    drop_rate: float = 0.0
+    seed: int = 0
+    height: float = 1.75
+    modes: tuple[str, ...] = MODES
+    inits: tuple[str, ...] = INITS
+    filter_passes: int | None = None
+    cutoff_hz: float | None = None
+
+    def __post_init__(self) -> None:
+        bad = [m for m in self.modes if m not in MODES]
+        if bad or not self.modes:
+            raise EvaluationError(f"unknown reconstruction mode(s) {bad or self.modes}; "
+                                  f"choose from {', '.join(MODES)}")
+        bad = [i for i in self.inits if i not in INITS]
+        if bad or not self.inits:
+            raise EvaluationError(f"unknown first-frame init(s) {bad or self.inits}; "
+                                  f"choose from {', '.join(INITS)}")
+        if not self.fps > 0:
+            raise EvaluationError(f"fps must be positive, got {self.fps}")
+        if not -0.9 < self.focal_error < 10:
+            raise EvaluationError(f"focal error must be a fraction above -0.9, got {self.focal_error}")
+
+    def synth_kwargs(self) -> dict:
+        """Return the keyword arguments for :func:`recon.synth.synthesize` (defaults left out)."""
+        given = {"distance": self.distance, "azimuth": self.azimuth,
+                 "elevation": self.elevation, "focal_px": self.focal_px}
+        kwargs = {k: v for k, v in given.items() if v is not None}
+        return kwargs | {"fps": self.fps, "noise_px": self.noise_px,
+                         "drop_rate": self.drop_rate, "seed": self.seed}
+
+    def recon_focal(self, true_focal_px: float) -> float:
+        """Return the focal length (px) the reconstructor is told."""
+        if self.recon_focal_px is not None:
+            return float(self.recon_focal_px)
+        return float(true_focal_px) * (1.0 + self.focal_error)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One synthesized clip as the evaluation sees it.
+
+    Attributes
+    ----------
+    name : str
+    tracks : Tracks, the noisy 2D input of the reconstructor
+    points_clean : ndarray, shape (F, 17, 2), pixels, noise-free projections of the truth
+    positions_truth : ndarray, shape (F, 17, 3), metres, camera coordinates
+    camera : Camera, the true camera (never shown to the reconstructor)
+    """
+
+    name: str
+    tracks: Tracks
+    points_clean: np.ndarray = field(repr=False)
+    positions_truth: np.ndarray = field(repr=False)
+    camera: Camera
+
+    def window(self, start: int, stop: int) -> "Scene":
+        """Return the frames ``start:stop`` as a scene of their own."""
+        t = self.tracks
+        tracks = Tracks(t.points[start:stop], t.confidence[start:stop], t.width, t.height, t.fps)
+        return Scene(f"{self.name}[{start}:{stop}]", tracks, self.points_clean[start:stop],
+                     self.positions_truth[start:stop], self.camera)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """The metrics of one reconstruction of one clip (see :func:`recon.metrics.summarize`)."""
+
+    clip: str
+    mode: str
+    init: str
+    metrics: dict
+    seconds: float
+    failed_frames: int = 0
+
+
+def _synthesize(bvh_path, **kwargs):
+    # Imported here so that metrics and tables work without the synth module.
+    from .synth import synthesize
+    return synthesize(bvh_path, **kwargs)
+
+
+def scene_from_bvh(bvh_path: str | Path, conditions: EvalConditions) -> Scene:
+    """Return the synthesized scene of one mocap clip under ``conditions``."""
+    result = _synthesize(bvh_path, **conditions.synth_kwargs())
+    return Scene(Path(bvh_path).stem, result.tracks, np.asarray(result.points_clean),
+                 np.asarray(result.positions_camera), result.camera)
+
+
+def _first_frame(init: str, scene: Scene, camera: Camera, height: float):
+    from .mtp.init import auto_init, first_frame_from_3d
+    tracks = scene.tracks
+    if init == "true":
+        return first_frame_from_3d(scene.positions_truth[0], tracks.points[0], camera)
+    return auto_init(tracks.points, tracks.confidence, camera, height)
+
+
+def _reconstruct(tracks: Tracks, **kwargs):
+    from .reconstruct import reconstruct
+    return reconstruct(tracks, **kwargs)
+
+
+def recon_camera(scene: Scene, conditions: EvalConditions) -> Camera:
+    """Return the camera the reconstructor assumes: its focal, the image centre, no pose."""
+    t = scene.tracks
+    return Camera.default(t.width, t.height, focal_px=conditions.recon_focal(scene.camera.focal_px))
+
+
+def run_once(scene: Scene, mode: str, init: str, conditions: EvalConditions, *,
+             weights=None, cancel: threading.Event | None = None) -> RunResult:
+    """Return the metrics of one reconstruction of ``scene``.
+
+    Parameters
+    ----------
+    scene : Scene
+    mode : str, one of :data:`MODES`
+    init : str, one of :data:`INITS`
+    conditions : EvalConditions, for the focal length, height and filter settings
+    weights : recon.mtp.weights.Weights or None for the shipped defaults
+    cancel : threading.Event, optional
+    """
+    camera = recon_camera(scene, conditions)
+    start = time.perf_counter()
+    first = _first_frame(init, scene, camera, conditions.height)
+    extra = {k: v for k, v in (("filter_passes", conditions.filter_passes),
+                               ("cutoff_hz", conditions.cutoff_hz)) if v is not None}
+    if weights is not None:
+        extra["weights"] = weights
+    rec = _reconstruct(scene.tracks, first_frame=first, focal_px=camera.focal_px, mode=mode,
+                       cancel=cancel, **extra)
+    seconds = time.perf_counter() - start
+    pred = np.asarray(rec.positions_camera, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        points_pred = camera.project(pred)
+    summary = metrics.summarize(pred, scene.positions_truth, scene.tracks.fps,
+                                points_pred=points_pred, points_ref=scene.points_clean)
+    failed = _failed_frames(rec)
+    return RunResult(scene.name, mode, init, summary, seconds, failed)
+
+
+def _failed_frames(rec) -> int:
+    fits = getattr(rec, "fits", None)
+    if fits is None:
+        return 0
+    return int(sum(1 for fit in fits if not fit))
+
+
+def iter_evaluate(clips: list[str | Path], conditions: EvalConditions, *, weights=None,
+                  cancel: threading.Event | None = None) -> Iterator[RunResult]:
+    """Yield one :class:`RunResult` per clip, mode and init, clip by clip.
+
+    Each clip is synthesized once; its runs follow in the order of
+    ``conditions.modes`` x ``conditions.inits``. Stops early when ``cancel`` is set.
+    """
+    for clip in clips:
+        if cancel is not None and cancel.is_set():
+            return
+        scene = scene_from_bvh(clip, conditions)
+        for mode in conditions.modes:
+            for init in conditions.inits:
+                if cancel is not None and cancel.is_set():
+                    return
+                yield run_once(scene, mode, init, conditions, weights=weights, cancel=cancel)
+
+
+def mean_rows(results: list[RunResult]) -> list[RunResult]:
+    """Return one row per (mode, init) with each metric averaged over the clips."""
+    keys = list(dict.fromkeys((r.mode, r.init) for r in results))
+    rows = []
+    for mode, init in keys:
+        group = [r for r in results if (r.mode, r.init) == (mode, init)]
+        names = group[0].metrics.keys()
+        avg = {k: _nanmean([r.metrics[k] for r in group]) for k in names}
+        rows.append(RunResult("mean", mode, init, avg, sum(r.seconds for r in group),
+                              sum(r.failed_frames for r in group)))
+    return rows
+
+
+def _nanmean(values: list[float]) -> float:
+    v = np.asarray(values, dtype=float)
+    ok = np.isfinite(v)
+    return float(v[ok].mean()) if ok.any() else float("nan")
+
+
+def target_misses(row: RunResult) -> list[str]:
+    """Return the names of issue 3's targets that ``row`` misses (true init: all; auto: MPJPE)."""
+    m = row.metrics
+    if row.init == "auto":
+        return ["mpjpe_mm"] if not m["mpjpe_mm"] <= AUTO_INIT_MPJPE_TARGET_MM else []
+    missed = []
+    for key, (kind, limit) in TARGETS.items():
+        value = m[key]
+        ok = abs(value - 1.0) <= limit if kind == "within" else value <= limit
+        if not ok:
+            missed.append(key)
+    return missed
+
+
+COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("2D mean px", "residual_2d_mean_px", "{:.2f}"),
+    ("2D max px", "residual_2d_max_px", "{:.2f}"),
+    ("MPJPE mm", "mpjpe_mm", "{:.1f}"),
+    ("PA-MPJPE mm", "pa_mpjpe_mm", "{:.1f}"),
+    ("root mm", "root_error_mm", "{:.1f}"),
+    ("jitter m/s2", "jitter_m_s2", "{:.2f}"),
+    ("truth m/s2", "jitter_truth_m_s2", "{:.2f}"),
+    ("flips %", "flip_rate", "{:.1%}"),
+)
+
+
+def _cell(fmt: str, value: float) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return fmt.format(value).rstrip("%") if fmt.endswith("%}") else fmt.format(value)
+
+
+def format_table(title: str, rows: list[RunResult], *, show_targets: bool = False) -> str:
+    """Return a plain-text table: one line per row, the columns of :data:`COLUMNS`."""
+    head = ["mode", "init"] + [c[0] for c in COLUMNS] + ["s"] + (["targets"] if show_targets else [])
+    body = []
+    for r in rows:
+        cells = [r.mode, r.init] + [_cell(fmt, r.metrics.get(key, float("nan")))
+                                    for _, key, fmt in COLUMNS] + [f"{r.seconds:.1f}"]
+        if show_targets:
+            missed = target_misses(r)
+            cells.append("met" if not missed else "missed: " + ", ".join(missed))
+        body.append(cells)
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *body)]
+    lines = [title, "  ".join(h.rjust(w) for h, w in zip(head, widths))]
+    lines += ["  ".join(c.rjust(w) for c, w in zip(cells, widths)) for cells in body]
+    return "\n".join(lines)
+
+
+def results_to_json(results: list[RunResult], conditions: EvalConditions, clips: list,
+                    command: str = "") -> dict:
+    """Return all numbers of an evaluation as JSON-ready data."""
+    def row(r: RunResult) -> dict:
+        return {"clip": r.clip, "mode": r.mode, "init": r.init, "seconds": r.seconds,
+                "failed_frames": r.failed_frames,
+                "metrics": {k: (None if math.isnan(v) else v) for k, v in r.metrics.items()},
+                "targets_missed": target_misses(r)}
+    return {"schema_version": 1, "command": command,
+            "conditions": {k: list(v) if isinstance(v, tuple) else v
+                           for k, v in asdict(conditions).items()},
+            "clips": [str(c) for c in clips],
+            "runs": [row(r) for r in results], "mean": [row(r) for r in mean_rows(results)]}
+

@@ -1,0 +1,39 @@
+"""``monocap eval`` and ``monocap tune`` through the command line (stand-in reconstructor)."""
+
+import json
+
+import pytest
+
+from app import cli
+from tests.recon.test_evaluate import StandIns
+
+
+def test_eval_prints_a_table_per_clip_and_the_mean(monkeypatch, tmp_path, capsys):
+    StandIns(monkeypatch, error_m=0.05)
+    clips = [tmp_path / "a.bvh", tmp_path / "b.bvh"]
+    for c in clips:
+        c.write_text("HIERARCHY\n")
+    out = tmp_path / "eval.json"
+    code = cli.main(["eval", *map(str, clips), "--modes", "independent,mtp", "--inits", "true",
+                     "--recon-focal-px", "600", "--json", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert text.count("PA-MPJPE mm") == 3 and "mean over 2 clip(s)" in text
+    data = json.loads(out.read_text())
+    assert len(data["runs"]) == 4 and data["conditions"]["recon_focal_px"] == 600.0
+    assert all(r["metrics"]["mpjpe_mm"] > 0 for r in data["runs"])
+
+
+def test_eval_needs_clips_and_says_so(capsys):
+    assert cli.main(["eval"]) == 2
+    assert "--all-shared" in capsys.readouterr().err
+
+
+def test_eval_rejects_a_missing_clip(tmp_path, capsys):
+    assert cli.main(["eval", str(tmp_path / "nope.bvh")]) == 2
+    assert "nope.bvh" in capsys.readouterr().err
+
+
+def test_eval_rejects_an_unknown_mode(tmp_path):
+    with pytest.raises(SystemExit):
+        cli.main(["eval", "x.bvh", "--modes", "paper"])
