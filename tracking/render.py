@@ -1,0 +1,220 @@
+"""Label videos rendered from known 3D motion: the tracker's ground truth.
+
+:func:`iter_render_frames` draws, frame by frame, a shaded human figure
+(:mod:`tracking.render_body`) wearing a colour label at each of the 17 joints, in a
+textured room under slowly changing light (:mod:`tracking.render_scene`), with motion
+blur and sensor noise; :func:`write_video` streams the frames into an mp4v video
+atomically. The camera is the pinhole model of :mod:`recon.camera`: camera coordinates
+x right, y down, z forward, metres; pixels ``c + f * (x, y) / z`` from the top-left.
+
+A label is a disc facing the camera, centred on its joint's projection and lying on
+the body surface there (a band around the joint, seen from any side). It is hidden
+when another part of the body is nearer the camera at its centre by more than
+``occlusion_margin_m``, or when its centre falls outside the image.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Iterator
+
+import numpy as np
+
+from .render_body import (ALBEDO_BGR, JOINT_SURFACE_RADIUS_M, N_JOINTS, DepthBuffer, pixel_rays,
+                          rasterize_spheres, ray_sphere_depth, spheres_for_pose)
+from .render_scene import (Lighting, contact_shadow, lighting_at, render_room,
+                           room_for_positions, sensor, SensorNoise, shade_room, vignette)
+from .render_video import RenderCancelled
+
+LABEL_RADIUS_M = 0.038
+"""Label disc radius, metres: 5-8 px at the 3-4.5 m of a full-body shot."""
+OCCLUSION_MARGIN_M = 0.04
+SUPERSAMPLE = 4
+
+
+class RenderError(ValueError):
+    """Rendering inputs that cannot make a video; the message says what to change."""
+
+
+def check_positions_camera(positions_camera: np.ndarray) -> np.ndarray:
+    """Return positions (F, 17, 3) as floats; raise :class:`RenderError` if unusable."""
+    p = np.asarray(positions_camera, dtype=float)
+    if p.ndim != 3 or p.shape[1:] != (N_JOINTS, 3):
+        raise RenderError(f"positions_camera must have shape (F, 17, 3), got {p.shape}")
+    if p.shape[0] == 0 or not np.all(np.isfinite(p)):
+        raise RenderError("positions_camera must hold at least one frame of finite numbers")
+    if np.any(p[..., 2] <= 0.3):
+        frame = int(np.argmax((p[..., 2] <= 0.3).any(axis=1)))
+        raise RenderError(f"frame {frame}: a joint is within 0.3 m of the camera plane or "
+                          "behind it; move the camera back (a larger --distance)")
+    return p
+
+
+def _check_colours(label_colours_bgr: np.ndarray) -> np.ndarray:
+    colours = np.asarray(label_colours_bgr, dtype=float)
+    if colours.shape != (N_JOINTS, 3) or np.any((colours < 0) | (colours > 255)):
+        raise RenderError(f"label_colours_bgr must be (17, 3) values in 0-255, "
+                          f"got shape {colours.shape}")
+    return colours / 255.0
+
+
+def _pose_at(p: np.ndarray, time: float) -> np.ndarray:
+    """Return joints (17, 3) at fractional frame ``time``, linear between frames."""
+    time = min(max(time, 0.0), p.shape[0] - 1.0)
+    i = min(int(np.floor(time)), p.shape[0] - 2) if p.shape[0] > 1 else 0
+    s = time - i
+    return p[i] if p.shape[0] == 1 else (1 - s) * p[i] + s * p[i + 1]
+
+
+def project(points: np.ndarray, focal_px: float, cx: float, cy: float) -> np.ndarray:
+    """Return pixels (..., 2) of camera points (..., 3); the formula of recon.camera."""
+    return np.array([cx, cy]) + focal_px * points[..., :2] / points[..., 2:3]
+
+
+def label_depths(positions: np.ndarray) -> np.ndarray:
+    """Return the camera z (17,) of each label: where its centre ray meets the body
+    surface around its joint (:data:`~tracking.render_body.JOINT_SURFACE_RADIUS_M`)."""
+    rays = positions / np.linalg.norm(positions, axis=1, keepdims=True)
+    return np.array([ray_sphere_depth(r, c, rad)
+                     for r, c, rad in zip(rays, positions, JOINT_SURFACE_RADIUS_M)])
+
+
+def _shade_body(image: np.ndarray, buf: DepthBuffer, light: Lighting) -> None:
+    """Paint the figure's pixels of ``buf`` into ``image`` (H, W, 3) in place."""
+    ys, xs = np.nonzero(buf.material >= 0)
+    if ys.size == 0:
+        return
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    mat = buf.material[y0:y1, x0:x1]
+    normal = buf.normal[y0:y1, x0:x1]
+    lambert = np.maximum(normal @ light.direction.astype(np.float32), 0.0)
+    # A little rim light from behind keeps the dark side's outline readable.
+    rim = np.clip(1.0 - np.abs(normal[..., 2]), 0, 1) ** 3 * 0.12
+    shade = (light.ambient + light.diffuse * lambert + rim) * light.gain
+    colour = ALBEDO_BGR.astype(np.float32)[np.maximum(mat, 0)] * shade[..., None]
+    view = image[y0:y1, x0:x1]
+    body = mat >= 0
+    view[body] = colour[body]
+
+
+def _draw_labels(image: np.ndarray, buf: DepthBuffer, points_2d: np.ndarray,
+                 depths: np.ndarray, z_joint: np.ndarray, colours: np.ndarray,
+                 light: Lighting, focal_px: float, margin: float) -> None:
+    """Composite the anti-aliased label discs into ``image`` where the body allows."""
+    height, width = buf.depth.shape
+    offsets = (np.arange(SUPERSAMPLE) + 0.5) / SUPERSAMPLE - 0.5
+    shade = (light.ambient + light.diffuse * max(-light.direction[2], 0.0) + 0.1) * light.gain
+    for j in np.argsort(-depths):
+        radius = focal_px * LABEL_RADIUS_M / z_joint[j]
+        u, v = points_2d[j]
+        x0, x1 = max(0, int(u - radius - 1)), min(width, int(u + radius + 2))
+        y0, y1 = max(0, int(v - radius - 1)), min(height, int(v + radius + 2))
+        if x0 >= x1 or y0 >= y1:
+            continue
+        gx = np.arange(x0, x1)[None, :, None, None] + offsets[None, None, None, :]
+        gy = np.arange(y0, y1)[:, None, None, None] + offsets[None, None, :, None]
+        inside = (gx - u) ** 2 + (gy - v) ** 2 <= radius * radius
+        coverage = inside.mean(axis=(2, 3)).astype(np.float32)
+        coverage *= buf.depth[y0:y1, x0:x1] >= depths[j] - margin
+        view = image[y0:y1, x0:x1]
+        view *= 1.0 - coverage[..., None]
+        view += coverage[..., None] * (colours[j] * shade).astype(np.float32)
+
+
+def visible_labels(points_2d: np.ndarray, depths: np.ndarray, buf: DepthBuffer,
+                   margin: float) -> np.ndarray:
+    """Return which labels (17,) bool are in the image and not covered by the body."""
+    height, width = buf.depth.shape
+    visible = np.zeros(N_JOINTS, bool)
+    for j, (u, v) in enumerate(points_2d):
+        col, row = int(round(u)), int(round(v))
+        if 0 <= col < width and 0 <= row < height:
+            visible[j] = buf.depth[row, col] >= depths[j] - margin
+    return visible
+
+
+def _subframe_times(frame: int, subframes: int, shutter: float) -> np.ndarray:
+    if subframes <= 1:
+        return np.array([float(frame)])
+    return frame + shutter * (np.linspace(0.0, 1.0, subframes) - 0.5)
+
+
+def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float, cy: float,
+                       label_colours_bgr: np.ndarray, width: int = 640, height: int = 480,
+                       seed: int = 0, up_camera: np.ndarray | None = None,
+                       noise_dn: float = 2.0, subframes: int = 3, shutter: float = 0.5,
+                       occlusion_margin_m: float = OCCLUSION_MARGIN_M,
+                       cancel: threading.Event | None = None,
+                       ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Yield rendered frames with the true label positions and their visibility.
+
+    Parameters
+    ----------
+    positions_camera : ndarray, shape (F, 17, 3), metres, camera coordinates
+        Joint positions in the canonical 17-joint order, x right, y down, z forward.
+    focal_px, cx, cy : float
+        Pinhole intrinsics in pixels (see :mod:`recon.camera`).
+    label_colours_bgr : ndarray, shape (17, 3), 0-255
+        Display colour of each joint's label (a marker set's BGR).
+    width, height : int
+        Image size in pixels.
+    seed : int
+        Seeds the sensor noise and the lighting's phase: same seed, same video.
+    up_camera : ndarray, shape (3,), optional
+        The world's up direction in camera coordinates (for the floor); estimated
+        from the pose when not given.
+    noise_dn : float
+        Sensor noise, standard deviation in 8-bit steps at mid-grey.
+    subframes, shutter : int, float
+        Motion blur: the frame averages ``subframes`` renders spread over ``shutter``
+        of the frame interval, centred on the frame's instant.
+    occlusion_margin_m : float
+        How much nearer (metres) another body part must be to hide a label.
+    cancel : threading.Event, optional
+        Set it to stop; the generator then raises :class:`RenderCancelled`.
+
+    Yields
+    ------
+    frame_bgr : ndarray, shape (height, width, 3), uint8
+    visible : ndarray, shape (17,), bool: the label's centre is in view and uncovered
+    points_2d : ndarray, shape (17, 2), pixels: each joint's projection (its label's centre)
+    """
+    p = check_positions_camera(positions_camera)
+    colours = _check_colours(label_colours_bgr)
+    if not (focal_px > 0 and width > 0 and height > 0):
+        raise RenderError(f"focal_px, width and height must be positive, got {focal_px}, "
+                          f"{width}, {height}")
+    if subframes < 1 or subframes % 2 == 0:
+        raise RenderError(f"subframes must be odd (1, 3, 5...) so that one falls on the "
+                          f"frame's instant, got {subframes}")
+    rng = np.random.default_rng(seed)
+    light_phase = float(rng.uniform(0, 2 * np.pi))
+    rays = pixel_rays(focal_px, cx, cy, width, height)
+    room = room_for_positions(p, up_camera)
+    room_image = render_room(room, rays)
+    falloff = vignette(height, width)[..., None]
+    noise = SensorNoise(height, width, rng)
+    n_frames = p.shape[0]
+    for frame in range(n_frames):
+        if cancel is not None and cancel.is_set():
+            raise RenderCancelled(f"rendering stopped at frame {frame} of {n_frames}")
+        light = lighting_at(frame / max(n_frames - 1, 1), room.up, light_phase)
+        shadow = contact_shadow(room_image.floor_points, room, p[frame])
+        background = shade_room(room_image, light, shadow)
+        total = np.zeros((height, width, 3), np.float32)
+        times = _subframe_times(frame, subframes, shutter)
+        for k, time in enumerate(times):
+            pose = _pose_at(p, time)
+            buf = rasterize_spheres(spheres_for_pose(pose), rays, focal_px, cx, cy)
+            depths = label_depths(pose)
+            pts = project(pose, focal_px, cx, cy)
+            image = background.copy()
+            _shade_body(image, buf, light)
+            _draw_labels(image, buf, pts, depths, pose[:, 2], colours, light, focal_px,
+                         occlusion_margin_m)
+            total += image
+            if k == len(times) // 2:
+                # With an odd number of sub-frames the middle one is the frame's instant.
+                visible = visible_labels(pts, depths, buf, occlusion_margin_m)
+        frame_bgr = sensor(total / subframes * falloff, noise, noise_dn)
+        yield frame_bgr, visible, project(p[frame], focal_px, cx, cy)
