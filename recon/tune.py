@@ -1,0 +1,265 @@
+"""Search of the DF weights on synthesized clips (issue 3, item 4: ``monocap tune``).
+
+The paper finds its weights by a parameter search on synthesized data; this is
+ours. Each *case* is a short window of a mocap clip, synthesized under a camera,
+focal length and noise drawn at random (the reconstructor is told a focal length
+up to 20 % off, as in the eval). Every trial reconstructs all cases with the true
+first frame and scores them; the same cases serve every trial, so trials differ
+only by their weights.
+
+Score (lower is better), millimetres: mean MPJPE over the cases plus
+:data:`FLIP_PENALTY_MM` times the mean limb-flip rate, because a flip is the
+failure users notice even when it costs little MPJPE.
+
+Search, derivative-free, in log-weight space (a weight of 0.1 and 10 are equally
+far from 1; ``velocity_gain`` is a fraction and is searched linearly):
+
+1. random search: half the trials sample around the best point so far
+   (log-normal steps of factor about 2);
+2. coordinate refinement: the rest try each parameter up and down by a step that
+   halves after a sweep without improvement.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator, Sequence
+
+import numpy as np
+
+from .atomic import write_text_atomic
+from .evaluate import EvalConditions, Scene, run_once, scene_from_bvh
+
+FLIP_PENALTY_MM = 200.0
+"""Score added per unit of flip rate: 1 % of frames flipped costs 2 mm."""
+
+PAPER_PARAMETERS: tuple[str, ...] = (
+    "w_orientation", "w_length", "w_3d", "w_z", "w_leaf", "w_depth_trend")
+"""Weights the paper's DF uses; ``w_position`` stays 1 as the unit of the others."""
+
+MTP_PLUS_PARAMETERS: tuple[str, ...] = PAPER_PARAMETERS + (
+    "w_lookahead", "velocity_gain", "w_refine_prior")
+"""The weights "mtp+" adds (see :class:`recon.mtp.weights.Weights`)."""
+
+LINEAR_BOUNDS: dict[str, tuple[float, float]] = {"velocity_gain": (0.0, 1.2)}
+"""Parameters searched linearly within bounds; all others in log space."""
+
+LOG_BOUNDS = (1e-3, 1e2)
+LOG_STEP = math.log(2.0)
+LINEAR_STEP = 0.25
+
+
+class TuneError(ValueError):
+    """A tuning run that cannot start as asked."""
+
+
+@dataclass(frozen=True)
+class Case:
+    """One synthesized window and the conditions it was made and is scored under."""
+
+    scene: Scene
+    conditions: EvalConditions
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One evaluated set of weights.
+
+    Attributes
+    ----------
+    index : int, 0 for the starting weights
+    phase : str, "start", "random" or "coordinate"
+    weights : Weights
+    score : float, mm (see the module docstring)
+    mpjpe_mm, flip_rate : float, means over the cases
+    best_score : float, the best score up to and including this trial
+    """
+
+    index: int
+    phase: str
+    weights: object
+    score: float
+    mpjpe_mm: float
+    flip_rate: float
+    best_score: float
+
+
+def parameters_for(mode: str) -> tuple[str, ...]:
+    """Return the weight names that influence ``mode`` ("independent" uses the 2D terms)."""
+    if mode == "mtp+":
+        return MTP_PLUS_PARAMETERS
+    if mode == "mtp":
+        return PAPER_PARAMETERS
+    return ("w_orientation", "w_length")
+
+
+def random_conditions(rng: np.random.Generator, fps: float = 20.0) -> EvalConditions:
+    """Return a camera, focal, focal error and noise level drawn for one tuning case."""
+    return EvalConditions(
+        fps=fps, distance=float(rng.uniform(3.5, 6.0)), azimuth=float(rng.uniform(-60, 60)),
+        elevation=float(rng.uniform(0.0, 20.0)), focal_px=float(rng.uniform(450.0, 700.0)),
+        focal_error=float(rng.uniform(-0.2, 0.2)), noise_px=float(rng.uniform(0.5, 1.5)),
+        seed=int(rng.integers(2 ** 31)), modes=("mtp",), inits=("true",))
+
+
+def make_cases(clips: Sequence[str | Path], *, cases_per_clip: int = 2, window: int = 60,
+               seed: int = 0, fps: float = 20.0, skip_frames: int = 1,
+               cancel: threading.Event | None = None) -> list[Case]:
+    """Return the tuning cases: ``cases_per_clip`` random windows of each clip.
+
+    Parameters
+    ----------
+    clips : mocap BVH paths
+    cases_per_clip : int
+    window : int, frames per case (whole clip if it is shorter)
+    seed : int, seeds the cameras, noise and window starts
+    skip_frames : int, frames never used at a clip's start (its T-pose frame 0)
+    """
+    if window < 5:
+        raise TuneError(f"a tuning window needs at least 5 frames, got {window}")
+    rng = np.random.default_rng(seed)
+    cases = []
+    for clip in clips:
+        for _ in range(cases_per_clip):
+            if cancel is not None and cancel.is_set():
+                return cases
+            conditions = random_conditions(rng, fps)
+            scene = scene_from_bvh(clip, conditions)
+            first = min(skip_frames, max(scene.tracks.n_frames - window, 0))
+            last_start = max(scene.tracks.n_frames - window, first)
+            start = int(rng.integers(first, last_start + 1))
+            cases.append(Case(scene.window(start, start + window), conditions))
+    return cases
+
+
+def score_weights(cases: Sequence[Case], weights, mode: str,
+                  cancel: threading.Event | None = None) -> tuple[float, float, float]:
+    """Return ``(score, mean MPJPE mm, mean flip rate)`` of ``weights`` over the cases."""
+    mpjpes, flips = [], []
+    for case in cases:
+        result = run_once(case.scene, mode, "true", case.conditions, weights=weights,
+                          cancel=cancel)
+        mpjpes.append(result.metrics["mpjpe_mm"])
+        flips.append(result.metrics["flip_rate"])
+    mpjpe = float(np.mean(mpjpes)) if mpjpes else float("nan")
+    flip = float(np.mean(flips)) if flips else float("nan")
+    score = mpjpe + FLIP_PENALTY_MM * flip
+    return (score if math.isfinite(score) else float("inf")), mpjpe, flip
+
+
+def _encode(weights, names: Sequence[str]) -> np.ndarray:
+    values = [getattr(weights, n) for n in names]
+    return np.array([v if n in LINEAR_BOUNDS else math.log(max(v, LOG_BOUNDS[0]))
+                     for n, v in zip(names, values)])
+
+
+def _decode(x: np.ndarray, base, names: Sequence[str]):
+    changes = {}
+    for n, v in zip(names, x):
+        if n in LINEAR_BOUNDS:
+            lo, hi = LINEAR_BOUNDS[n]
+            changes[n] = float(np.clip(v, lo, hi))
+        else:
+            changes[n] = float(np.exp(np.clip(v, *np.log(LOG_BOUNDS))))
+    return base.replace(**changes)
+
+
+def _steps(names: Sequence[str]) -> np.ndarray:
+    return np.array([LINEAR_STEP if n in LINEAR_BOUNDS else LOG_STEP for n in names])
+
+
+def _coordinate_deltas(steps: np.ndarray) -> Iterator[tuple[int, int, np.ndarray]]:
+    """Yield ``(sweep, parameter, delta)``: each parameter up then down, sweep after sweep."""
+    sweep = 0
+    while True:
+        for i in range(len(steps)):
+            for sign in (1.0, -1.0):
+                delta = np.zeros(len(steps))
+                delta[i] = sign * steps[i]
+                yield sweep, i, delta
+        sweep += 1
+
+
+def iter_tune(cases: Sequence[Case], start, *, mode: str = "mtp+", trials: int = 40,
+              seed: int = 0, cancel: threading.Event | None = None) -> Iterator[Trial]:
+    """Yield every :class:`Trial`, the starting weights first, searching to lower the score.
+
+    Parameters
+    ----------
+    cases : from :func:`make_cases`
+    start : Weights to start from (and to keep for the parameters not searched)
+    mode : str, the reconstructor mode the weights are tuned for
+    trials : int, trials after the start: half random, half coordinate refinement
+    seed : int, seeds the random phase
+    cancel : threading.Event, optional: stops after the current trial
+    """
+    if not cases:
+        raise TuneError("no tuning cases: give at least one clip")
+    names = parameters_for(mode)
+    rng = np.random.default_rng(seed)
+    steps = _steps(names)
+    best = {"x": _encode(start, names), "score": math.inf}
+
+    def attempt(index: int, phase: str, x: np.ndarray) -> Trial:
+        weights = start if phase == "start" else _decode(x, start, names)
+        score, mpjpe, flip = score_weights(cases, weights, mode, cancel)
+        improved = score < best["score"]
+        if improved:
+            best.update(x=_encode(weights, names), score=score)
+        return Trial(index, phase, weights, score, mpjpe, flip, best["score"]), improved
+
+    trial, _ = attempt(0, "start", best["x"])
+    yield trial
+    n_random = trials // 2
+    for index in range(1, n_random + 1):
+        if cancel is not None and cancel.is_set():
+            return
+        trial, _ = attempt(index, "random", best["x"] + rng.normal(size=len(names)) * steps)
+        yield trial
+    # Coordinate refinement: a step that helped is kept (and its opposite skipped);
+    # after a whole sweep without improvement the steps halve.
+    scale, improved_in_sweep, skip, current_sweep = 1.0, False, None, 0
+    index = n_random + 1
+    for sweep, i, delta in _coordinate_deltas(steps):
+        if index > trials or (cancel is not None and cancel.is_set()):
+            return
+        if sweep != current_sweep:
+            scale = scale if improved_in_sweep else scale / 2.0
+            improved_in_sweep, current_sweep = False, sweep
+        if skip == i:
+            skip = None
+            continue
+        trial, improved = attempt(index, "coordinate", best["x"] + scale * delta)
+        index += 1
+        if improved:
+            improved_in_sweep, skip = True, (i if delta[i] > 0 else None)
+        yield trial
+
+
+def best_trial(trials: Sequence[Trial]) -> Trial:
+    """Return the trial with the lowest score (the earliest among equals)."""
+    return min(trials, key=lambda t: (t.score, t.index))
+
+
+def tuned_weights_text(weights, provenance: dict[str, str], comment_lines: Sequence[str]) -> str:
+    """Return a weights TOML (``schema_version = 1``) with a comment block and provenance."""
+    from .mtp.weights import SCHEMA_VERSION
+    lines = [f"# {line}".rstrip() for line in comment_lines]
+    lines += [f"schema_version = {SCHEMA_VERSION}", "", "[weights]"]
+    lines += [f"{name} = {value!r}" for name, value in weights.to_dict().items()]
+    lines += ["", "[provenance]"]
+    lines += [f"{key} = {_toml_string(str(value))}" for key, value in provenance.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _toml_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+
+
+def write_tuned_weights(path: str | Path, weights, provenance: dict[str, str],
+                        comment_lines: Sequence[str]) -> None:
+    """Write :func:`tuned_weights_text` to ``path`` atomically."""
+    write_text_atomic(path, tuned_weights_text(weights, provenance, comment_lines))
