@@ -1,0 +1,144 @@
+"""The label-video renderer: deterministic, occludes labels by the body, projects like recon."""
+
+import threading
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from recon.camera import Camera, focal_from_fov, look_at, project_points
+from recon.kinematics import forward_kinematics
+from recon.skeleton import JOINT_INDEX, default_skeleton
+from tracking.render import RenderError, iter_render_frames
+from tracking.render_video import RenderCancelled, VideoWriteError, check_video, write_video
+
+# Seven well separated label colours (BGR), one per joint in turn.
+PALETTE = np.array([[30, 30, 230], [30, 220, 235], [30, 230, 30], [230, 230, 30],
+                    [230, 80, 30], [230, 30, 150], [180, 30, 230]])
+COLOURS = PALETTE[np.arange(17) % len(PALETTE)]
+
+
+def _camera(azimuth_deg: float) -> Camera:
+    return Camera(focal_from_fov(640), camera_from_world=look_at([0, 0.95, 0], 3.5,
+                                                                 azimuth_deg, 5.0))
+
+
+def _poses(n_frames: int, arms_down_deg: float = 0.0, seed: int = 0) -> np.ndarray:
+    """World positions (F, 17, 3) of a figure that sways its arms a little."""
+    rng = np.random.default_rng(seed)
+    rot = np.zeros((n_frames, 17, 3))
+    swing = arms_down_deg + 10 * np.sin(np.linspace(0, np.pi, n_frames)) + rng.normal(0, 1)
+    rot[:, JOINT_INDEX["l_shoulder"]] = Rotation.from_euler("z", -swing[:, None], degrees=True).as_rotvec()
+    rot[:, JOINT_INDEX["r_shoulder"]] = Rotation.from_euler("z", swing[:, None], degrees=True).as_rotvec()
+    root = np.tile([0.0, 0.98, 0.0], (n_frames, 1))
+    root[:, 0] = np.linspace(0.0, 0.1, n_frames)
+    return forward_kinematics(default_skeleton(1.75), root, rot)
+
+
+def _render(camera: Camera, world: np.ndarray, **options) -> list:
+    up = camera.camera_from_world[:3, :3] @ [0.0, 1.0, 0.0]
+    frames = iter_render_frames(camera.camera_points_from_world(world), camera.focal_px,
+                                camera.cx, camera.cy, COLOURS, up_camera=up, **options)
+    return list(frames)
+
+
+def test_same_seed_same_video_other_seed_other_noise():
+    camera, world = _camera(20.0), _poses(2)
+    first = _render(camera, world, seed=3)
+    again = _render(camera, world, seed=3)
+    other = _render(camera, world, seed=4)
+    for (a, va, pa), (b, vb, pb) in zip(first, again):
+        assert np.array_equal(a, b) and np.array_equal(va, vb) and np.array_equal(pa, pb)
+    assert not np.array_equal(first[0][0], other[0][0])
+    assert first[0][0].shape == (480, 640, 3) and first[0][0].dtype == np.uint8
+
+
+def test_label_centres_are_the_recon_camera_projection():
+    camera, world = _camera(-30.0), _poses(3)
+    expected = project_points(camera.camera_points_from_world(world), camera.focal_px,
+                              camera.cx, camera.cy)
+    for (_, _, points), truth in zip(_render(camera, world, subframes=1), expected):
+        np.testing.assert_allclose(points, truth, atol=1e-9)
+
+
+def test_drawn_label_is_centred_on_its_point():
+    camera, world = _camera(0.0), _poses(1, arms_down_deg=0.0)
+    [(frame, visible, points)] = _render(camera, world, subframes=1, noise_dn=0.0)
+    assert visible.all(), "in a frontal T-pose every label faces the camera"
+    hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV).astype(float)
+    for joint in ("l_wrist", "r_elbow", "l_knee", "head"):
+        j = JOINT_INDEX[joint]
+        u, v = points[j]
+        ys, xs = np.mgrid[int(v) - 12:int(v) + 13, int(u) - 12:int(u) + 13]
+        sat = hsv[ys, xs, 1]
+        weight = np.where(sat > 120, sat, 0.0)
+        centroid = np.array([(xs * weight).sum(), (ys * weight).sum()]) / weight.sum()
+        assert np.linalg.norm(centroid - points[j]) < 0.35, joint
+
+
+def test_label_behind_the_torso_is_hidden():
+    # Seen from the subject's left, the right arm hangs behind the torso and the
+    # right leg behind the left one.
+    camera, world = _camera(90.0), _poses(1, arms_down_deg=75.0)
+    [(frame, visible, points)] = _render(camera, world, subframes=1)
+    for near, far in (("l_elbow", "r_elbow"), ("l_wrist", "r_wrist"), ("l_knee", "r_knee")):
+        assert visible[JOINT_INDEX[near]] and not visible[JOINT_INDEX[far]], (near, far)
+    # The hidden label's colour does not show at its centre.
+    u, v = np.round(points[JOINT_INDEX["r_elbow"]]).astype(int)
+    colour = COLOURS[JOINT_INDEX["r_elbow"]]
+    assert np.abs(frame[v, u].astype(float) - colour).max() > 60
+
+
+def test_label_outside_the_image_is_not_visible():
+    camera, world = _camera(0.0), _poses(1)
+    world = world + np.array([1.9, 0.0, 0.0])  # the subject's left hand leaves the frame
+    [(_, visible, points)] = _render(camera, world, subframes=1)
+    outside = (points[:, 0] < 0) | (points[:, 0] > 639)
+    assert outside.any() and not visible[outside].any()
+
+
+def test_bad_inputs_raise_render_error():
+    camera, world = _camera(0.0), _poses(1)
+    positions = camera.camera_points_from_world(world)
+    with pytest.raises(RenderError, match=r"\(F, 17, 3\)"):
+        next(iter_render_frames(positions[:, :5], 554.0, 320, 240, COLOURS))
+    with pytest.raises(RenderError, match="odd"):
+        next(iter_render_frames(positions, 554.0, 320, 240, COLOURS, subframes=2))
+    with pytest.raises(RenderError, match="camera plane"):
+        next(iter_render_frames(positions - [0, 0, 3.4], 554.0, 320, 240, COLOURS))
+
+
+def test_video_round_trip(tmp_path):
+    camera, world = _camera(10.0), _poses(4)
+    frames = [f for f, _, _ in _render(camera, world, subframes=1)]
+    path = tmp_path / "clip.mp4"
+    assert list(write_video(path, iter(frames), fps=20)) == [0, 1, 2, 3]
+    check_video(path, 4, 640, 480)
+    capture = cv2.VideoCapture(str(path))
+    ok, decoded = capture.read()
+    capture.release()
+    assert ok and np.abs(decoded.astype(float) - frames[0]).mean() < 6.0
+    assert [p.name for p in tmp_path.iterdir()] == ["clip.mp4"]
+
+
+def test_cancelled_render_leaves_no_file(tmp_path):
+    camera, world = _camera(0.0), _poses(5)
+    cancel = threading.Event()
+    up = camera.camera_from_world[:3, :3] @ [0.0, 1.0, 0.0]
+    rendered = iter_render_frames(camera.camera_points_from_world(world), camera.focal_px,
+                                  camera.cx, camera.cy, COLOURS, up_camera=up, subframes=1,
+                                  cancel=cancel)
+    path = tmp_path / "clip.mp4"
+    path.write_bytes(b"old")
+    with pytest.raises(RenderCancelled):
+        for index in write_video(path, (frame for frame, _, _ in rendered), fps=20):
+            if index == 1:
+                cancel.set()
+    assert [p.name for p in tmp_path.iterdir()] == ["clip.mp4"]
+    assert path.read_bytes() == b"old"
+
+
+def test_video_writer_refuses_a_missing_folder(tmp_path):
+    with pytest.raises(VideoWriteError, match="does not exist"):
+        next(write_video(tmp_path / "nowhere" / "clip.mp4", iter([]), fps=20))
