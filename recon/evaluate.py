@@ -180,7 +180,8 @@ def recon_camera(scene: Scene, conditions: EvalConditions) -> Camera:
 
 
 def run_once(scene: Scene, mode: str, init: str, conditions: EvalConditions, *,
-             weights=None, cancel: threading.Event | None = None) -> RunResult:
+             weights=None, first_frame=None,
+             cancel: threading.Event | None = None) -> RunResult:
     """Return the metrics of one reconstruction of ``scene``.
 
     Parameters
@@ -190,25 +191,26 @@ def run_once(scene: Scene, mode: str, init: str, conditions: EvalConditions, *,
     init : str, one of :data:`INITS`
     conditions : EvalConditions, for the focal length, height and filter settings
     weights : recon.mtp.weights.Weights or None for the shipped defaults
+    first_frame : FirstFrame for ``init``, if already made (it does not depend on the mode)
     cancel : threading.Event, optional
     """
     camera = recon_camera(scene, conditions)
     start = time.perf_counter()
-    first = _first_frame(init, scene, camera, conditions.height)
+    if first_frame is None:
+        first_frame = _first_frame(init, scene, camera, conditions.height)
     extra = {k: v for k, v in (("filter_passes", conditions.filter_passes),
                                ("cutoff_hz", conditions.cutoff_hz)) if v is not None}
     if weights is not None:
         extra["weights"] = weights
-    rec = _reconstruct(scene.tracks, first_frame=first, focal_px=camera.focal_px, mode=mode,
-                       cancel=cancel, **extra)
+    rec = _reconstruct(scene.tracks, first_frame=first_frame, focal_px=camera.focal_px,
+                       mode=mode, cancel=cancel, **extra)
     seconds = time.perf_counter() - start
     pred = np.asarray(rec.positions_camera, dtype=float)
     with np.errstate(invalid="ignore", divide="ignore"):
         points_pred = camera.project(pred)
     summary = metrics.summarize(pred, scene.positions_truth, scene.tracks.fps,
                                 points_pred=points_pred, points_ref=scene.points_clean)
-    failed = _failed_frames(rec)
-    return RunResult(scene.name, mode, init, summary, seconds, failed)
+    return RunResult(scene.name, mode, init, summary, seconds, _failed_frames(rec))
 
 
 def _failed_frames(rec) -> int:
@@ -223,17 +225,24 @@ def iter_evaluate(clips: list[str | Path], conditions: EvalConditions, *, weight
     """Yield one :class:`RunResult` per clip, mode and init, clip by clip.
 
     Each clip is synthesized once; its runs follow in the order of
-    ``conditions.modes`` x ``conditions.inits``. Stops early when ``cancel`` is set.
+    ``conditions.modes`` x ``conditions.inits``; the first frame of each init is
+    made once per clip and shared by the modes (``seconds`` counts reconstruction
+    only, then). Stops early when ``cancel`` is set.
     """
     for clip in clips:
         if cancel is not None and cancel.is_set():
             return
         scene = scene_from_bvh(clip, conditions)
+        camera = recon_camera(scene, conditions)
+        first_frames = {}
         for mode in conditions.modes:
             for init in conditions.inits:
                 if cancel is not None and cancel.is_set():
                     return
-                yield run_once(scene, mode, init, conditions, weights=weights, cancel=cancel)
+                if init not in first_frames:
+                    first_frames[init] = _first_frame(init, scene, camera, conditions.height)
+                yield run_once(scene, mode, init, conditions, weights=weights,
+                               first_frame=first_frames[init], cancel=cancel)
 
 
 def mean_rows(results: list[RunResult]) -> list[RunResult]:

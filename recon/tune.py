@@ -31,7 +31,7 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from .atomic import write_text_atomic
-from .evaluate import EvalConditions, Scene, run_once, scene_from_bvh
+from .evaluate import EvalConditions, Scene, _first_frame, recon_camera, run_once, scene_from_bvh
 
 FLIP_PENALTY_MM = 200.0
 """Score added per unit of flip rate: 1 % of frames flipped costs 2 mm."""
@@ -58,10 +58,11 @@ class TuneError(ValueError):
 
 @dataclass(frozen=True)
 class Case:
-    """One synthesized window and the conditions it was made and is scored under."""
+    """One synthesized window, the conditions it was made and is scored under, its first frame."""
 
     scene: Scene
     conditions: EvalConditions
+    first_frame: object = None
 
 
 @dataclass(frozen=True)
@@ -131,7 +132,10 @@ def make_cases(clips: Sequence[str | Path], *, cases_per_clip: int = 2, window: 
             first = min(skip_frames, max(scene.tracks.n_frames - window, 0))
             last_start = max(scene.tracks.n_frames - window, first)
             start = int(rng.integers(first, last_start + 1))
-            cases.append(Case(scene.window(start, start + window), conditions))
+            part = scene.window(start, start + window)
+            # The true first frame does not depend on the weights: fit it once.
+            first = _first_frame("true", part, recon_camera(part, conditions), conditions.height)
+            cases.append(Case(part, conditions, first))
     return cases
 
 
@@ -141,7 +145,7 @@ def score_weights(cases: Sequence[Case], weights, mode: str,
     mpjpes, flips = [], []
     for case in cases:
         result = run_once(case.scene, mode, "true", case.conditions, weights=weights,
-                          cancel=cancel)
+                          first_frame=case.first_frame, cancel=cancel)
         mpjpes.append(result.metrics["mpjpe_mm"])
         flips.append(result.metrics["flip_rate"])
     mpjpe = float(np.mean(mpjpes)) if mpjpes else float("nan")

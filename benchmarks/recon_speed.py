@@ -1,0 +1,91 @@
+"""Frames per second of ``reconstruct`` over a 2,000-frame track on one core, per mode.
+
+    python benchmarks/recon_speed.py [--clip CLIP.bvh] [--frames 2000] [--repeat 1]
+
+The track is a real clip (default 01_01, forward jumps, about 460 frames at 20 fps)
+synthesized with 1 px noise and played forwards, backwards, forwards ... until it
+has ``--frames`` frames: the motion stays continuous, with real frame-to-frame
+steps at 20 fps. The first frame comes from the true 3D positions and is not
+timed; the time covers ``reconstruct`` (per-frame solve and filtering).
+"""
+
+from __future__ import annotations
+
+import os
+
+# One core: BLAS threads off before numpy is imported, and the process pinned.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+             "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from recon.evaluate import MODES, EvalConditions, Scene, recon_camera, scene_from_bvh  # noqa: E402
+from recon.tracks import Tracks  # noqa: E402
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "mocap"
+DEFAULT_CLIP = SHARED / "cmu_cgspeed_mb" / "01_01_forward_jumps_turn_around.bvh"
+TARGET_FPS = 1000.0
+
+
+def ping_pong_indices(n_source: int, n_frames: int, skip: int = 1) -> np.ndarray:
+    """Return frame indices ``skip..n-1, n-2..skip, skip+1..`` repeated to ``n_frames``."""
+    forward = np.arange(skip, n_source)
+    cycle = np.concatenate([forward, forward[-2:0:-1]])
+    return np.resize(cycle, n_frames)
+
+
+def looped_scene(scene: Scene, n_frames: int) -> Scene:
+    """Return ``scene`` played back and forth to ``n_frames`` frames."""
+    idx = ping_pong_indices(scene.tracks.n_frames, n_frames)
+    t = scene.tracks
+    tracks = Tracks(t.points[idx], t.confidence[idx], t.width, t.height, t.fps)
+    return Scene(f"{scene.name} x{n_frames}", tracks, scene.points_clean[idx],
+                 scene.positions_truth[idx], scene.camera)
+
+
+def time_mode(scene: Scene, mode: str, conditions: EvalConditions, repeat: int) -> float:
+    """Return the best wall time (s) of ``reconstruct`` over ``repeat`` runs."""
+    from recon.mtp.init import first_frame_from_3d
+    from recon.reconstruct import reconstruct
+    camera = recon_camera(scene, conditions)
+    first = first_frame_from_3d(scene.positions_truth[0], scene.tracks.points[0], camera)
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        reconstruct(scene.tracks, first_frame=first, focal_px=camera.focal_px, mode=mode)
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the frames/s table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clip", type=Path, default=DEFAULT_CLIP)
+    parser.add_argument("--frames", type=int, default=2000)
+    parser.add_argument("--repeat", type=int, default=1, help="runs per mode; the best counts")
+    parser.add_argument("--modes", default=",".join(MODES))
+    args = parser.parse_args(argv)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    conditions = EvalConditions(noise_px=1.0, seed=0)
+    scene = looped_scene(scene_from_bvh(args.clip, conditions), args.frames)
+    print(f"reconstruct speed, one core: {scene.name}, {scene.tracks.n_frames} frames "
+          f"at {scene.tracks.fps:g} fps, 1 px noise, focal 20 % off, true first frame")
+    print(f"{'mode':>12}  {'frames':>6}  {'seconds':>8}  {'frames/s':>9}  target >= {TARGET_FPS:g}")
+    for mode in args.modes.split(","):
+        seconds = time_mode(scene, mode, conditions, args.repeat)
+        fps = scene.tracks.n_frames / seconds
+        verdict = "met" if fps >= TARGET_FPS else "missed"
+        print(f"{mode:>12}  {scene.tracks.n_frames:>6}  {seconds:>8.2f}  {fps:>9.0f}  {verdict}")
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
