@@ -1,0 +1,297 @@
+"""The GUI's one door to tracking and recon: Qt-free jobs the worker can run.
+
+Every long step is a *job*: a callable ``job(cancel) -> Generator[Progress, None,
+result]`` (cancel is a ``threading.Event``). :class:`app.gui.workers.Worker` runs a
+job in a thread and turns its progress, result and failure into Qt signals. The
+short steps (calibration, pose file, BVH export) are plain functions.
+
+Tests hand the GUI a stand-in :class:`Pipeline` (a subclass) so that the windows
+can be exercised without tracking a video or solving a motion.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import os
+import queue
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Generator, NamedTuple
+
+import numpy as np
+
+from recon.atomic import write_text_atomic
+from recon.camera import CAMERA_FROM_UPRIGHT, Camera
+from recon.motion import Motion
+from recon.skeleton import JOINTS, Skeleton
+from recon.tracks import Tracks, read_tracks, write_tracks
+
+from .posing import Pose, pose_from_rotvecs
+
+
+class Progress(NamedTuple):
+    """One step of a job: ``done`` of ``total`` units, and what is being done."""
+
+    done: int
+    total: int
+    message: str = ""
+
+
+Job = Callable[[threading.Event], Generator[Progress, None, object]]
+
+
+class PipelineError(ValueError):
+    """A step of the pipeline that cannot run; the message says what to do."""
+
+
+@dataclass(frozen=True)
+class ReviewData:
+    """A reconstruction as the GUI reviews and exports it.
+
+    Attributes
+    ----------
+    motion : Motion, Y-up world (ready for the BVH writer)
+    positions_camera : ndarray, shape (F, 17, 3), metres, camera coordinates
+    residual_px : ndarray, shape (F, 17), pixels; NaN where a label was missing
+    deviation : ndarray, shape (F,), the summed DF of each frame (pixels)
+    ok : ndarray, shape (F,), bool: False for frames the solver could not fit
+    """
+
+    motion: Motion
+    positions_camera: np.ndarray = field(repr=False)
+    residual_px: np.ndarray = field(repr=False)
+    deviation: np.ndarray = field(repr=False)
+    ok: np.ndarray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        n = self.motion.n_frames
+        shapes = {"positions_camera": (n, 17, 3), "residual_px": (n, 17),
+                  "deviation": (n,), "ok": (n,)}
+        for name, shape in shapes.items():
+            value = np.asarray(getattr(self, name))
+            if value.shape != shape:
+                raise PipelineError(f"reconstruction {name} must have shape {shape}, "
+                                    f"got {value.shape}")
+
+    def positions_world(self) -> np.ndarray:
+        """Return joint positions, shape (F, 17, 3), metres, Y-up world."""
+        return self.motion.positions()
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the reconstruction to an ``.npz`` file, atomically."""
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.part.npz")
+        m = self.motion
+        np.savez_compressed(tmp, offsets=m.skeleton.offsets, root_positions=m.root_positions,
+                            local_rotations=m.local_rotations, fps=m.fps,
+                            positions_camera=self.positions_camera,
+                            residual_px=self.residual_px, deviation=self.deviation, ok=self.ok)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "ReviewData":
+        """Return the reconstruction saved in ``path`` by :meth:`save`."""
+        try:
+            with np.load(path) as data:
+                motion = Motion(Skeleton(data["offsets"]), data["root_positions"],
+                                data["local_rotations"], float(data["fps"]))
+                return cls(motion, data["positions_camera"], data["residual_px"],
+                           data["deviation"], data["ok"])
+        except (KeyError, ValueError, OSError) as exc:
+            raise PipelineError(f"cannot read the reconstruction {path}: {exc}; "
+                                "run Reconstruct again") from None
+
+
+def camera_for(width: int, height: int, focal_px: float | None) -> Camera:
+    """Return the camera the reconstructor assumes for a video (no pose, default focal)."""
+    return Camera.default(width, height, focal_px=focal_px)
+
+
+def progress_from_callback(func: Callable, cancel: threading.Event, total_hint: int = 0,
+                           **kwargs) -> Generator[Progress, None, object]:
+    """Run ``func(progress=callback, cancel=cancel, **kwargs)`` and yield its progress.
+
+    The function runs in a helper thread so that its callback can feed this
+    generator; the generator returns the function's result or raises its error.
+    """
+    updates: queue.Queue = queue.Queue()
+    outcome: dict = {}
+    finished = object()
+
+    def report(done, total=total_hint, *_):
+        updates.put(Progress(int(done), int(total or total_hint)))
+
+    def target():
+        try:
+            outcome["result"] = func(progress=report, cancel=cancel, **kwargs)
+        except BaseException as exc:  # handed to the caller's thread below
+            outcome["error"] = exc
+        finally:
+            updates.put(finished)
+
+    helper = threading.Thread(target=target, name="monocap-job", daemon=True)
+    helper.start()
+    try:
+        while (item := updates.get()) is not finished:
+            yield item
+    finally:
+        cancel_on_exit = "result" not in outcome and "error" not in outcome
+        if cancel_on_exit:
+            cancel.set()  # the consumer stopped early: stop the function too
+        helper.join()
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["result"]
+
+
+def _accepts(func: Callable, name: str) -> bool:
+    try:
+        return name in inspect.signature(func).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+class Pipeline:
+    """The real pipeline: tracking, calibration, first frame, reconstruction, BVH."""
+
+    # --- markers and calibration ---------------------------------------------------
+    def label_colours(self, markers_path: str | None) -> np.ndarray:
+        """Return the display colour of each joint's label, shape (17, 3), RGB 0-255."""
+        try:
+            from tracking.markers import load_markers
+        except ImportError:
+            return _fallback_colours()
+        markers = load_markers(markers_path)
+        return np.array([markers.display_bgr(name)[::-1] for name in JOINTS], dtype=float)
+
+    def calibrate(self, video_path: str, frame_index: int, points: dict,
+                  out_path: str | os.PathLike) -> str:
+        """Derive a marker set from one clicked point per joint; return the TOML path written."""
+        from tracking import calibrate as calibration
+        from tracking.markers import save_markers
+        markers = calibration.calibrate_from_points(video_path, frame_index, points)
+        save_markers(out_path, markers)
+        return os.fspath(out_path)
+
+    # --- tracking --------------------------------------------------------------------
+    def track_job(self, video_path: str, markers_path: str | None,
+                  out_path: str | os.PathLike, max_gap: int = 10) -> Job:
+        """Return a job that tracks the video's labels and writes the tracks CSV."""
+        def job(cancel: threading.Event):
+            from tracking.markers import load_markers
+            from tracking.tracker import track_video
+            markers = load_markers(markers_path)
+            result = yield from progress_from_callback(
+                track_video, cancel, video_path=video_path, markers=markers, max_gap=max_gap)
+            if cancel.is_set():
+                return None
+            tracks = Tracks(result.points, result.confidence, result.width, result.height,
+                            result.fps)
+            write_tracks(out_path, tracks)
+            return os.fspath(out_path)
+        return job
+
+    # --- first frame -----------------------------------------------------------------
+    def auto_pose(self, tracks: Tracks, camera: Camera, height: float) -> Pose:
+        """Return the first-frame posture solved from the labels (``--auto-init``)."""
+        from recon.mtp.init import auto_init
+        first = auto_init(tracks.points, tracks.confidence, camera, height=height)
+        return pose_from_first_frame(first)
+
+    def write_pose_file(self, path: str | os.PathLike, pose: Pose) -> str:
+        """Write the pose file the reconstructor reads (``--first-frame``); return its path."""
+        from recon.mtp import init
+        init.write_pose_file(path, skeleton=pose.skeleton, root_position=pose.root_position,
+                             local_rotations=pose.rotvecs())
+        return os.fspath(path)
+
+    # --- reconstruction --------------------------------------------------------------
+    def reconstruct_job(self, tracks_path: str, pose_path: str, focal_px: float | None,
+                        mode: str | None, out_path: str | os.PathLike,
+                        report_path: str | os.PathLike) -> Job:
+        """Return a job that reconstructs the motion and saves it (and the report)."""
+        def job(cancel: threading.Event):
+            from recon.mtp.init import first_frame_from_pose_file
+            from recon.reconstruct import reconstruct
+            tracks = read_tracks(tracks_path)
+            kwargs = {"first_frame": first_frame_from_pose_file(pose_path),
+                      "focal_px": focal_px}
+            if mode:
+                kwargs["mode"] = mode
+            rec = yield from progress_from_callback(reconstruct, cancel, tracks.n_frames,
+                                                    tracks=tracks, **kwargs)
+            if cancel.is_set():
+                return None
+            review = review_from_reconstruction(rec)
+            review.save(out_path)
+            write_text_atomic(report_path, json.dumps(rec.report, default=_json_default) + "\n")
+            return review
+        return job
+
+    # --- export ------------------------------------------------------------------------
+    def bvh_name_presets(self) -> tuple[str, ...]:
+        """Return the joint-name presets the BVH writer knows, the default first."""
+        try:
+            from recon import bvh_write
+        except ImportError:
+            return ("conventional", "monocap")
+        presets = getattr(bvh_write, "NAME_PRESETS", None) or {"conventional": 0, "monocap": 0}
+        return tuple(sorted(presets, key=lambda name: name != "conventional"))
+
+    def export_bvh(self, path: str | os.PathLike, motion: Motion, units: str, names: str) -> str:
+        """Write ``motion`` as BVH; return the path written."""
+        from recon.bvh_write import write_bvh
+        write_bvh(path, motion, units=units, names=names)
+        return os.fspath(path)
+
+
+def pose_from_first_frame(first) -> Pose:
+    """Return the GUI pose of a :class:`recon.mtp.init.FirstFrame`."""
+    skeleton = getattr(first, "skeleton")
+    root = np.asarray(getattr(first, "root", getattr(first, "root_position", None)))
+    rotations = np.asarray(getattr(first, "rotations", getattr(first, "local_rotations", None)))
+    return pose_from_rotvecs(skeleton.offsets, root, rotations)
+
+
+def review_from_reconstruction(rec) -> ReviewData:
+    """Return the reviewable part of a :class:`recon.reconstruct.Reconstruction`."""
+    fits = list(rec.fits)
+    n = len(fits)
+    residual = np.full((n, len(JOINTS)), np.nan)
+    deviation = np.full(n, np.nan)
+    ok = np.ones(n, dtype=bool)
+    for k, fit in enumerate(fits):
+        residual[k] = np.asarray(fit.residual_px, dtype=float)
+        deviation[k] = _frame_deviation(fit)
+        ok[k] = bool(fit)
+    return ReviewData(rec.motion, np.asarray(rec.positions_camera), residual, deviation, ok)
+
+
+def _frame_deviation(fit) -> float:
+    terms = getattr(fit, "df", None) or getattr(fit, "df_terms", None) or {}
+    if "total" in terms:
+        return float(np.nansum(terms["total"]))
+    if not terms:
+        return float("nan")
+    return float(sum(np.nansum(v) for v in terms.values()))
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    raise TypeError(f"cannot write {type(value).__name__} to the report")
+
+
+def _fallback_colours() -> np.ndarray:
+    hues = np.linspace(0, 1, len(JOINTS), endpoint=False)
+    import colorsys
+    return np.array([colorsys.hsv_to_rgb(h, 0.9, 1.0) for h in hues]) * 255
+
+
+def upright_from_camera() -> np.ndarray:
+    """Return the rotation (3, 3) from camera coordinates to a level Y-up world."""
+    return CAMERA_FROM_UPRIGHT.T

@@ -1,0 +1,214 @@
+"""First-frame posing, Qt-free: a posture of the skeleton in camera coordinates.
+
+The operator's first frame (the paper's manual adjustment, Section 3) is a
+:class:`Pose`: bone offsets, the pelvis position and one set of local Euler angles
+per joint, all in the reconstructor's frame, i.e. **camera coordinates** (metres,
+x right, y down, z forward; see :mod:`recon.camera`). Row 0 of the angles is the
+pelvis rotation relative to the camera axes; the others follow
+:mod:`recon.skeleton` (intrinsic ``'ZXY'``, limits ``LIMITS_DEG``, axes
+``DOF_AXES``). A subject standing upright and facing the camera has the pelvis
+angles (180, 0, 0): the skeleton's Y-up, facing +Z rest pose turned half a turn
+about x, since the camera's y points down.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import minimize
+
+from recon.camera import Camera
+from recon.kinematics import (euler_from_matrices, forward_kinematics, matrices_from_euler,
+                              matrices_from_rotvecs, rotvecs_from_matrices)
+from recon.skeleton import DOF_AXES, JOINTS, LIMITS_DEG, PARENTS, Skeleton, default_skeleton
+
+UPRIGHT_FACING_CAMERA_DEG = (180.0, 0.0, 0.0)
+"""Pelvis Euler angles (x, y, z) of a subject standing upright and facing the camera."""
+
+_AXES = "xyz"
+
+
+class PoseError(ValueError):
+    """A pose that cannot be used; the message says why and what to do."""
+
+
+def angle_bounds(joint: int) -> np.ndarray:
+    """Return the allowed (low, high) degrees per axis, shape (3, 2); locked axes are (0, 0)."""
+    name = JOINTS[joint]
+    if joint == 0:
+        return np.array([(-180.0, 180.0)] * 3)
+    bounds = np.array(LIMITS_DEG[name], dtype=float)
+    for axis, letter in enumerate(_AXES):
+        if letter not in DOF_AXES[name]:
+            bounds[axis] = (0.0, 0.0)
+    return bounds
+
+
+def free_axes(joint: int) -> tuple[int, ...]:
+    """Return the indices (0=x, 1=y, 2=z) of the axes ``joint`` may turn about."""
+    bounds = angle_bounds(joint)
+    return tuple(int(a) for a in np.flatnonzero(bounds[:, 1] > bounds[:, 0]))
+
+
+def clamp_angles(joint: int, angles_deg: np.ndarray) -> np.ndarray:
+    """Return ``angles_deg`` (3,) clipped to the joint's limits; locked axes become 0."""
+    bounds = angle_bounds(joint)
+    return np.clip(np.asarray(angles_deg, dtype=float), bounds[:, 0], bounds[:, 1])
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A posture of the 17-joint skeleton in camera coordinates.
+
+    Attributes
+    ----------
+    offsets : ndarray, shape (17, 3), metres
+        Rest offsets of the skeleton (:class:`recon.skeleton.Skeleton`).
+    root_position : ndarray, shape (3,), metres, camera coordinates
+    euler_deg : ndarray, shape (17, 3), degrees, local (x, y, z) Euler angles
+    """
+
+    offsets: np.ndarray = field(repr=False)
+    root_position: np.ndarray = field(repr=False)
+    euler_deg: np.ndarray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        checked = {"offsets": (17, 3), "root_position": (3,), "euler_deg": (17, 3)}
+        for name, shape in checked.items():
+            value = np.array(getattr(self, name), dtype=float)
+            if value.shape != shape or not np.all(np.isfinite(value)):
+                raise PoseError(f"pose {name} must be finite with shape {shape}, "
+                                f"got {value.shape}")
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        if self.root_position[2] <= 0:
+            raise PoseError(f"the pelvis is {self.root_position[2]:.2f} m deep, behind the "
+                            "camera; move it in front (positive depth)")
+
+    @property
+    def skeleton(self) -> Skeleton:
+        """The skeleton with this pose's bone offsets."""
+        return Skeleton(self.offsets)
+
+    def rotvecs(self) -> np.ndarray:
+        """Return the local rotations as rotation vectors, shape (17, 3), radians."""
+        return rotvecs_from_matrices(matrices_from_euler(self.euler_deg))
+
+    def positions(self) -> np.ndarray:
+        """Return joint positions, shape (17, 3), metres, camera coordinates."""
+        return forward_kinematics(self.skeleton, self.root_position[None],
+                                  matrices_from_euler(self.euler_deg)[None])[0]
+
+    def projected(self, camera: Camera) -> np.ndarray:
+        """Return the joints' pixel positions through ``camera``, shape (17, 2)."""
+        return camera.project(self.positions())
+
+    def with_angles(self, joint: int, angles_deg: np.ndarray) -> "Pose":
+        """Return the pose with ``joint``'s angles set (clamped to its limits)."""
+        euler = self.euler_deg.copy()
+        euler[joint] = clamp_angles(joint, angles_deg)
+        return replace(self, euler_deg=euler)
+
+    def with_root(self, root_position: np.ndarray) -> "Pose":
+        """Return the pose with the pelvis moved to ``root_position`` (3,), metres."""
+        return replace(self, root_position=np.asarray(root_position, dtype=float))
+
+    def to_dict(self) -> dict:
+        """Return JSON-ready data (the project file's ``pose``)."""
+        return {"offsets": self.offsets.tolist(), "root_position": self.root_position.tolist(),
+                "euler_deg": self.euler_deg.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Pose":
+        """Return the pose in :meth:`to_dict` data."""
+        return cls(np.array(data["offsets"]), np.array(data["root_position"]),
+                   np.array(data["euler_deg"]))
+
+
+def default_pose(height: float = 1.75, depth: float = 4.0) -> Pose:
+    """Return a T-pose of a ``height`` m skeleton standing ``depth`` m in front of the camera."""
+    euler = np.zeros((len(JOINTS), 3))
+    euler[0] = UPRIGHT_FACING_CAMERA_DEG
+    return Pose(default_skeleton(height).offsets, np.array([0.0, 0.0, depth]), euler)
+
+
+def pose_from_rotvecs(offsets: np.ndarray, root_position: np.ndarray,
+                      rotvecs: np.ndarray) -> Pose:
+    """Return a pose from local rotation vectors (17, 3), radians, clamped to the limits."""
+    euler = euler_from_matrices(matrices_from_rotvecs(np.asarray(rotvecs, dtype=float)))
+    euler = np.array([clamp_angles(j, euler[j]) if j else euler[j] for j in range(len(JOINTS))])
+    return Pose(offsets, root_position, euler)
+
+
+def drag_joint(pose: Pose, camera: Camera, joint: int, target_px: np.ndarray) -> Pose:
+    """Return the pose with ``joint`` moved towards pixel ``target_px`` (2,).
+
+    The pelvis translates parallel to the image at its depth. Any other joint is
+    reached by turning its parent within the parent's limits, staying as close as
+    possible to the current angles where the image leaves the turn undecided.
+    """
+    target = np.asarray(target_px, dtype=float)
+    if joint == 0:
+        depth = pose.root_position[2]
+        xy = (target - [camera.cx, camera.cy]) * depth / camera.focal_px
+        return pose.with_root([xy[0], xy[1], depth])
+    parent = PARENTS[joint]
+    axes = list(free_axes(parent))
+    if not axes:
+        return pose
+    start = pose.euler_deg[parent].copy()
+    bounds = angle_bounds(parent)[axes]
+
+    def cost(free: np.ndarray) -> float:
+        angles = start.copy()
+        angles[axes] = free
+        moved = pose.with_angles(parent, angles) if parent else _with_root_angles(pose, angles)
+        miss = moved.projected(camera)[joint] - target
+        # The small pull towards the start angles settles twist and depth, which the
+        # image cannot decide; 1e-4 px^2 per deg^2 keeps it far below a pixel of miss.
+        return float(miss @ miss + 1e-4 * np.sum((free - start[axes]) ** 2))
+
+    # A coarse grid first: at a straight elbow or knee the image gives no gradient.
+    grid = np.stack(np.meshgrid(*[np.linspace(lo, hi, 13 if len(axes) == 1 else 5)
+                                  for lo, hi in bounds]), axis=-1).reshape(-1, len(axes))
+    candidates = np.vstack([start[axes], grid])
+    seed = candidates[int(np.argmin([cost(c) for c in candidates]))]
+    best = minimize(cost, seed, method="L-BFGS-B", bounds=bounds, options={"maxiter": 60})
+    angles = start.copy()
+    angles[axes] = best.x
+    return pose.with_angles(parent, angles) if parent else _with_root_angles(pose, angles)
+
+
+def _with_root_angles(pose: Pose, angles: np.ndarray) -> Pose:
+    euler = pose.euler_deg.copy()
+    euler[0] = angles
+    return replace(pose, euler_deg=euler)
+
+
+def place_on_labels(pose: Pose, camera: Camera, points_2d: np.ndarray) -> Pose:
+    """Return the pose moved so that it covers the labels of one frame.
+
+    The depth makes the total projected bone length equal to the total length
+    between the labels (the paper's Eqs. 8-9); the pelvis then lands on its label.
+
+    Parameters
+    ----------
+    points_2d : ndarray, shape (17, 2), pixels; NaN where a label is missing
+    """
+    pts = np.asarray(points_2d, dtype=float)
+    if pts.shape != (len(JOINTS), 2):
+        raise PoseError(f"labels of one frame must have shape (17, 2), got {pts.shape}")
+    if np.isnan(pts[0]).any():
+        raise PoseError("the pelvis label is missing in this frame; pose it by hand")
+    child = np.arange(1, len(JOINTS))
+    seen = ~(np.isnan(pts[child]).any(axis=1) | np.isnan(pts[list(PARENTS[1:])]).any(axis=1))
+    if seen.sum() < 3:
+        raise PoseError("fewer than 3 bones are visible in this frame; pose it by hand")
+    proj = pose.projected(camera)
+    parents = np.array(PARENTS[1:])[seen]
+    image_len = np.linalg.norm(pts[child[seen]] - pts[parents], axis=1).sum()
+    proj_len = np.linalg.norm(proj[child[seen]] - proj[parents], axis=1).sum()
+    depth = pose.root_position[2] * proj_len / max(image_len, 1e-6)
+    moved = pose.with_root([pose.root_position[0], pose.root_position[1], depth])
+    return drag_joint(moved, camera, 0, pts[0])

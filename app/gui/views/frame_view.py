@@ -1,0 +1,152 @@
+"""The video frame with the tracked labels, calibration clicks and the posable skeleton on top."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtWidgets import QHBoxLayout, QLabel, QSlider, QSpinBox, QVBoxLayout, QWidget
+
+from recon.skeleton import JOINTS
+
+from .common import segments
+from .pose_graph import PoseGraph
+
+
+class FrameView(QWidget):
+    """Shows one video frame and its overlays; the slider picks the frame.
+
+    Signals: ``frame_requested(index)`` when the operator moves the slider,
+    ``image_clicked(x, y)`` with pixel coordinates of a left click on the image.
+    The owner sets what is shown through the ``show_*`` methods.
+    """
+
+    frame_requested = Signal(int)
+    image_clicked = Signal(float, float)
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.graphics = pg.GraphicsLayoutWidget()
+        self.view = self.graphics.addViewBox(lockAspect=True, invertY=True, enableMenu=False)
+        self.image = pg.ImageItem(axisOrder="row-major")  # OpenCV frames are (row, col)
+        self.image.setPos(-0.5, -0.5)  # pixel centres on whole numbers, as in recon.camera
+        self.view.addItem(self.image)
+        self.bones = pg.PlotDataItem(connect="pairs", pen=pg.mkPen(255, 255, 255, 140, width=1))
+        self.fit = pg.PlotDataItem(connect="pairs", pen=pg.mkPen(90, 255, 120, 230, width=2))
+        self.labels = pg.ScatterPlotItem(size=9, pxMode=True)
+        self.clicks = pg.ScatterPlotItem(size=14, symbol="+", pxMode=True,
+                                         pen=pg.mkPen(255, 255, 0, width=2))
+        self.pose = PoseGraph()
+        for item in (self.bones, self.fit, self.labels, self.clicks, self.pose):
+            self.view.addItem(item)
+        self._click_texts: list[pg.TextItem] = []
+        self.slider = QSlider(Qt.Orientation.Horizontal)
+        self.spin = QSpinBox()
+        self.info = QLabel("no video")
+        self._build_layout()
+        self.slider.valueChanged.connect(self._on_slider)
+        self.spin.valueChanged.connect(self._on_slider)
+        self.view.scene().sigMouseClicked.connect(self._on_scene_click)
+        self.set_frame_count(0)
+        self.pose.setVisible(False)
+
+    def _build_layout(self) -> None:
+        row = QHBoxLayout()
+        row.addWidget(QLabel("Frame"))
+        row.addWidget(self.slider, 1)
+        row.addWidget(self.spin)
+        row.addWidget(self.info)
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.addWidget(self.graphics, 1)
+        layout.addLayout(row)
+
+    # --- frame selection -----------------------------------------------------------------
+    def set_frame_count(self, n_frames: int) -> None:
+        """Let the slider cover ``n_frames`` frames."""
+        top = max(n_frames - 1, 0)
+        for widget in (self.slider, self.spin):
+            widget.blockSignals(True)
+            widget.setRange(0, top)
+            widget.blockSignals(False)
+        self.slider.setEnabled(n_frames > 1)
+        self.spin.setEnabled(n_frames > 1)
+
+    def set_frame_index(self, index: int) -> None:
+        """Move the slider to ``index`` without asking for the frame again (no echo)."""
+        for widget in (self.slider, self.spin):
+            widget.blockSignals(True)
+            widget.setValue(index)
+            widget.blockSignals(False)
+        self.info.setText(f"{index} / {self.slider.maximum()}")
+
+    def _on_slider(self, value: int) -> None:
+        self.set_frame_index(value)
+        self.frame_requested.emit(value)
+
+    # --- what is shown -----------------------------------------------------------------------
+    def show_image(self, rgb: np.ndarray | None) -> None:
+        """Show an RGB frame (H, W, 3) uint8, or clear the image."""
+        if rgb is None:
+            self.image.clear()
+            return
+        first = self.image.image is None or self.image.image.shape != rgb.shape
+        self.image.setImage(rgb, autoLevels=False, levels=(0, 255))
+        if first:
+            self.view.autoRange(padding=0.01)
+
+    def show_labels(self, points: np.ndarray | None, confidence: np.ndarray | None,
+                    colours: np.ndarray) -> None:
+        """Show tracked labels (17, 2) px; filled gaps hollow, missing ones not at all."""
+        if points is None:
+            self.labels.setData([], [])
+            self.bones.setData([], [])
+            return
+        seen = confidence > 0
+        brushes = [pg.mkBrush(*colours[j], 255 if confidence[j] >= 1 else 60)
+                   for j in range(len(JOINTS))]
+        pens = [pg.mkPen(0, 0, 0) if confidence[j] >= 1 else pg.mkPen(*colours[j], width=2)
+                for j in range(len(JOINTS))]
+        idx = np.flatnonzero(seen)
+        self.labels.setData(pos=points[idx], brush=[brushes[j] for j in idx],
+                            pen=[pens[j] for j in idx], data=idx)
+        pairs = segments(points)
+        self.bones.setData(pairs[:, 0], pairs[:, 1])
+
+    def show_fit(self, points_px: np.ndarray | None) -> None:
+        """Show the reconstructed skeleton projected into the frame (17, 2) px, or hide it."""
+        if points_px is None:
+            self.fit.setData([], [])
+            return
+        pairs = segments(points_px)
+        self.fit.setData(pairs[:, 0], pairs[:, 1])
+
+    def show_clicks(self, clicks: dict) -> None:
+        """Show calibration clicks {joint: (x, y)} as crosses named by joint."""
+        for text in self._click_texts:
+            self.view.removeItem(text)
+        self._click_texts = []
+        if not clicks:
+            self.clicks.setData([], [])
+            return
+        pos = np.array([clicks[name] for name in clicks], dtype=float)
+        self.clicks.setData(pos=pos)
+        for name, (x, y) in clicks.items():
+            text = pg.TextItem(name, color=(255, 255, 0), anchor=(0, 1))
+            text.setPos(x + 4, y - 4)
+            self.view.addItem(text)
+            self._click_texts.append(text)
+
+    def show_pose(self, points_px: np.ndarray | None, selected: int = -1) -> None:
+        """Show the posable skeleton at ``points_px`` (17, 2), or hide it (None)."""
+        self.pose.setVisible(points_px is not None)
+        if points_px is not None:
+            self.pose.set_positions(points_px, selected)
+
+    def _on_scene_click(self, event) -> None:
+        if event.button() != Qt.MouseButton.LeftButton or self.image.image is None:
+            return
+        point = self.view.mapSceneToView(event.scenePos())
+        h, w = self.image.image.shape[:2]
+        if -0.5 <= point.x() < w - 0.5 and -0.5 <= point.y() < h - 0.5:
+            self.image_clicked.emit(float(point.x()), float(point.y()))

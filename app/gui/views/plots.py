@@ -1,0 +1,76 @@
+"""Per-frame plots of a reconstruction: the 2D residual and the deviation function (DF)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Signal
+from PySide6.QtWidgets import QVBoxLayout, QWidget
+
+from ..pipeline import ReviewData
+
+
+class FramePlots(QWidget):
+    """Residual (mean and max over joints, px) and summed DF per frame, with a frame cursor.
+
+    ``frame_requested(index)`` when the operator drags the cursor or clicks a plot.
+    """
+
+    frame_requested = Signal(int)
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.graphics = pg.GraphicsLayoutWidget()
+        self.residual_plot = self.graphics.addPlot(row=0, col=0)
+        self.residual_plot.setLabel("left", "residual", units="px")
+        self.residual_plot.addLegend(offset=(-10, 10))
+        self.deviation_plot = self.graphics.addPlot(row=1, col=0)
+        self.deviation_plot.setLabel("left", "DF (sum)", units="px")
+        self.deviation_plot.setLabel("bottom", "frame")
+        self.deviation_plot.setXLink(self.residual_plot)
+        self.mean_curve = self.residual_plot.plot(pen=pg.mkPen(80, 170, 255, width=2), name="mean")
+        self.max_curve = self.residual_plot.plot(pen=pg.mkPen(255, 140, 60), name="max")
+        self.deviation_curve = self.deviation_plot.plot(pen=pg.mkPen(120, 220, 120, width=2))
+        self.failed = self.deviation_plot.plot(pen=None, symbol="x", symbolSize=9,
+                                               symbolBrush=(255, 60, 60), symbolPen=(255, 60, 60))
+        self.cursors = []
+        for plot in (self.residual_plot, self.deviation_plot):
+            cursor = pg.InfiniteLine(angle=90, movable=True, pen=pg.mkPen(255, 255, 0))
+            cursor.sigPositionChanged.connect(self._on_cursor)
+            plot.addItem(cursor)
+            self.cursors.append(cursor)
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.addWidget(self.graphics)
+
+    def show_review(self, review: ReviewData | None) -> None:
+        """Plot ``review``'s per-frame numbers (or clear the plots)."""
+        if review is None:
+            for curve in (self.mean_curve, self.max_curve, self.deviation_curve, self.failed):
+                curve.setData([], [])
+            return
+        frames = np.arange(review.motion.n_frames)
+        with np.errstate(all="ignore"):
+            residual = np.asarray(review.residual_px, dtype=float)
+            seen = np.isfinite(residual).any(axis=1)
+            mean = np.full(len(frames), np.nan)
+            peak = np.full(len(frames), np.nan)
+            mean[seen] = np.nanmean(residual[seen], axis=1)
+            peak[seen] = np.nanmax(residual[seen], axis=1)
+        self.mean_curve.setData(frames, mean, connect="finite")
+        self.max_curve.setData(frames, peak, connect="finite")
+        self.deviation_curve.setData(frames, review.deviation, connect="finite")
+        bad = np.flatnonzero(~np.asarray(review.ok, dtype=bool))
+        self.failed.setData(bad, np.zeros(len(bad)))
+
+    def set_frame_index(self, index: int) -> None:
+        """Move the cursors to ``index`` (no echo)."""
+        for cursor in self.cursors:
+            cursor.blockSignals(True)
+            cursor.setValue(index)
+            cursor.blockSignals(False)
+
+    def _on_cursor(self, cursor) -> None:
+        index = int(round(cursor.value()))
+        self.set_frame_index(index)
+        self.frame_requested.emit(index)

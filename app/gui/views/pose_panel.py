@@ -1,0 +1,256 @@
+"""First-frame posing: pick a joint, turn it with sliders within its limits (or drag it)."""
+
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QGridLayout, QGroupBox,
+                               QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout, QWidget)
+
+from recon.skeleton import JOINTS, default_skeleton
+
+from ..posing import Pose, angle_bounds, default_pose, drag_joint, place_on_labels
+from ..workspace import Workspace
+
+_AXES = ("x", "y", "z")
+
+
+class PosePanel(QWidget):
+    """Edits the project's first-frame pose; every change is saved in the project at once.
+
+    ``selection_changed(joint)`` tells the frame view which node to highlight.
+    """
+
+    selection_changed = Signal(int)
+
+    def __init__(self, workspace: Workspace, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.workspace = workspace
+        self.joint_box = QComboBox()
+        self.joint_box.addItems(JOINTS)
+        self.sliders: list[QSlider] = []
+        self.spins: list[QDoubleSpinBox] = []
+        self.root_spins = [self._spin(-20, 20, 0.01, " m") for _ in range(3)]
+        self.height_spin = self._spin(1.0, 2.3, 0.01, " m")
+        self.place_button = QPushButton("Place on labels")
+        self.auto_button = QPushButton("Auto pose")
+        self.reset_button = QPushButton("T-pose")
+        self.write_button = QPushButton("Write pose file")
+        self.status = QLabel()
+        self.status.setWordWrap(True)
+        self._build_layout()
+        self._connect()
+        workspace.model.changed.connect(self._on_model_changed)
+        workspace.tracks_changed.connect(self._refresh)
+        self._refresh()
+
+    # --- construction ------------------------------------------------------------------------
+    @staticmethod
+    def _spin(low: float, high: float, step: float, suffix: str) -> QDoubleSpinBox:
+        spin = QDoubleSpinBox()
+        spin.setRange(low, high)
+        spin.setSingleStep(step)
+        spin.setDecimals(2 if step < 0.1 else 1)
+        spin.setSuffix(suffix)
+        spin.setKeyboardTracking(False)
+        return spin
+
+    def _build_layout(self) -> None:
+        angles = QGroupBox("Joint rotation (local Euler angles, within the joint's limits)")
+        grid = QGridLayout(angles)
+        for axis, name in enumerate(_AXES):
+            slider = QSlider(Qt.Orientation.Horizontal)
+            spin = self._spin(-180, 180, 1.0, " deg")
+            self.sliders.append(slider)
+            self.spins.append(spin)
+            grid.addWidget(QLabel(name), axis, 0)
+            grid.addWidget(slider, axis, 1)
+            grid.addWidget(spin, axis, 2)
+        root = QGroupBox("Pelvis position (camera coordinates: x right, y down, z depth)")
+        row = QHBoxLayout(root)
+        for name, spin in zip(_AXES, self.root_spins):
+            row.addWidget(QLabel(name))
+            row.addWidget(spin)
+        form = QFormLayout()
+        form.addRow("Joint", self.joint_box)
+        form.addRow("Body height", self.height_spin)
+        buttons = QGridLayout()
+        for i, b in enumerate((self.place_button, self.auto_button, self.reset_button,
+                               self.write_button)):
+            buttons.addWidget(b, i // 2, i % 2)
+        help_text = QLabel("Frame 0 is posed. Drag a joint in the video to turn its parent, "
+                           "or pick a joint and use the sliders. Drag the pelvis to move the "
+                           "body.")
+        help_text.setWordWrap(True)
+        layout = QVBoxLayout(self)
+        layout.addWidget(help_text)
+        layout.addLayout(form)
+        layout.addWidget(angles)
+        layout.addWidget(root)
+        layout.addLayout(buttons)
+        layout.addWidget(self.status)
+        layout.addStretch(1)
+
+    def _connect(self) -> None:
+        self.joint_box.currentIndexChanged.connect(self._on_joint_picked)
+        for axis in range(3):
+            self.sliders[axis].valueChanged.connect(
+                lambda v, a=axis: self._on_angle(a, float(v), from_slider=True))
+            self.spins[axis].valueChanged.connect(
+                lambda v, a=axis: self._on_angle(a, float(v), from_slider=False))
+        for spin in self.root_spins:
+            spin.valueChanged.connect(self._on_root)
+        self.height_spin.valueChanged.connect(self._on_height)
+        self.place_button.clicked.connect(self.place_on_labels)
+        self.auto_button.clicked.connect(self.auto_pose)
+        self.reset_button.clicked.connect(self.reset)
+        self.write_button.clicked.connect(self.write_pose_file)
+
+    # --- the pose --------------------------------------------------------------------------
+    @property
+    def joint(self) -> int:
+        """The selected joint's index."""
+        return max(self.joint_box.currentIndex(), 0)
+
+    def pose(self) -> Pose:
+        """The project's pose, or a T-pose on the labels of frame 0 if there is none yet."""
+        pose = self.workspace.model.project.pose
+        if pose is not None:
+            return pose
+        pose = default_pose()
+        tracks = self.workspace.tracks
+        if tracks is not None:
+            try:
+                return place_on_labels(pose, self.workspace.camera, tracks.points[0])
+            except ValueError:
+                pass  # the operator places it by hand
+        return pose
+
+    def set_pose(self, pose: Pose) -> None:
+        """Store ``pose`` in the project (autosaved) without echoing into this panel."""
+        with self.workspace.model.changed.blocked(self._on_model_changed):
+            self.workspace.model.update(pose=pose)
+        self._refresh_values()
+
+    def select_joint(self, joint: int) -> None:
+        """Pick ``joint`` for the sliders."""
+        self.joint_box.setCurrentIndex(joint)
+
+    def drag_to(self, joint: int, x: float, y: float) -> None:
+        """Move ``joint`` towards pixel (x, y) of frame 0 (from a drag on the video)."""
+        self.set_pose(drag_joint(self.pose(), self.workspace.camera, joint, np.array([x, y])))
+
+    def place_on_labels(self) -> None:
+        """Move the body so that it covers the labels of frame 0."""
+        tracks = self.workspace.tracks
+        if tracks is None:
+            self.workspace.error.emit("track the video first: placing needs the labels")
+            return
+        try:
+            self.set_pose(place_on_labels(self.pose(), self.workspace.camera, tracks.points[0]))
+        except ValueError as exc:
+            self.workspace.error.emit(str(exc))
+
+    def auto_pose(self) -> None:
+        """Solve the first posture from the labels (the reconstructor's auto-init)."""
+        tracks = self.workspace.tracks
+        if tracks is None:
+            self.workspace.error.emit("track the video first: the automatic pose needs labels")
+            return
+        try:
+            pose = self.workspace.pipeline.auto_pose(tracks, self.workspace.camera,
+                                                     self.height_spin.value())
+        except (ValueError, ImportError) as exc:
+            self.workspace.error.emit(f"automatic pose failed: {exc}")
+            return
+        self.set_pose(pose)
+        self.status.setText("Pose solved from the labels; check each limb's front/back.")
+
+    def reset(self) -> None:
+        """Return to a T-pose placed on the labels."""
+        height = self.height_spin.value()
+        pose = default_pose(height)
+        if self.workspace.tracks is not None:
+            try:
+                pose = place_on_labels(pose, self.workspace.camera,
+                                       self.workspace.tracks.points[0])
+            except ValueError:
+                pass
+        self.set_pose(pose)
+
+    def write_pose_file(self) -> str | None:
+        """Write the pose file the reconstructor reads; return its path."""
+        folder = self.workspace.outputs()
+        if folder is None:
+            return None
+        try:
+            path = self.workspace.pipeline.write_pose_file(folder / "pose.json", self.pose())
+        except (ValueError, OSError, ImportError) as exc:
+            self.workspace.error.emit(f"writing the pose file failed: {exc}")
+            return None
+        self.workspace.model.update(pose_path=str(path))
+        self.status.setText(f"Pose file written: {path}")
+        return path
+
+    # --- widget callbacks ----------------------------------------------------------------
+    def _on_joint_picked(self, _index: int) -> None:
+        self._refresh_values()
+        self.selection_changed.emit(self.joint)
+
+    def _on_angle(self, axis: int, value: float, from_slider: bool) -> None:
+        other = self.spins[axis] if from_slider else self.sliders[axis]
+        other.blockSignals(True)
+        other.setValue(value if from_slider else round(value))
+        other.blockSignals(False)
+        pose = self.pose()
+        angles = pose.euler_deg[self.joint].copy()
+        angles[axis] = value
+        self.set_pose(pose.with_angles(self.joint, angles))
+
+    def _on_root(self, _value: float) -> None:
+        position = [spin.value() for spin in self.root_spins]
+        if position[2] > 0:
+            self.set_pose(self.pose().with_root(position))
+
+    def _on_height(self, height: float) -> None:
+        pose = self.pose()
+        current = pose.skeleton.height
+        if abs(current - default_skeleton(height).height) > 1e-6:
+            scale = default_skeleton(height).height / current
+            self.set_pose(Pose(pose.offsets * scale, pose.root_position, pose.euler_deg))
+
+    def _on_model_changed(self, names: set) -> None:
+        if names & {"pose", "pose_path", "focal_px"}:
+            self._refresh()
+
+    def _refresh(self) -> None:
+        self._refresh_values()
+        path = self.workspace.model.project.pose_path
+        self.status.setText(f"Pose file: {path}" if path else "No pose file written yet.")
+
+    def _refresh_values(self) -> None:
+        pose = self.pose()
+        bounds = angle_bounds(self.joint)
+        for axis in range(3):
+            low, high = bounds[axis]
+            value = float(pose.euler_deg[self.joint, axis])
+            for widget, v in ((self.sliders[axis], round(value)), (self.spins[axis], value)):
+                widget.blockSignals(True)
+                widget.setRange(int(low) if widget is self.sliders[axis] else float(low),
+                                int(high) if widget is self.sliders[axis] else float(high))
+                widget.setValue(v)
+                widget.setEnabled(bool(high > low))
+                widget.blockSignals(False)
+        for spin, value in zip(self.root_spins, pose.root_position):
+            spin.blockSignals(True)
+            spin.setValue(float(value))
+            spin.blockSignals(False)
+        self.height_spin.blockSignals(True)
+        self.height_spin.setValue(_body_height(pose))
+        self.height_spin.blockSignals(False)
+
+
+def _body_height(pose: Pose) -> float:
+    """Return the body height (floor to crown) whose default skeleton matches ``pose``'s size."""
+    ratio = default_skeleton(1.75).height / 1.75
+    return float(pose.skeleton.height / ratio)

@@ -1,0 +1,115 @@
+"""Reconstruction: solve the 3D motion from the tracks and the first-frame pose."""
+
+from __future__ import annotations
+
+from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QFormLayout, QLabel, QVBoxLayout, QWidget
+
+from ..workspace import Workspace
+from .common import TaskControls
+from .plots import FramePlots
+
+MODES = ("mtp+", "mtp", "independent")
+_MODE_TEXT = {"": "default", "mtp+": "mtp+ (ours)", "mtp": "mtp (the paper)",
+              "independent": "independent frames (baseline)"}
+
+
+class ReconstructPanel(QWidget):
+    """Mode and focal length, the Reconstruct button, and the per-frame plots."""
+
+    def __init__(self, workspace: Workspace, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.workspace = workspace
+        self.mode_box = QComboBox()
+        for mode in ("",) + MODES:
+            self.mode_box.addItem(_MODE_TEXT[mode], mode)
+        self.focal_spin = QDoubleSpinBox()
+        self.focal_spin.setRange(0, 20000)
+        self.focal_spin.setDecimals(1)
+        self.focal_spin.setSpecialValueText("default (60 deg field of view)")
+        self.focal_spin.setSuffix(" px")
+        self.focal_spin.setKeyboardTracking(False)
+        self.controls = TaskControls("Reconstruct")
+        self.summary = QLabel()
+        self.summary.setWordWrap(True)
+        self.plots = FramePlots()
+        form = QFormLayout()
+        form.addRow("Mode", self.mode_box)
+        form.addRow("Focal length", self.focal_spin)
+        layout = QVBoxLayout(self)
+        layout.addLayout(form)
+        layout.addWidget(self.controls)
+        layout.addWidget(self.summary)
+        layout.addWidget(self.plots, 1)
+        self.controls.start_clicked.connect(self.start)
+        self.mode_box.currentIndexChanged.connect(self._on_settings)
+        self.focal_spin.valueChanged.connect(self._on_settings)
+        self.plots.frame_requested.connect(workspace.set_frame)
+        workspace.review_changed.connect(self._show_review)
+        workspace.frame_changed.connect(self.plots.set_frame_index)
+        workspace.model.changed.connect(self._on_model_changed)
+        workspace.runner.busy_changed.connect(
+            lambda busy: self.controls.start_button.setEnabled(not busy))
+        self._refresh_settings()
+        self._show_review()
+
+    def start(self) -> None:
+        """Write the pose file and reconstruct the tracks in the worker."""
+        project = self.workspace.model.project
+        if project.tracks_path is None:
+            self.workspace.error.emit("track the video first: reconstruction needs tracks")
+            return
+        if project.pose is None:
+            self.workspace.error.emit("pose the first frame first (the Pose tab)")
+            return
+        folder = self.workspace.outputs()
+        if folder is None:
+            return
+        try:
+            pose_path = self.workspace.pipeline.write_pose_file(folder / "pose.json", project.pose)
+        except (ValueError, OSError, ImportError) as exc:
+            self.workspace.error.emit(f"writing the pose file failed: {exc}")
+            return
+        self.workspace.model.update(pose_path=str(pose_path))
+        job = self.workspace.pipeline.reconstruct_job(
+            project.tracks_path, str(pose_path), project.focal_px, project.mode,
+            folder / "reconstruction.npz", folder / "report.json")
+        self.workspace.runner.run(job, self.controls, self._on_result, "Reconstruction")
+
+    def _on_result(self, review) -> None:
+        if review is None:
+            return
+        folder = self.workspace.outputs()
+        self.workspace.model.update(reconstruction_path=str(folder / "reconstruction.npz"),
+                                    report_path=str(folder / "report.json"))
+        # the same path may be rewritten: reload explicitly
+        self.workspace.review = review
+        self.workspace.review_changed.emit()
+
+    def _on_settings(self, *_):
+        mode = self.mode_box.currentData() or None
+        focal = self.focal_spin.value() or None
+        with self.workspace.model.changed.blocked(self._on_model_changed):
+            self.workspace.model.update(mode=mode, focal_px=focal)
+
+    def _on_model_changed(self, names: set) -> None:
+        if names & {"mode", "focal_px"}:
+            self._refresh_settings()
+
+    def _refresh_settings(self) -> None:
+        project = self.workspace.model.project
+        for widget in (self.mode_box, self.focal_spin):
+            widget.blockSignals(True)
+        self.mode_box.setCurrentIndex(max(self.mode_box.findData(project.mode or ""), 0))
+        self.focal_spin.setValue(project.focal_px or 0.0)
+        for widget in (self.mode_box, self.focal_spin):
+            widget.blockSignals(False)
+
+    def _show_review(self) -> None:
+        review = self.workspace.review
+        self.plots.show_review(review)
+        if review is None:
+            self.summary.setText("No reconstruction yet.")
+            return
+        failed = int((~review.ok).sum())
+        self.summary.setText(f"{review.motion.n_frames} frames reconstructed; "
+                             f"{failed} could not be fitted.")

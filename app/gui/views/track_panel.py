@@ -1,0 +1,64 @@
+"""Tracking: run the colour-label tracker over the video, with progress and Cancel."""
+
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtWidgets import QFormLayout, QLabel, QSpinBox, QVBoxLayout, QWidget
+
+from ..workspace import Workspace
+from .common import TaskControls
+
+
+class TrackPanel(QWidget):
+    """Track button, gap setting and a summary of the tracks in the project."""
+
+    def __init__(self, workspace: Workspace, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.workspace = workspace
+        self.max_gap = QSpinBox()
+        self.max_gap.setRange(0, 60)
+        self.max_gap.setValue(10)
+        self.max_gap.setSuffix(" frames")
+        self.controls = TaskControls("Track")
+        self.summary = QLabel()
+        self.summary.setWordWrap(True)
+        form = QFormLayout()
+        form.addRow("Fill gaps up to", self.max_gap)
+        layout = QVBoxLayout(self)
+        layout.addLayout(form)
+        layout.addWidget(self.controls)
+        layout.addWidget(self.summary)
+        layout.addStretch(1)
+        self.controls.start_clicked.connect(self.start)
+        workspace.tracks_changed.connect(self._refresh)
+        workspace.runner.busy_changed.connect(
+            lambda busy: self.controls.start_button.setEnabled(not busy))
+        self._refresh()
+
+    def start(self) -> None:
+        """Track the project's video into ``tracks.csv`` in its output folder."""
+        project = self.workspace.model.project
+        if project.video_path is None:
+            self.workspace.error.emit("open a video before tracking")
+            return
+        folder = self.workspace.outputs()
+        if folder is None:
+            return
+        job = self.workspace.pipeline.track_job(project.video_path, project.markers_path,
+                                                folder / "tracks.csv", self.max_gap.value())
+        self.workspace.runner.run(job, self.controls, self._on_result, "Tracking")
+
+    def _on_result(self, tracks_path) -> None:
+        if tracks_path is not None:
+            self.workspace.model.update(tracks_path=str(tracks_path))
+
+    def _refresh(self) -> None:
+        tracks = self.workspace.tracks
+        if tracks is None:
+            self.summary.setText("No tracks yet.")
+            return
+        detected = float(np.mean(tracks.confidence >= 1)) * 100
+        filled = float(np.mean((tracks.confidence > 0) & (tracks.confidence < 1))) * 100
+        self.summary.setText(f"{tracks.n_frames} frames at {tracks.fps:g} fps: "
+                             f"{detected:.1f} % of labels detected, {filled:.1f} % filled, "
+                             f"{100 - detected - filled:.1f} % missing.")
