@@ -160,7 +160,8 @@ def scene_from_bvh(bvh_path: str | Path, conditions: EvalConditions) -> Scene:
                  np.asarray(result.positions_camera), result.camera)
 
 
-def _first_frame(init: str, scene: Scene, camera: Camera, height: float):
+def first_frame_for(init: str, scene: Scene, camera: Camera, height: float):
+    """Return the FirstFrame of ``init``: from the true 3D frame 0, or ``auto_init``."""
     from .mtp.init import auto_init, first_frame_from_3d
     tracks = scene.tracks
     if init == "true":
@@ -197,7 +198,7 @@ def run_once(scene: Scene, mode: str, init: str, conditions: EvalConditions, *,
     camera = recon_camera(scene, conditions)
     start = time.perf_counter()
     if first_frame is None:
-        first_frame = _first_frame(init, scene, camera, conditions.height)
+        first_frame = first_frame_for(init, scene, camera, conditions.height)
     extra = {k: v for k, v in (("filter_passes", conditions.filter_passes),
                                ("cutoff_hz", conditions.cutoff_hz)) if v is not None}
     if weights is not None:
@@ -240,7 +241,7 @@ def iter_evaluate(clips: list[str | Path], conditions: EvalConditions, *, weight
                 if cancel is not None and cancel.is_set():
                     return
                 if init not in first_frames:
-                    first_frames[init] = _first_frame(init, scene, camera, conditions.height)
+                    first_frames[init] = first_frame_for(init, scene, camera, conditions.height)
                 yield run_once(scene, mode, init, conditions, weights=weights,
                                first_frame=first_frames[init], cancel=cancel)
 

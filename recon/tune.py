@@ -31,7 +31,8 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from .atomic import write_text_atomic
-from .evaluate import EvalConditions, Scene, _first_frame, recon_camera, run_once, scene_from_bvh
+from . import evaluate
+from .evaluate import EvalConditions, Scene, recon_camera, run_once, scene_from_bvh
 
 FLIP_PENALTY_MM = 200.0
 """Score added per unit of flip rate: 1 % of frames flipped costs 2 mm."""
@@ -134,7 +135,8 @@ def make_cases(clips: Sequence[str | Path], *, cases_per_clip: int = 2, window: 
             start = int(rng.integers(first, last_start + 1))
             part = scene.window(start, start + window)
             # The true first frame does not depend on the weights: fit it once.
-            first = _first_frame("true", part, recon_camera(part, conditions), conditions.height)
+            camera = recon_camera(part, conditions)
+            first = evaluate.first_frame_for("true", part, camera, conditions.height)
             cases.append(Case(part, conditions, first))
     return cases
 

@@ -48,7 +48,7 @@ class StandIns:
         self.parts = _generated_scene_parts()
         self.error_m = error_m
         monkeypatch.setattr(evaluate, "_synthesize", self.synthesize)
-        monkeypatch.setattr(evaluate, "_first_frame", self.first_frame)
+        monkeypatch.setattr(evaluate, "first_frame_for", self.first_frame)
         monkeypatch.setattr(evaluate, "_reconstruct", self.reconstruct)
 
     def synthesize(self, path, **kwargs):
