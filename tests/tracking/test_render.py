@@ -11,6 +11,7 @@ from recon.camera import Camera, focal_from_fov, look_at, project_points
 from recon.kinematics import forward_kinematics
 from recon.skeleton import JOINT_INDEX, default_skeleton
 from tracking.render import RenderError, iter_render_frames
+from tracking.render_accuracy import track_accuracy
 from tracking.render_video import RenderCancelled, VideoWriteError, check_video, write_video
 
 # Seven well separated label colours (BGR), one per joint in turn.
@@ -142,3 +143,43 @@ def test_cancelled_render_leaves_no_file(tmp_path):
 def test_video_writer_refuses_a_missing_folder(tmp_path):
     with pytest.raises(VideoWriteError, match="does not exist"):
         next(write_video(tmp_path / "nowhere" / "clip.mp4", iter([]), fps=20))
+
+
+def _truth_tracks(n_frames: int = 30, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    truth = rng.uniform(50, 400, (1, 17, 2)) + np.cumsum(rng.normal(0, 1, (n_frames, 17, 2)), 0)
+    return truth, np.ones((n_frames, 17), bool)
+
+
+def test_accuracy_of_perfect_tracks_is_perfect():
+    truth, visible = _truth_tracks()
+    result = track_accuracy(truth, np.ones(visible.shape), truth, visible)
+    assert result.mean_error_px == 0 and result.swap_events == 0
+    assert result.detected_share == 1 and result.false_detections == 0
+
+
+def test_accuracy_counts_an_exchange_of_two_labels_as_one_swap():
+    truth, visible = _truth_tracks(seed=1)
+    points = truth + np.random.default_rng(2).normal(0, 0.2, truth.shape)
+    points[10:14, [3, 7]] = points[10:14, [7, 3]]
+    points[20, 5] = truth[20, 9]
+    result = track_accuracy(points, np.ones(visible.shape), truth, visible)
+    assert result.swap_events == 2
+    assert 0.1 < result.mean_error_px and result.max_error_px > 20
+
+
+def test_accuracy_of_gap_fills_and_false_detections():
+    truth, visible = _truth_tracks(seed=3)
+    visible[5:9, 2] = False      # a short occlusion, filled well
+    visible[12:15, 4] = False    # a short occlusion, filled badly
+    visible[20:30, 6] = False    # runs to the end: no fill possible
+    points, conf = truth.copy(), np.ones(visible.shape)
+    conf[5:9, 2] = 0.5
+    points[12:15, 4] += 8.0
+    conf[12:15, 4] = 0.5
+    points[20:30, 6], conf[20:30, 6] = np.nan, 0.0
+    result = track_accuracy(points, conf, truth, visible)
+    assert result.occluded_label_frames == 17 and result.short_gap_label_frames == 7
+    assert result.filled_within_tol_share == pytest.approx(4 / 17)
+    assert result.short_gap_filled_share == pytest.approx(4 / 7)
+    assert result.false_detections == 3 and result.swap_events == 0
