@@ -1,0 +1,292 @@
+"""Fit our skeleton's motion (root path and local rotations) to 3D joint positions.
+
+The fit is closed-form and vectorised over frames (no iterations):
+
+* the **skeleton** comes from the data (:func:`skeleton_for_positions`): median bone
+  lengths; arms along +-X and legs along -Y in the rest pose (so elbows and knees
+  bend about their Table 1 axes); for the branching joints (pelvis -> waist and hips,
+  chest -> neck and shoulders) and the spine and neck, rest directions are the median
+  directions seen in the parent's frame, so the fitted rotations stay small;
+* **pelvis and chest** rotations: a Wahba (Kabsch) fit of their three children;
+* **waist and neck** (one child each, 3 DOF): the rotation that points the bone at
+  the child with the least turn from the joint above (their twist follows the chest);
+* **shoulders and hips**: the upper arm or thigh points at the elbow or knee and its
+  twist puts the forearm or shin in the hinge plane of the 1-DOF elbow (local Y) or
+  knee (local X); when the limb is nearly straight the hinge plane is undefined, so
+  the twist blends smoothly into the least turn from the parent;
+* each joint aims from its *fitted* position at the *observed* child, so errors do
+  not accumulate down the chains.
+
+The fit is exact when the positions come from a rigid skeleton with our DOF; the
+error left is the data's own bone-length and shape variation (:func:`fit_errors`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kinematics import forward_kinematics, rotvecs_from_matrices
+from .motion import Motion
+from .skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, SkeletonError, rest_positions
+
+_J = JOINT_INDEX
+_ARMS = (("l", 1.0), ("r", -1.0))
+_STRAIGHT_SIN = np.sin(np.radians(3.0))
+"""Below this bend (sine of the elbow or knee angle) the twist blends to the parent's."""
+
+
+class FitError(ValueError):
+    """Positions that cannot be fitted; the message says what is wrong."""
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _frames_from_axes(x: np.ndarray, y_hint: np.ndarray) -> np.ndarray:
+    """Return rotations (F, 3, 3) whose columns are x, the part of y_hint normal to x, z."""
+    xu = _unit(x)
+    yu = _unit(y_hint - np.sum(y_hint * xu, axis=-1, keepdims=True) * xu)
+    return np.stack([xu, yu, np.cross(xu, yu)], axis=-1)
+
+
+def _kabsch(rest: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """Return rotations (F, 3, 3) best taking rest vectors (K, 3) to observed (F, K, 3)."""
+    m = np.einsum("fki,kj->fij", observed, rest)
+    u, _, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt))
+    u[..., :, 2] *= d[:, None]
+    return u @ vt
+
+
+def _least_turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return the smallest rotations (F, 3, 3) taking unit vectors a (F, 3) to b (F, 3)."""
+    v = np.cross(a, b)
+    c = np.sum(a * b, axis=-1)
+    k = np.zeros(a.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    k -= np.swapaxes(k, -1, -2)
+    scale = 1.0 / np.maximum(1.0 + c, 1e-9)
+    return np.eye(3) + k + (k @ k) * scale[..., None, None]
+
+
+def _check_positions(positions: np.ndarray) -> np.ndarray:
+    p = np.asarray(positions, dtype=float)
+    if p.ndim == 2:
+        p = p[None]
+    if p.ndim != 3 or p.shape[1:] != (len(JOINTS), 3):
+        raise FitError(f"joint positions must have shape (F, 17, 3), got {np.shape(positions)}")
+    if not np.all(np.isfinite(p)):
+        frame = int(np.flatnonzero(~np.isfinite(p).all(axis=(1, 2)))[0])
+        raise FitError(f"joint positions contain NaN or infinity (first at frame {frame}); "
+                       "fill the gaps before fitting")
+    return p
+
+
+def _pelvis_frames(p: np.ndarray) -> np.ndarray:
+    return _frames_from_axes(p[:, _J["l_hip"]] - p[:, _J["r_hip"]],
+                             p[:, _J["waist"]] - p[:, _J["pelvis"]])
+
+
+def _chest_frames(p: np.ndarray) -> np.ndarray:
+    return _frames_from_axes(p[:, _J["l_shoulder"]] - p[:, _J["r_shoulder"]],
+                             p[:, _J["neck"]] - p[:, _J["chest"]])
+
+
+def _median_direction(frames: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    local = np.einsum("fji,fj->fi", frames, _unit(vectors))
+    return _unit(np.median(local, axis=0))
+
+
+def skeleton_for_positions(positions: np.ndarray) -> Skeleton:
+    """Return a skeleton that the positions (F, 17, 3), metres, Y up, fit closely.
+
+    Bone lengths are medians over frames. Arms lie along +-X and legs along -Y; the
+    other rest directions are the median directions seen in the parent's frame.
+    The root offset puts the lower ankle on the floor (y = 0) in the rest pose.
+    """
+    p = _check_positions(positions)
+    lengths = np.median(np.linalg.norm(p[:, 1:] - p[:, list(PARENTS[1:])], axis=2), axis=0)
+    if np.any(lengths <= 1e-6):
+        short = [JOINTS[j + 1] for j in np.flatnonzero(lengths <= 1e-6)]
+        raise FitError(f"bones ending at {short} have zero length; every joint needs its own "
+                       "position")
+    offsets = np.zeros((len(JOINTS), 3))
+    for side, sign in _ARMS:
+        offsets[_J[f"{side}_elbow"], 0] = offsets[_J[f"{side}_wrist"], 0] = sign
+        offsets[_J[f"{side}_knee"], 1] = offsets[_J[f"{side}_ankle"], 1] = -1.0
+    pelvis, chest = _pelvis_frames(p), _chest_frames(p)
+    for child, parent, frames in (("waist", "pelvis", pelvis), ("l_hip", "pelvis", pelvis),
+                                  ("r_hip", "pelvis", pelvis), ("chest", "waist", pelvis),
+                                  ("neck", "chest", chest), ("l_shoulder", "chest", chest),
+                                  ("r_shoulder", "chest", chest), ("head", "neck", chest)):
+        offsets[_J[child]] = _median_direction(frames, p[:, _J[child]] - p[:, _J[parent]])
+    offsets[1:] *= lengths[:, None]
+    offsets[0] = [0.0, -rest_positions(Skeleton(offsets))[[13, 16], 1].min(), 0.0]
+    return Skeleton(offsets)
+
+
+def _check_limb_axes(skeleton: Skeleton) -> None:
+    o = skeleton.offsets
+    for side, sign in _ARMS:
+        for joint, axis, want in ((f"{side}_elbow", 0, sign), (f"{side}_wrist", 0, sign),
+                                  (f"{side}_knee", 1, -1.0), (f"{side}_ankle", 1, -1.0)):
+            if not np.allclose(_unit(o[_J[joint]])[axis], want, atol=1e-6):
+                raise SkeletonError(f"skeleton bone to {joint} must lie along "
+                                    f"{'+-X' if axis == 0 else '-Y'} in the rest pose to fit "
+                                    "its hinge; build it with skeleton_for_positions")
+
+
+class _Fitter:
+    """World rotations and fitted positions, filled root to leaves."""
+
+    def __init__(self, skeleton: Skeleton, p: np.ndarray) -> None:
+        self.o = skeleton.offsets
+        self.p = p
+        n = p.shape[0]
+        self.world = np.broadcast_to(np.eye(3), (n, len(JOINTS), 3, 3)).copy()
+        self.q = np.zeros_like(p)
+        self.q[:, 0] = p[:, 0]
+
+    def place(self, joint: str) -> None:
+        """Set the fitted position of ``joint`` from its parent's fitted pose."""
+        j = _J[joint]
+        par = PARENTS[j]
+        self.q[:, j] = self.q[:, par] + self.world[:, par] @ self.o[j]
+
+    def kabsch(self, joint: str, children: tuple[str, ...]) -> np.ndarray:
+        j = _J[joint]
+        rest = self.o[[_J[c] for c in children]]
+        seen = np.stack([self.p[:, _J[c]] - self.q[:, j] for c in children], axis=1)
+        return _kabsch(rest, seen)
+
+    def aim(self, joint: str, child: str, start: np.ndarray) -> None:
+        """Set ``joint``'s rotation: ``start`` turned least to point at the observed child."""
+        j, c = _J[joint], _J[child]
+        now = start @ _unit(self.o[c])
+        self.world[:, j] = _least_turn(now, _unit(self.p[:, c] - self.q[:, j])) @ start
+
+    def hinge(self, upper: str, middle: str, lower: str, arm: bool, sign: float) -> None:
+        """Fit a 3-DOF joint and its 1-DOF child so the lower bone lies in the hinge plane."""
+        u_i, m_i, l_i = _J[upper], _J[middle], _J[lower]
+        parent_rot = self.world[:, PARENTS[u_i]]
+        rest_dir = np.array([sign, 0.0, 0.0]) if arm else np.array([0.0, -1.0, 0.0])
+        u = _unit(self.p[:, m_i] - self.q[:, u_i])
+        elbow = self.q[:, u_i] + np.linalg.norm(self.o[m_i]) * u
+        f = _unit(self.p[:, l_i] - elbow)
+        bend_sign = 1.0 if arm else -1.0        # forearms bend to local +Z, shins to -Z
+        fallback = _least_turn(parent_rot @ rest_dir, u) @ parent_rot
+        b_fb = bend_sign * fallback[..., 2]
+        b_fb = _unit(b_fb - np.sum(b_fb * u, axis=-1, keepdims=True) * u)
+        w = f - np.sum(f * u, axis=-1, keepdims=True) * u
+        s = np.linalg.norm(w, axis=-1, keepdims=True)
+        blend = _STRAIGHT_SIN * np.clip(1.0 - s / _STRAIGHT_SIN, 0.0, 1.0) ** 2
+        b = _unit(w + blend * b_fb)
+        z = bend_sign * b
+        if arm:
+            x = sign * u
+            y = np.cross(z, x)
+        else:
+            y = -u
+            x = np.cross(y, z)
+        rot = np.stack([x, y, z], axis=-1)
+        local_f = np.einsum("fji,fj->fi", rot, f)
+        if arm:
+            angle = np.arctan2(-sign * local_f[:, 2], sign * local_f[:, 0])
+            hinge = _axis_rotations(1, angle)
+        else:
+            angle = np.arctan2(-local_f[:, 2], -local_f[:, 1])
+            hinge = _axis_rotations(0, angle)
+        self.world[:, u_i] = rot
+        self.place(middle)
+        self.world[:, m_i] = rot @ hinge
+        self.place(lower)
+
+
+def _axis_rotations(axis: int, angle: np.ndarray) -> np.ndarray:
+    """Return rotations (F, 3, 3) about local X (0) or Y (1) by ``angle`` radians."""
+    c, s = np.cos(angle), np.sin(angle)
+    m = np.broadcast_to(np.eye(3), angle.shape + (3, 3)).copy()
+    i, k = ((1, 2) if axis == 0 else (2, 0))
+    m[:, i, i] = m[:, k, k] = c
+    m[:, k, i] = s
+    m[:, i, k] = -s
+    return m
+
+
+def continuous_rotvecs(rotvecs: np.ndarray) -> np.ndarray:
+    """Return rotation vectors (F, J, 3) with no 2-pi jumps between frames.
+
+    A rotation vector r and r - 2 pi r/|r| are the same rotation; each frame takes the
+    one nearer the previous frame, so the vectors can be filtered and interpolated.
+    """
+    rv = np.array(rotvecs, dtype=float)
+    for f in range(1, rv.shape[0]):
+        theta = np.linalg.norm(rv[f], axis=-1, keepdims=True)
+        alt = rv[f] - 2 * np.pi * rv[f] / np.maximum(theta, 1e-12)
+        closer = (np.linalg.norm(alt - rv[f - 1], axis=-1)
+                  < np.linalg.norm(rv[f] - rv[f - 1], axis=-1)) & (theta[:, 0] > 1e-9)
+        rv[f, closer] = alt[closer]
+    return rv
+
+
+def motion_from_positions(positions: np.ndarray, fps: float,
+                          skeleton: Skeleton | None = None) -> Motion:
+    """Return the motion of our skeleton that best reproduces joint positions.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, 17, 3) or (17, 3), metres, Y-up world (or any
+        right-handed frame), joints in :data:`recon.skeleton.JOINTS` order, no NaN
+    fps : float, frames per second of the positions
+    skeleton : Skeleton, optional
+        Rest offsets to fit; default :func:`skeleton_for_positions` (close to exact).
+        Its arms must lie along +-X and legs along -Y.
+
+    Returns
+    -------
+    Motion
+        Root at the observed pelvis; rotation vectors continuous over frames.
+    """
+    p = _check_positions(positions)
+    if not fps > 0:
+        raise FitError(f"fps must be positive, got {fps}")
+    skeleton = skeleton_for_positions(p) if skeleton is None else skeleton
+    _check_limb_axes(skeleton)
+    fit = _Fitter(skeleton, p)
+    fit.world[:, 0] = fit.kabsch("pelvis", ("waist", "l_hip", "r_hip"))
+    for joint in ("waist", "l_hip", "r_hip"):
+        fit.place(joint)
+    chest_guess = _kabsch(skeleton.offsets[[_J["neck"], _J["l_shoulder"], _J["r_shoulder"]]],
+                          np.stack([p[:, _J[c]] - p[:, _J["chest"]]
+                                    for c in ("neck", "l_shoulder", "r_shoulder")], axis=1))
+    fit.aim("waist", "chest", chest_guess)
+    fit.place("chest")
+    fit.world[:, _J["chest"]] = fit.kabsch("chest", ("neck", "l_shoulder", "r_shoulder"))
+    for joint in ("neck", "l_shoulder", "r_shoulder"):
+        fit.place(joint)
+    fit.aim("neck", "head", fit.world[:, _J["chest"]])
+    fit.place("head")
+    for side, sign in _ARMS:
+        fit.hinge(f"{side}_shoulder", f"{side}_elbow", f"{side}_wrist", True, sign)
+        fit.hinge(f"{side}_hip", f"{side}_knee", f"{side}_ankle", False, sign)
+    return Motion(skeleton, p[:, 0].copy(), _local_rotvecs(fit.world), float(fps))
+
+
+def _local_rotvecs(world: np.ndarray) -> np.ndarray:
+    local = world.copy()
+    for j in range(1, len(JOINTS)):
+        local[:, j] = np.swapaxes(world[:, PARENTS[j]], -1, -2) @ world[:, j]
+    for leaf in ("head", "l_wrist", "r_wrist", "l_ankle", "r_ankle"):
+        local[:, _J[leaf]] = np.eye(3)
+    return continuous_rotvecs(rotvecs_from_matrices(local))
+
+
+def fit_errors(motion: Motion, positions: np.ndarray) -> np.ndarray:
+    """Return the distance (F, 17), metres, between the motion's joints and ``positions``."""
+    return np.linalg.norm(motion.positions() - _check_positions(positions), axis=-1)
+
+
+def fit_max_error(motion: Motion, positions: np.ndarray) -> float:
+    """Return the largest joint distance, metres, between the motion and ``positions``."""
+    return float(fit_errors(motion, positions).max())

@@ -1,0 +1,323 @@
+"""Retarget mocap BVH onto our 17 joints: ground-truth positions in metres, Y up.
+
+A *joint map* says, for each of our joints (:data:`recon.skeleton.JOINTS`), which
+point of the source skeleton it is: a source joint name, or ``"A+B"`` for the
+midpoint of joints A and B. It also says which file axis points up and how many
+metres one file unit is. Maps come from, in this order:
+
+1. a TOML file given by the user (``--joint-map``), format below;
+2. a built-in map for the skeleton conventions in ``../shared/mocap``
+   (:data:`BUILTIN_MAPS`: cgspeed MotionBuilder, cgspeed 3dsMax, cgspeed Daz, Meta fair1),
+   chosen when every joint it names is in the file;
+3. automatic matching for any other skeleton (:func:`guess_joint_map`): limb joints by
+   name with common aliases and left/right markers (``LeftUpLeg``, ``L_Hip``, ``lThigh``,
+   ``thigh_l``, ``Bip01_L_Thigh``, case-insensitive), the spine from the hierarchy.
+
+Which source point stands for which of our joints (the rule the built-in maps follow):
+pelvis = the root / LCA of the two hip joints; waist = a lower spine joint; chest = where
+the shoulders branch (the midpoint of the collar pivots when the collars rotate the
+shoulders); neck = the first neck joint above the chest; head = the head joint;
+shoulder = the upper-arm joint (not the collar); elbow; wrist; hip = thigh joint;
+knee; ankle. These choices keep every bone rigid where the source skeleton is rigid.
+
+Units: cgspeed CMU files are in CMU units (1 unit = 0.0564 m, mocap.cs.cmu.edu FAQ),
+Daz files in cm. Where units are unknown (Meta, unseen skeletons) the scale is
+inferred: the first of m, cm, mm, inch, CMU units that puts ankle-to-head between
+1.2 and 2.1 m, else a scale that makes it 1.75 m (:attr:`Retargeted.units_note` says
+which).
+
+TOML joint map format (``schema_version = 1``)::
+
+    schema_version = 1
+    up = "y"            # file axis that points up: "x", "y", "z", "-x", "-y" or "-z"
+    units_m = 0.01      # metres per file unit; "auto" (or omitted) infers it
+    [joints]            # every one of our 17 joints
+    pelvis = "Hips"
+    waist = "Spine"
+    chest = "Spine2"
+    neck = "Neck"
+    head = "Head"
+    l_shoulder = "LeftArm"
+    l_elbow = "LeftForeArm"
+    l_wrist = "LeftHand"
+    # ... r_shoulder, r_elbow, r_wrist, l_hip, l_knee, l_ankle, r_hip, r_knee, r_ankle
+    # a point between two joints: chest = "LeftShoulder+RightShoulder"
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bvh import BvhData
+from .retarget_names import guess_joint_specs
+from .skeleton import JOINT_INDEX, JOINTS, PARENTS
+
+CMU_UNIT_M = 0.0564
+"""Metres per length unit of the cgspeed CMU BVH conversions (mocap.cs.cmu.edu FAQ)."""
+
+UNIT_CANDIDATES_M: tuple[tuple[str, float], ...] = (
+    ("m", 1.0), ("cm", 0.01), ("mm", 0.001), ("inch", 0.0254), ("CMU units", CMU_UNIT_M))
+PLAUSIBLE_HEIGHT_M = (1.2, 2.1)
+FALLBACK_HEIGHT_M = 1.75
+
+
+class RetargetError(ValueError):
+    """A skeleton that cannot be mapped onto our joints; the message says what to do."""
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """Which source point each of our joints is, the up axis, and the unit.
+
+    Attributes
+    ----------
+    joints : dict {our joint name: source spec}, a spec is a joint name or "A+B"
+    up : str, the file axis pointing up: "x", "y", "z" with an optional "-"
+    units_m : float or None, metres per file unit; None = infer from the height
+    name : str, where the map came from (convention name or file path)
+    """
+
+    joints: dict
+    up: str = "y"
+    units_m: float | None = None
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        missing = [j for j in JOINTS if j not in self.joints]
+        unknown = [j for j in self.joints if j not in JOINT_INDEX]
+        if missing or unknown:
+            raise RetargetError(f"joint map {self.name}: missing {missing}, unknown {unknown}; "
+                                f"it must give exactly our 17 joints {', '.join(JOINTS)}")
+        if self.up.lstrip("+-").lower() not in ("x", "y", "z"):
+            raise RetargetError(f"joint map {self.name}: up must be x, y, z, -x, -y or -z, "
+                                f"got {self.up!r}")
+        if self.units_m is not None and not self.units_m > 0:
+            raise RetargetError(f"joint map {self.name}: units_m must be positive, "
+                                f"got {self.units_m}")
+
+    def source_names(self) -> set[str]:
+        """Return every source joint name the map uses."""
+        return {n for spec in self.joints.values() for n in spec.split("+")}
+
+
+def _map(pelvis, waist, chest, neck, head, arm, hip, side, up="y", units=None, name=""):
+    """Build a :class:`JointMap` from per-side name patterns ('{L}' = side word)."""
+    joints = {"pelvis": pelvis, "waist": waist, "chest": chest, "neck": neck, "head": head}
+    for ours, words in (("l", side[0]), ("r", side[1])):
+        for part, pattern in zip(("shoulder", "elbow", "wrist"), arm):
+            joints[f"{ours}_{part}"] = pattern.format(S=words[0], s=words[1])
+        for part, pattern in zip(("hip", "knee", "ankle"), hip):
+            joints[f"{ours}_{part}"] = pattern.format(S=words[0], s=words[1])
+    return JointMap(joints, up, units, name)
+
+
+_LR = (("Left", "l"), ("Right", "r"))
+BUILTIN_MAPS: dict[str, JointMap] = {
+    "cgspeed MotionBuilder (CMU)": _map(
+        "Hips", "Spine", "Spine1", "Neck1", "Head",
+        ("{S}Arm", "{S}ForeArm", "{S}Hand"), ("{S}UpLeg", "{S}Leg", "{S}Foot"), _LR,
+        units=CMU_UNIT_M, name="cgspeed MotionBuilder (CMU)"),
+    "cgspeed 3dsMax (CMU)": _map(
+        "Hips", "Chest", "Chest2", "Neck", "Head",
+        ("{S}Shoulder", "{S}Elbow", "{S}Wrist"), ("{S}Hip", "{S}Knee", "{S}Ankle"), _LR,
+        units=CMU_UNIT_M, name="cgspeed 3dsMax (CMU)"),
+    "cgspeed Daz (CMU)": _map(
+        "hip", "abdomen", "chest", "neck", "head",
+        ("{s}Shldr", "{s}ForeArm", "{s}Hand"), ("{s}Thigh", "{s}Shin", "{s}Foot"), _LR,
+        units=0.01, name="cgspeed Daz (CMU)"),
+    # Meta's collars (LeftShoulder) rotate, moving the upper arm joints relative to
+    # Spine3 by up to 19 %; the midpoint of the collar pivots keeps them within 1.4 %.
+    "Meta fair1 (Z-up)": _map(
+        "Hips", "Spine1", "LeftShoulder+RightShoulder", "Neck", "Head",
+        ("{S}Arm", "{S}ForeArm", "{S}Hand"), ("{S}UpLeg", "{S}Leg", "{S}Foot"), _LR,
+        up="z", name="Meta fair1 (Z-up)"),
+}
+"""Built-in joint maps, tried in this order; one is used when all its joints exist."""
+
+
+def read_joint_map(path: str | os.PathLike) -> JointMap:
+    """Return the joint map in a TOML file (format in this module's docstring)."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as stream:
+            data = tomllib.load(stream)
+    except FileNotFoundError:
+        raise RetargetError(f"joint map {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise RetargetError(f"joint map {path} is not valid TOML: {exc}") from None
+    if data.get("schema_version", 1) != 1:
+        raise RetargetError(f"joint map {path}: schema_version {data['schema_version']} "
+                            "is not supported; this version reads 1")
+    joints = data.get("joints")
+    if not isinstance(joints, dict) or not all(isinstance(v, str) for v in joints.values()):
+        raise RetargetError(f"joint map {path}: needs a [joints] table of "
+                            "our joint = \"source joint\" lines")
+    units = data.get("units_m", "auto")
+    if units == "auto":
+        units = None
+    elif not isinstance(units, (int, float)):
+        raise RetargetError(f"joint map {path}: units_m must be a number or \"auto\"")
+    return JointMap(dict(joints), str(data.get("up", "y")), units, path)
+
+
+def select_joint_map(bvh: BvhData) -> JointMap:
+    """Return the built-in map that fits ``bvh``'s joint names, else a guessed one."""
+    names = set(bvh.names)
+    for joint_map in BUILTIN_MAPS.values():
+        if joint_map.source_names() <= names:
+            return joint_map
+    return guess_joint_map(bvh)
+
+
+def guess_joint_map(bvh: BvhData) -> JointMap:
+    """Return a joint map for an unseen skeleton from its names and hierarchy.
+
+    Raises
+    ------
+    RetargetError
+        Naming our joints it could not find, and pointing to the TOML joint map.
+    """
+    specs, up, missing = guess_joint_specs(bvh.names, bvh.parents, bvh.offsets,
+                                           bvh.positions())
+    if missing:
+        where = bvh.source or "the BVH file"
+        raise RetargetError(
+            f"{where}: could not tell which joints are our {', '.join(missing)} "
+            f"(the file has {', '.join(bvh.names)}); write a TOML joint map (format in "
+            "the recon.retarget docstring) and pass it with --joint-map")
+    return JointMap(specs, up, None, f"guessed from the names in {bvh.source or 'the file'}")
+
+
+def up_rotation(up: str) -> np.ndarray:
+    """Return the rotation (3, 3) taking the file's ``up`` axis to +Y (a proper rotation)."""
+    sign = -1.0 if up.startswith("-") else 1.0
+    axis = "xyz".index(up.lstrip("+-").lower())
+    src = np.zeros(3)
+    src[axis] = sign
+    target = np.array([0.0, 1.0, 0.0])
+    if np.allclose(src, target):
+        return np.eye(3)
+    if np.allclose(src, -target):
+        return np.diag([1.0, -1.0, -1.0])     # half turn about X
+    k = np.cross(src, target)                  # quarter turn about k
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + kx + kx @ kx
+
+
+def mapped_positions(positions: np.ndarray, names: tuple[str, ...],
+                     joint_map: JointMap) -> np.ndarray:
+    """Return our 17 joints (F, 17, 3) picked from source positions (F, J, 3), file units."""
+    index = {n: i for i, n in enumerate(names)}
+    missing = sorted(n for n in joint_map.source_names() if n not in index)
+    if missing:
+        raise RetargetError(f"joint map {joint_map.name} names joints the file lacks: "
+                            f"{missing}; write a TOML joint map (see recon.retarget)")
+    cols = []
+    for joint in JOINTS:
+        parts = [index[n] for n in joint_map.joints[joint].split("+")]
+        cols.append(positions[:, parts].mean(axis=1))
+    return np.stack(cols, axis=1)
+
+
+def standing_height(positions: np.ndarray) -> float:
+    """Return ankle-to-head height (any unit) from our 17 joints' median bone lengths.
+
+    Sum of the median lengths of the leg (hip-knee-ankle, mean of both sides), the
+    vertical drop from the pelvis to the hips, and the spine (pelvis-waist-chest-neck-
+    head): the height of the subject standing straight, whatever the clip does.
+    """
+    bones = np.linalg.norm(positions[:, 1:] - positions[:, list(PARENTS[1:])], axis=2)
+    length = dict(zip(JOINTS[1:], np.nanmedian(bones, axis=0)))
+    leg = np.mean([length["l_knee"] + length["l_ankle"], length["r_knee"] + length["r_ankle"]])
+    hip_drop = np.nanmedian(positions[:, 0, 1] - positions[:, [11, 14], 1].mean(axis=1))
+    spine = length["waist"] + length["chest"] + length["neck"] + length["head"]
+    return float(leg + max(hip_drop, 0.0) + spine)
+
+
+def infer_units(height_units: float) -> tuple[float, str]:
+    """Return (metres per unit, note) making ``height_units`` a plausible standing height."""
+    low, high = PLAUSIBLE_HEIGHT_M
+    for name, scale in UNIT_CANDIDATES_M:
+        if low <= height_units * scale <= high:
+            return scale, f"units inferred: {name} (standing height {height_units * scale:.2f} m)"
+    scale = FALLBACK_HEIGHT_M / height_units
+    return scale, (f"units unknown: no common unit gives a height in {low}-{high} m; "
+                   f"scaled to {FALLBACK_HEIGHT_M} m ({scale:.5g} m per unit)")
+
+
+@dataclass(frozen=True)
+class Retargeted:
+    """Our 17 joints from a mocap file.
+
+    Attributes
+    ----------
+    positions : ndarray, shape (F, 17, 3), metres, Y-up world (right-handed)
+    fps : float
+    joint_map : JointMap, the map used
+    units_m : float, metres per file unit used
+    units_note : str, how the unit was chosen
+    """
+
+    positions: np.ndarray = field(repr=False)
+    fps: float
+    joint_map: JointMap
+    units_m: float
+    units_note: str
+
+
+def retarget_positions(positions: np.ndarray, names: tuple[str, ...], fps: float,
+                       joint_map: JointMap) -> Retargeted:
+    """Return our joints in metres, Y up, from source world positions (F, J, 3) in file units."""
+    ours = mapped_positions(positions, names, joint_map) @ up_rotation(joint_map.up).T
+    if joint_map.units_m is not None:
+        scale = joint_map.units_m
+        note = f"units from the joint map {joint_map.name}: {scale:g} m per unit"
+    else:
+        scale, note = infer_units(standing_height(ours))
+    return Retargeted(ours * scale, fps, joint_map, scale, note)
+
+
+def retarget(bvh: BvhData, joint_map: JointMap | None = None) -> Retargeted:
+    """Return the ground-truth positions of our 17 joints from a BVH file's motion."""
+    joint_map = select_joint_map(bvh) if joint_map is None else joint_map
+    return retarget_positions(bvh.positions(), bvh.names, bvh.fps, joint_map)
+
+
+def tpose_frames(positions: np.ndarray, max_angle_deg: float = 25.0) -> np.ndarray:
+    """Return a mask (F,) of frames in a T-pose: arms out sideways, legs straight down.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, 17, 3), Y-up world
+    max_angle_deg : float, largest angle of an arm segment from the shoulder line and of
+        a leg segment from straight down
+    """
+    p = np.asarray(positions, dtype=float)
+    cos_max = np.cos(np.radians(max_angle_deg))
+
+    def direction(child: str, parent: str) -> np.ndarray:
+        v = p[:, JOINT_INDEX[child]] - p[:, JOINT_INDEX[parent]]
+        return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+    across = direction("l_shoulder", "r_shoulder")
+    checks = [np.einsum("fi,fi->f", direction(c, par), sign * across) > cos_max
+              for sign, chain in ((1, ("l_shoulder", "l_elbow", "l_wrist")),
+                                  (-1, ("r_shoulder", "r_elbow", "r_wrist")))
+              for par, c in zip(chain, chain[1:])]
+    down = np.array([0.0, -1.0, 0.0])
+    checks += [direction(c, par) @ down > cos_max
+               for chain in (("l_hip", "l_knee", "l_ankle"), ("r_hip", "r_knee", "r_ankle"))
+               for par, c in zip(chain, chain[1:])]
+    level = np.abs(across[:, 1]) < np.sin(np.radians(max_angle_deg))
+    return np.logical_and.reduce(checks + [level])
+
+
+def leading_tpose_count(positions: np.ndarray, max_angle_deg: float = 25.0) -> int:
+    """Return how many frames at the start of the clip are a T-pose (0 if none)."""
+    mask = tpose_frames(positions, max_angle_deg)
+    not_t = np.flatnonzero(~mask)
+    return int(not_t[0]) if not_t.size else int(mask.size)
