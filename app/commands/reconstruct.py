@@ -1,0 +1,158 @@
+"""``monocap reconstruct``: 2D joint tracks to 3D motion (BVH), the MTP reconstructor."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+DESCRIPTION = """\
+Reconstruct the 3D motion of a person from a tracks CSV (monocap track or monocap synth)
+with the Motion Trend Prediction solver, and write it as BVH.
+
+The first frame must be given one of three ways: --first-frame POSE.json (a pose file as
+the GUI saves it), --first-frame-3d FILE (JSON {"joints": [...17 names...], "positions":
+[[x, y, z], ...]} in camera coordinates, metres), or --auto-init (solved from the labels
+for a person --height metres tall).
+
+Modes: "independent" (each frame on its own, no predictors), "mtp" (the paper),
+"mtp+" (ours: trend predictors, look-ahead terms, a second pass; the default because it
+measures better, see the README).
+"""
+
+MODES = ("independent", "mtp", "mtp+")
+DEFAULT_MODE = "mtp+"
+
+
+class ReconstructOptionError(ValueError):
+    """Command-line options that do not go together."""
+
+
+def add_parser(subparsers) -> None:
+    """Register ``monocap reconstruct``."""
+    p = subparsers.add_parser("reconstruct", help="2D tracks CSV to 3D motion (BVH)",
+                              description=DESCRIPTION,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("tracks", type=Path, metavar="TRACKS.csv", help="the 2D tracks")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.bvh",
+                   help="the BVH file to write")
+    first = p.add_mutually_exclusive_group()
+    first.add_argument("--first-frame", type=Path, metavar="POSE.json",
+                       help="pose file of frame 0 (schema: recon/mtp/init.py)")
+    first.add_argument("--first-frame-3d", type=Path, metavar="FILE",
+                       help="3D joint positions of frame 0, camera coordinates, metres")
+    first.add_argument("--auto-init", action="store_true",
+                       help="solve frame 0 from the labels (uses --height)")
+    p.add_argument("--height", type=float, default=1.75, help="body height for --auto-init, m")
+    p.add_argument("--focal-px", type=float, help="focal length, px (default: 60 degree FOV)")
+    p.add_argument("--weights", type=Path, metavar="W.toml", help="DF weights (default: shipped)")
+    p.add_argument("--mode", choices=MODES, default=DEFAULT_MODE,
+                   help=f"solver mode (default {DEFAULT_MODE})")
+    p.add_argument("--filter-passes", type=int, default=1,
+                   help="low-pass + re-solve rounds (default 1; 0 for none)")
+    p.add_argument("--cutoff-hz", type=float, help="low-pass cut-off, Hz (default 5, "
+                   "lowered for slow frame rates)")
+    p.add_argument("--units", choices=("cm", "m"), default="cm", help="BVH length unit")
+    p.add_argument("--bvh-names", default=None, metavar="PRESET",
+                   help="joint names in the BVH (see monocap synth --help; default: the "
+                        "writer's default preset)")
+    p.add_argument("--report", type=Path, metavar="REPORT.json",
+                   help="write per-frame, per-joint DF terms and residuals")
+    p.add_argument("--positions-out", type=Path, metavar="POS.csv",
+                   help="write 3D joint positions per frame (camera coordinates, metres)")
+    p.set_defaults(run=run)
+
+
+def first_frame_from_args(args: argparse.Namespace, tracks, camera):
+    """Return the FirstFrame chosen by the options; raise if none was given."""
+    from recon.mtp.init import auto_init, first_frame_from_3d, first_frame_from_pose_file
+    if args.first_frame is not None:
+        return first_frame_from_pose_file(args.first_frame)
+    if args.first_frame_3d is not None:
+        return first_frame_from_3d(args.first_frame_3d, tracks.points[0], camera)
+    if args.auto_init:
+        return auto_init(tracks.points, tracks.confidence, camera, args.height)
+    raise ReconstructOptionError("no first frame given: add --first-frame POSE.json, "
+                                 "--first-frame-3d FILE or --auto-init")
+
+
+def write_positions_csv(path: Path, positions: np.ndarray) -> None:
+    """Write positions (F, 17, 3) as CSV frame,joint,x,y,z, atomically."""
+    from recon.atomic import atomic_text
+    from recon.skeleton import JOINTS
+    with atomic_text(path) as out:
+        out.write("# 3D joint positions in camera coordinates, metres: x right, y down, "
+                  "z forward (see recon/camera.py)\n")
+        out.write("frame,joint,x,y,z\n")
+        for f, frame in enumerate(positions):
+            for name, (x, y, z) in zip(JOINTS, frame):
+                out.write(f"{f},{name},{x:.6f},{y:.6f},{z:.6f}\n")
+
+
+def bvh_writer():
+    """Return ``recon.bvh_write.write_bvh``; raise a clear error if it is not installed."""
+    try:
+        return importlib.import_module("recon.bvh_write").write_bvh
+    except ModuleNotFoundError as exc:
+        if exc.name != "recon.bvh_write":
+            raise
+        raise ReconstructOptionError("this installation has no BVH writer (recon.bvh_write); "
+                                     "use --positions-out or --report meanwhile") from None
+
+
+def _write_bvh(path: Path, motion, units: str, names: str | None) -> None:
+    write = bvh_writer()
+    if names is None:
+        write(path, motion, units=units)
+    else:
+        write(path, motion, units=units, names=names)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Reconstruct and write the outputs."""
+    from recon.camera import Camera
+    from recon.mtp.weights import load_weights
+    from recon.reconstruct import reconstruct
+    from recon.tracks import read_tracks
+    from recon.atomic import write_text_atomic
+
+    tracks = read_tracks(args.tracks)
+    if args.filter_passes < 0:
+        raise ReconstructOptionError(f"--filter-passes must be 0 or more, got {args.filter_passes}")
+    bvh_writer()   # fail before the work, not after it
+    camera = Camera.default(tracks.width, tracks.height, focal_px=args.focal_px)
+    weights = load_weights(args.weights) if args.weights is not None else None
+    first = first_frame_from_args(args, tracks, camera)
+    if first.ambiguous_limbs:
+        print(f"monocap reconstruct: auto-init found these limbs ambiguous in frame 0: "
+              f"{', '.join(first.ambiguous_limbs)}", file=sys.stderr)
+    cancel = threading.Event()
+    total = tracks.n_frames * (1 + args.filter_passes)
+    bar = tqdm(total=total, desc="reconstruct", unit="frame", file=sys.stderr)
+
+    def progress(step: int, _total: int) -> None:
+        bar.update(step + 1 - bar.n)
+
+    try:
+        result = reconstruct(tracks, first_frame=first, focal_px=camera.focal_px,
+                             weights=weights, mode=args.mode, filter_passes=args.filter_passes,
+                             cutoff_hz=args.cutoff_hz, cancel=cancel, progress=progress)
+    finally:
+        cancel.set()
+        bar.close()
+    _write_bvh(args.output, result.motion, args.units, args.bvh_names)
+    if args.report is not None:
+        write_text_atomic(args.report, json.dumps(result.report) + "\n")
+    if args.positions_out is not None:
+        write_positions_csv(args.positions_out, result.positions_camera)
+    summary = result.report["summary"]
+    print(f"{tracks.n_frames} frames -> {args.output}; residual mean "
+          f"{summary['residual_mean_px']} px, max {summary['residual_max_px']} px, "
+          f"{summary['failed_frames']} failed, {summary['flagged_frames']} flagged", file=sys.stderr)
+    return 0

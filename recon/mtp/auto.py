@@ -1,0 +1,212 @@
+"""Automatic first frame: size, solve and disambiguate the posture from the labels alone.
+
+1. The skeleton is the default one of the given height; the pelvis depth comes from
+   the summed segment lengths (Eqs. 8-9) and the facing from the left/right labels.
+2. The torso (pelvis, waist, chest, neck) is solved with the DFs from several yaw
+   angles; the best fit is kept.
+3. Each limb is solved from many random starts inside its joint limits. A limb seen
+   in 2D has up to four 3D branches (each of its two bones towards or away from the
+   camera); the starts find them. Each is scored by its DF plus a prior of natural
+   postures (distance of its Euler angles from a relaxed standing posture).
+4. When the two best distinct branches of a limb score alike, the limb is
+   *ambiguous*: both are tracked over the next few frames with the MTP and the one
+   with the lower summed DF wins. The FirstFrame lists the ambiguous limbs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..camera import CAMERA_FROM_UPRIGHT, Camera
+from ..kinematics import matrices_from_euler, rotvecs_from_matrices
+from ..skeleton import JOINT_INDEX, JOINTS, default_skeleton, limits_array
+from .deviation import TERM_NAMES
+from .init import FirstFrame, FirstFrameError
+from .sequence import FrameSolver, frame_data
+from .solve import Pose, fk_pose, solve_posture
+from .translate import translate_pelvis
+from .weights import DEFAULT_WEIGHTS
+
+WIDE_STEPS = (32.0, 16.0, 8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
+LIMBS: dict[str, tuple[str, ...]] = {
+    "l_arm": ("l_shoulder", "l_elbow"), "r_arm": ("r_shoulder", "r_elbow"),
+    "l_leg": ("l_hip", "l_knee"), "r_leg": ("r_hip", "r_knee"),
+}
+LIMB_ENDS = {"l_arm": ("l_elbow", "l_wrist"), "r_arm": ("r_elbow", "r_wrist"),
+             "l_leg": ("l_knee", "l_ankle"), "r_leg": ("r_knee", "r_ankle")}
+NATURAL_EULER = {
+    "l_shoulder": (0.0, -10.0, -70.0), "r_shoulder": (0.0, 10.0, 70.0),
+    "l_elbow": (0.0, -20.0, 0.0), "r_elbow": (0.0, 20.0, 0.0),
+    "l_hip": (-10.0, 0.0, 0.0), "r_hip": (-10.0, 0.0, 0.0),
+    "l_knee": (10.0, 0.0, 0.0), "r_knee": (10.0, 0.0, 0.0),
+}
+PRIOR_SIGMA_DEG = 60.0
+PRIOR_PX = 1.0          # px of DF per squared sigma of departure from the natural posture
+AMBIGUITY_PX = 3.0      # branches closer than this in score are ambiguous
+DISTINCT_M = 0.08       # branches whose limb joints differ by more than this are distinct
+N_STARTS = 24
+LOOKAHEAD_FRAMES = 6
+_LIMITS = limits_array()
+
+
+def _natural_euler() -> np.ndarray:
+    euler = np.zeros((len(JOINTS), 3))
+    for name, angles in NATURAL_EULER.items():
+        euler[JOINT_INDEX[name]] = angles
+    return euler
+
+
+def _prior(euler: np.ndarray, joints: list[int]) -> float:
+    dev = (euler[joints] - _natural_euler()[joints]) / PRIOR_SIGMA_DEG
+    return PRIOR_PX * float((dev ** 2).sum())
+
+
+def _facing_yaw(labels: np.ndarray) -> float:
+    """Return 0 (facing the camera) or 180 degrees from which side the left labels are on."""
+    left = [JOINT_INDEX[n] for n in ("l_shoulder", "l_hip")]
+    right = [JOINT_INDEX[n] for n in ("r_shoulder", "r_hip")]
+    diff = np.nanmean(labels[left, 0] - labels[right, 0])
+    return 180.0 if np.isfinite(diff) and diff < 0 else 0.0
+
+
+def _depth_guess(labels: np.ndarray, camera: Camera, height: float) -> float:
+    ys = labels[:, 1][np.isfinite(labels[:, 1])]
+    span = float(ys.max() - ys.min()) if ys.size >= 2 else 0.0
+    return camera.focal_px * 0.85 * height / span if span > 10 else 4.0
+
+
+def _base_pose(labels, camera, skeleton, yaw: float, depth: float) -> Pose:
+    euler = _natural_euler()
+    local = matrices_from_euler(euler)
+    local[0] = CAMERA_FROM_UPRIGHT @ matrices_from_euler(np.array([0.0, yaw, 0.0]))
+    ray = np.append((np.nan_to_num(labels[0], nan=camera.cx) - [camera.cx, camera.cy])
+                    / camera.focal_px, 1.0)
+    return fk_pose(Pose(ray * depth, euler, local), skeleton.offsets)
+
+
+def _joint_score(terms: dict, joints: list[int]) -> float:
+    return float(sum(terms[name][joints].sum() for name in TERM_NAMES))
+
+
+def _solve(pose: Pose, data_args, skeleton, weights, steps=WIDE_STEPS, rounds: int = 2):
+    """Solve ``pose`` against frame-0 labels, re-placing the pelvis between rounds."""
+    camera, pts, conf = data_args
+    terms = None
+    for _ in range(rounds):
+        data = frame_data(camera, pts, conf, pose.root.copy(), None)
+        root, _ = translate_pelvis(data, pose.positions - pose.root, pose.root, [], 0.0, False)
+        pose.root = root
+        data = frame_data(camera, pts, conf, root, None)
+        terms = solve_posture(pose, data, weights, skeleton.offsets, steps, True)
+    return terms
+
+
+def _solve_torso(base: Pose, data_args, skeleton, weights) -> Pose:
+    torso = [JOINT_INDEX[n] for n in ("pelvis", "waist", "chest", "neck")]
+    best, best_score = None, np.inf
+    for yaw in (-60.0, -30.0, 0.0, 30.0, 60.0):
+        pose = base.copy()
+        pose.local[0] = pose.local[0] @ matrices_from_euler(np.array([0.0, yaw, 0.0]))
+        fk_pose(pose, skeleton.offsets)
+        score = _joint_score(_solve(pose, data_args, skeleton, weights), torso)
+        if score < best_score:
+            best, best_score = pose, score
+    return best
+
+
+def _limb_branches(torso: Pose, data_args, skeleton, weights, rng) -> dict[str, list]:
+    """Return per limb a list of (score, euler rows, limb positions) of distinct branches."""
+    found: dict[str, list] = {limb: [] for limb in LIMBS}
+    for start in range(N_STARTS):
+        pose = torso.copy()
+        for joints in LIMBS.values():
+            for name in joints:
+                j = JOINT_INDEX[name]
+                if start > 0:
+                    pose.euler[j] = rng.uniform(_LIMITS[j, :, 0], _LIMITS[j, :, 1])
+        pose.local[1:] = matrices_from_euler(pose.euler[1:])
+        fk_pose(pose, skeleton.offsets)
+        terms = _solve(pose, data_args, skeleton, weights, rounds=1)
+        for limb, names in LIMBS.items():
+            joints = [JOINT_INDEX[n] for n in names]
+            ends = [JOINT_INDEX[n] for n in LIMB_ENDS[limb]]
+            score = _joint_score(terms, joints) + _prior(pose.euler, joints)
+            rel = pose.positions[ends] - pose.positions[0]
+            _add_branch(found[limb], (score, pose.euler[joints].copy(), rel))
+    for branches in found.values():
+        branches.sort(key=lambda b: b[0])
+    return found
+
+
+def _add_branch(branches: list, branch) -> None:
+    for i, other in enumerate(branches):
+        if np.linalg.norm(other[2] - branch[2], axis=1).max() < DISTINCT_M:
+            if branch[0] < other[0]:
+                branches[i] = branch
+            return
+    branches.append(branch)
+
+
+def _with_branch(pose: Pose, limb: str, euler_rows: np.ndarray, skeleton) -> Pose:
+    out = pose.copy()
+    joints = [JOINT_INDEX[n] for n in LIMBS[limb]]
+    out.euler[joints] = euler_rows
+    out.local[joints] = matrices_from_euler(euler_rows)
+    return fk_pose(out, skeleton.offsets)
+
+
+def _lookahead_score(pose: Pose, limb: str, points, confidence, camera, skeleton, weights) -> float:
+    """Return the limb's summed DF over the next few frames tracked from ``pose``."""
+    solver = FrameSolver(camera, skeleton, weights, "mtp")
+    solver.start(pose.copy(), points[0], confidence[0])
+    joints = [JOINT_INDEX[n] for n in LIMBS[limb]]
+    total = 0.0
+    for k in range(1, min(LOOKAHEAD_FRAMES + 1, points.shape[0])):
+        fit = solver.step(points[k], confidence[k])
+        total += float(fit.terms["total"][joints].sum())
+    return total
+
+
+def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
+                      height: float = 1.75, seed: int = 0) -> FirstFrame:
+    """Return the automatically solved FirstFrame (see the module docstring).
+
+    Parameters
+    ----------
+    points_2d : ndarray (F, 17, 2), px, NaN where missing; frame 0 is solved, the next
+        few frames break ties
+    confidence : ndarray (F, 17)
+    camera : Camera, the reconstructor's camera
+    height : float, body height in metres
+    """
+    points = np.asarray(points_2d, float)
+    conf = np.asarray(confidence, float)
+    if points.ndim != 3 or points.shape[1:] != (17, 2) or conf.shape != points.shape[:2]:
+        raise FirstFrameError(f"auto-init needs points (F, 17, 2) and confidence (F, 17), "
+                              f"got {points.shape} and {conf.shape}")
+    seen = (conf[0] > 0) & np.isfinite(points[0]).all(axis=1)
+    if seen.sum() < 8 or not seen[0]:
+        missing = [n for n, s in zip(JOINTS, seen) if not s]
+        raise FirstFrameError(f"auto-init needs the pelvis and at least 8 labels in frame 0; "
+                              f"missing: {missing}. Give --first-frame or --first-frame-3d")
+    skeleton = default_skeleton(height)
+    weights = DEFAULT_WEIGHTS
+    labels = np.where(seen[:, None], points[0], np.nan)
+    data_args = (camera, points[0], conf[0])
+    base = _base_pose(labels, camera, skeleton, _facing_yaw(labels),
+                      _depth_guess(labels, camera, height))
+    torso = _solve_torso(base, data_args, skeleton, weights)
+    branches = _limb_branches(torso, data_args, skeleton, weights, np.random.default_rng(seed))
+    pose, ambiguous = torso.copy(), []
+    for limb, options in branches.items():
+        pose = _with_branch(pose, limb, options[0][1], skeleton)
+    for limb, options in branches.items():
+        if len(options) > 1 and options[1][0] - options[0][0] < AMBIGUITY_PX:
+            ambiguous.append(limb)
+            scores = [_lookahead_score(_with_branch(pose, limb, o[1], skeleton), limb,
+                                       points, conf, camera, skeleton, weights) + o[0]
+                      for o in options[:2]]
+            pose = _with_branch(pose, limb, options[int(np.argmin(scores))][1], skeleton)
+    _solve(pose, data_args, skeleton, weights, steps=(1.0, 0.5, 0.25), rounds=2)
+    return FirstFrame(skeleton, pose.root, rotvecs_from_matrices(pose.local),
+                      tuple(ambiguous), source=f"auto-init, height {height} m")

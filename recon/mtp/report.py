@@ -1,0 +1,86 @@
+"""The reconstruction report: JSON-ready per-frame, per-joint DF terms and residuals.
+
+Schema (``schema_version`` 1)::
+
+    {
+      "schema_version": 1, "mode": "mtp", "weights": {...}, "fps": 20.0,
+      "focal_px": 554.3, "filter_passes": 1, "cutoff_hz": 5.0,
+      "joints": [17 names],
+      "first_frame": {"source": "...", "ambiguous_limbs": ["l_leg", ...]},
+      "summary": {"frames", "failed_frames", "residual_mean_px", "residual_max_px",
+                  "flagged_frames"},
+      "flagged_frames": [{"frame": 41, "residual_max_px": 9.1, "jump_px": 7.9}, ...],
+      "frames": [
+        {"frame": 0, "ok": true, "message": "",
+         "residual_px": {joint: px or null},           # final (filtered) result
+         "df": {joint: {"total": .., "orientation": .., "position": .., "length": ..,
+                        "predictor_3d": .., "predictor_z": .., "leaf": ..,
+                        "translation": ..}}}          # the per-frame MTP solve
+      ]
+    }
+
+DF values are the weighted terms of the per-frame solve (before filtering), in px.
+A frame is *flagged* when its largest joint residual jumps by more than
+``JUMP_PX`` over the previous frame's: the mark of a limb flipping in depth.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..skeleton import JOINTS
+
+SCHEMA_VERSION = 1
+JUMP_PX = 4.0
+
+
+def _num(value: float) -> float | None:
+    value = float(value)
+    return round(value, 4) if math.isfinite(value) else None
+
+
+def flagged_frames(residuals: np.ndarray, jump_px: float = JUMP_PX) -> list[dict]:
+    """Return the frames whose largest joint residual (F, 17) jumps by more than ``jump_px``."""
+    with np.errstate(all="ignore"):
+        worst = np.where(np.isfinite(residuals).any(axis=1), np.nanmax(
+            np.where(np.isfinite(residuals), residuals, -np.inf), axis=1), np.nan)
+    jumps = np.diff(worst, prepend=worst[:1])
+    rows = np.flatnonzero(np.nan_to_num(jumps) > jump_px)
+    return [{"frame": int(k), "residual_max_px": _num(worst[k]), "jump_px": _num(jumps[k])}
+            for k in rows]
+
+
+def _frame_entry(k: int, final, raw) -> dict:
+    df = {}
+    for j, name in enumerate(JOINTS):
+        df[name] = {term: _num(values[j]) for term, values in raw.terms.items()}
+    return {"frame": k, "ok": bool(raw) and bool(final),
+            "message": "; ".join(m for m in (raw.message, final.message) if m),
+            "residual_px": {name: _num(v) for name, v in zip(JOINTS, final.residual_px)},
+            "df": df}
+
+
+def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame, fps: float,
+                 filter_passes: int, cutoff_hz: float, focal_px: float) -> dict:
+    """Return the report dict (schema in the module docstring)."""
+    residuals = np.array([f.residual_px for f in fits])
+    flagged = flagged_frames(residuals)
+    finite = residuals[np.isfinite(residuals)]
+    return {
+        "schema_version": SCHEMA_VERSION, "mode": mode, "weights": weights.to_dict(),
+        "fps": float(fps), "focal_px": float(focal_px), "filter_passes": int(filter_passes),
+        "cutoff_hz": float(cutoff_hz), "joints": list(JOINTS),
+        "first_frame": {"source": first_frame.source,
+                        "ambiguous_limbs": list(first_frame.ambiguous_limbs)},
+        "summary": {
+            "frames": len(fits),
+            "failed_frames": int(sum(1 for a, b in zip(fits, raw_fits) if not (a and b))),
+            "residual_mean_px": _num(finite.mean()) if finite.size else None,
+            "residual_max_px": _num(finite.max()) if finite.size else None,
+            "flagged_frames": len(flagged),
+        },
+        "flagged_frames": flagged,
+        "frames": [_frame_entry(k, f, r) for k, (f, r) in enumerate(zip(fits, raw_fits))],
+    }

@@ -1,0 +1,184 @@
+"""The frame loop of the MTP reconstructor: a Qt-free generator over frames."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from typing import Iterator
+
+import numpy as np
+
+from ..camera import Camera
+from ..kinematics import (euler_from_matrices, matrices_from_euler, matrices_from_rotvecs,
+                          rotvecs_from_matrices)
+from ..skeleton import JOINTS, Skeleton, limits_array
+from .deviation import FrameData
+from .solve import (COARSE_STEPS, SECOND_PASS_STEPS, FrameFit, Pose, check_mode, fk_pose,
+                    frame_fit, solve_posture)
+from .translate import translate_pelvis
+from .weights import DEFAULT_WEIGHTS, Weights
+
+MIN_LABELS = 4
+_LIMITS = limits_array()
+
+
+class InputError(ValueError):
+    """Reconstructor inputs of the wrong shape or meaning."""
+
+
+def check_inputs(points_2d: np.ndarray, confidence: np.ndarray, first_root: np.ndarray,
+                 first_rotations: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Return the inputs as float arrays; raise InputError naming a wrong shape."""
+    pts = np.asarray(points_2d, dtype=float)
+    conf = np.asarray(confidence, dtype=float)
+    root = np.asarray(first_root, dtype=float)
+    rot = np.asarray(first_rotations, dtype=float)
+    if pts.ndim != 3 or pts.shape[1:] != (len(JOINTS), 2) or pts.shape[0] == 0:
+        raise InputError(f"points_2d must have shape (F, 17, 2) with F >= 1, got {pts.shape}")
+    if conf.shape != pts.shape[:2]:
+        raise InputError(f"confidence must have shape {pts.shape[:2]}, got {conf.shape}")
+    if root.shape != (3,) or not root[2] > 0:
+        raise InputError(f"first_root must be (3,) in front of the camera (z > 0), got {root}")
+    if rot.shape != (len(JOINTS), 3):
+        raise InputError(f"first_rotations must be (17, 3) rotation vectors, got {rot.shape}")
+    return pts, conf, root, rot
+
+
+def frame_data(camera: Camera, points: np.ndarray, confidence: np.ndarray, root: np.ndarray,
+               targets: np.ndarray | None) -> FrameData:
+    """Return the FrameData of one frame; labels with confidence 0 or NaN are missing."""
+    visible = (confidence > 0) & np.isfinite(points).all(axis=1)
+    labels = np.where(visible[:, None], points, np.nan)
+    return FrameData(labels, visible, camera.focal_px, camera.cx, camera.cy, root, targets)
+
+
+def _relative_rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return rotation vectors (..., 3) of a^T b for matrices (..., 3, 3)."""
+    return rotvecs_from_matrices(np.swapaxes(a, -1, -2) @ b)
+
+
+def predict_pose(prev: Pose, prev2: Pose | None, gain: float, offsets: np.ndarray) -> Pose:
+    """Return the starting pose of frame K: K-1, plus ``gain`` times the last step."""
+    pose = prev.copy()
+    if prev2 is not None and gain > 0:
+        pose.root = prev.root + gain * (prev.root - prev2.root)
+        euler = prev.euler + gain * (prev.euler - prev2.euler)
+        pose.euler = np.clip(euler, _LIMITS[..., 0], _LIMITS[..., 1])
+        pose.local = matrices_from_euler(pose.euler)
+        step = _relative_rotvec(prev2.local[0], prev.local[0]) * gain
+        pose.local[0] = prev.local[0] @ matrices_from_rotvecs(step)
+    return fk_pose(pose, offsets)
+
+
+def first_pose(first_root: np.ndarray, first_rotations: np.ndarray, offsets: np.ndarray) -> Pose:
+    """Return the Pose of frame 0 from a root (3,) and rotation vectors (17, 3)."""
+    local = matrices_from_rotvecs(first_rotations)
+    return fk_pose(Pose(first_root.copy(), euler_from_matrices(local), local), offsets)
+
+
+class FrameSolver:
+    """Solves frame after frame, keeping the history the predictors need."""
+
+    def __init__(self, camera: Camera, skeleton: Skeleton, weights: Weights, mode: str):
+        self.camera, self.weights, self.mode = camera, weights, check_mode(mode)
+        self.offsets = skeleton.offsets
+        self.history: list[Pose] = []
+        self.depths: list[float] = []
+
+    def start(self, pose: Pose, points: np.ndarray, confidence: np.ndarray) -> FrameFit:
+        """Take ``pose`` as frame 0 and return its fit (evaluated, not solved)."""
+        self.history, self.depths = [pose], [float(pose.root[2])]
+        data = frame_data(self.camera, points, confidence, pose.root, None)
+        terms = solve_posture(pose.copy(), data, self.weights, self.offsets, (), False)
+        return frame_fit(pose, data, terms, 0.0)
+
+    def step(self, points: np.ndarray, confidence: np.ndarray) -> FrameFit:
+        """Solve the next frame from its labels (17, 2) and confidences (17,)."""
+        plus = self.mode == "mtp+"
+        prev = self.history[-1]
+        prev2 = self.history[-2] if len(self.history) > 1 else None
+        pose = predict_pose(prev, prev2, self.weights.velocity_gain if plus else 0.0,
+                            self.offsets)
+        targets = None if self.mode == "independent" else pose.positions - pose.root
+        data = frame_data(self.camera, points, confidence, pose.root.copy(), targets)
+        n_seen = int(data.visible.sum())
+        if n_seen < MIN_LABELS:
+            return self._keep(pose, data, f"only {n_seen} labels seen; the posture follows the trend")
+        terms, tdf, data = self._solve(pose, data, prev, COARSE_STEPS, plus)
+        if plus:
+            terms, tdf, data = self._solve(pose, data, prev, SECOND_PASS_STEPS, plus)
+        if not np.all(np.isfinite(pose.positions)) or pose.root[2] <= 0:
+            return self._keep(predict_pose(prev, None, 0.0, self.offsets), data,
+                              "the solve diverged; the previous posture is kept")
+        return self._accept(pose, data, terms, tdf)
+
+    def _solve(self, pose: Pose, data: FrameData, prev: Pose, steps: tuple[float, ...],
+               plus: bool) -> tuple[dict, float, FrameData]:
+        posture = pose.positions - pose.root
+        root, tdf = translate_pelvis(data, posture, prev.root, self.depths,
+                                     self.weights.w_depth_trend, self.mode != "independent")
+        pose.root = root
+        data = dataclasses.replace(data, root=root)
+        terms = solve_posture(pose, data, self.weights, self.offsets, steps, plus)
+        return terms, tdf, data
+
+    def _keep(self, pose: Pose, data: FrameData, message: str) -> FrameFit:
+        terms = solve_posture(pose.copy(), data, self.weights, self.offsets, (), False)
+        return self._accept(pose, data, terms, 0.0, message)
+
+    def _accept(self, pose: Pose, data: FrameData, terms: dict, tdf: float,
+                message: str = "") -> FrameFit:
+        self.history = self.history[-1:] + [pose]
+        self.depths.append(float(pose.root[2]))
+        return frame_fit(pose, data, terms, tdf, message)
+
+
+def iter_reconstruct(points_2d: np.ndarray, confidence: np.ndarray, *, camera: Camera,
+                     skeleton: Skeleton, first_root: np.ndarray, first_rotations: np.ndarray,
+                     weights: Weights | None = None, mode: str = "mtp",
+                     cancel: threading.Event | None = None) -> Iterator[tuple[int, FrameFit]]:
+    """Yield ``(frame_index, FrameFit)`` for every frame, solving them in order.
+
+    Parameters
+    ----------
+    points_2d : ndarray, shape (F, 17, 2), pixels, x right, y down; NaN where missing
+    confidence : ndarray, shape (F, 17); 0 marks a missing label
+    camera : Camera, the reconstructor's camera; its pose is ignored (identity): all
+        results are in camera coordinates (x right, y down, z forward, metres)
+    skeleton : Skeleton, bone lengths of the subject
+    first_root : ndarray (3,), pelvis position at frame 0, camera coordinates, metres
+    first_rotations : ndarray (17, 3), local rotation vectors at frame 0, radians; the
+        root's is relative to the camera axes
+    weights : Weights, default :data:`recon.mtp.weights.DEFAULT_WEIGHTS`
+    mode : "independent", "mtp" (the paper) or "mtp+"
+    cancel : threading.Event; when set, the generator stops before the next frame
+    """
+    pts, conf, root, rot = check_inputs(points_2d, confidence, first_root, first_rotations)
+    solver = FrameSolver(camera, skeleton, weights or DEFAULT_WEIGHTS, mode)
+    yield 0, solver.start(first_pose(root, rot, skeleton.offsets), pts[0], conf[0])
+    for k in range(1, pts.shape[0]):
+        if cancel is not None and cancel.is_set():
+            return
+        yield k, solver.step(pts[k], conf[k])
+
+
+REFINE_STEPS = (1.0, 0.5, 0.25)
+
+
+def refine_frame(camera: Camera, skeleton: Skeleton, weights: Weights, root: np.ndarray,
+                 rotations: np.ndarray, points: np.ndarray, confidence: np.ndarray,
+                 steps: tuple[float, ...] = REFINE_STEPS) -> FrameFit:
+    """Return a short re-solve of a filtered frame against its labels.
+
+    The predictors pull towards the filtered pose itself (weight ``w_refine_prior``),
+    so the re-solve only corrects what the filter moved off the labels.
+    """
+    pose = first_pose(np.asarray(root, float), np.asarray(rotations, float), skeleton.offsets)
+    targets = pose.positions - pose.root
+    pull = weights.replace(w_3d=weights.w_refine_prior, w_z=0.0)
+    data = frame_data(camera, points, confidence, pose.root.copy(), targets)
+    if int(data.visible.sum()) < MIN_LABELS:
+        terms = solve_posture(pose.copy(), data, pull, skeleton.offsets, (), False)
+        return frame_fit(pose, data, terms, 0.0, "too few labels to re-solve")
+    terms = solve_posture(pose, data, pull, skeleton.offsets, steps, False)
+    return frame_fit(pose, data, terms, 0.0)

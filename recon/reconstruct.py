@@ -1,0 +1,172 @@
+"""The reconstructor's high-level API: tracks in, a Motion (Y-up world) and a report out.
+
+``reconstruct`` runs the per-frame MTP solve (:mod:`recon.mtp.sequence`), then
+``filter_passes`` times: a zero-phase low-pass (:mod:`recon.mtp.filter`), the joint
+limits re-enforced and a short re-solve of every frame against its labels. The
+reconstructor works in camera coordinates (it never sees the camera pose); the
+Motion is turned into a Y-up world by :func:`world_from_camera`.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .camera import CAMERA_FROM_UPRIGHT, Camera
+from .kinematics import matrices_from_rotvecs, rotvecs_from_matrices
+from .motion import Motion
+from .mtp.filter import default_cutoff, filter_motion
+from .mtp.init import FirstFrame
+from .mtp.report import build_report
+from .mtp.sequence import iter_reconstruct, refine_frame
+from .mtp.solve import FrameFit, check_mode
+from .mtp.weights import DEFAULT_WEIGHTS, Weights
+from .skeleton import JOINT_INDEX, rest_positions
+from .tracks import Tracks
+
+__all__ = ["Reconstruction", "ReconstructionCancelled", "reconstruct", "iter_reconstruct",
+           "world_from_camera", "motion_in_world"]
+
+MAX_TILT_DEG = 35.0
+
+
+class ReconstructionCancelled(Exception):
+    """The cancel event was set; no result was produced."""
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """The result of :func:`reconstruct`.
+
+    Attributes
+    ----------
+    motion : Motion, Y-up world (ready for the BVH writer)
+    positions_camera : ndarray (F, 17, 3), camera coordinates, metres
+    fits : list of FrameFit, the final per-frame fits
+    report : dict, JSON-ready (see :mod:`recon.mtp.report`)
+    world_from_camera : ndarray (3, 3), rotation applied to go to the Y-up world
+    """
+
+    motion: Motion
+    positions_camera: np.ndarray = field(repr=False)
+    fits: list = field(repr=False)
+    report: dict = field(repr=False)
+    world_from_camera: np.ndarray = field(repr=False, default_factory=lambda: CAMERA_FROM_UPRIGHT)
+
+
+def _pitch_about_x(angle_rad: float) -> np.ndarray:
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def estimate_tilt(positions_camera: np.ndarray) -> float:
+    """Return the camera's downward pitch (radians) from the subject's median spine direction.
+
+    The camera is assumed to have no roll; people stand upright on average, so the
+    median direction from pelvis to neck is taken as "up". Clipped to +-35 degrees.
+    """
+    spine = positions_camera[:, JOINT_INDEX["neck"]] - positions_camera[:, 0]
+    up = np.median(spine / np.linalg.norm(spine, axis=1, keepdims=True), axis=0)
+    pitch = np.arctan2(-up[2], -up[1])
+    return float(np.clip(pitch, -np.radians(MAX_TILT_DEG), np.radians(MAX_TILT_DEG)))
+
+
+def world_from_camera(positions_camera: np.ndarray, estimate: bool = True) -> np.ndarray:
+    """Return the rotation (3, 3) from camera coordinates to a Y-up world facing the camera."""
+    tilt = estimate_tilt(positions_camera) if estimate else 0.0
+    return CAMERA_FROM_UPRIGHT @ _pitch_about_x(-tilt)
+
+
+def motion_in_world(skeleton, root_camera: np.ndarray, rotations_camera: np.ndarray,
+                    fps: float, rotation: np.ndarray) -> Motion:
+    """Return the Motion in a Y-up world: ``rotation`` applied, floor at y = 0.
+
+    The pelvis of frame 0 is put above the origin; the floor is placed under the
+    lowest ankles (their 2nd percentile over the clip).
+    """
+    rot = matrices_from_rotvecs(rotations_camera)
+    rot[:, 0] = rotation @ rot[:, 0]
+    root = root_camera @ rotation.T
+    world = Motion(skeleton, root, rotvecs_from_matrices(rot), fps)
+    pos = world.positions()
+    ankles = pos[:, [JOINT_INDEX["l_ankle"], JOINT_INDEX["r_ankle"]], 1].min(axis=1)
+    ankle_height = rest_positions(skeleton)[JOINT_INDEX["l_ankle"], 1]
+    shift = np.array([-root[0, 0], ankle_height - np.percentile(ankles, 2), -root[0, 2]])
+    return Motion(skeleton, root + shift, world.local_rotations, fps)
+
+
+def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights: Weights,
+               mode: str, cancel, progress, total_steps: int) -> list[FrameFit]:
+    fits = []
+    for k, fit in iter_reconstruct(tracks.points, tracks.confidence, camera=camera,
+                                   skeleton=first_frame.skeleton, first_root=first_frame.root,
+                                   first_rotations=first_frame.rotations, weights=weights,
+                                   mode=mode, cancel=cancel):
+        fits.append(fit)
+        if progress is not None:
+            progress(k, total_steps)
+    if len(fits) < tracks.n_frames:
+        raise ReconstructionCancelled("reconstruction cancelled")
+    return fits
+
+
+def _filter_pass(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
+                 weights: Weights, cutoff_hz: float, cancel, progress, done: int,
+                 total_steps: int) -> list[FrameFit]:
+    root = np.array([f.root for f in fits])
+    rot = np.array([f.rotations for f in fits])
+    valid = np.array([bool(f) for f in fits])
+    root_f, rot_f = filter_motion(root, rot, tracks.fps, cutoff_hz, valid)
+    out = []
+    for k in range(len(fits)):
+        if cancel is not None and cancel.is_set():
+            raise ReconstructionCancelled("reconstruction cancelled")
+        out.append(refine_frame(camera, first_frame.skeleton, weights, root_f[k], rot_f[k],
+                                tracks.points[k], tracks.confidence[k]))
+        if progress is not None:
+            progress(done + k, total_steps)
+    return out
+
+
+def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | None = None,
+                weights: Weights | None = None, mode: str = "mtp", filter_passes: int = 1,
+                cutoff_hz: float | None = None, cancel: threading.Event | None = None,
+                progress: Callable[[int, int], None] | None = None) -> Reconstruction:
+    """Return the 3D motion reconstructed from 2D tracks.
+
+    Parameters
+    ----------
+    tracks : Tracks, the 2D labels (px) of every frame
+    first_frame : FirstFrame, skeleton and posture of frame 0, camera coordinates
+    focal_px : float, the camera's focal length; default from a 60 degree field of view
+    weights : Weights, default the shipped ones
+    mode : "independent", "mtp" (the paper) or "mtp+"
+    filter_passes : int >= 0, low-pass + limits + re-solve rounds
+    cutoff_hz : float, the low-pass cut-off; default :func:`recon.mtp.filter.default_cutoff`
+    cancel : threading.Event; when set, raises ReconstructionCancelled
+    progress : callable(step, total) or None, called after each frame of each stage
+    """
+    check_mode(mode)
+    if filter_passes < 0:
+        raise ValueError(f"filter_passes must be 0 or more, got {filter_passes}")
+    weights = weights or DEFAULT_WEIGHTS
+    camera = Camera.default(tracks.width, tracks.height, focal_px=focal_px)
+    cutoff = default_cutoff(tracks.fps) if cutoff_hz is None else float(cutoff_hz)
+    n = tracks.n_frames
+    total_steps = n * (1 + filter_passes)
+    raw = _solve_all(tracks, camera, first_frame, weights, mode, cancel, progress, total_steps)
+    fits = raw
+    for p in range(filter_passes):
+        fits = _filter_pass(fits, tracks, camera, first_frame, weights, cutoff, cancel,
+                            progress, n * (p + 1), total_steps)
+    positions = np.array([f.positions for f in fits])
+    rotation = world_from_camera(positions)
+    motion = motion_in_world(first_frame.skeleton, np.array([f.root for f in fits]),
+                             np.array([f.rotations for f in fits]), tracks.fps, rotation)
+    report = build_report(fits, raw, mode=mode, weights=weights, first_frame=first_frame,
+                          fps=tracks.fps, filter_passes=filter_passes, cutoff_hz=cutoff,
+                          focal_px=camera.focal_px)
+    return Reconstruction(motion, positions, fits, report, rotation)

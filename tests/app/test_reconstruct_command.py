@@ -1,0 +1,51 @@
+"""``monocap reconstruct`` end to end on a generated clip."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from app import cli
+from app.commands import reconstruct as command
+from recon.tracks import Tracks, write_tracks
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recon"))
+from mtp_synthetic import make_clip  # noqa: E402
+
+
+def _scene(tmp_path):
+    clip = make_clip(12, seed=21, noise_px=0.5)
+    write_tracks(tmp_path / "t.csv", Tracks(clip.points_2d, clip.confidence, 640, 480, 20.0))
+    from recon.skeleton import JOINTS
+    (tmp_path / "f.json").write_text(json.dumps(
+        {"joints": list(JOINTS), "positions": clip.positions[0].tolist()}))
+    return clip
+
+
+def test_reconstruct_writes_bvh_report_and_positions(tmp_path, monkeypatch):
+    clip = _scene(tmp_path)
+    written = {}
+    monkeypatch.setattr(command, "bvh_writer", lambda: lambda path, motion, **kw:
+                        written.update(path=path, motion=motion, **kw))
+    code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
+                     "--first-frame-3d", str(tmp_path / "f.json"), "--focal-px",
+                     str(clip.camera.focal_px), "--report", str(tmp_path / "r.json"),
+                     "--positions-out", str(tmp_path / "p.csv"), "--units", "m"])
+    assert code == 0
+    assert written["motion"].n_frames == 12 and written["units"] == "m"
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert len(report["frames"]) == 12
+    lines = (tmp_path / "p.csv").read_text().splitlines()
+    assert lines[0].startswith("#") and "camera coordinates" in lines[0]
+    assert lines[1] == "frame,joint,x,y,z" and len(lines) == 2 + 12 * 17
+    z = float(lines[2].split(",")[4])
+    assert abs(z - clip.root[0, 2]) < 0.1
+
+
+def test_reconstruct_without_first_frame_is_a_clear_error(tmp_path, monkeypatch, capsys):
+    _scene(tmp_path)
+    monkeypatch.setattr(command, "bvh_writer", lambda: lambda *a, **k: None)
+    code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh")])
+    assert code == 2
+    assert "--first-frame" in capsys.readouterr().err

@@ -1,0 +1,77 @@
+"""First frame: pose file, 3D positions with a depth re-fit, auto-init."""
+
+import json
+
+import numpy as np
+import pytest
+
+from recon.camera import Camera
+from recon.mtp.init import (FirstFrameError, auto_init, first_frame_from_3d,
+                            first_frame_from_pose_file, write_pose_file)
+from recon.skeleton import JOINTS
+
+from .mtp_synthetic import make_clip
+
+
+def test_pose_file_round_trip(tmp_path):
+    clip = make_clip(2, seed=1)
+    write_pose_file(tmp_path / "p.json", clip.skeleton, clip.root[0], clip.rotations[0])
+    ff = first_frame_from_pose_file(tmp_path / "p.json")
+    assert np.allclose(ff.positions(), clip.positions[0], atol=1e-9)
+    data = json.loads((tmp_path / "p.json").read_text())
+    data["rotation_format"] = "euler_zxy_deg"
+    data["local_rotations"] = {n: [0.0, 0.0, 0.0] for n in JOINTS}
+    (tmp_path / "e.json").write_text(json.dumps(data))
+    assert np.allclose(first_frame_from_pose_file(tmp_path / "e.json").rotations, 0)
+
+
+def test_pose_file_errors(tmp_path):
+    with pytest.raises(FirstFrameError, match="does not exist"):
+        first_frame_from_pose_file(tmp_path / "none.json")
+    (tmp_path / "v.json").write_text(json.dumps({"schema_version": 7}))
+    with pytest.raises(FirstFrameError, match="schema_version"):
+        first_frame_from_pose_file(tmp_path / "v.json")
+
+
+def test_first_frame_from_3d_fits_posture_and_refits_depth(tmp_path):
+    clip = make_clip(2, seed=2, focal_px=600.0)
+    # The reconstructor assumes a focal 20 % longer: the subject must move away.
+    cam = Camera.default(focal_px=720.0)
+    path = tmp_path / "f.json"
+    order = list(reversed(JOINTS))
+    path.write_text(json.dumps({"joints": order, "positions":
+                                clip.positions[0][[JOINTS.index(n) for n in order]].tolist()}))
+    ff = first_frame_from_3d(path, clip.points_2d[0], cam)
+    rel = ff.positions() - ff.root
+    truth = clip.positions[0] - clip.root[0]
+    assert np.abs(rel - truth).max() < 0.03
+    assert ff.root[2] == pytest.approx(clip.root[0, 2] * 1.2, rel=0.03)
+    res = np.linalg.norm(cam.project(ff.positions()) - clip.points_2d[0], axis=1)
+    assert res.mean() < 2.0
+
+
+def test_first_frame_from_3d_rejects_wrong_names(tmp_path):
+    path = tmp_path / "f.json"
+    path.write_text(json.dumps({"joints": ["hips"] + list(JOINTS[1:]),
+                                "positions": np.ones((17, 3)).tolist()}))
+    with pytest.raises(FirstFrameError, match="hips"):
+        first_frame_from_3d(path, np.zeros((17, 2)), Camera.default())
+
+
+def test_auto_init_lands_near_the_truth_and_names_ambiguities():
+    clip = make_clip(8, seed=3, amplitude_deg=10)
+    ff = auto_init(clip.points_2d, clip.confidence, clip.camera, 1.75)
+    rel = ff.positions() - ff.root
+    truth = clip.positions[0] - clip.root[0]
+    torso = [0, 1, 2, 3, 4]
+    assert np.linalg.norm(rel[torso] - truth[torso], axis=1).mean() < 0.05
+    assert abs(ff.root[2] - clip.root[0, 2]) < 0.3
+    assert set(ff.ambiguous_limbs) <= {"l_arm", "r_arm", "l_leg", "r_leg"}
+
+
+def test_auto_init_needs_labels():
+    clip = make_clip(2, seed=4)
+    conf = clip.confidence.copy()
+    conf[0, :10] = 0
+    with pytest.raises(FirstFrameError, match="missing"):
+        auto_init(clip.points_2d, conf, clip.camera)

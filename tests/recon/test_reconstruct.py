@@ -1,0 +1,59 @@
+"""The high-level reconstruct(): filter passes, report, Y-up motion, cancellation."""
+
+import json
+import threading
+
+import numpy as np
+import pytest
+
+from recon.mtp.init import first_frame_from_3d
+from recon.reconstruct import ReconstructionCancelled, reconstruct
+from recon.skeleton import JOINT_INDEX
+from recon.tracks import Tracks
+
+from .mtp_synthetic import make_clip, mpjpe_mm
+
+
+@pytest.fixture(scope="module")
+def scene():
+    clip = make_clip(40, seed=11, noise_px=1.0)
+    tracks = Tracks(clip.points_2d, clip.confidence, 640, 480, clip.fps)
+    first = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
+    return clip, tracks, first
+
+
+def test_reconstruct_filters_and_reports(scene):
+    clip, tracks, first = scene
+    calls = []
+    rec = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+",
+                      filter_passes=1, progress=lambda k, n: calls.append((k, n)))
+    raw = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+",
+                      filter_passes=0)
+    jerk = lambda p: np.abs(np.diff(p, 2, axis=0)).mean()
+    assert jerk(rec.positions_camera) < jerk(raw.positions_camera)
+    assert mpjpe_mm(rec.positions_camera, clip.positions) < 90
+    assert calls[-1] == (79, 80)
+    report = json.loads(json.dumps(rec.report))
+    assert report["mode"] == "mtp+" and len(report["frames"]) == 40
+    assert set(report["frames"][3]["df"]["l_shoulder"]) >= {"leaf", "position", "total"}
+    assert report["summary"]["residual_mean_px"] < 3
+
+
+def test_motion_stands_upright_on_the_floor(scene):
+    clip, tracks, first = scene
+    rec = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, filter_passes=0)
+    pos = rec.motion.positions()
+    head, pelvis = pos[:, JOINT_INDEX["head"]], pos[:, 0]
+    assert np.all(head[:, 1] > pelvis[:, 1] + 0.4)
+    ankles = pos[:, [JOINT_INDEX["l_ankle"], JOINT_INDEX["r_ankle"]], 1].min(axis=1)
+    assert 0.0 < np.median(ankles) < 0.2
+    # Facing the camera: the subject's left (+X) is on the image's right, and the camera at +Z.
+    assert np.all(pos[:, JOINT_INDEX["l_shoulder"], 0] > pos[:, JOINT_INDEX["r_shoulder"], 0])
+
+
+def test_cancel_raises(scene):
+    clip, tracks, first = scene
+    cancel = threading.Event()
+    cancel.set()
+    with pytest.raises(ReconstructionCancelled):
+        reconstruct(tracks, first_frame=first, cancel=cancel)
