@@ -16,11 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.optimize import minimize
 
 from recon.camera import Camera
-from recon.kinematics import (euler_from_matrices, forward_kinematics, matrices_from_euler,
-                              matrices_from_rotvecs, rotvecs_from_matrices)
+from recon.kinematics import (euler_from_matrices, forward_kinematics, global_matrices,
+                              matrices_from_euler, matrices_from_rotvecs, rotvecs_from_matrices)
 from recon.skeleton import DOF_AXES, JOINTS, LIMITS_DEG, PARENTS, Skeleton, default_skeleton
 
 UPRIGHT_FACING_CAMERA_DEG = (180.0, 0.0, 0.0)
@@ -145,8 +144,9 @@ def drag_joint(pose: Pose, camera: Camera, joint: int, target_px: np.ndarray) ->
     """Return the pose with ``joint`` moved towards pixel ``target_px`` (2,).
 
     The pelvis translates parallel to the image at its depth. Any other joint is
-    reached by turning its parent within the parent's limits, staying as close as
-    possible to the current angles where the image leaves the turn undecided.
+    reached by turning its parent within the parent's limits (a coarse-to-fine grid
+    search, so a straight elbow, where the image gives no gradient, still bends),
+    staying close to the current angles where the image leaves the turn undecided.
     """
     target = np.asarray(target_px, dtype=float)
     if joint == 0:
@@ -159,25 +159,40 @@ def drag_joint(pose: Pose, camera: Camera, joint: int, target_px: np.ndarray) ->
         return pose
     start = pose.euler_deg[parent].copy()
     bounds = angle_bounds(parent)[axes]
+    child_at = _child_position_function(pose, parent, joint)
 
-    def cost(free: np.ndarray) -> float:
-        angles = start.copy()
-        angles[axes] = free
-        moved = pose.with_angles(parent, angles) if parent else _with_root_angles(pose, angles)
-        miss = moved.projected(camera)[joint] - target
+    def cost(free: np.ndarray) -> np.ndarray:  # (N, len(axes)) -> (N,)
+        angles = np.repeat(start[None], len(free), axis=0)
+        angles[:, axes] = free
+        miss = camera.project(child_at(angles)) - target
         # The small pull towards the start angles settles twist and depth, which the
-        # image cannot decide; 1e-4 px^2 per deg^2 keeps it far below a pixel of miss.
-        return float(miss @ miss + 1e-4 * np.sum((free - start[axes]) ** 2))
+        # image cannot decide; 1e-4 px^2 per deg^2 stays far below a pixel of miss.
+        return np.sum(miss ** 2, axis=1) + 1e-4 * np.sum((free - start[axes]) ** 2, axis=1)
 
-    # A coarse grid first: at a straight elbow or knee the image gives no gradient.
-    grid = np.stack(np.meshgrid(*[np.linspace(lo, hi, 13 if len(axes) == 1 else 5)
-                                  for lo, hi in bounds]), axis=-1).reshape(-1, len(axes))
-    candidates = np.vstack([start[axes], grid])
-    seed = candidates[int(np.argmin([cost(c) for c in candidates]))]
-    best = minimize(cost, seed, method="L-BFGS-B", bounds=bounds, options={"maxiter": 60})
+    first = 31 if len(axes) == 1 else 11
+    step = (bounds[:, 1] - bounds[:, 0]) / (first - 1)
+    ticks = [np.linspace(lo, hi, first) for lo, hi in bounds]
+    best = start[axes]
+    for level in range(7):
+        if level:  # each finer grid covers the error left by the one before
+            half = step * 0.75 * 0.4 ** (level - 1)
+            ticks = [np.linspace(b - h, b + h, 7) for b, h in zip(best, half)]
+        grid = np.stack(np.meshgrid(*ticks, indexing="ij"), axis=-1).reshape(-1, len(axes))
+        grid = np.clip(np.vstack([best, grid]), bounds[:, 0], bounds[:, 1])
+        best = grid[int(np.argmin(cost(grid)))]
     angles = start.copy()
-    angles[axes] = best.x
+    angles[axes] = best
     return pose.with_angles(parent, angles) if parent else _with_root_angles(pose, angles)
+
+
+def _child_position_function(pose: Pose, parent: int, joint: int):
+    """Return f(angles (N, 3) of ``parent``) -> positions (N, 3) of its child ``joint``."""
+    local = matrices_from_euler(pose.euler_deg)[None]
+    world = global_matrices(local)[0]
+    positions = forward_kinematics(pose.skeleton, pose.root_position[None], local)[0]
+    above = world[PARENTS[parent]] if parent else np.eye(3)
+    offset = pose.offsets[joint]
+    return lambda angles: positions[parent] + (above @ matrices_from_euler(angles) @ offset)
 
 
 def _with_root_angles(pose: Pose, angles: np.ndarray) -> Pose:

@@ -1,0 +1,98 @@
+"""The main window boots, quits, and a reopened project shows the work of the last session."""
+
+import numpy as np
+import pytest
+
+from app.cli import build_parser
+from app.gui.main_window import MainWindow
+from app.gui.posing import default_pose
+from app.gui.project import read_project
+from recon.skeleton import JOINT_INDEX
+
+from .gui_fakes import FakePipeline, write_video
+
+
+@pytest.fixture
+def config(tmp_path, monkeypatch):
+    folder = tmp_path / "config"
+    monkeypatch.setenv("MONOCAP_CONFIG_DIR", str(folder))
+    return folder
+
+
+def test_main_window_boots_on_a_video_and_quits(qtbot, tmp_path, config):
+    video = write_video(tmp_path / "clip.mp4")
+    window = MainWindow(pipeline=FakePipeline(), dialogs=False)
+    qtbot.addWidget(window)
+    assert window.open_path(video)
+    window.show()
+    qtbot.waitExposed(window)
+    assert window.frame_view.image.image.shape == (480, 640, 3)
+    assert window.frame_view.slider.maximum() == 11 and window.last_error is None
+    assert window.tabs.tabText(window.tabs.currentIndex()) == "2 Track"
+    window.close()
+    assert (tmp_path / "clip.monocap.json").is_file()
+
+
+def test_work_survives_a_restart(qtbot, tmp_path, config):
+    video = write_video(tmp_path / "clip.mp4")
+    first = MainWindow(pipeline=FakePipeline(), dialogs=False)
+    qtbot.addWidget(first)
+    first.open_path(video)
+    with qtbot.waitSignal(first.workspace.tracks_changed, timeout=5000):
+        first.track_panel.start()
+    first.tabs.setCurrentIndex(2)
+    first.pose_panel.select_joint(JOINT_INDEX["r_knee"])
+    first.pose_panel.sliders[0].setValue(70)
+    first.workspace.set_frame(0)
+    # no close(): a crash must not lose the pose, which was saved when it changed
+    second = MainWindow(pipeline=FakePipeline(), dialogs=False)
+    qtbot.addWidget(second)
+    from app.gui.project import recall_last_project
+    assert second.open_path(recall_last_project())
+    pose = second.model.project.pose
+    assert pose.euler_deg[JOINT_INDEX["r_knee"], 0] == pytest.approx(70)
+    assert second.workspace.tracks is not None and second.mode == "pose"
+    assert second.frame_view.pose.isVisible()
+    first.close()
+    second.close()
+
+
+def test_autosave_timer_writes_the_project(qtbot, tmp_path, config):
+    video = write_video(tmp_path / "clip.mp4")
+    window = MainWindow(pipeline=FakePipeline(), dialogs=False)
+    qtbot.addWidget(window)
+    window.open_path(video)
+    path = tmp_path / "clip.monocap.json"
+    path.unlink()
+    window.autosave_timer.setInterval(50)
+    qtbot.waitUntil(path.is_file, timeout=3000)
+    assert read_project(path).video_path == str(video.resolve())
+
+
+def test_errors_reach_the_operator_through_one_route(qtbot, tmp_path, config):
+    window = MainWindow(pipeline=FakePipeline(), dialogs=True)
+    qtbot.addWidget(window)
+    assert not window.open_path(tmp_path / "missing.mp4")
+    assert "does not exist" in window.last_error
+    assert window._error_box.isVisible() and "does not exist" in window._error_box.text()
+    assert "does not exist" in window.statusBar().currentMessage()
+    window.export_panel.export_to(tmp_path / "x.bvh")
+    assert "reconstruct first" in window.last_error
+
+
+def test_pose_tab_overlays_the_skeleton_on_frame_zero(qtbot, tmp_path, config):
+    window = MainWindow(pipeline=FakePipeline(), dialogs=False)
+    qtbot.addWidget(window)
+    window.open_path(write_video(tmp_path / "clip.mp4"))
+    window.workspace.set_frame(5)
+    window.tabs.setCurrentIndex(2)
+    assert window.workspace.frame_index == 0 and window.frame_view.pose.isVisible()
+    nodes = window.frame_view.pose.pos
+    assert np.allclose(nodes, default_pose().projected(window.workspace.camera))
+    window.tabs.setCurrentIndex(1)
+    assert not window.frame_view.pose.isVisible()
+
+
+def test_gui_command_is_registered_and_takes_a_path():
+    args = build_parser().parse_args(["gui", "clip.mp4"])
+    assert args.path == "clip.mp4" and callable(args.run)

@@ -1,0 +1,235 @@
+"""Each view built alone on a plain project model, driven as an operator would."""
+
+import numpy as np
+import pytest
+
+from app.gui.posing import default_pose
+from app.gui.project import Project, ProjectModel, read_project
+from app.gui.views.calibrate_panel import CalibratePanel
+from app.gui.views.export_panel import ExportPanel
+from app.gui.views.frame_view import FrameView
+from app.gui.views.plots import FramePlots
+from app.gui.views.pose_panel import PosePanel
+from app.gui.views.reconstruct_panel import ReconstructPanel
+from app.gui.views.review_view import ReviewView, orbit_camera, project_world
+from app.gui.views.track_panel import TrackPanel
+from app.gui.workspace import Workspace
+from recon.camera import Camera
+from recon.skeleton import JOINT_INDEX, JOINTS
+from recon.tracks import write_tracks
+
+from .gui_fakes import FakePipeline, generated_motion, review_of, tracks_of_pose, write_video
+
+
+@pytest.fixture
+def model(tmp_path):
+    video = write_video(tmp_path / "clip.mp4")
+    return ProjectModel(Project(video_path=str(video)), tmp_path / "clip.monocap.json")
+
+
+@pytest.fixture
+def workspace(model, qtbot):
+    errors = []
+    ws = Workspace(model, FakePipeline())
+    ws.error.connect(errors.append)
+    ws.errors = errors
+    return ws
+
+
+def test_frame_view_shows_frames_and_labels_at_their_pixels(qtbot, workspace):
+    view = FrameView()
+    qtbot.addWidget(view)
+    view.set_frame_count(workspace.n_frames)
+    rgb = workspace.frame_rgb(4)
+    view.show_image(rgb)
+    assert view.image.image.shape == (480, 640, 3)
+    red = np.flatnonzero(rgb[240, :, 0].astype(int) - rgb[240, :, 2] > 100)
+    assert abs(red.mean() - 140) <= 1.5  # RGB order: OpenCV's BGR was converted  # the disc of frame 4 is at x = 100 + 10 * 4
+    points = np.tile([[50.0, 60.0]], (17, 1))
+    conf = np.ones(17)
+    conf[3] = 0
+    view.show_labels(points, conf, np.full((17, 3), 200.0))
+    assert len(view.labels.data) == 16  # the missing label is not drawn
+    requested = []
+    view.frame_requested.connect(requested.append)
+    view.slider.setValue(7)
+    assert requested == [7] and view.spin.value() == 7
+
+
+def test_frame_view_click_gives_image_pixels(qtbot, workspace):
+    view = FrameView()
+    qtbot.addWidget(view)
+    view.show_image(workspace.frame_rgb(0))
+    clicks = []
+    view.image_clicked.connect(lambda x, y: clicks.append((x, y)))
+
+    class Click:
+        def __init__(self, scene_pos):
+            self._pos = scene_pos
+
+        def button(self):
+            from PySide6.QtCore import Qt
+            return Qt.MouseButton.LeftButton
+
+        def scenePos(self):  # noqa: N802 (pyqtgraph event API)
+            return self._pos
+    view.resize(800, 600)
+    view.view.setRange(xRange=(0, 640), yRange=(0, 480), padding=0)
+    from PySide6.QtCore import QPointF
+    view._on_scene_click(Click(view.view.mapViewToScene(QPointF(321.0, 100.0))))
+    assert np.allclose(clicks, [(321.0, 100.0)], atol=1e-6)
+
+
+def test_calibration_clicks_are_kept_in_the_project_and_derive_a_marker_set(qtbot, workspace, model):
+    panel = CalibratePanel(workspace)
+    qtbot.addWidget(panel)
+    workspace.set_frame(2)
+    for j, name in enumerate(JOINTS):
+        assert panel.current_joint == name  # each click picks the next joint
+        panel.add_click(10.0 + j, 20.0)
+    saved = read_project(model.path)
+    assert saved.calibration_frame == 2 and saved.calibration_points["head"] == (14.0, 20.0)
+    assert panel.derive_button.isEnabled()
+    panel.derive()
+    assert model.project.markers_path.endswith("markers.toml") and workspace.errors == []
+
+
+def test_calibration_refuses_to_derive_with_joints_missing(qtbot, workspace):
+    panel = CalibratePanel(workspace)
+    qtbot.addWidget(panel)
+    panel.add_click(5.0, 5.0)
+    panel.derive()
+    assert "missing" in workspace.errors[-1] and "waist" in workspace.errors[-1]
+
+
+def test_track_panel_runs_the_job_and_the_project_gets_the_tracks(qtbot, workspace, model):
+    panel = TrackPanel(workspace)
+    qtbot.addWidget(panel)
+    with qtbot.waitSignal(workspace.tracks_changed, timeout=5000):
+        panel.controls.start_button.click()
+        assert not panel.controls.start_button.isEnabled()  # the GUI keeps running meanwhile
+    assert model.project.tracks_path.endswith("tracks.csv")
+    assert workspace.tracks.n_frames == 12 and "100.0 % of labels detected" in panel.summary.text()
+    qtbot.waitUntil(lambda: panel.controls.start_button.isEnabled(), timeout=2000)
+
+
+def test_track_panel_cancel_leaves_no_tracks(qtbot, model):
+    ws = Workspace(model, FakePipeline(step_delay=0.05))
+    panel = TrackPanel(ws)
+    qtbot.addWidget(panel)
+    panel.controls.start_button.click()
+    qtbot.waitUntil(lambda: panel.controls.progress.value() >= 1, timeout=5000)
+    panel.controls.cancel_button.click()
+    qtbot.waitUntil(lambda: ws.runner.worker is None, timeout=5000)
+    assert model.project.tracks_path is None and "cancelled" in panel.controls.status.text()
+
+
+def test_pose_sliders_turn_the_joint_within_its_limits_and_autosave(qtbot, workspace, model):
+    panel = PosePanel(workspace)
+    qtbot.addWidget(panel)
+    elbow = JOINT_INDEX["l_elbow"]
+    panel.select_joint(elbow)
+    assert not panel.sliders[0].isEnabled() and panel.sliders[1].isEnabled()
+    assert (panel.sliders[1].minimum(), panel.sliders[1].maximum()) == (-135, 0)
+    panel.sliders[1].setValue(-60)
+    assert model.project.pose.euler_deg[elbow, 1] == pytest.approx(-60)
+    assert panel.spins[1].value() == pytest.approx(-60)
+    assert read_project(model.path).pose.euler_deg[elbow, 1] == pytest.approx(-60)
+    panel.spins[1].setValue(-500)  # the spin box stops at the limit
+    assert model.project.pose.euler_deg[elbow, 1] == pytest.approx(-135)
+
+
+def test_pose_drag_moves_the_joint_and_the_pose_file_is_written(qtbot, workspace, model):
+    panel = PosePanel(workspace)
+    qtbot.addWidget(panel)
+    camera = workspace.camera
+    goal = default_pose().with_angles(JOINT_INDEX["r_shoulder"], [0, 40, 50])
+    target = goal.projected(camera)[JOINT_INDEX["r_elbow"]]
+    panel.drag_to(JOINT_INDEX["r_elbow"], *target)
+    moved = model.project.pose.projected(camera)[JOINT_INDEX["r_elbow"]]
+    assert np.linalg.norm(moved - target) < 0.5
+    path = panel.write_pose_file()
+    assert model.project.pose_path == path and "write_pose_file" in workspace.pipeline.calls
+
+
+def test_pose_place_and_auto_pose_use_the_tracks(qtbot, workspace, model, tmp_path):
+    truth = default_pose().with_root([0.3, 0.1, 5.0])
+    write_tracks(tmp_path / "t.csv", tracks_of_pose(truth, workspace.camera))
+    model.update(tracks_path=str(tmp_path / "t.csv"))
+    panel = PosePanel(workspace)
+    qtbot.addWidget(panel)
+    panel.place_on_labels()
+    assert np.allclose(model.project.pose.root_position, truth.root_position, rtol=0.01)
+    panel.auto_pose()
+    assert model.project.pose.euler_deg[JOINT_INDEX["l_elbow"], 1] == pytest.approx(-45)
+    assert panel.spins[0].value() == pytest.approx(model.project.pose.euler_deg[0, 0])
+
+
+def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, tmp_path):
+    write_tracks(tmp_path / "t.csv", tracks_of_pose(default_pose(), workspace.camera))
+    model.update(tracks_path=str(tmp_path / "t.csv"), pose=default_pose())
+    panel = ReconstructPanel(workspace)
+    qtbot.addWidget(panel)
+    panel.mode_box.setCurrentIndex(panel.mode_box.findData("mtp"))
+    assert read_project(model.path).mode == "mtp"
+    with qtbot.waitSignal(workspace.review_changed, timeout=5000):
+        panel.controls.start_button.click()
+    assert model.project.reconstruction_path.endswith("reconstruction.npz")
+    x, y = panel.plots.mean_curve.getData()
+    assert len(x) == 12 and np.allclose(y, np.abs(np.sin(np.arange(12))))
+    assert list(panel.plots.failed.getData()[0]) == [3]
+    assert "1 could not be fitted" in panel.summary.text()
+
+
+def test_reconstruct_panel_asks_for_the_missing_step(qtbot, workspace):
+    panel = ReconstructPanel(workspace)
+    qtbot.addWidget(panel)
+    panel.start()
+    assert "track the video first" in workspace.errors[-1]
+
+
+def test_plot_cursor_moves_the_frame(qtbot):
+    plots = FramePlots()
+    qtbot.addWidget(plots)
+    plots.show_review(review_of(generated_motion(), Camera.default()))
+    asked = []
+    plots.frame_requested.connect(asked.append)
+    plots.cursors[0].setValue(5.2)
+    assert asked[-1] == 5 and plots.cursors[1].value() == 5
+
+
+def test_orbit_camera_sees_the_subject_from_the_chosen_side():
+    skeleton_front = np.array([[0.0, 1.0, 0.0], [0.3, 1.0, 0.0]])  # pelvis, a point to its left (+X)
+    front = project_world(orbit_camera(skeleton_front[0], 4.0, 0, 0), skeleton_front)
+    back = project_world(orbit_camera(skeleton_front[0], 4.0, 180, 0), skeleton_front)
+    assert front[1, 0] > front[0, 0]  # seen from the front, the subject's left is on the right
+    assert back[1, 0] < back[0, 0]
+    above = project_world(orbit_camera(skeleton_front[0], 4.0, 0, 60), np.array([[0, 1, 0.5]]))
+    assert above[0, 1] > 300  # seen from above, a point in front of the subject is lower
+
+
+def test_review_view_draws_the_frame_from_the_sliders(qtbot, workspace):
+    view = ReviewView(workspace)
+    qtbot.addWidget(view)
+    assert "No reconstruction" in view.info.text()
+    workspace.review = review_of(generated_motion(), workspace.camera)
+    workspace.review_changed.emit()
+    x0, _ = view.bones.getData()
+    view.azimuth.setValue(120)
+    x1, _ = view.bones.getData()
+    assert len(x0) == 32 and not np.allclose(x0, x1)
+    workspace.set_frame(11)
+    assert "frame 11" in view.info.text()
+
+
+def test_export_panel_writes_bvh_with_the_chosen_units(qtbot, workspace, model, tmp_path):
+    panel = ExportPanel(workspace)
+    qtbot.addWidget(panel)
+    assert not panel.export_button.isEnabled()
+    workspace.review = review_of(generated_motion(), workspace.camera)
+    workspace.review_changed.emit()
+    panel.units_box.setCurrentIndex(panel.units_box.findData("m"))
+    panel.names_box.setCurrentIndex(panel.names_box.findData("monocap"))
+    written = panel.export_to(tmp_path / "out.bvh")
+    assert (tmp_path / "out.bvh").read_text() == "HIERARCHY 12 m monocap\n"
+    assert read_project(model.path).bvh_path == written and read_project(model.path).bvh_units == "m"

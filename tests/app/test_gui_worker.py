@@ -1,0 +1,126 @@
+"""The generic worker runs a Qt-free generator in a thread: progress, result, failure, cancel."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from app.gui.pipeline import Progress, ReviewData, progress_from_callback
+from app.gui.workers import Worker
+
+from .gui_fakes import generated_motion, review_of
+from recon.camera import Camera
+
+
+def counting_job(n, seen_cancel=None):
+    def job(cancel):
+        total = 0
+        for k in range(n):
+            total += k
+            yield Progress(k + 1, n, f"step {k}")
+        return total
+    return job
+
+
+def test_worker_reports_progress_and_the_result(qtbot):
+    worker = Worker(counting_job(50))
+    progress = []
+    worker.progress.connect(lambda done, total, msg: progress.append((done, total)))
+    with qtbot.waitSignal(worker.finished, timeout=5000) as result:
+        worker.start()
+    assert result.args == [sum(range(50))]
+    assert progress and progress[-1] == (50, 50)  # the last step is always reported
+    assert all(t == 50 for _, t in progress)
+    assert worker.wait(2000) and not worker.running
+
+
+def test_worker_honours_cancel_and_the_generator_is_closed(qtbot):
+    started, closed = threading.Event(), threading.Event()
+
+    def endless(cancel):
+        try:
+            k = 0
+            while True:
+                started.set()
+                k += 1
+                threading.Event().wait(0.002)
+                yield Progress(k, 0)
+        finally:
+            closed.set()
+
+    worker = Worker(endless)
+    finished = []
+    worker.finished.connect(finished.append)
+    with qtbot.waitSignal(worker.cancelled, timeout=5000):
+        worker.start()
+        assert started.wait(5)
+        worker.cancel()
+    assert closed.is_set() and finished == []
+
+
+def test_worker_turns_an_error_into_a_failure_message(qtbot):
+    def broken(cancel):
+        yield Progress(1, 2)
+        raise ValueError("frame 3 of clip.mp4 could not be decoded")
+
+    worker = Worker(broken)
+    with qtbot.waitSignal(worker.failed, timeout=5000) as failure:
+        worker.start()
+    assert failure.args == ["frame 3 of clip.mp4 could not be decoded"]
+
+
+def test_worker_names_a_bug_as_an_internal_error(qtbot):
+    def buggy(cancel):
+        yield Progress(0, 1)
+        return 1 / 0
+
+    worker = Worker(buggy)
+    with qtbot.waitSignal(worker.failed, timeout=5000) as failure:
+        worker.start()
+    assert failure.args[0].startswith("internal error: ZeroDivisionError")
+
+
+def test_progress_from_callback_relays_progress_result_and_errors():
+    def solve(n, progress, cancel):
+        for k in range(n):
+            progress(k + 1, n)
+        return "solved"
+
+    gen = progress_from_callback(solve, threading.Event(), n=5)
+    steps = []
+    with pytest.raises(StopIteration) as stop:
+        while True:
+            steps.append(next(gen))
+    assert [s.done for s in steps] == [1, 2, 3, 4, 5] and stop.value.value == "solved"
+
+    def fails(progress, cancel):
+        raise ValueError("no first frame")
+    with pytest.raises(ValueError, match="no first frame"):
+        list(progress_from_callback(fails, threading.Event()))
+
+
+def test_closing_a_callback_job_cancels_the_function():
+    stopped = threading.Event()
+
+    def slow(progress, cancel):
+        k = 0
+        while not cancel.is_set():
+            k += 1
+            progress(k, 0)
+            threading.Event().wait(0.001)
+        stopped.set()
+
+    cancel = threading.Event()
+    gen = progress_from_callback(slow, cancel)
+    next(gen)
+    gen.close()
+    assert cancel.is_set() and stopped.is_set()
+
+
+def test_review_data_round_trip(tmp_path):
+    review = review_of(generated_motion(), Camera.default())
+    review.save(tmp_path / "r.npz")
+    again = ReviewData.load(tmp_path / "r.npz")
+    assert np.allclose(again.positions_world(), review.positions_world())
+    assert np.array_equal(again.ok, review.ok)
+    assert [p.name for p in tmp_path.iterdir()] == ["r.npz"]
