@@ -20,8 +20,8 @@ from typing import Iterator
 
 import numpy as np
 
-from .render_body import (ALBEDO_BGR, JOINT_SURFACE_RADIUS_M, N_JOINTS, DepthBuffer, pixel_rays,
-                          rasterize_spheres, ray_sphere_depth, spheres_for_pose)
+from .render_body import (ALBEDO_BGR, JOINT_SURFACE_RADIUS_M, N_JOINTS, DepthBuffer, Spheres,
+                          pixel_rays, rasterize_spheres, ray_sphere_depth, spheres_for_pose)
 from .render_scene import (Lighting, contact_shadow, lighting_at, render_room,
                            room_for_positions, sensor, SensorNoise, shade_room, vignette)
 from .render_video import RenderCancelled
@@ -29,6 +29,7 @@ from .render_video import RenderCancelled
 LABEL_RADIUS_M = 0.038
 """Label disc radius, metres: 5-8 px at the 3-4.5 m of a full-body shot."""
 OCCLUSION_MARGIN_M = 0.04
+LOCAL_REACH = 2.5
 SUPERSAMPLE = 4
 
 
@@ -71,12 +72,26 @@ def project(points: np.ndarray, focal_px: float, cx: float, cy: float) -> np.nda
     return np.array([cx, cy]) + focal_px * points[..., :2] / points[..., 2:3]
 
 
-def label_depths(positions: np.ndarray) -> np.ndarray:
-    """Return the camera z (17,) of each label: where its centre ray meets the body
-    surface around its joint (:data:`~tracking.render_body.JOINT_SURFACE_RADIUS_M`)."""
+def label_depths(positions: np.ndarray, spheres: Spheres) -> np.ndarray:
+    """Return the camera z (17,) of each label: where its centre ray first meets the
+    body near its joint.
+
+    "Near" is within :data:`LOCAL_REACH` times the joint's surface radius
+    (:data:`~tracking.render_body.JOINT_SURFACE_RADIUS_M`): the label lies on the
+    surface of the joint's own neighbourhood, which cannot hide it, while farther
+    parts of the body (even of the same limb) can.
+    """
     rays = positions / np.linalg.norm(positions, axis=1, keepdims=True)
-    return np.array([ray_sphere_depth(r, c, rad)
-                     for r, c, rad in zip(rays, positions, JOINT_SURFACE_RADIUS_M)])
+    b = rays @ spheres.centres.T
+    disc = b * b - (np.sum(spheres.centres ** 2, axis=1) - spheres.radii ** 2)[None, :]
+    with np.errstate(invalid="ignore"):
+        z = (b - np.sqrt(disc)) * rays[:, 2:3]
+    reach = LOCAL_REACH * JOINT_SURFACE_RADIUS_M[:, None]
+    near = np.linalg.norm(spheres.centres[None] - positions[:, None], axis=2) < reach
+    z = np.where(near & (disc > 0), z, np.inf).min(axis=1)
+    own = np.array([ray_sphere_depth(r, c, rad)
+                    for r, c, rad in zip(rays, positions, JOINT_SURFACE_RADIUS_M)])
+    return np.minimum(z, own)
 
 
 def _shade_body(image: np.ndarray, buf: DepthBuffer, light: Lighting) -> None:
@@ -121,16 +136,19 @@ def _draw_labels(image: np.ndarray, buf: DepthBuffer, points_2d: np.ndarray,
         view += coverage[..., None] * (colours[j] * shade).astype(np.float32)
 
 
-def visible_labels(points_2d: np.ndarray, depths: np.ndarray, buf: DepthBuffer,
-                   margin: float) -> np.ndarray:
-    """Return which labels (17,) bool are in the image and not covered by the body."""
+def visible_labels(points_2d: np.ndarray, depths: np.ndarray, radii_px: np.ndarray,
+                   buf: DepthBuffer, margin: float) -> np.ndarray:
+    """Return which labels (17,) bool are in the image, not covered by the body and
+    not covered by a nearer label's disc."""
     height, width = buf.depth.shape
     visible = np.zeros(N_JOINTS, bool)
     for j, (u, v) in enumerate(points_2d):
         col, row = int(round(u)), int(round(v))
         if 0 <= col < width and 0 <= row < height:
             visible[j] = buf.depth[row, col] >= depths[j] - margin
-    return visible
+    gap = np.linalg.norm(points_2d[:, None] - points_2d[None], axis=2)
+    covers = (gap < radii_px[None, :]) & (depths[None, :] < depths[:, None])
+    return visible & ~covers.any(axis=1)
 
 
 def _subframe_times(frame: int, subframes: int, shutter: float) -> np.ndarray:
@@ -205,8 +223,9 @@ def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float,
         times = _subframe_times(frame, subframes, shutter)
         for k, time in enumerate(times):
             pose = _pose_at(p, time)
-            buf = rasterize_spheres(spheres_for_pose(pose), rays, focal_px, cx, cy)
-            depths = label_depths(pose)
+            spheres = spheres_for_pose(pose)
+            buf = rasterize_spheres(spheres, rays, focal_px, cx, cy)
+            depths = label_depths(pose, spheres)
             pts = project(pose, focal_px, cx, cy)
             image = background.copy()
             _shade_body(image, buf, light)
@@ -215,6 +234,7 @@ def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float,
             total += image
             if k == len(times) // 2:
                 # With an odd number of sub-frames the middle one is the frame's instant.
-                visible = visible_labels(pts, depths, buf, occlusion_margin_m)
+                radii_px = focal_px * LABEL_RADIUS_M / pose[:, 2]
+                visible = visible_labels(pts, depths, radii_px, buf, occlusion_margin_m)
         frame_bgr = sensor(total / subframes * falloff, noise, noise_dn)
         yield frame_bgr, visible, project(p[frame], focal_px, cx, cy)
