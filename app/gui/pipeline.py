@@ -133,8 +133,10 @@ def progress_from_callback(func: Callable, cancel: threading.Event, total_hint: 
 
     helper = threading.Thread(target=target, name="monocap-job", daemon=True)
     helper.start()
+    last = Progress(0, total_hint)
     try:
         while (item := updates.get()) is not finished:
+            last = item
             yield item
     finally:
         cancel_on_exit = "result" not in outcome and "error" not in outcome
@@ -143,6 +145,8 @@ def progress_from_callback(func: Callable, cancel: threading.Event, total_hint: 
         helper.join()
     if "error" in outcome:
         raise outcome["error"]
+    if last.done < last.total:  # some functions count steps from 0: show them complete
+        yield Progress(last.total, last.total)
     return outcome["result"]
 
 
@@ -202,9 +206,8 @@ class Pipeline:
 
     def write_pose_file(self, path: str | os.PathLike, pose: Pose) -> str:
         """Write the pose file the reconstructor reads (``--first-frame``); return its path."""
-        from recon.mtp import init
-        init.write_pose_file(path, skeleton=pose.skeleton, root_position=pose.root_position,
-                             local_rotations=pose.rotvecs())
+        from recon.mtp.init import write_pose_file
+        write_pose_file(path, pose.skeleton, pose.root_position, pose.rotvecs())
         return os.fspath(path)
 
     # --- reconstruction --------------------------------------------------------------
@@ -220,10 +223,13 @@ class Pipeline:
                       "focal_px": focal_px}
             if mode:
                 kwargs["mode"] = mode
-            rec = yield from progress_from_callback(reconstruct, cancel, tracks.n_frames,
-                                                    tracks=tracks, **kwargs)
-            if cancel.is_set():
-                return None
+            try:
+                rec = yield from progress_from_callback(reconstruct, cancel, tracks.n_frames,
+                                                        tracks=tracks, **kwargs)
+            except Exception:
+                if cancel.is_set():  # ReconstructionCancelled: the operator asked for it
+                    return None
+                raise
             review = review_from_reconstruction(rec)
             review.save(out_path)
             write_text_atomic(report_path, json.dumps(rec.report, default=_json_default) + "\n")
@@ -248,11 +254,14 @@ class Pipeline:
 
 
 def pose_from_first_frame(first) -> Pose:
-    """Return the GUI pose of a :class:`recon.mtp.init.FirstFrame`."""
-    skeleton = getattr(first, "skeleton")
-    root = np.asarray(getattr(first, "root", getattr(first, "root_position", None)))
-    rotations = np.asarray(getattr(first, "rotations", getattr(first, "local_rotations", None)))
-    return pose_from_rotvecs(skeleton.offsets, root, rotations)
+    """Return the GUI pose of a :class:`recon.mtp.init.FirstFrame`.
+
+    The skeleton keeps the bone lengths and takes the default bone directions,
+    because that is what a pose file stores and the reconstructor reads back.
+    """
+    from recon.mtp.init import skeleton_from_bone_lengths
+    skeleton = skeleton_from_bone_lengths(first.skeleton.bone_lengths)
+    return pose_from_rotvecs(skeleton.offsets, first.root, first.rotations)
 
 
 def review_from_reconstruction(rec) -> ReviewData:
@@ -270,7 +279,7 @@ def review_from_reconstruction(rec) -> ReviewData:
 
 
 def _frame_deviation(fit) -> float:
-    terms = getattr(fit, "df", None) or getattr(fit, "df_terms", None) or {}
+    terms = getattr(fit, "terms", None) or {}
     if "total" in terms:
         return float(np.nansum(terms["total"]))
     if not terms:

@@ -34,15 +34,23 @@ class _Runner(QObject):
     def run(self) -> None:
         try:
             result = self._drive(self._job(self._cancel))
-        except (ValueError, OSError) as exc:
-            self.failed.emit(str(exc))
-        except Exception as exc:  # a bug, not the operator's doing: show where it happened
-            self.failed.emit(f"internal error: {exc!r}\n\n{traceback.format_exc(limit=6)}")
+        except Exception as exc:
+            if self._cancel.is_set():  # a job may stop by raising once cancelled
+                self.cancelled.emit()
+            else:
+                self._report(exc)
         else:
             if self._cancel.is_set():
                 self.cancelled.emit()
             else:
                 self.finished.emit(result)
+
+    def _report(self, exc: Exception) -> None:
+        if isinstance(exc, (ValueError, OSError)):
+            self.failed.emit(str(exc))
+        else:  # a bug, not the operator's doing: show where it happened
+            trace = "".join(traceback.format_exception(exc, limit=-6))
+            self.failed.emit(f"internal error: {exc!r}\n\n{trace}")
 
     def _drive(self, generator):
         last = 0.0

@@ -1,0 +1,96 @@
+"""The GUI's adapter against the real recon: pose file, reconstruction job, BVH export."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from app.gui.pipeline import Pipeline, ReviewData, pose_from_first_frame
+from app.gui.posing import default_pose
+from recon.bvh import read_bvh
+from recon.camera import Camera
+from recon.mtp.init import first_frame_from_pose_file
+from recon.skeleton import JOINT_INDEX, JOINTS
+from recon.tracks import Tracks, write_tracks
+
+CAMERA = Camera.default()
+
+
+def walking_poses(n_frames: int, seed: int = 0):
+    """Return poses of a subject 4.5 m away swinging the arms and a knee, frame by frame."""
+    rng = np.random.default_rng(seed)
+    base = default_pose().with_root([0.1, 0.05, 4.5])
+    base = base.with_angles(JOINT_INDEX["l_shoulder"], [0, 0, -60])
+    base = base.with_angles(JOINT_INDEX["r_shoulder"], [0, 0, 60])
+    phase = rng.uniform(0, 1)
+    poses = []
+    for k in range(n_frames):
+        s = np.sin(0.3 * k + phase)
+        pose = base.with_angles(JOINT_INDEX["l_elbow"], [0, -30 - 20 * s, 0])
+        pose = pose.with_angles(JOINT_INDEX["r_knee"], [25 + 15 * s, 0, 0])
+        poses.append(pose.with_root(base.root_position + [0.01 * k, 0, 0]))
+    return poses
+
+
+def run_job(job):
+    generator, steps = job(threading.Event()), []
+    try:
+        while True:
+            steps.append(next(generator))
+    except StopIteration as stop:
+        return stop.value, steps
+
+
+def test_pose_file_written_by_the_gui_is_the_pose_the_reconstructor_reads(tmp_path):
+    pose = walking_poses(1)[0]
+    Pipeline().write_pose_file(tmp_path / "pose.json", pose)
+    first = first_frame_from_pose_file(tmp_path / "pose.json")
+    assert np.allclose(first.positions(), pose.positions(), atol=1e-9)
+    assert np.allclose(pose_from_first_frame(first).positions(), pose.positions(), atol=1e-9)
+
+
+def test_reconstruction_job_recovers_a_known_motion_and_exports_it(tmp_path):
+    poses = walking_poses(16)
+    truth = np.array([p.positions() for p in poses])
+    tracks = Tracks(CAMERA.project(truth), np.ones((16, len(JOINTS))), 640, 480, 20.0)
+    write_tracks(tmp_path / "tracks.csv", tracks)
+    pipeline = Pipeline()
+    pipeline.write_pose_file(tmp_path / "pose.json", poses[0])
+    job = pipeline.reconstruct_job(str(tmp_path / "tracks.csv"), str(tmp_path / "pose.json"),
+                                   None, None, tmp_path / "rec.npz", tmp_path / "report.json")
+    review, steps = run_job(job)
+    assert steps and steps[-1].done == steps[-1].total
+    error_mm = 1000 * np.linalg.norm(review.positions_camera - truth, axis=2)
+    # Frame 0 is the operator's pose, so it must come back exactly; the later frames
+    # test the reconstructor itself, here only that nothing is mirrored or misplaced.
+    assert error_mm[0].max() < 5 and np.nanmean(error_mm) < 100
+    assert np.nanmean(review.residual_px) < 2 and np.all(np.isfinite(review.deviation))
+    again = ReviewData.load(tmp_path / "rec.npz")
+    assert np.allclose(again.positions_world(), review.positions_world())
+    assert (tmp_path / "report.json").stat().st_size > 0
+    pipeline.export_bvh(tmp_path / "out.bvh", review.motion, "cm", "monocap")
+    data = read_bvh(tmp_path / "out.bvh")
+    assert set(data.names) == set(JOINTS) and data.motion.shape[0] == 16
+
+
+def test_cancelled_reconstruction_returns_nothing(tmp_path):
+    poses = walking_poses(40)
+    truth = np.array([p.positions() for p in poses])
+    write_tracks(tmp_path / "tracks.csv",
+                 Tracks(CAMERA.project(truth), np.ones((40, 17)), 640, 480, 20.0))
+    Pipeline().write_pose_file(tmp_path / "pose.json", poses[0])
+    job = Pipeline().reconstruct_job(str(tmp_path / "tracks.csv"), str(tmp_path / "pose.json"),
+                                     None, None, tmp_path / "rec.npz", tmp_path / "report.json")
+    cancel = threading.Event()
+    generator = job(cancel)
+    next(generator)
+    cancel.set()
+    with pytest.raises(StopIteration) as stop:
+        while True:
+            next(generator)
+    assert stop.value.value is None and not (tmp_path / "rec.npz").exists()
+
+
+def test_name_presets_come_from_the_bvh_writer():
+    presets = Pipeline().bvh_name_presets()
+    assert presets[0] == "conventional" and "monocap" in presets
