@@ -185,15 +185,21 @@ class Pipeline:
         """Return a job that tracks the video's labels and writes the tracks CSV."""
         def job(cancel: threading.Event):
             from tracking.markers import load_markers
-            from tracking.tracker import track_video
+            from tracking.tracker import finish_tracks, iter_track
+            from tracking.video import read_video_info
             markers = load_markers(markers_path)
-            result = yield from progress_from_callback(
-                track_video, cancel, video_path=video_path, markers=markers, max_gap=max_gap)
+            info = read_video_info(video_path)
+            total = info.frame_count
+            detections = []
+            for index, found in iter_track(video_path, markers, max_gap, cancel):
+                detections.append(found)
+                yield Progress(index + 1, max(total, index + 1),
+                               f"frame {index + 1} of {total}")
             if cancel.is_set():
                 return None
-            tracks = Tracks(result.points, result.confidence, result.width, result.height,
-                            result.fps)
-            write_tracks(out_path, tracks)
+            yield Progress(total, total, "filling gaps")
+            result = finish_tracks(detections, info, markers.joints, max_gap)
+            write_tracks(out_path, tracks_in_canonical_order(result))
             return os.fspath(out_path)
         return job
 
@@ -251,6 +257,17 @@ class Pipeline:
         from recon.bvh_write import write_bvh
         write_bvh(path, motion, units=units, names=names)
         return os.fspath(path)
+
+
+def tracks_in_canonical_order(result) -> Tracks:
+    """Return a :class:`tracking.tracker.TrackResult` as recon's Tracks, joints in JOINTS order."""
+    missing = [name for name in JOINTS if name not in result.joints]
+    if missing:
+        raise PipelineError(f"the marker set has no label for {', '.join(missing)}; "
+                            "calibrate every joint or use the default marker set")
+    order = [list(result.joints).index(name) for name in JOINTS]
+    return Tracks(result.points[:, order], result.confidence[:, order], result.width,
+                  result.height, result.fps)
 
 
 def pose_from_first_frame(first) -> Pose:

@@ -11,7 +11,7 @@ from recon.bvh import read_bvh
 from recon.camera import Camera
 from recon.mtp.init import first_frame_from_pose_file
 from recon.skeleton import JOINT_INDEX, JOINTS
-from recon.tracks import Tracks, write_tracks
+from recon.tracks import Tracks, read_tracks, write_tracks
 
 CAMERA = Camera.default()
 
@@ -94,3 +94,38 @@ def test_cancelled_reconstruction_returns_nothing(tmp_path):
 def test_name_presets_come_from_the_bvh_writer():
     presets = Pipeline().bvh_name_presets()
     assert presets[0] == "conventional" and "monocap" in presets
+
+
+def disc_video(path, n_frames=20):
+    """Write a video of the default labels on a 2D stick figure; return the true centres."""
+    from tracking.markers import load_markers
+    from tracking.synthetic import figure_positions, write_disc_video
+    markers = load_markers()
+    centres = figure_positions(markers.joints, n_frames, seed=3)
+    colours = np.array([markers.display_bgr(name) for name in markers.joints])
+    write_disc_video(path, centres, colours, radius=7.0, seed=3)
+    return centres
+
+
+def test_tracking_job_writes_the_tracks_of_a_label_video(tmp_path):
+    centres = disc_video(tmp_path / "clip.mp4")
+    job = Pipeline().track_job(str(tmp_path / "clip.mp4"), None, tmp_path / "tracks.csv")
+    written, steps = run_job(job)
+    assert written == str(tmp_path / "tracks.csv")
+    assert steps[0].total == 20 and steps[-1].done == 20
+    tracks = read_tracks(tmp_path / "tracks.csv")
+    error = np.linalg.norm(tracks.points - centres, axis=2)
+    assert tracks.n_frames == 20 and np.nanmedian(error) < 1.0
+
+
+def test_tracking_job_stops_when_cancelled(tmp_path):
+    disc_video(tmp_path / "clip.mp4")
+    job = Pipeline().track_job(str(tmp_path / "clip.mp4"), None, tmp_path / "tracks.csv")
+    cancel = threading.Event()
+    generator = job(cancel)
+    next(generator)
+    cancel.set()
+    with pytest.raises(StopIteration) as stop:
+        while True:
+            next(generator)
+    assert stop.value.value is None and not (tmp_path / "tracks.csv").exists()
