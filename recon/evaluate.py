@@ -291,6 +291,11 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
 )
 
 
+SHORT_NAMES = {"residual_2d_mean_px": "2Dmean", "residual_2d_max_px": "2Dmax",
+               "mpjpe_mm": "MPJPE", "pa_mpjpe_mm": "PA", "flip_rate": "flips",
+               "jitter_ratio": "jitter"}
+
+
 def _cell(fmt: str, value: float) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "-"
@@ -305,8 +310,8 @@ def format_table(title: str, rows: list[RunResult], *, show_targets: bool = Fals
         cells = [r.mode, r.init] + [_cell(fmt, r.metrics.get(key, float("nan")))
                                     for _, key, fmt in COLUMNS] + [f"{r.seconds:.1f}"]
         if show_targets:
-            missed = target_misses(r)
-            cells.append("met" if not missed else "missed: " + ", ".join(missed))
+            missed = [SHORT_NAMES[k] for k in target_misses(r)]
+            cells.append("all met" if not missed else "missed " + ",".join(missed))
         body.append(cells)
     widths = [max(len(str(x)) for x in col) for col in zip(head, *body)]
     lines = [title, "  ".join(h.rjust(w) for h, w in zip(head, widths))]

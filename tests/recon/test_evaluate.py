@@ -161,3 +161,25 @@ def test_targets_are_judged_per_init():
 def test_unknown_modes_are_rejected_with_the_choices():
     with pytest.raises(EvaluationError, match="independent, mtp, mtp\\+"):
         EvalConditions(modes=("paper",))
+
+
+SHARED = __import__("pathlib").Path(__file__).resolve().parents[3] / "shared" / "mocap"
+WALK = SHARED / "cmu_cgspeed_mb" / "02_01_walk.bvh"
+
+
+def test_real_synth_and_reconstructor_plug_in():
+    from recon.reconstruct import reconstruct
+    from recon.synth import synthesize
+    cond = EvalConditions(modes=("mtp",), inits=("true",), noise_px=1.0, seed=2)
+    scene = evaluate.scene_from_bvh(WALK, cond).window(0, 10)
+    result = run_once(scene, "mtp", "true", cond)
+    # The same run by hand: the truth is synth's, the focal is 20 % off, no camera pose.
+    truth = synthesize(WALK, fps=20.0, noise_px=1.0, seed=2)
+    assert np.array_equal(scene.positions_truth, truth.positions_camera[:10])
+    camera = Camera.default(640, 480, focal_px=1.2 * truth.camera.focal_px)
+    first = evaluate.first_frame_for("true", scene, camera, 1.75)
+    rec = reconstruct(scene.tracks, first_frame=first, focal_px=camera.focal_px, mode="mtp")
+    assert rec.report["focal_px"] == pytest.approx(1.2 * truth.camera.focal_px)
+    assert result.metrics["mpjpe_mm"] == pytest.approx(
+        mpjpe(rec.positions_camera, truth.positions_camera[:10]))
+    assert result.failed_frames == sum(not f for f in rec.fits)
