@@ -28,7 +28,7 @@ import os
 import numpy as np
 
 from .atomic import atomic_text
-from .kinematics import euler_from_matrices, matrices_from_rotvecs
+from .kinematics import matrices_from_rotvecs
 from .motion import Motion
 from .skeleton import JOINTS, LEAVES, PARENTS, children_of
 
@@ -61,6 +61,21 @@ def depth_first_order() -> list[int]:
         order.append(j)
         stack.extend(reversed(children_of(j)))
     return order
+
+
+def euler_from_matrices(matrices: np.ndarray) -> np.ndarray:
+    """Return our Euler angles (..., 3) = (x, y, z) degrees of rotations (..., 3, 3).
+
+    R = Rz @ Rx @ Ry, so R[2, 1] = sin x. At gimbal lock (cos x = 0) y is set to 0
+    and z takes the whole turn about the vertical; no warning is raised.
+    """
+    m = np.asarray(matrices, dtype=float)
+    x = np.arcsin(np.clip(m[..., 2, 1], -1.0, 1.0))
+    locked = np.hypot(m[..., 2, 0], m[..., 2, 2]) < 1e-9
+    y = np.where(locked, 0.0, np.arctan2(-m[..., 2, 0], m[..., 2, 2]))
+    z = np.where(locked, np.arctan2(m[..., 1, 0], m[..., 0, 0]),
+                 np.arctan2(-m[..., 0, 1], m[..., 1, 1]))
+    return np.degrees(np.stack([x, y, z], axis=-1))
 
 
 def continuous_euler(angles_deg: np.ndarray) -> np.ndarray:

@@ -14,11 +14,15 @@ metres one file unit is. Maps come from, in this order:
    ``thigh_l``, ``Bip01_L_Thigh``, case-insensitive), the spine from the hierarchy.
 
 Which source point stands for which of our joints (the rule the built-in maps follow):
-pelvis = the root / LCA of the two hip joints; waist = a lower spine joint; chest = where
-the shoulders branch (the midpoint of the collar pivots when the collars rotate the
-shoulders); neck = the first neck joint above the chest; head = the head joint;
-shoulder = the upper-arm joint (not the collar); elbow; wrist; hip = thigh joint;
-knee; ankle. These choices keep every bone rigid where the source skeleton is rigid.
+pelvis = the midpoint of the two hip (thigh) joints; waist = the pivot of the lowest
+spine joint (so pelvis, waist and hips sit on one rigid body, the source's pelvis, as
+they do in our skeleton); chest = where the shoulders branch (the midpoint of the
+collar pivots when the collars rotate the shoulders); neck = the first neck joint
+above the chest that is not at the chest; head = the head joint; shoulder = the
+upper-arm joint (not the collar); elbow; wrist; hip = thigh joint; knee; ankle.
+These choices keep every bone rigid where the source skeleton allows it, and the
+fit of our skeleton close (a waist higher up the spine would move against the hips
+whenever the lower back bends: 4 cm of error on CMU 131_01 instead of 1 cm).
 
 Units: cgspeed CMU files are in CMU units (1 unit = 0.0564 m, mocap.cs.cmu.edu FAQ),
 Daz files in cm. Where units are unknown (Meta, unseen skeletons) the scale is
@@ -118,21 +122,21 @@ def _map(pelvis, waist, chest, neck, head, arm, hip, side, up="y", units=None, n
 _LR = (("Left", "l"), ("Right", "r"))
 BUILTIN_MAPS: dict[str, JointMap] = {
     "cgspeed MotionBuilder (CMU)": _map(
-        "Hips", "Spine", "Spine1", "Neck1", "Head",
+        "LeftUpLeg+RightUpLeg", "LowerBack", "Spine1", "Neck1", "Head",
         ("{S}Arm", "{S}ForeArm", "{S}Hand"), ("{S}UpLeg", "{S}Leg", "{S}Foot"), _LR,
         units=CMU_UNIT_M, name="cgspeed MotionBuilder (CMU)"),
     "cgspeed 3dsMax (CMU)": _map(
-        "Hips", "Chest", "Chest2", "Neck", "Head",
+        "LeftHip+RightHip", "lowerback", "Chest2", "Neck", "Head",
         ("{S}Shoulder", "{S}Elbow", "{S}Wrist"), ("{S}Hip", "{S}Knee", "{S}Ankle"), _LR,
         units=CMU_UNIT_M, name="cgspeed 3dsMax (CMU)"),
     "cgspeed Daz (CMU)": _map(
-        "hip", "abdomen", "chest", "neck", "head",
+        "lThigh+rThigh", "abdomen", "chest", "neck", "head",
         ("{s}Shldr", "{s}ForeArm", "{s}Hand"), ("{s}Thigh", "{s}Shin", "{s}Foot"), _LR,
         units=0.01, name="cgspeed Daz (CMU)"),
     # Meta's collars (LeftShoulder) rotate, moving the upper arm joints relative to
     # Spine3 by up to 19 %; the midpoint of the collar pivots keeps them within 1.4 %.
     "Meta fair1 (Z-up)": _map(
-        "Hips", "Spine1", "LeftShoulder+RightShoulder", "Neck", "Head",
+        "LeftUpLeg+RightUpLeg", "Spine", "LeftShoulder+RightShoulder", "Neck", "Head",
         ("{S}Arm", "{S}ForeArm", "{S}Hand"), ("{S}UpLeg", "{S}Leg", "{S}Foot"), _LR,
         up="z", name="Meta fair1 (Z-up)"),
 }

@@ -4,12 +4,11 @@ Limb joints are found by name. A name is split into words (separators, camelCase
 namespaces such as ``mixamorig:``), a left/right marker is taken off (``Left``,
 ``left_``, ``L_``, ``_l``, ``.L``, a leading ``l``/``r`` glued to a known word as in
 ``lShldr`` or ``lfemur``), and the rest is compared, case-insensitively, with the
-aliases below. The spine comes from the hierarchy: pelvis = a joint named
-hips/pelvis or else the common ancestor of the two hip joints; chest = the common
-ancestor of the two shoulders (or the midpoint of the collar pivots when the collars
-rotate the shoulders); neck = the first joint above the chest on the way to the head
-that is not at the chest; waist = the spine joint nearest 40 % of the way from the
-pelvis to the chest. The up axis is the file axis closest to ankles-to-head.
+aliases below. The spine comes from the hierarchy: pelvis = the midpoint
+of the two hip joints; waist = the pivot of the lowest spine joint on the way from the
+hips' common ancestor to the chest; chest = the common ancestor of the two shoulders
+(or the midpoint of the collar pivots when the collars rotate the shoulders); neck =
+the first joint above the chest on the way to the head that is not at the chest. The up axis is the file axis closest to ankles-to-head.
 """
 
 from __future__ import annotations
@@ -31,7 +30,7 @@ LIMB_ALIASES: dict[str, tuple[str, ...]] = {
 }
 """Name aliases for each limb joint, in order of preference."""
 
-CENTRE_ALIASES = {"pelvis": ("hips", "pelvis", "hip"), "head": ("head", "skull")}
+CENTRE_ALIASES = {"head": ("head", "skull")}
 _SIDE_WORDS = {"left": "l", "l": "l", "right": "r", "r": "r"}
 _JUNK_WORDS = {"bip", "bip01", "bip001", "mixamorig", "def", "jnt", "j", "b", "bn", "joint",
                "character", "armature", "mcl", "sk"}
@@ -164,13 +163,17 @@ def _chest_spec(h: Hierarchy, l_sh: int, r_sh: int) -> tuple[str, int]:
     return h.names[branch], branch
 
 
-def _waist_spec(h: Hierarchy, pelvis: int, chest: int) -> str:
-    spine = [j for j in h.path_down(pelvis, chest) if h.apart(j, pelvis) and h.apart(j, chest)]
-    if not spine:
-        return f"{h.names[pelvis]}+{h.names[chest]}"
-    along = np.linalg.norm(h.rest[spine] - h.rest[pelvis], axis=1)
-    total = float(np.linalg.norm(h.rest[chest] - h.rest[pelvis])) or 1.0
-    return h.names[spine[int(np.argmin(np.abs(along / total - 0.4)))]]
+def _waist_spec(h: Hierarchy, hips: tuple[int, int], pelvis: int, chest: int) -> str:
+    """Return the pivot of the lowest spine joint that is apart from the hips' midpoint."""
+    mid = h.rest[list(hips)].mean(axis=0)
+    for j in [pelvis] + h.path_down(pelvis, chest):
+        if np.linalg.norm(h.rest[j] - mid) > 0.02 * h.size and h.apart(j, chest):
+            # The pivot of the first spine joint, named after that joint when they coincide.
+            below = h.path_down(pelvis, chest)
+            if j == pelvis and below and not h.apart(below[0], pelvis):
+                return h.names[below[0]]
+            return h.names[j]
+    return f"{h.names[pelvis]}+{h.names[chest]}"
 
 
 def up_axis(h: Hierarchy, head: int, ankles: list[int]) -> str:
@@ -194,8 +197,8 @@ def guess_joint_specs(names, parents, offsets, positions) -> tuple[dict, str, li
     _repair_chains(h, found)
     specs = {k: h.names[v] for k, v in found.items()}
     head = _centre_joint(h, "head")
-    pelvis = _centre_joint(h, "pelvis")
-    if pelvis is None and "l_hip" in found and "r_hip" in found:
+    pelvis = None
+    if "l_hip" in found and "r_hip" in found:
         pelvis = h.common_ancestor(found["l_hip"], found["r_hip"])
     chest = None
     if "l_shoulder" in found and "r_shoulder" in found:
@@ -206,9 +209,9 @@ def guess_joint_specs(names, parents, offsets, positions) -> tuple[dict, str, li
             above = [j for j in h.path_down(chest, head) if h.apart(j, chest)]
             specs["neck"] = h.names[above[0]] if above else f"{h.names[chest]}+{h.names[head]}"
     if pelvis is not None:
-        specs["pelvis"] = h.names[pelvis]
+        specs["pelvis"] = f"{specs['l_hip']}+{specs['r_hip']}"
         if chest is not None and h.is_ancestor(pelvis, chest):
-            specs["waist"] = _waist_spec(h, pelvis, chest)
+            specs["waist"] = _waist_spec(h, (found["l_hip"], found["r_hip"]), pelvis, chest)
     missing = [j for j in JOINTS if j not in specs]
     up = "y"
     if head is not None and "l_ankle" in found and "r_ankle" in found:
