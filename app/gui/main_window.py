@@ -163,8 +163,10 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(f"saved {Path(path).name}", 2000)
 
     def _on_tab_changed(self, _index: int) -> None:
-        if self.mode == "pose" and self.workspace.frame_index != 0:
-            self.workspace.set_frame(0)  # the first frame is the one posed
+        if self.mode == "pose":
+            self.pose_panel.ensure_pose()
+            if self.workspace.frame_index != 0:
+                self.workspace.set_frame(0)  # the first frame is the one posed
         self.refresh_frame()
 
     def _on_image_clicked(self, x: float, y: float) -> None:

@@ -144,30 +144,41 @@ def drag_joint(pose: Pose, camera: Camera, joint: int, target_px: np.ndarray) ->
     """Return the pose with ``joint`` moved towards pixel ``target_px`` (2,).
 
     The pelvis translates parallel to the image at its depth. Any other joint is
-    reached by turning its parent within the parent's limits (a coarse-to-fine grid
-    search, so a straight elbow, where the image gives no gradient, still bends),
-    staying close to the current angles where the image leaves the turn undecided.
+    reached by turning its parent within the parent's limits (see :func:`turn_joint`).
     """
     target = np.asarray(target_px, dtype=float)
     if joint == 0:
         depth = pose.root_position[2]
         xy = (target - [camera.cx, camera.cy]) * depth / camera.focal_px
         return pose.with_root([xy[0], xy[1], depth])
-    parent = PARENTS[joint]
-    axes = list(free_axes(parent))
-    if not axes:
+    return turn_joint(pose, camera, PARENTS[joint], {joint: target})
+
+
+def turn_joint(pose: Pose, camera: Camera, joint: int, targets: dict) -> Pose:
+    """Return the pose with ``joint`` turned so that its children land on ``targets``.
+
+    A coarse-to-fine grid search over the joint's free angles, within its limits,
+    minimises the summed squared pixel misses of the children in ``targets``
+    ({child index: pixel (2,)}); a grid, because at a straight elbow or knee the
+    image gives no gradient. Where the image leaves the turn undecided (twist,
+    front or back), the angles stay closest to the current ones.
+    """
+    axes = list(free_axes(joint))
+    children = [c for c, t in targets.items() if np.all(np.isfinite(t))]
+    if not axes or not children:
         return pose
-    start = pose.euler_deg[parent].copy()
-    bounds = angle_bounds(parent)[axes]
-    child_at = _child_position_function(pose, parent, joint)
+    goal = np.array([targets[c] for c in children], dtype=float)
+    start = pose.euler_deg[joint].copy()
+    bounds = angle_bounds(joint)[axes]
+    children_at = _children_position_function(pose, joint, children)
 
     def cost(free: np.ndarray) -> np.ndarray:  # (N, len(axes)) -> (N,)
         angles = np.repeat(start[None], len(free), axis=0)
         angles[:, axes] = free
-        miss = camera.project(child_at(angles)) - target
-        # The small pull towards the start angles settles twist and depth, which the
-        # image cannot decide; 1e-4 px^2 per deg^2 stays far below a pixel of miss.
-        return np.sum(miss ** 2, axis=1) + 1e-4 * np.sum((free - start[axes]) ** 2, axis=1)
+        miss = camera.project(children_at(angles)) - goal
+        # 1e-4 px^2 per deg^2: far below a pixel of miss, enough to break ties.
+        return (np.sum(miss ** 2, axis=(1, 2))
+                + 1e-4 * np.sum((free - start[axes]) ** 2, axis=1))
 
     first = 31 if len(axes) == 1 else 11
     step = (bounds[:, 1] - bounds[:, 0]) / (first - 1)
@@ -182,17 +193,44 @@ def drag_joint(pose: Pose, camera: Camera, joint: int, target_px: np.ndarray) ->
         best = grid[int(np.argmin(cost(grid)))]
     angles = start.copy()
     angles[axes] = best
-    return pose.with_angles(parent, angles) if parent else _with_root_angles(pose, angles)
+    return pose.with_angles(joint, angles) if joint else _with_root_angles(pose, angles)
 
 
-def _child_position_function(pose: Pose, parent: int, joint: int):
-    """Return f(angles (N, 3) of ``parent``) -> positions (N, 3) of its child ``joint``."""
+def fit_to_labels(pose: Pose, camera: Camera, points_2d: np.ndarray, rounds: int = 3) -> Pose:
+    """Return the pose placed on one frame's labels and turned, root to leaves, to fit them.
+
+    Each joint with freedom is turned so that its children land on their labels
+    (missing labels are skipped). Depth stays ambiguous: a limb keeps the front or
+    back side it had, so the operator checks the result.
+
+    Parameters
+    ----------
+    points_2d : ndarray, shape (17, 2), pixels; NaN where a label is missing
+    """
+    pts = np.asarray(points_2d, dtype=float)
+    fitted = pose
+    # The depth from bone lengths is only as good as the posture it assumes, so
+    # placing and turning alternate a few rounds.
+    for _ in range(rounds):
+        fitted = place_on_labels(fitted, camera, pts)
+        for joint in range(len(JOINTS)):
+            kids = [c for c in range(len(JOINTS)) if PARENTS[c] == joint]
+            fitted = turn_joint(fitted, camera, joint, {c: pts[c] for c in kids})
+    return fitted
+
+
+def _children_position_function(pose: Pose, joint: int, children: list[int]):
+    """Return f(angles (N, 3) of ``joint``) -> positions (N, C, 3) of its ``children``."""
     local = matrices_from_euler(pose.euler_deg)[None]
     world = global_matrices(local)[0]
     positions = forward_kinematics(pose.skeleton, pose.root_position[None], local)[0]
-    above = world[PARENTS[parent]] if parent else np.eye(3)
-    offset = pose.offsets[joint]
-    return lambda angles: positions[parent] + (above @ matrices_from_euler(angles) @ offset)
+    above = world[PARENTS[joint]] if joint else np.eye(3)
+    offsets = pose.offsets[children]  # (C, 3)
+
+    def at(angles: np.ndarray) -> np.ndarray:
+        turned = above @ matrices_from_euler(angles)  # (N, 3, 3)
+        return positions[joint] + np.einsum("nab,cb->nca", turned, offsets)
+    return at
 
 
 def _with_root_angles(pose: Pose, angles: np.ndarray) -> Pose:

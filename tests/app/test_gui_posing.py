@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from app.gui.posing import (Pose, PoseError, angle_bounds, default_pose, drag_joint, free_axes,
+from app.gui.posing import (Pose, PoseError, angle_bounds, default_pose, drag_joint, fit_to_labels,
+                            free_axes,
                             place_on_labels, pose_from_rotvecs)
 from recon.camera import Camera
 from recon.skeleton import JOINT_INDEX, JOINTS, PARENTS
@@ -75,3 +76,17 @@ def test_place_on_labels_needs_the_pelvis():
 def test_a_pose_behind_the_camera_is_refused():
     with pytest.raises(PoseError, match="behind the camera"):
         default_pose().with_root([0, 0, -1])
+
+
+def test_fit_to_labels_matches_the_labels_of_a_reachable_pose():
+    rng = np.random.default_rng(7)
+    truth = random_pose(rng).with_root([0.2, 0.1, 5.0])
+    labels = truth.projected(CAMERA)
+    labels[J["r_wrist"]] = np.nan  # missing: skipped, not fatal
+    fitted = fit_to_labels(default_pose(), CAMERA, labels)
+    miss = np.linalg.norm(fitted.projected(CAMERA) - labels, axis=1)
+    placed = np.linalg.norm(place_on_labels(default_pose(), CAMERA, labels).projected(CAMERA)
+                            - labels, axis=1)
+    # depth and foreshortening trade off in one view, so the fit is close, not exact
+    assert np.nanmean(miss) < 4.0 and np.nanmean(miss) < np.nanmean(placed) / 4
+    assert np.all(fitted.euler_deg[1:] >= [angle_bounds(j)[:, 0] for j in range(1, 17)])

@@ -9,7 +9,8 @@ from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QGridLayo
 
 from recon.skeleton import JOINTS, default_skeleton
 
-from ..posing import Pose, angle_bounds, default_pose, drag_joint, place_on_labels
+from ..posing import (Pose, angle_bounds, default_pose, drag_joint, fit_to_labels,
+                      place_on_labels)
 from ..workspace import Workspace
 
 _AXES = ("x", "y", "z")
@@ -33,7 +34,8 @@ class PosePanel(QWidget):
         self.root_spins = [self._spin(-20, 20, 0.01, " m") for _ in range(3)]
         self.height_spin = self._spin(1.0, 2.3, 0.01, " m")
         self.place_button = QPushButton("Place on labels")
-        self.auto_button = QPushButton("Auto pose")
+        self.fit_button = QPushButton("Fit limbs to labels")
+        self.auto_button = QPushButton("Auto pose (3D solve)")
         self.reset_button = QPushButton("T-pose")
         self.write_button = QPushButton("Write pose file")
         self.status = QLabel()
@@ -75,8 +77,8 @@ class PosePanel(QWidget):
         form.addRow("Joint", self.joint_box)
         form.addRow("Body height", self.height_spin)
         buttons = QGridLayout()
-        for i, b in enumerate((self.place_button, self.auto_button, self.reset_button,
-                               self.write_button)):
+        for i, b in enumerate((self.place_button, self.fit_button, self.auto_button,
+                               self.reset_button, self.write_button)):
             buttons.addWidget(b, i // 2, i % 2)
         help_text = QLabel("Frame 0 is posed. Drag a joint in the video to turn its parent, "
                            "or pick a joint and use the sliders. Drag the pelvis to move the "
@@ -102,6 +104,7 @@ class PosePanel(QWidget):
             spin.valueChanged.connect(self._on_root)
         self.height_spin.valueChanged.connect(self._on_height)
         self.place_button.clicked.connect(self.place_on_labels)
+        self.fit_button.clicked.connect(self.fit_to_labels)
         self.auto_button.clicked.connect(self.auto_pose)
         self.reset_button.clicked.connect(self.reset)
         self.write_button.clicked.connect(self.write_pose_file)
@@ -113,18 +116,22 @@ class PosePanel(QWidget):
         return max(self.joint_box.currentIndex(), 0)
 
     def pose(self) -> Pose:
-        """The project's pose, or a T-pose on the labels of frame 0 if there is none yet."""
+        """The project's pose, or a T-pose if there is none yet."""
         pose = self.workspace.model.project.pose
-        if pose is not None:
-            return pose
+        return pose if pose is not None else default_pose()
+
+    def ensure_pose(self) -> None:
+        """Give the project a first pose if it has none: fitted to the labels if there are any."""
+        if self.workspace.model.project.pose is not None:
+            return
         pose = default_pose()
         tracks = self.workspace.tracks
         if tracks is not None:
             try:
-                return place_on_labels(pose, self.workspace.camera, tracks.points[0])
+                pose = fit_to_labels(pose, self.workspace.camera, tracks.points[0])
             except ValueError:
-                pass  # the operator places it by hand
-        return pose
+                pass  # labels too sparse: the operator poses by hand
+        self.set_pose(pose)
 
     def set_pose(self, pose: Pose) -> None:
         """Store ``pose`` in the project (autosaved) without echoing into this panel."""
@@ -150,6 +157,21 @@ class PosePanel(QWidget):
             self.set_pose(place_on_labels(self.pose(), self.workspace.camera, tracks.points[0]))
         except ValueError as exc:
             self.workspace.error.emit(str(exc))
+
+    def fit_to_labels(self) -> None:
+        """Turn every limb so that the skeleton covers the labels of frame 0."""
+        tracks = self.workspace.tracks
+        if tracks is None:
+            self.workspace.error.emit("track the video first: fitting needs the labels")
+            return
+        try:
+            self.set_pose(fit_to_labels(self.pose(), self.workspace.camera, tracks.points[0]))
+        except ValueError as exc:
+            self.workspace.error.emit(str(exc))
+            return
+        self.status.setText("Limbs fitted to the labels. Depth is ambiguous in one view: "
+                            "check that each limb points to the right side (front or back) "
+                            "in the Review tab's orbit view after a trial reconstruction.")
 
     def auto_pose(self) -> None:
         """Solve the first posture from the labels (the reconstructor's auto-init)."""
