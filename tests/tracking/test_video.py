@@ -1,0 +1,101 @@
+"""Streaming frames: every frame once, in order, and clear errors for bad files."""
+
+import threading
+
+import cv2
+import numpy as np
+import pytest
+
+from tracking.video import VideoError, iter_frames, read_frame, read_video_info
+
+
+def write_noise_video(path, n_frames=12, size=(640, 480), fourcc="MJPG", seed=0):
+    rng = np.random.default_rng(seed)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 20, size)
+    frames = []
+    for f in range(n_frames):
+        frame = np.full((size[1], size[0], 3), 40, np.uint8)
+        frame[:, :] = rng.integers(0, 255, 3, dtype=np.uint8)  # one colour per frame
+        cv2.putText(frame, str(f), (50, 200), cv2.FONT_HERSHEY_SIMPLEX, 4, (255, 255, 255), 6)
+        writer.write(frame)
+        frames.append(frame)
+    writer.release()
+    return frames
+
+
+def test_streams_every_frame_in_order(tmp_path):
+    written = write_noise_video(tmp_path / "v.avi")
+    seen = list(iter_frames(tmp_path / "v.avi"))
+    assert [i for i, _ in seen] == list(range(len(written)))
+    for (_, frame), original in zip(seen, written):
+        assert np.abs(frame.astype(int) - original).mean() < 6
+
+
+def test_prefetch_gives_the_same_frames(tmp_path):
+    write_noise_video(tmp_path / "v.avi")
+    plain = [f for _, f in iter_frames(tmp_path / "v.avi")]
+    ahead = [f for _, f in iter_frames(tmp_path / "v.avi", prefetch=3)]
+    assert len(plain) == len(ahead)
+    assert all(np.array_equal(a, b) for a, b in zip(plain, ahead))
+
+
+def test_stopping_early_ends_the_decoder_thread(tmp_path):
+    write_noise_video(tmp_path / "v.avi", n_frames=30)
+    frames = iter_frames(tmp_path / "v.avi", prefetch=2)
+    next(frames)
+    frames.close()
+    assert not any(t.name == "monocap-decode" for t in threading.enumerate())
+
+
+def test_cancel_stops_after_the_current_frame(tmp_path):
+    write_noise_video(tmp_path / "v.avi")
+    cancel = threading.Event()
+    seen = []
+    for index, _ in iter_frames(tmp_path / "v.avi", cancel=cancel):
+        seen.append(index)
+        cancel.set()
+    assert seen == [0]
+
+
+def test_read_frame_and_info(tmp_path):
+    written = write_noise_video(tmp_path / "v.avi")
+    info = read_video_info(tmp_path / "v.avi")
+    assert (info.width, info.height, info.frame_count) == (640, 480, len(written))
+    assert info.fps == pytest.approx(20)
+    assert np.abs(read_frame(tmp_path / "v.avi", 5).astype(int) - written[5]).mean() < 6
+    with pytest.raises(VideoError, match="no frame 99"):
+        read_frame(tmp_path / "v.avi", 99)
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(VideoError, match="does not exist"):
+        list(iter_frames(tmp_path / "none.mp4"))
+
+
+def test_not_a_video(tmp_path):
+    (tmp_path / "text.mp4").write_text("not a video at all")
+    with pytest.raises(VideoError, match="could not be opened.*re-encode"):
+        list(iter_frames(tmp_path / "text.mp4"))
+
+
+def test_truncated_avi_names_the_frame(tmp_path):
+    write_noise_video(tmp_path / "v.avi", n_frames=20)
+    data = (tmp_path / "v.avi").read_bytes()
+    (tmp_path / "cut.avi").write_bytes(data[: len(data) // 2])
+    with pytest.raises(VideoError, match=r"frame \d+ could not be decoded.*announces 20.*re-encode"):
+        list(iter_frames(tmp_path / "cut.avi"))
+
+
+def test_truncated_mp4_is_refused(tmp_path):
+    write_noise_video(tmp_path / "v.mp4", fourcc="mp4v")
+    data = (tmp_path / "v.mp4").read_bytes()
+    (tmp_path / "cut.mp4").write_bytes(data[: int(len(data) * 0.8)])
+    with pytest.raises(VideoError, match="truncated"):
+        list(iter_frames(tmp_path / "cut.mp4", prefetch=2))
+
+
+def test_wrong_size_says_the_size_and_the_fix(tmp_path):
+    write_noise_video(tmp_path / "small.avi", size=(320, 240))
+    with pytest.raises(VideoError, match="320x240.*640x480.*scale=640:480"):
+        list(iter_frames(tmp_path / "small.avi"))
+    assert len(list(iter_frames(tmp_path / "small.avi", expected_size=None))) == 12

@@ -1,0 +1,201 @@
+"""Finding colour-label blobs in a frame: HSV threshold, 3x3 opening, components, centroids.
+
+Detection runs in a search window around each predicted position (a few thousand pixels),
+and over the whole frame only when a label has no prediction (see ../shared/TRACKING.md:
+the window design is the fastest accurate one measured). HSV units and the red wrap are
+those of :mod:`tracking.markers`.
+
+Centroids are sub-pixel and saturation-weighted: every pixel of a blob, grown by one pixel
+so that the soft edge a lossy codec leaves counts too, weighs by its saturation above the
+label's own threshold. Compressed chroma is stored at half resolution, and this cuts the
+error of a plain binary centroid by about a third.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .markers import MarkerSet
+
+MIN_AREA_PX = 3
+"""Smallest blob (pixels, after the opening) that counts as a label; noise is smaller."""
+
+_KERNEL = np.ones((3, 3), np.uint8)
+
+
+@dataclass(frozen=True)
+class Blobs:
+    """Blobs of one label found in one frame.
+
+    Attributes
+    ----------
+    centroids : ndarray, shape (N, 2), pixels, x right, y down (full-frame coordinates)
+    areas : ndarray, shape (N,), pixels inside the thresholded blob
+    """
+
+    centroids: np.ndarray
+    areas: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.areas)
+
+    @staticmethod
+    def empty() -> Blobs:
+        """Return a Blobs holding none."""
+        return Blobs(np.zeros((0, 2)), np.zeros(0))
+
+    @staticmethod
+    def concatenate(parts: list[Blobs]) -> Blobs:
+        """Return the blobs of all ``parts`` in one Blobs."""
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return Blobs.empty()
+        return Blobs(np.concatenate([p.centroids for p in parts]),
+                     np.concatenate([p.areas for p in parts]))
+
+
+class LabelDetector:
+    """Thresholds and blob extraction for all labels of one marker set at once.
+
+    One S/V ``inRange`` (the loosest S and V bounds of all labels) and a hue lookup table
+    give a label image; a 3x3 opening removes noise; each contour of the opened mask is
+    then measured on its own small patch, per label where differently coloured labels
+    touch, with the label's own S and V bounds.
+    """
+
+    def __init__(self, markers: MarkerSet, min_area: int = MIN_AREA_PX):
+        if len(markers.labels) > 254:
+            raise ValueError(f"at most 254 labels are supported, got {len(markers.labels)}")
+        self.markers = markers
+        self.min_area = min_area
+        ranges = [label.hsv for label in markers.labels]
+        self._lut = np.zeros(256, np.uint8)
+        for k, hsv in reversed(list(enumerate(ranges))):  # the first label wins an overlap
+            self._lut[:180][hsv.hue_mask()] = k + 1
+        self._sv_low = np.array([0, min(r.s_low for r in ranges), min(r.v_low for r in ranges)],
+                                np.uint8)
+        self._sv_high = np.array([255, max(r.s_high for r in ranges),
+                                  max(r.v_high for r in ranges)], np.uint8)
+        self._own_bounds = [None if (r.s_low, r.v_low, r.s_high, r.v_high) ==
+                            (self._sv_low[1], self._sv_low[2], self._sv_high[1], self._sv_high[2])
+                            else (np.array([0, r.s_low, r.v_low], np.uint8),
+                                  np.array([255, r.s_high, r.v_high], np.uint8))
+                            for r in ranges]
+        # Saturation below half the lowest threshold is background: it weighs nothing.
+        self._rim_floor = min(r.s_low for r in ranges) // 2
+
+    def label_image(self, hsv: np.ndarray) -> np.ndarray:
+        """Return (H, W) uint8: 1 + the label index whose range holds each pixel, 0 for none."""
+        ids = cv2.LUT(cv2.extractChannel(hsv, 0), self._lut)
+        return cv2.bitwise_and(ids, cv2.inRange(hsv, self._sv_low, self._sv_high))
+
+    def detect(self, frame: np.ndarray,
+               rect: tuple[int, int, int, int] | None = None) -> tuple[list[Blobs], list[np.ndarray]]:
+        """Return, per label, the blobs inside ``rect`` and which of them touch its border.
+
+        Parameters
+        ----------
+        frame : ndarray, shape (H, W, 3), uint8 BGR
+        rect : (x0, y0, x1, y1) pixels, x1/y1 exclusive; None for the whole frame
+
+        Returns
+        -------
+        blobs : list of Blobs, one per label, full-frame coordinates
+        at_border : list of ndarray (N,) bool, one per label: the blob touches a side of
+            ``rect`` that is not the image border, so its centroid may be biased
+        """
+        height, width = frame.shape[:2]
+        x0, y0, x1, y1 = rect if rect is not None else (0, 0, width, height)
+        hsv = cv2.cvtColor(frame[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
+        ids = self.label_image(hsv)
+        opened = cv2.morphologyEx(cv2.compare(ids, 0, cv2.CMP_GT), cv2.MORPH_OPEN, _KERNEL)
+        contours, _ = cv2.findContours(opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        weights = cv2.subtract(cv2.extractChannel(hsv, 1), self._rim_floor)
+        found: list[list[tuple[float, float, float, bool]]] = [[] for _ in self.markers.labels]
+        inner = (x0 > 0, y0 > 0, x1 < width, y1 < height)
+        rw, rh = x1 - x0, y1 - y0
+        for contour in contours:
+            bx, by, bw, bh = cv2.boundingRect(contour)
+            if bw * bh < self.min_area:
+                continue
+            at_border = ((inner[0] and bx == 0) or (inner[1] and by == 0)
+                         or (inner[2] and bx + bw >= rw) or (inner[3] and by + bh >= rh))
+            sx0, sy0 = max(bx - 1, 0), max(by - 1, 0)
+            sx1, sy1 = min(bx + bw + 1, rw), min(by + bh + 1, rh)
+            patch = _Patch(contour, sx0, sy0, hsv[sy0:sy1, sx0:sx1], ids[sy0:sy1, sx0:sx1],
+                           weights[sy0:sy1, sx0:sx1])
+            for label, cx, cy, area in self._measure(patch):
+                found[label].append((cx + sx0 + x0, cy + sy0 + y0, area, at_border))
+        blobs = [Blobs(np.array([b[:2] for b in f], float).reshape(-1, 2),
+                       np.array([b[2] for b in f], float)) for f in found]
+        return blobs, [np.array([b[3] for b in f], bool) for f in found]
+
+    def _measure(self, patch: _Patch):
+        """Yield (label, x, y, area) in patch pixels for each label in one contour."""
+        filled = np.zeros(patch.ids.shape, np.uint8)
+        cv2.drawContours(filled, [patch.contour], -1, 255, -1, offset=(-patch.x0, -patch.y0))
+        low, high = cv2.minMaxLoc(patch.ids, filled)[:2]
+        if low == high and self._own_bounds[int(low) - 1] is None:
+            area = cv2.countNonZero(filled)
+            if area >= self.min_area:
+                # Grow the blob by one pixel (a 3 px outline) so that the soft rim a codec
+                # leaves counts too, by its saturation.
+                grown = cv2.drawContours(filled, [patch.contour], -1, 255, 3,
+                                         offset=(-patch.x0, -patch.y0))
+                yield (int(low) - 1, *_weighted_centroid(patch.weights, grown), float(area))
+            return
+        for value in range(int(low), int(high) + 1):
+            yield from self._measure_label(patch, filled, value)
+
+    def _measure_label(self, patch: _Patch, filled: np.ndarray, value: int):
+        """Yield the (label, x, y, area) of label ``value - 1`` in a contour of several colours."""
+        label = value - 1
+        own = cv2.compare(patch.ids, value, cv2.CMP_EQ)
+        mask = cv2.bitwise_and(own, filled)
+        bounds = self._own_bounds[label]
+        if bounds is not None:
+            mask = cv2.bitwise_and(mask, cv2.inRange(patch.hsv, *bounds))
+        area = cv2.countNonZero(mask)
+        if area < self.min_area:
+            return
+        # The rim grows into background only, never into a touching label of another colour.
+        rim_ok = cv2.bitwise_or(own, cv2.compare(patch.ids, 0, cv2.CMP_EQ))
+        grown = cv2.bitwise_and(cv2.dilate(mask, _KERNEL), rim_ok)
+        yield (label, *_weighted_centroid(patch.weights, grown), float(area))
+
+
+@dataclass(frozen=True)
+class _Patch:
+    """One contour and the pixels of its bounding box (grown by one) in a search window."""
+
+    contour: np.ndarray
+    x0: int
+    y0: int
+    hsv: np.ndarray
+    ids: np.ndarray
+    weights: np.ndarray
+
+
+def _weighted_centroid(weights: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
+    """Return the (x, y) centroid (patch pixels) of ``weights`` (uint8) inside ``mask``."""
+    w = cv2.bitwise_and(weights, weights, mask=mask)
+    columns = w.sum(axis=0, dtype=np.float64)
+    rows = w.sum(axis=1, dtype=np.float64)
+    total = columns.sum()
+    if total <= 0:
+        ys, xs = np.nonzero(mask)
+        return float(xs.mean()), float(ys.mean())
+    return (float(columns @ np.arange(len(columns)) / total),
+            float(rows @ np.arange(len(rows)) / total))
+
+
+def window_around(center: np.ndarray, half: float, size: tuple[int, int]) -> tuple[int, int, int, int]:
+    """Return the rect (x0, y0, x1, y1) of half-size ``half`` px around ``center``, clipped."""
+    width, height = size
+    cx, cy = float(center[0]), float(center[1])
+    x0, y0 = max(0, int(cx - half)), max(0, int(cy - half))
+    x1, y1 = min(width, int(cx + half) + 1), min(height, int(cy + half) + 1)
+    return (x0, y0, max(x0, x1), max(y0, y1))

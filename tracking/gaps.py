@@ -1,0 +1,149 @@
+"""Cleaning tracks after detection: rejecting spikes, filling short gaps.
+
+Arrays follow the tracker's layout: ``points`` (F, J, 2) pixels, NaN where a joint has no
+position; ``valid`` (F, J) bool. Both functions work on whole tracks at once, so they run
+after the last frame has been detected.
+
+Filling (../shared/TRACKING.md: a cubic spline fills gaps of up to 5 frames to under
+0.3 px, 10 frames to about 2 px, 20 frames to 16 px) stops at ``max_gap`` frames, and the
+confidence of a filled frame falls with the length of its gap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+SPIKE_PX = 12.0
+"""A detection this far (plus half the local speed) from its neighbours' curve is a spike."""
+
+CONTEXT_FRAMES = 4
+"""Valid frames used on each side of a gap to fit the curve through it."""
+
+
+def _shift(a: np.ndarray, k: int) -> np.ndarray:
+    """Return ``a`` moved by ``k`` frames along axis 0 (a[t - k] at t), NaN-padded."""
+    out = np.full_like(a, np.nan)
+    if k > 0:
+        out[k:] = a[:-k]
+    elif k < 0:
+        out[:k] = a[-k:]
+    else:
+        out[:] = a
+    return out
+
+
+def _lagrange_estimate(p: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
+    """Return (F, J, 2): frame t as the cubic through frames t + ``offsets`` predicts it."""
+    t = np.array(offsets, float)
+    estimate = np.zeros_like(p)
+    for k, offset in enumerate(offsets):
+        weight = np.prod([(0 - t[m]) / (t[k] - t[m]) for m in range(len(t)) if m != k])
+        estimate = estimate + weight * _shift(p, -offset)
+    return estimate
+
+
+def _excess(p: np.ndarray, estimate: np.ndarray, threshold: float) -> np.ndarray:
+    """Return (F, J): how far each frame lies beyond the spike threshold (<= 0: not far)."""
+    speed = np.linalg.norm(_shift(p, -1) - _shift(p, 1), axis=-1) / 2
+    deviation = np.linalg.norm(p - estimate, axis=-1)
+    return np.nan_to_num(deviation - threshold - 0.5 * np.nan_to_num(speed), nan=-1.0)
+
+
+def _local_peaks(excess: np.ndarray, reach: int) -> np.ndarray:
+    """Return (F, J) bool: far frames farther than their neighbours up to ``reach`` away.
+
+    A spike also throws off its neighbours' estimates (they are computed through it),
+    so only the worst frame of a neighbourhood is taken, then the test is repeated.
+    """
+    peaks = excess > 0
+    for k in range(1, reach + 1):
+        peaks &= ~(_shift(excess, k) > excess) & ~(_shift(excess, -k) > excess)
+    return peaks
+
+
+def _single_spikes(p: np.ndarray, threshold: float) -> np.ndarray:
+    around = _lagrange_estimate(p, (-2, -1, 1, 2))
+    around = np.where(np.isnan(around), _lagrange_estimate(p, (-1, 1)), around)
+    return _local_peaks(_excess(p, around, threshold), reach=1)
+
+
+def _double_spikes(p: np.ndarray, threshold: float) -> np.ndarray:
+    """Return (F, J) bool: two-frame excursions t, t+1, each far from the cubic around them."""
+    first = _excess(p, _lagrange_estimate(p, (-2, -1, 2, 3)), threshold)
+    second = _excess(p, _lagrange_estimate(p, (-3, -2, 1, 2)), threshold)
+    start = _local_peaks(np.minimum(first, _shift(second, -1)), reach=2)
+    return start | (_shift(start.astype(float), 1) == 1)
+
+
+def reject_spikes(points: np.ndarray, valid: np.ndarray,
+                  threshold_px: float = SPIKE_PX, rounds: int = 3) -> np.ndarray:
+    """Return a bool array (F, J): detections that jump away for one or two frames and return.
+
+    Parameters
+    ----------
+    points : ndarray, shape (F, J, 2), pixels; NaN where there is no detection
+    valid : ndarray, shape (F, J), bool; the detections to judge
+    threshold_px : how far (px, plus half the local speed) a spike lies from the curve
+        through its neighbours (frames t-2, t-1, t+1, t+2; t-1, t+1 when the others lack)
+    rounds : how often the test is repeated after removing the spikes found
+    """
+    p = np.where(valid[..., None], points, np.nan)
+    spikes = np.zeros(valid.shape, bool)
+    for _ in range(rounds):
+        found = _single_spikes(p, threshold_px)
+        if not found.any():
+            found = _double_spikes(p, threshold_px)
+        if not found.any():
+            break
+        spikes |= found
+        p = np.where(found[..., None], np.nan, p)
+    return spikes & valid
+
+
+def fill_gaps(points: np.ndarray, valid: np.ndarray,
+              max_gap: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Return positions filled over short gaps and their confidence.
+
+    Parameters
+    ----------
+    points : ndarray, shape (F, J, 2), pixels; NaN or anything where not ``valid``
+    valid : ndarray, shape (F, J), bool: the positions to trust
+    max_gap : the longest gap (frames) that is filled; longer gaps and gaps at the start
+        or end of the clip stay empty
+
+    Returns
+    -------
+    filled : ndarray, shape (F, J, 2): ``points`` where valid, the fill in gaps, NaN elsewhere
+    confidence : ndarray, shape (F, J): 1 where valid, in (0, 1) where filled (lower for
+        longer gaps), 0 elsewhere
+    """
+    filled = np.where(valid[..., None], points, np.nan)
+    confidence = valid.astype(float)
+    for j in range(valid.shape[1]):
+        frames = np.flatnonzero(valid[:, j])
+        for before, after in zip(frames[:-1], frames[1:]):
+            gap = after - before - 1
+            if 0 < gap <= max_gap:
+                span = np.arange(before + 1, after)
+                filled[span, j] = _curve_through(frames, points[:, j], before, after, span)
+                confidence[span, j] = gap_confidence(gap)
+    return filled, confidence
+
+
+def gap_confidence(gap: int) -> float:
+    """Return the confidence (0, 1) of a frame filled in a gap of ``gap`` frames."""
+    return 0.9 * 0.5 ** ((gap - 1) / 5)
+
+
+def _curve_through(frames: np.ndarray, track: np.ndarray, before: int, after: int,
+                   span: np.ndarray) -> np.ndarray:
+    """Return (len(span), 2): a cubic spline through the valid frames around a gap."""
+    i = np.searchsorted(frames, before)
+    context = np.concatenate([frames[max(0, i - CONTEXT_FRAMES + 1):i + 1],
+                              frames[i + 1:i + 1 + CONTEXT_FRAMES]])
+    if len(context) < 4:
+        t = np.array([before, after], float)
+        w = (span - before) / (after - before)
+        return track[before] * (1 - w[:, None]) + track[after] * w[:, None]
+    return CubicSpline(context.astype(float), track[context], axis=0)(span.astype(float))

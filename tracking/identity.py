@@ -1,0 +1,197 @@
+"""Which blob is which joint: prediction, bone plausibility and one-to-one assignment.
+
+Where several joints wear one colour, a blob's identity comes from three things
+(../shared/TRACKING.md: motion alone swaps labels on approach-and-retreat):
+
+* a constant-velocity prediction of every joint (:func:`predict`);
+* bone plausibility: a joint stays near its skeleton neighbours, at about the 2D bone
+  length of the last frames (:data:`PARENT_OF`, :func:`assignment_costs`);
+* one-to-one assignment per colour with ``scipy.optimize.linear_sum_assignment``.
+
+In the first frame there is no prediction; :func:`initial_assignment` picks the
+permutation per colour that makes the skeleton most compact (bones short relative to their
+expected share of body height).
+
+Joint names are the 17 canonical ones (``recon.skeleton.JOINTS``; tracking does not
+import recon, so the tree is written here by name and a test checks it against recon).
+Joints with other names simply have no bones.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+PARENT_OF: dict[str, str] = {
+    "waist": "pelvis", "chest": "waist", "neck": "chest", "head": "neck",
+    "l_shoulder": "chest", "l_elbow": "l_shoulder", "l_wrist": "l_elbow",
+    "r_shoulder": "chest", "r_elbow": "r_shoulder", "r_wrist": "r_elbow",
+    "l_hip": "pelvis", "l_knee": "l_hip", "l_ankle": "l_knee",
+    "r_hip": "pelvis", "r_knee": "r_hip", "r_ankle": "r_knee",
+}
+"""The skeleton tree by canonical name: child -> parent (pelvis is the root)."""
+
+BONE_SHARE: dict[str, float] = {
+    "waist": 0.060, "chest": 0.100, "neck": 0.100, "head": 0.110,
+    "l_shoulder": 0.162, "l_elbow": 0.186, "l_wrist": 0.146,
+    "r_shoulder": 0.162, "r_elbow": 0.186, "r_wrist": 0.146,
+    "l_hip": 0.058, "l_knee": 0.245, "l_ankle": 0.246,
+    "r_hip": 0.058, "r_knee": 0.245, "r_ankle": 0.246,
+}
+"""Rest length of the bone ending at each joint, as a share of body height (recon's skeleton)."""
+
+GATE_PX = 60.0
+"""Assignments costing more than this (pixels, prediction plus bone terms) are refused."""
+
+BONE_WEIGHT = 0.5
+"""Weight of the bone-length change, relative to the distance from the prediction."""
+
+
+def bones(joints: tuple[str, ...]) -> np.ndarray:
+    """Return an int array (B, 2) of (child, parent) joint indices for the known bones."""
+    index = {name: i for i, name in enumerate(joints)}
+    pairs = [(index[c], index[p]) for c, p in PARENT_OF.items() if c in index and p in index]
+    return np.array(pairs, dtype=int).reshape(-1, 2)
+
+
+def predict(last: np.ndarray, previous: np.ndarray, frames_missing: np.ndarray,
+            damping: float = 0.7) -> np.ndarray:
+    """Return constant-velocity predictions (J, 2) for the next frame.
+
+    Parameters
+    ----------
+    last : ndarray, shape (J, 2), last known position of each joint (NaN: never seen)
+    previous : ndarray, shape (J, 2), the known position one frame before ``last``
+        (NaN when there is none: then the prediction is ``last``)
+    frames_missing : ndarray, shape (J,), frames since ``last`` was seen (0: last frame)
+    damping : the velocity decays by this factor per missing frame, since a joint that
+        is hidden rarely keeps its speed
+    """
+    velocity = np.nan_to_num(last - previous)
+    steps = frames_missing + 1
+    # Sum of the damped velocity over the frames since the last sighting.
+    gain = np.where(steps > 1, (1 - damping ** steps) / (1 - damping), 1.0)
+    return last + velocity * gain[:, None]
+
+
+def directed_bones(joints: tuple[str, ...]) -> np.ndarray:
+    """Return an int array (2B, 2) of (joint, neighbour) pairs: every bone seen from both ends."""
+    pairs = bones(joints)
+    return np.concatenate([pairs, pairs[:, ::-1]]).reshape(-1, 2)
+
+
+def assignment_costs(candidates: np.ndarray, candidate_label: np.ndarray,
+                     joint_label: np.ndarray, predicted: np.ndarray, bone_length: np.ndarray,
+                     pairs: np.ndarray) -> np.ndarray:
+    """Return the cost matrix (J, N) of giving each candidate blob to each joint.
+
+    The cost is the distance from the joint's prediction plus ``BONE_WEIGHT`` times the
+    mean change (px) of its bone lengths, measured to its neighbours' predictions. A blob
+    of another colour than the joint's costs 1e6 (never chosen within a gate).
+
+    Parameters
+    ----------
+    candidates : ndarray, shape (N, 2), blob centroids, pixels
+    candidate_label : ndarray, shape (N,), label index of each blob
+    joint_label : ndarray, shape (J,), label index of each joint
+    predicted : ndarray, shape (J, 2), predicted positions, pixels
+    bone_length : ndarray, shape (J, J), last 2D length of each bone (NaN: unknown)
+    pairs : ndarray, shape (P, 2), from :func:`directed_bones`
+    """
+    dist = np.sqrt(((candidates[None, :, :] - predicted[:, None, :]) ** 2).sum(axis=2))
+    known_length = bone_length[pairs[:, 0], pairs[:, 1]]
+    known = np.isfinite(known_length)
+    if known.any():
+        p = pairs[known]
+        lengths = np.sqrt(((candidates[None, :, :] - predicted[p[:, 1], None, :]) ** 2).sum(axis=2))
+        change = np.abs(lengths - known_length[known][:, None])
+        share = np.zeros((len(predicted), len(p)))
+        share[p[:, 0], np.arange(len(p))] = 1.0
+        share /= np.maximum(share.sum(axis=1, keepdims=True), 1.0)
+        dist = dist + BONE_WEIGHT * (share @ change)
+    dist[joint_label[:, None] != candidate_label[None, :]] = 1e6
+    return np.nan_to_num(dist, nan=1e6)
+
+
+def assign(costs: np.ndarray, gate: float | np.ndarray = GATE_PX) -> list[tuple[int, int]]:
+    """Return the one-to-one (row, column) pairs of least total cost, each within its gate.
+
+    ``gate`` is one cost limit for all rows or an array (rows,) of limits per row.
+    """
+    if costs.size == 0:
+        return []
+    gates = np.broadcast_to(np.asarray(gate, float), (costs.shape[0],))
+    # Costs beyond a row's gate are made prohibitive before solving, so that a refused
+    # pair cannot steal a blob that another row could take within its gate.
+    limited = np.where(costs <= gates[:, None], costs, 1e6 + costs)
+    rows, cols = linear_sum_assignment(limited)
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if costs[r, c] <= gates[r]]
+
+
+def initial_assignment(joints: tuple[str, ...], joint_label: np.ndarray,
+                       blobs_per_label: list[np.ndarray], max_combinations: int = 200_000
+                       ) -> np.ndarray:
+    """Return first-frame positions (J, 2) (NaN where no blob is left) from the blobs per colour.
+
+    Chooses how each colour's blobs go to its joints so that the bones, divided by their
+    expected share of body height, have the least sum of squares: a wrong identity makes
+    some bone far too long. All combinations are tried when there are at most
+    ``max_combinations``; otherwise one colour at a time is re-chosen until nothing changes.
+
+    Parameters
+    ----------
+    joints : joint names
+    joint_label : ndarray, shape (J,), each joint's label index
+    blobs_per_label : per label, an array (N, 2) of blob centroids (largest blobs first)
+    """
+    labels = [(np.flatnonzero(joint_label == k), np.asarray(b, float).reshape(-1, 2))
+              for k, b in enumerate(blobs_per_label)]
+    options = [_label_options(ids, blobs) for ids, blobs in labels]
+    pairs = bones(joints)
+    share = np.array([BONE_SHARE.get(joints[c], 0.15) for c, _ in pairs])
+
+    def costs(choices: np.ndarray) -> np.ndarray:  # (C, L) option indices -> (C,)
+        points = np.full((len(choices), len(joints), 2), np.nan)
+        for k, (ids, _) in enumerate(labels):
+            if ids.size:
+                points[:, ids] = options[k][choices[:, k]]
+        lengths = np.linalg.norm(points[:, pairs[:, 0]] - points[:, pairs[:, 1]], axis=2) / share
+        return np.nansum(lengths ** 2, axis=1)
+
+    sizes = [len(o) for o in options]
+    if np.prod(sizes, dtype=float) <= max_combinations:
+        grid = np.indices(sizes).reshape(len(sizes), -1).T
+        best = grid[np.argmin(costs(grid))]
+    else:
+        best = _coordinate_descent(sizes, costs)
+    points = np.full((len(joints), 2), np.nan)
+    for k, (ids, _) in enumerate(labels):
+        if ids.size:
+            points[ids] = options[k][best[k]]
+    return points
+
+
+def _label_options(ids: np.ndarray, blobs: np.ndarray) -> np.ndarray:
+    """Return (n_options, len(ids), 2): every one-to-one way of giving blobs to joints ``ids``.
+
+    Joints left without a blob (fewer blobs than joints) get NaN.
+    """
+    blobs = blobs[:len(ids) + 2]  # false blobs are small: keep the largest few
+    padded = np.concatenate([blobs, np.full((max(0, len(ids) - len(blobs)), 2), np.nan)])
+    perms = list(itertools.permutations(range(len(padded)), len(ids)))
+    return padded[np.array(perms, int).reshape(len(perms), len(ids))]
+
+
+def _coordinate_descent(sizes: list[int], costs, sweeps: int = 6) -> np.ndarray:
+    choice = np.zeros(len(sizes), int)
+    for _ in range(sweeps):
+        before = choice.copy()
+        for label, n in enumerate(sizes):
+            trials = np.repeat(choice[None], n, axis=0)
+            trials[:, label] = np.arange(n)
+            choice[label] = int(np.argmin(costs(trials)))
+        if np.array_equal(before, choice):
+            break
+    return choice

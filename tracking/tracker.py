@@ -1,0 +1,310 @@
+"""The colour-label tracker: a video in, 2D joint tracks (F, J, 2) out.
+
+:func:`iter_track` streams the frames and yields each frame's detections as soon as it is
+done (for a progress bar, and to be cancelled); :func:`finish_tracks` then rejects spikes
+and fills short gaps over the whole clip; :func:`track_video` does both.
+
+Per frame: every joint is predicted at constant velocity; each colour is searched in a
+window around its joints' predictions (merged where they overlap), and over the whole
+frame when a joint has just been lost and every few frames while it stays lost; blobs go
+to joints by one-to-one assignment on prediction and bone-length costs
+(:mod:`tracking.identity`). Joint order and names are those of the marker set.
+Positions are pixels, x right, y down, origin at the top-left pixel's centre.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from dataclasses import dataclass, field
+from typing import Iterator
+
+import numpy as np
+
+from .detect import Blobs, LabelDetector, window_around
+from .flags import TrackFlag
+from .gaps import fill_gaps, reject_spikes
+from .identity import (GATE_PX, assign, assignment_costs, bones, directed_bones,
+                       initial_assignment, predict)
+from .markers import MarkerSet, load_markers
+from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
+
+FALLBACK_EVERY = 4
+"""While a joint is missing, the whole frame is searched for its colour every this many frames."""
+
+PREFETCH_FRAMES = 8
+"""Frames decoded ahead in a background thread, so decoding overlaps detection."""
+
+MERGED_CONFIDENCE = 0.3
+"""Confidence of a merged blob's centroid, used only where no gap fill replaces it."""
+
+
+class TrackingError(ValueError):
+    """The video cannot be tracked with this marker set; the message says what to change."""
+
+
+@dataclass(frozen=True)
+class FrameDetections:
+    """What the tracker found in one frame, before spikes and gaps are handled.
+
+    Attributes
+    ----------
+    points : ndarray, shape (J, 2), pixels; NaN where the joint was not detected
+    flags : ndarray, shape (J,), uint8 :class:`~tracking.flags.TrackFlag` bits
+    areas : ndarray, shape (J,), pixels of the assigned blob; 0 where none
+    merged_points : ndarray, shape (J, 2), centroid of the merged blob of a MERGED joint
+        (NaN elsewhere)
+    """
+
+    points: np.ndarray
+    flags: np.ndarray
+    areas: np.ndarray
+    merged_points: np.ndarray
+
+    @property
+    def confidence(self) -> np.ndarray:
+        """Return (J,): 1 where detected, 0 elsewhere."""
+        return np.isfinite(self.points[:, 0]).astype(float)
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """Tracks of one video.
+
+    Attributes
+    ----------
+    points : ndarray, shape (F, J, 2), pixels, x right, y down; NaN where missing
+    confidence : ndarray, shape (F, J): 1 detected, (0, 1) filled, 0 missing
+    flags : ndarray, shape (F, J), uint8 :class:`~tracking.flags.TrackFlag` bits
+    fps : float
+    width, height : int, pixels
+    joints : tuple of str, the joint of each column (the marker set's order)
+    """
+
+    points: np.ndarray = field(repr=False)
+    confidence: np.ndarray = field(repr=False)
+    flags: np.ndarray = field(repr=False)
+    fps: float
+    width: int
+    height: int
+    joints: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        f, j = self.confidence.shape
+        if self.points.shape != (f, j, 2) or self.flags.shape != (f, j) or len(self.joints) != j:
+            raise TrackingError(f"inconsistent track shapes: points {self.points.shape}, "
+                                f"confidence {self.confidence.shape}, flags {self.flags.shape}, "
+                                f"{len(self.joints)} joints")
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames."""
+        return self.confidence.shape[0]
+
+
+class FrameTracker:
+    """Tracks the labels of one marker set frame by frame (holds the motion state)."""
+
+    def __init__(self, markers: MarkerSet, max_gap: int = 10):
+        self.markers = markers
+        self.max_gap = max_gap
+        self.detector = LabelDetector(markers)
+        self.joint_label = markers.joint_label_index
+        self.label_joints = [np.flatnonzero(self.joint_label == k)
+                             for k in range(len(markers.labels))]
+        self.bones = bones(markers.joints)
+        self.pairs = directed_bones(markers.joints)
+        n = len(markers.joints)
+        self.last = np.full((n, 2), np.nan)
+        self.previous = np.full((n, 2), np.nan)
+        self.missing = np.zeros(n, int)
+        self.area = np.zeros(n)
+        self.bone_length = np.full((n, n), np.nan)
+        self.started = False
+
+    def step(self, frame: np.ndarray, index: int = 0) -> FrameDetections:
+        """Return the detections in ``frame`` (H, W, 3) uint8 BGR, and advance the state."""
+        if not self.started:
+            return self._first(frame, index)
+        predicted = predict(self.last, self.previous, self.missing)
+        found = self._assign(self._window_blobs(frame, predicted), predicted)
+        lost = ~np.isfinite(found.points[:, 0])
+        if np.any(lost & (self.missing % FALLBACK_EVERY == 0)):
+            again = self._assign(self.detector.detect(frame)[0], predicted)
+            again.flags[lost & np.isfinite(again.points[:, 0])] |= np.uint8(TrackFlag.REACQUIRED)
+            found = again
+        self._flag_merges(predicted, found)
+        self._update(found)
+        return found
+
+    # -- first frame -------------------------------------------------------------------
+    def _first(self, frame: np.ndarray, index: int) -> FrameDetections:
+        blobs = self.detector.detect(frame)[0]
+        self._check_all_found(blobs, index)
+        ordered = [b.centroids[np.argsort(-b.areas, kind="stable")] for b in blobs]
+        points = initial_assignment(self.markers.joints, self.joint_label, ordered)
+        areas = np.zeros(len(points))
+        for k, b in enumerate(blobs):
+            for j in self.label_joints[k]:
+                areas[j] = b.areas[np.argmin(np.linalg.norm(b.centroids - points[j], axis=1))]
+        flags = np.full(len(points), TrackFlag.DETECTED | TrackFlag.REACQUIRED, np.uint8)
+        found = FrameDetections(points, flags, areas, np.full_like(points, np.nan))
+        self.started = True
+        self._update(found)
+        return found
+
+    def _check_all_found(self, blobs: list[Blobs], index: int) -> None:
+        problems = []
+        for k, ids in enumerate(self.label_joints):
+            if ids.size and len(blobs[k]) < ids.size:
+                names = ", ".join(self.markers.joints[j] for j in ids)
+                problems.append(f"label {self.markers.labels[k].name!r} ({names}): "
+                                f"{len(blobs[k])} of {ids.size} found")
+        if problems:
+            raise TrackingError(
+                f"labels missing in frame {index}, where every label must be visible: "
+                + "; ".join(problems) + ". Start the video where all labels show, or "
+                "recalibrate the colours with `monocap calibrate`")
+
+    # -- search and assignment ---------------------------------------------------------
+    def _window_blobs(self, frame: np.ndarray, predicted: np.ndarray) -> list[Blobs]:
+        """Return per label the blobs in one search window around all predicted joints."""
+        size = (frame.shape[1], frame.shape[0])
+        half = self._half_windows()
+        low = np.clip(np.floor(predicted - half[:, None]), 0, None).min(axis=0)
+        high = np.ceil(predicted + half[:, None]).max(axis=0) + 1
+        rect = (int(low[0]), int(low[1]), int(min(high[0], size[0])), int(min(high[1], size[1])))
+        blobs, at_border = self.detector.detect(frame, rect)
+        for label, flags in enumerate(at_border):
+            for k in np.flatnonzero(flags):
+                self._remeasure(frame, label, blobs[label], k, size)
+        return blobs
+
+    def _remeasure(self, frame: np.ndarray, label: int, blobs: Blobs, k: int,
+                   size: tuple[int, int]) -> None:
+        """Measure blob ``k`` again in a window centred on it (part lay outside the search)."""
+        half = 3 * np.sqrt(blobs.areas[k]) + 4
+        again = self.detector.detect(frame, window_around(blobs.centroids[k], half, size))[0]
+        if len(again[label]):
+            nearest = np.argmin(np.linalg.norm(again[label].centroids - blobs.centroids[k], axis=1))
+            blobs.centroids[k] = again[label].centroids[nearest]
+            blobs.areas[k] = again[label].areas[nearest]
+
+    def _half_windows(self) -> np.ndarray:
+        """Return (J,) half-sizes (px) of each joint's search window: blob, speed, time lost."""
+        radius = np.sqrt(np.maximum(self.area, 1.0) / np.pi)
+        speed = np.linalg.norm(np.nan_to_num(self.last - self.previous), axis=1)
+        return 2.5 * radius + 12 + 1.5 * speed + 6 * np.minimum(self.missing, self.max_gap)
+
+    def _assign(self, blobs: list[Blobs], predicted: np.ndarray) -> FrameDetections:
+        """Return the detections: every label's blobs given one-to-one to its joints."""
+        n = len(predicted)
+        found = FrameDetections(np.full((n, 2), np.nan), np.zeros(n, np.uint8), np.zeros(n),
+                                np.full((n, 2), np.nan))
+        all_blobs = Blobs.concatenate(blobs)
+        if not len(all_blobs):
+            return found
+        labels = np.concatenate([np.full(len(b), k) for k, b in enumerate(blobs)])
+        costs = assignment_costs(all_blobs.centroids, labels, self.joint_label, predicted,
+                                 self.bone_length, self.pairs)
+        missing = self.missing
+        gates = np.where(missing > self.max_gap, 8 * GATE_PX,
+                         GATE_PX + 10 * np.minimum(missing, self.max_gap))
+        for j, col in assign(costs, gates):
+            found.points[j] = all_blobs.centroids[col]
+            found.areas[j] = all_blobs.areas[col]
+            found.flags[j] = TrackFlag.DETECTED
+        return found
+
+    def _flag_merges(self, predicted: np.ndarray, found: FrameDetections) -> None:
+        """Flag joints whose blob swallowed that of another joint of the same colour."""
+        for ids in self.label_joints:
+            for j in ids:
+                if np.isfinite(found.points[j, 0]) or self.missing[j] > 2:
+                    continue
+                for k in ids:
+                    if k == j or not np.isfinite(found.points[k, 0]):
+                        continue
+                    radius = np.sqrt(max(self.area[k], 1.0) / np.pi)
+                    near = np.linalg.norm(predicted[j] - found.points[k]) < 2.5 * radius + 3
+                    if near and found.areas[k] > 1.3 * self.area[k]:
+                        found.merged_points[[j, k]] = found.points[k]
+                        found.flags[[j, k]] = TrackFlag.MERGED
+                        found.points[[j, k]] = np.nan
+
+    # -- state -------------------------------------------------------------------------
+    def _update(self, found: FrameDetections) -> None:
+        seen = np.isfinite(found.points[:, 0])
+        self.previous[seen] = np.where(self.missing[seen, None] == 0, self.last[seen],
+                                       np.nan)
+        self.last[seen] = found.points[seen]
+        self.missing[seen] = 0
+        self.missing[~seen] += 1
+        grow = seen & ~(found.flags & TrackFlag.MERGED).astype(bool)
+        self.area[grow] = np.where(self.area[grow] > 0,
+                                   0.8 * self.area[grow] + 0.2 * found.areas[grow],
+                                   found.areas[grow])
+        child, parent = self.bones[:, 0], self.bones[:, 1]
+        both = seen[child] & seen[parent]
+        lengths = np.linalg.norm(found.points[child[both]] - found.points[parent[both]], axis=1)
+        self.bone_length[child[both], parent[both]] = lengths
+        self.bone_length[parent[both], child[both]] = lengths
+
+
+def iter_track(video_path: str | os.PathLike, markers: MarkerSet | None = None,
+               max_gap: int = 10, cancel: threading.Event | None = None,
+               expected_size: tuple[int, int] | None = EXPECTED_SIZE
+               ) -> Iterator[tuple[int, FrameDetections]]:
+    """Yield ``(frame_index, FrameDetections)`` for every frame of a video, streaming it.
+
+    Parameters
+    ----------
+    video_path : the video
+    markers : the marker set (None: the default set)
+    max_gap : frames a joint may stay missing before its prediction is dropped
+    cancel : set it to stop after the current frame
+    expected_size : (width, height) the video must have; None accepts any
+
+    Raises
+    ------
+    tracking.video.VideoError : a missing, unreadable or truncated video, or another size
+    TrackingError : labels missing in the first frame (named)
+    """
+    tracker = FrameTracker(markers if markers is not None else load_markers(), max_gap)
+    for index, frame in iter_frames(video_path, expected_size, cancel, prefetch=PREFETCH_FRAMES):
+        yield index, tracker.step(frame, index)
+
+
+def finish_tracks(detections: list[FrameDetections], info: VideoInfo,
+                  joints: tuple[str, ...], max_gap: int = 10) -> TrackResult:
+    """Return the tracks of a clip: detections, spikes rejected, gaps up to ``max_gap`` filled."""
+    if not detections:
+        raise TrackingError(f"no frames were tracked in {info.path}")
+    points = np.stack([d.points for d in detections])
+    flags = np.stack([d.flags for d in detections]).astype(np.uint8)
+    merged = np.stack([d.merged_points for d in detections])
+    detected = np.isfinite(points[..., 0])
+    spikes = reject_spikes(points, detected)
+    flags[spikes] = (flags[spikes] & ~np.uint8(TrackFlag.DETECTED)) | np.uint8(TrackFlag.SPIKE)
+    valid = detected & ~spikes
+    filled, confidence = fill_gaps(points, valid, max_gap)
+    gap = ~valid & (confidence > 0)
+    flags[gap] |= np.uint8(TrackFlag.FILLED)
+    # A merge that lasts too long to fill keeps the merged centroid, at low confidence.
+    fallback = ~valid & ~gap & np.isfinite(merged[..., 0])
+    filled[fallback] = merged[fallback]
+    confidence[fallback] = MERGED_CONFIDENCE
+    return TrackResult(filled, confidence, flags, info.fps, info.width, info.height,
+                       tuple(joints))
+
+
+def track_video(video_path: str | os.PathLike, markers: MarkerSet | None = None,
+                max_gap: int = 10, cancel: threading.Event | None = None,
+                expected_size: tuple[int, int] | None = EXPECTED_SIZE) -> TrackResult | None:
+    """Return the tracks of a video (see :func:`iter_track`); None when cancelled."""
+    markers = markers if markers is not None else load_markers()
+    info = read_video_info(video_path, expected_size)
+    detections = [d for _, d in iter_track(video_path, markers, max_gap, cancel, expected_size)]
+    if cancel is not None and cancel.is_set():
+        return None
+    return finish_tracks(detections, info, markers.joints, max_gap)
