@@ -49,18 +49,20 @@ def looped_scene(scene: Scene, n_frames: int) -> Scene:
                  scene.positions_truth[idx], scene.camera)
 
 
-def time_mode(scene: Scene, mode: str, conditions: EvalConditions, repeat: int) -> float:
-    """Return the best wall time (s) of ``reconstruct`` over ``repeat`` runs."""
+def time_mode(scene: Scene, mode: str, conditions: EvalConditions,
+              repeat: int) -> tuple[float, float]:
+    """Return the best wall and CPU times (s) of ``reconstruct`` over ``repeat`` runs."""
     from recon.mtp.init import first_frame_from_3d
     from recon.reconstruct import reconstruct
     camera = recon_camera(scene, conditions)
     first = first_frame_from_3d(scene.positions_truth[0], scene.tracks.points[0], camera)
-    best = float("inf")
+    best_wall = best_cpu = float("inf")
     for _ in range(repeat):
-        start = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         reconstruct(scene.tracks, first_frame=first, focal_px=camera.focal_px, mode=mode)
-        best = min(best, time.perf_counter() - start)
-    return best
+        best_wall = min(best_wall, time.perf_counter() - wall)
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+    return best_wall, best_cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,12 +79,15 @@ def main(argv: list[str] | None = None) -> int:
     scene = looped_scene(scene_from_bvh(args.clip, conditions), args.frames)
     print(f"reconstruct speed, one core: {scene.name}, {scene.tracks.n_frames} frames "
           f"at {scene.tracks.fps:g} fps, 1 px noise, focal 20 % off, true first frame")
-    print(f"{'mode':>12}  {'frames':>6}  {'seconds':>8}  {'frames/s':>9}  target >= {TARGET_FPS:g}")
+    # CPU time is printed too: on a shared machine the wall clock also counts waiting.
+    print(f"{'mode':>12}  {'frames':>6}  {'wall s':>7}  {'frames/s':>8}  {'cpu s':>7}  "
+          f"{'frames/cpu-s':>12}  target >= {TARGET_FPS:g} frames/s")
     for mode in args.modes.split(","):
-        seconds = time_mode(scene, mode, conditions, args.repeat)
-        fps = scene.tracks.n_frames / seconds
-        verdict = "met" if fps >= TARGET_FPS else "missed"
-        print(f"{mode:>12}  {scene.tracks.n_frames:>6}  {seconds:>8.2f}  {fps:>9.0f}  {verdict}")
+        wall, cpu = time_mode(scene, mode, conditions, args.repeat)
+        n = scene.tracks.n_frames
+        verdict = "met" if n / wall >= TARGET_FPS else "missed"
+        print(f"{mode:>12}  {n:>6}  {wall:>7.2f}  {n / wall:>8.0f}  {cpu:>7.2f}  "
+              f"{n / cpu:>12.0f}  {verdict}")
         sys.stdout.flush()
     return 0
 
