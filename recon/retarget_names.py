@@ -30,6 +30,8 @@ LIMB_ALIASES: dict[str, tuple[str, ...]] = {
 }
 """Name aliases for each limb joint, in order of preference."""
 
+_NEAREST_WINS = ("wrist", "ankle")
+"""Roles where the joint nearest the root wins over alias order (L_Ankle above L_Foot)."""
 CENTRE_ALIASES = {"head": ("head", "skull")}
 _SIDE_WORDS = {"left": "l", "l": "l", "right": "r", "r": "r"}
 _JUNK_WORDS = {"bip", "bip01", "bip001", "mixamorig", "def", "jnt", "j", "b", "bn", "joint",
@@ -118,11 +120,13 @@ def _limb_joints(h: Hierarchy) -> dict[str, int]:
     found: dict[str, int] = {}
     for side in ("l", "r"):
         for role, aliases in LIMB_ALIASES.items():
-            for alias in aliases:
-                matches = [j for j, (s, b) in enumerate(parsed) if s == side and b == alias]
-                if matches:
-                    found[f"{side}_{role}"] = min(matches, key=lambda j: len(h.ancestors(j)))
-                    break
+            groups = [[j for j, (s, b) in enumerate(parsed) if s == side and b == alias]
+                      for alias in aliases]
+            if role in _NEAREST_WINS:
+                groups = [[j for g in groups for j in g]]
+            matches = next((g for g in groups if g), None)
+            if matches:
+                found[f"{side}_{role}"] = min(matches, key=lambda j: len(h.ancestors(j)))
     return found
 
 
@@ -164,14 +168,14 @@ def _chest_spec(h: Hierarchy, l_sh: int, r_sh: int) -> tuple[str, int]:
 
 
 def _waist_spec(h: Hierarchy, hips: tuple[int, int], pelvis: int, chest: int) -> str:
-    """Return the pivot of the lowest spine joint that is apart from the hips' midpoint."""
+    """Return the lowest spine joint (its pivot) that is apart from the hips' midpoint.
+
+    The spine joints are those on the way from the hips' common ancestor to the chest;
+    the first one's pivot sits on the source's pelvis, as our waist sits on ours.
+    """
     mid = h.rest[list(hips)].mean(axis=0)
-    for j in [pelvis] + h.path_down(pelvis, chest):
+    for j in h.path_down(pelvis, chest) + [pelvis]:
         if np.linalg.norm(h.rest[j] - mid) > 0.02 * h.size and h.apart(j, chest):
-            # The pivot of the first spine joint, named after that joint when they coincide.
-            below = h.path_down(pelvis, chest)
-            if j == pelvis and below and not h.apart(below[0], pelvis):
-                return h.names[below[0]]
             return h.names[j]
     return f"{h.names[pelvis]}+{h.names[chest]}"
 
