@@ -27,6 +27,11 @@ UPRIGHT_FACING_CAMERA_DEG = (180.0, 0.0, 0.0)
 
 _AXES = "xyz"
 
+FIT_STIFFNESS = 3e-3
+"""Cost of turning a joint while fitting to labels, px^2 per deg^2: 30 degrees cost as
+much as a 1.6 px miss, so a limb keeps its side (front or back) unless the labels
+clearly ask for the other, and the body stays upright."""
+
 
 class PoseError(ValueError):
     """A pose that cannot be used; the message says why and what to do."""
@@ -154,14 +159,16 @@ def drag_joint(pose: Pose, camera: Camera, joint: int, target_px: np.ndarray) ->
     return turn_joint(pose, camera, PARENTS[joint], {joint: target})
 
 
-def turn_joint(pose: Pose, camera: Camera, joint: int, targets: dict) -> Pose:
+def turn_joint(pose: Pose, camera: Camera, joint: int, targets: dict,
+               stiffness: float = 1e-4) -> Pose:
     """Return the pose with ``joint`` turned so that its children land on ``targets``.
 
     A coarse-to-fine grid search over the joint's free angles, within its limits,
     minimises the summed squared pixel misses of the children in ``targets``
     ({child index: pixel (2,)}); a grid, because at a straight elbow or knee the
     image gives no gradient. Where the image leaves the turn undecided (twist,
-    front or back), the angles stay closest to the current ones.
+    front or back), the angles stay closest to the current ones: ``stiffness`` is
+    the cost of turning, px^2 per deg^2 (the default only breaks ties).
     """
     axes = list(free_axes(joint))
     children = [c for c, t in targets.items() if np.all(np.isfinite(t))]
@@ -176,9 +183,8 @@ def turn_joint(pose: Pose, camera: Camera, joint: int, targets: dict) -> Pose:
         angles = np.repeat(start[None], len(free), axis=0)
         angles[:, axes] = free
         miss = camera.project(children_at(angles)) - goal
-        # 1e-4 px^2 per deg^2: far below a pixel of miss, enough to break ties.
         return (np.sum(miss ** 2, axis=(1, 2))
-                + 1e-4 * np.sum((free - start[axes]) ** 2, axis=1))
+                + stiffness * np.sum((free - start[axes]) ** 2, axis=1))
 
     first = 31 if len(axes) == 1 else 11
     step = (bounds[:, 1] - bounds[:, 0]) / (first - 1)
@@ -215,7 +221,8 @@ def fit_to_labels(pose: Pose, camera: Camera, points_2d: np.ndarray, rounds: int
         fitted = place_on_labels(fitted, camera, pts)
         for joint in range(len(JOINTS)):
             kids = [c for c in range(len(JOINTS)) if PARENTS[c] == joint]
-            fitted = turn_joint(fitted, camera, joint, {c: pts[c] for c in kids})
+            fitted = turn_joint(fitted, camera, joint, {c: pts[c] for c in kids},
+                                stiffness=FIT_STIFFNESS)
     return fitted
 
 

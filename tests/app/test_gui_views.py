@@ -11,7 +11,8 @@ from app.gui.views.frame_view import FrameView
 from app.gui.views.plots import FramePlots
 from app.gui.views.pose_panel import PosePanel
 from app.gui.views.reconstruct_panel import ReconstructPanel
-from app.gui.views.review_view import ReviewView, orbit_camera, project_world
+from app.gui.views.orbit import orbit_camera, project_world
+from app.gui.views.review_view import ReviewView
 from app.gui.views.track_panel import TrackPanel
 from app.gui.workspace import Workspace
 from recon.camera import Camera
@@ -214,9 +215,9 @@ def test_review_view_draws_the_frame_from_the_sliders(qtbot, workspace):
     assert "No reconstruction" in view.info.text()
     workspace.review = review_of(generated_motion(), workspace.camera)
     workspace.review_changed.emit()
-    x0, _ = view.bones.getData()
-    view.azimuth.setValue(120)
-    x1, _ = view.bones.getData()
+    x0, _ = view.orbit.bones.getData()
+    view.orbit.azimuth.setValue(120)
+    x1, _ = view.orbit.bones.getData()
     assert len(x0) == 32 and not np.allclose(x0, x1)
     workspace.set_frame(11)
     assert "frame 11" in view.info.text()
@@ -233,3 +234,24 @@ def test_export_panel_writes_bvh_with_the_chosen_units(qtbot, workspace, model, 
     written = panel.export_to(tmp_path / "out.bvh")
     assert (tmp_path / "out.bvh").read_text() == "HIERARCHY 12 m monocap\n"
     assert read_project(model.path).bvh_path == written and read_project(model.path).bvh_units == "m"
+
+
+def test_pose_panel_side_view_shows_a_forward_bend_in_front(qtbot, workspace):
+    from app.gui.views.pose_panel import world_from_camera_points
+    panel = PosePanel(workspace)
+    qtbot.addWidget(panel)
+    panel.select_joint(JOINT_INDEX["l_elbow"])
+    panel.sliders[1].setValue(-90)  # forearm forward
+    world = world_from_camera_points(model_pose(workspace).positions())
+    wrist, elbow = world[JOINT_INDEX["l_wrist"]], world[JOINT_INDEX["l_elbow"]]
+    assert world[JOINT_INDEX["head"], 1] > world[0, 1]  # Y up
+    assert wrist[2] - elbow[2] > 0.2  # the subject faces +Z: forward is +Z
+    side = panel.orbit  # seen from the subject's left, forward is to the left of the image
+    x, _ = side.left.getData()
+    assert side.azimuth.value() == 90 and np.argmin(x) == 2  # the left wrist is frontmost
+    side.set_view(*(0, 85))
+    assert side.elevation.value() == 85
+
+
+def model_pose(workspace):
+    return workspace.model.project.pose

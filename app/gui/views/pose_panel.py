@@ -7,11 +7,13 @@ from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QGridLayout, QGroupBox,
                                QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout, QWidget)
 
+from recon.camera import CAMERA_FROM_UPRIGHT
 from recon.skeleton import JOINTS, default_skeleton
 
 from ..posing import (Pose, angle_bounds, default_pose, drag_joint, fit_to_labels,
                       place_on_labels)
 from ..workspace import Workspace
+from .orbit import OrbitPlot
 
 _AXES = ("x", "y", "z")
 
@@ -40,6 +42,8 @@ class PosePanel(QWidget):
         self.write_button = QPushButton("Write pose file")
         self.status = QLabel()
         self.status.setWordWrap(True)
+        # seen from the subject's left: front/back mistakes, invisible in the video, show here
+        self.orbit = OrbitPlot(azimuth=90, elevation=10, distance=4.0)
         self._build_layout()
         self._connect()
         workspace.model.changed.connect(self._on_model_changed)
@@ -91,7 +95,7 @@ class PosePanel(QWidget):
         layout.addWidget(root)
         layout.addLayout(buttons)
         layout.addWidget(self.status)
-        layout.addStretch(1)
+        layout.addWidget(self.orbit, 1)
 
     def _connect(self) -> None:
         self.joint_box.currentIndexChanged.connect(self._on_joint_picked)
@@ -252,6 +256,7 @@ class PosePanel(QWidget):
 
     def _refresh_values(self) -> None:
         pose = self.pose()
+        self.orbit.show_skeleton(world_from_camera_points(pose.positions()))
         bounds = angle_bounds(self.joint)
         for axis in range(3):
             low, high = bounds[axis]
@@ -270,6 +275,11 @@ class PosePanel(QWidget):
         self.height_spin.blockSignals(True)
         self.height_spin.setValue(_body_height(pose))
         self.height_spin.blockSignals(False)
+
+
+def world_from_camera_points(points_camera: np.ndarray) -> np.ndarray:
+    """Return camera-coordinate points (..., 3) in a level Y-up world facing the camera."""
+    return np.asarray(points_camera) @ CAMERA_FROM_UPRIGHT  # its own inverse and transpose
 
 
 def _body_height(pose: Pose) -> float:
