@@ -1,0 +1,99 @@
+"""Fitting our skeleton to 3D positions: exact on generated motions, continuous, fast paths."""
+
+import numpy as np
+import pytest
+
+from recon.fit import (FitError, continuous_rotvecs, fit_errors, motion_from_positions,
+                       skeleton_for_positions)
+from recon.kinematics import forward_kinematics, matrices_from_euler, matrices_from_rotvecs
+from recon.skeleton import (DOF_AXES, JOINT_INDEX, Skeleton, SkeletonError, default_skeleton,
+                            limits_array)
+
+
+def generated_positions(n_frames=120, seed=0, bend_min_deg=10.0, height=1.7):
+    """Positions of a random, smooth motion of our skeleton with our DOF, limbs bent."""
+    rng = np.random.default_rng(seed)
+    limits = limits_array()
+    t = np.linspace(0, 1, n_frames)[:, None, None]
+    start = rng.uniform(limits[:, :, 0], limits[:, :, 1])
+    end = rng.uniform(limits[:, :, 0], limits[:, :, 1])
+    angles = start + (end - start) * (0.5 - 0.5 * np.cos(np.pi * t))
+    for name, axes in DOF_AXES.items():
+        for i, axis in enumerate("xyz"):
+            if axis not in axes:
+                angles[:, JOINT_INDEX[name], i] = 0.0
+    for name, axis, sign in (("l_elbow", 1, -1), ("r_elbow", 1, 1), ("l_knee", 0, 1),
+                             ("r_knee", 0, 1)):
+        a = angles[:, JOINT_INDEX[name], axis]
+        angles[:, JOINT_INDEX[name], axis] = sign * np.maximum(np.abs(a), bend_min_deg)
+    angles[:, 0] = np.linspace(0, 1, n_frames)[:, None] * rng.uniform(-400, 400, 3)
+    root = np.cumsum(rng.normal(scale=0.01, size=(n_frames, 3)), axis=0) + [0, 1, 0]
+    return forward_kinematics(default_skeleton(height), root, matrices_from_euler(angles))
+
+
+def test_fit_is_exact_on_generated_motion():
+    positions = generated_positions()
+    motion = motion_from_positions(positions, fps=20.0)
+    assert fit_errors(motion, positions).max() < 1e-6
+    assert motion.n_frames == 120 and motion.fps == 20.0
+
+
+def test_nearly_straight_limbs_stay_within_a_few_millimetres():
+    positions = generated_positions(seed=1, bend_min_deg=0.0)
+    motion = motion_from_positions(positions, fps=20.0)
+    assert fit_errors(motion, positions).max() < 0.005
+
+
+def test_skeleton_from_data_keeps_bone_lengths_and_hinge_axes():
+    positions = generated_positions(seed=2)
+    skeleton = skeleton_for_positions(positions)
+    assert np.allclose(skeleton.bone_lengths, default_skeleton(1.7).bone_lengths, atol=1e-9)
+    o = skeleton.offsets
+    assert o[JOINT_INDEX["l_elbow"], 0] > 0 and o[JOINT_INDEX["r_wrist"], 0] < 0
+    assert np.allclose(o[JOINT_INDEX["l_knee"], [0, 2]], 0) and o[JOINT_INDEX["l_knee"], 1] < 0
+    assert skeleton.height == pytest.approx(default_skeleton(1.7).height, abs=0.02)
+
+
+def test_hinge_joints_only_turn_about_their_axis():
+    motion = motion_from_positions(generated_positions(seed=3), fps=20.0)
+    local = matrices_from_rotvecs(motion.local_rotations)
+    elbow = local[:, JOINT_INDEX["l_elbow"]]
+    knee = local[:, JOINT_INDEX["r_knee"]]
+    assert np.allclose(elbow[:, :, 1], [0, 1, 0], atol=1e-9)      # about local Y
+    assert np.allclose(knee[:, :, 0], [1, 0, 0], atol=1e-9)       # about local X
+    # Bends stay on the side the limits allow.
+    assert np.all(elbow[:, 2, 0] >= -1e-9)   # left forearm turns towards +Z
+    assert np.all(knee[:, 2, 1] >= -1e-9)     # sin(knee angle) >= 0: the shin turns backwards
+
+
+def test_rotations_are_continuous_over_frames():
+    motion = motion_from_positions(generated_positions(seed=4, n_frames=300), fps=60.0)
+    jumps = np.linalg.norm(np.diff(motion.local_rotations, axis=0), axis=-1)
+    assert jumps.max() < 0.5
+
+
+def test_continuous_rotvecs_removes_2pi_jumps():
+    angle = np.linspace(0.5, 6.0, 50)                       # through pi
+    rv = np.zeros((50, 1, 3))
+    rv[:, 0, 2] = np.where(angle > np.pi, angle - 2 * np.pi, angle)
+    smooth = continuous_rotvecs(rv)
+    assert np.allclose(smooth[:, 0, 2], angle)
+    assert np.allclose(matrices_from_rotvecs(smooth), matrices_from_rotvecs(rv))
+
+
+def test_given_skeleton_and_bad_inputs():
+    positions = generated_positions(seed=5, n_frames=10)
+    motion = motion_from_positions(positions[0], fps=20.0, skeleton=default_skeleton(1.7))
+    assert motion.n_frames == 1 and fit_errors(motion, positions[:1]).max() < 1e-6
+    bad = positions.copy()
+    bad[3, 4] = np.nan
+    with pytest.raises(FitError, match="frame 3"):
+        motion_from_positions(bad, fps=20.0)
+    with pytest.raises(FitError, match=r"\(F, 17, 3\)"):
+        motion_from_positions(positions[:, :16], fps=20.0)
+    with pytest.raises(FitError, match="fps"):
+        motion_from_positions(positions, fps=0.0)
+    twisted = default_skeleton().offsets.copy()
+    twisted[JOINT_INDEX["l_elbow"]] = [0.2, 0.1, 0.0]
+    with pytest.raises(SkeletonError, match="l_elbow"):
+        motion_from_positions(positions, 20.0, skeleton=Skeleton(twisted))
