@@ -26,8 +26,8 @@ from .render_scene import (Lighting, contact_shadow, lighting_at, render_room,
                            room_for_positions, sensor, SensorNoise, shade_room, vignette)
 from .render_video import RenderCancelled
 
-LABEL_RADIUS_M = 0.038
-"""Label disc radius, metres: 5-8 px at the 3-4.5 m of a full-body shot."""
+LABEL_RADIUS_M = 0.035
+"""Label disc radius, metres: 5-8 px at the 2.4-3.9 m of a full-body shot (60-degree lens)."""
 OCCLUSION_MARGIN_M = 0.04
 LOCAL_REACH = 2.5
 SUPERSAMPLE = 4
@@ -151,16 +151,50 @@ def visible_labels(points_2d: np.ndarray, depths: np.ndarray, radii_px: np.ndarr
     return visible & ~covers.any(axis=1)
 
 
+MAX_SUBFRAMES = 9
+BLUR_STEP_PX = 1.5
+
+
+def blur_subframes(points_2d: np.ndarray, frame: int, shutter: float) -> int:
+    """Return how many sub-frames (odd) draw frame ``frame``'s motion blur smoothly.
+
+    Enough that no joint moves more than :data:`BLUR_STEP_PX` between sub-frames
+    (a still pose needs one), at most :data:`MAX_SUBFRAMES`.
+    """
+    lo, hi = max(frame - 1, 0), min(frame + 1, len(points_2d) - 1)
+    if hi == lo:
+        return 1
+    speed = np.linalg.norm(points_2d[hi] - points_2d[lo], axis=1).max() / (hi - lo)
+    steps = int(np.ceil(speed * shutter / BLUR_STEP_PX))
+    return int(min(MAX_SUBFRAMES, 2 * ((steps + 1) // 2) + 1))
+
+
 def _subframe_times(frame: int, subframes: int, shutter: float) -> np.ndarray:
     if subframes <= 1:
         return np.array([float(frame)])
     return frame + shutter * (np.linspace(0.0, 1.0, subframes) - 0.5)
 
 
+def _render_instant(pose: np.ndarray, background: np.ndarray, rays: np.ndarray,
+                    light: Lighting, colours: np.ndarray, focal_px: float, cx: float, cy: float,
+                    margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return the image (H, W, 3) float of one instant's pose (17, 3) and its label
+    visibility (17,)."""
+    spheres = spheres_for_pose(pose)
+    buf = rasterize_spheres(spheres, rays, focal_px, cx, cy)
+    depths = label_depths(pose, spheres)
+    pts = project(pose, focal_px, cx, cy)
+    image = background.copy()
+    _shade_body(image, buf, light)
+    _draw_labels(image, buf, pts, depths, pose[:, 2], colours, light, focal_px, margin)
+    radii_px = focal_px * LABEL_RADIUS_M / pose[:, 2]
+    return image, visible_labels(pts, depths, radii_px, buf, margin)
+
+
 def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float, cy: float,
                        label_colours_bgr: np.ndarray, width: int = 640, height: int = 480,
-                       seed: int = 0, up_camera: np.ndarray | None = None,
-                       noise_dn: float = 2.0, subframes: int = 3, shutter: float = 0.5,
+                       seed: int = 0, fps: float = 20.0, up_camera: np.ndarray | None = None,
+                       noise_dn: float = 2.0, subframes: int | None = None, shutter: float = 0.5,
                        occlusion_margin_m: float = OCCLUSION_MARGIN_M,
                        cancel: threading.Event | None = None,
                        ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -178,14 +212,17 @@ def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float,
         Image size in pixels.
     seed : int
         Seeds the sensor noise and the lighting's phase: same seed, same video.
+    fps : float
+        Frame rate: the lighting drifts over seconds, not frames.
     up_camera : ndarray, shape (3,), optional
         The world's up direction in camera coordinates (for the floor); estimated
         from the pose when not given.
     noise_dn : float
         Sensor noise, standard deviation in 8-bit steps at mid-grey.
-    subframes, shutter : int, float
-        Motion blur: the frame averages ``subframes`` renders spread over ``shutter``
-        of the frame interval, centred on the frame's instant.
+    subframes, shutter : int or None, float
+        Motion blur: the frame averages ``subframes`` renders (odd) spread over
+        ``shutter`` of the frame interval, centred on the frame's instant; None
+        chooses per frame from the joints' speed (:func:`blur_subframes`).
     occlusion_margin_m : float
         How much nearer (metres) another body part must be to hide a label.
     cancel : threading.Event, optional
@@ -202,7 +239,7 @@ def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float,
     if not (focal_px > 0 and width > 0 and height > 0):
         raise RenderError(f"focal_px, width and height must be positive, got {focal_px}, "
                           f"{width}, {height}")
-    if subframes < 1 or subframes % 2 == 0:
+    if subframes is not None and (subframes < 1 or subframes % 2 == 0):
         raise RenderError(f"subframes must be odd (1, 3, 5...) so that one falls on the "
                           f"frame's instant, got {subframes}")
     rng = np.random.default_rng(seed)
@@ -212,29 +249,22 @@ def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float,
     room_image = render_room(room, rays)
     falloff = vignette(height, width)[..., None]
     noise = SensorNoise(height, width, rng)
-    n_frames = p.shape[0]
-    for frame in range(n_frames):
+    points_all = project(p, focal_px, cx, cy)
+    for frame in range(p.shape[0]):
         if cancel is not None and cancel.is_set():
-            raise RenderCancelled(f"rendering stopped at frame {frame} of {n_frames}")
-        light = lighting_at(frame / max(n_frames - 1, 1), room.up, light_phase)
-        shadow = contact_shadow(room_image.floor_points, room, p[frame])
-        background = shade_room(room_image, light, shadow)
+            raise RenderCancelled(f"rendering stopped at frame {frame} of {p.shape[0]}")
+        light = lighting_at(frame / fps, room.up, light_phase)
+        background = shade_room(room_image, light,
+                                contact_shadow(room_image.floor_points, room, p[frame]))
+        n_sub = subframes if subframes is not None else blur_subframes(points_all, frame, shutter)
         total = np.zeros((height, width, 3), np.float32)
-        times = _subframe_times(frame, subframes, shutter)
-        for k, time in enumerate(times):
-            pose = _pose_at(p, time)
-            spheres = spheres_for_pose(pose)
-            buf = rasterize_spheres(spheres, rays, focal_px, cx, cy)
-            depths = label_depths(pose, spheres)
-            pts = project(pose, focal_px, cx, cy)
-            image = background.copy()
-            _shade_body(image, buf, light)
-            _draw_labels(image, buf, pts, depths, pose[:, 2], colours, light, focal_px,
-                         occlusion_margin_m)
+        for k, time in enumerate(_subframe_times(frame, n_sub, shutter)):
+            image, instant_visible = _render_instant(
+                _pose_at(p, time), background, rays, light, colours, focal_px, cx, cy,
+                occlusion_margin_m)
             total += image
-            if k == len(times) // 2:
-                # With an odd number of sub-frames the middle one is the frame's instant.
-                radii_px = focal_px * LABEL_RADIUS_M / pose[:, 2]
-                visible = visible_labels(pts, depths, radii_px, buf, occlusion_margin_m)
-        frame_bgr = sensor(total / subframes * falloff, noise, noise_dn)
+            if k == n_sub // 2:
+                # The middle of an odd number of sub-frames is the frame's instant.
+                visible = instant_visible
+        frame_bgr = sensor(total / n_sub * falloff, noise, noise_dn)
         yield frame_bgr, visible, project(p[frame], focal_px, cx, cy)

@@ -160,17 +160,22 @@ class Lighting:
     gain: float
 
 
-def lighting_at(phase: float, up: np.ndarray, rng_phase: float = 0.0) -> Lighting:
-    """Return the lighting at ``phase`` in [0, 1] through the clip.
+GAIN_PERIOD_S = 11.0
+SWING_PERIOD_S = 17.0
+
+
+def lighting_at(time_s: float, up: np.ndarray, phase: float = 0.0) -> Lighting:
+    """Return the lighting ``time_s`` seconds into the clip.
 
     The light sits above and to one side of the camera and swings slowly (about 40
-    degrees) while the exposure drifts by about +-15 %: a cloud passing a window.
+    degrees over 17 s) while the exposure drifts by about +-12 % over 11 s: a cloud
+    passing a window. ``phase`` (radians) shifts both cycles.
     """
-    angle = np.radians(-35.0 + 40.0 * np.sin(np.pi * phase + rng_phase))
+    angle = np.radians(-35.0 + 40.0 * np.sin(2 * np.pi * time_s / SWING_PERIOD_S + phase))
     side = _unit(np.cross(up, [0.0, 0.0, 1.0]))
     towards_camera = np.array([0.0, 0.0, -1.0])
     direction = _unit(0.8 * up + np.cos(angle) * towards_camera + np.sin(angle) * side)
-    gain = 1.0 + 0.15 * np.sin(2 * np.pi * phase + rng_phase)
+    gain = 1.0 + 0.12 * np.sin(2 * np.pi * time_s / GAIN_PERIOD_S + phase)
     return Lighting(direction, 0.45, 0.65, float(gain))
 
 

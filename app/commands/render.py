@@ -1,0 +1,172 @@
+"""``monocap render``: a colour-label video of a mocap clip, with its true tracks and 3D truth.
+
+The clip is read and retargeted as ``monocap synth`` does it (:mod:`recon.synth`), the
+camera placed by the same :func:`recon.synth.camera_for_clip`, so that the same options
+give the same projection; the frames are drawn by :mod:`tracking.render` and streamed to
+the video, which appears only once complete.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import sys
+import threading
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+from tqdm import tqdm
+
+from recon.motion import Motion
+from recon.skeleton import JOINTS
+from recon.synth import SynthResult, synthesize, write_truth
+from recon.tracks import Tracks, write_tracks
+from tracking.markers import load_markers
+from tracking.render import LABEL_RADIUS_M, OCCLUSION_MARGIN_M, iter_render_frames
+from tracking.render_video import write_video
+
+DESCRIPTION = """\
+Render a video of a mocap clip: a shaded figure wearing the colour labels of a marker
+set, in a textured room, with changing light, motion blur, sensor noise and mp4v
+compression. The camera options mean what they mean in `monocap synth`. Beside the
+video it can write the true tracks (every joint's projection; confidence 1 where its
+label is visible, 0 where the body hides it) and the truth JSON in synth's format
+(its `points_2d_clean` holds every joint's projection, hidden ones too), plus
+`label_visible` (frames x 17, 1 where the label is visible) and the render options.
+"""
+
+
+def add_parser(subparsers) -> None:
+    """Add the ``render`` subcommand."""
+    p = subparsers.add_parser("render", help="render a colour-label video from mocap (BVH)",
+                              description=DESCRIPTION,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("motion", type=Path, help="mocap BVH file")
+    p.add_argument("-o", "--output", type=Path, required=True, help="video to write (.mp4)")
+    p.add_argument("--markers", type=Path, help="marker set TOML (default: the shipped set)")
+    p.add_argument("--fps", type=float, default=20.0, help="frame rate of the video (20)")
+    p.add_argument("--distance", type=float, help="camera distance, m (synth's default)")
+    p.add_argument("--azimuth", type=float, default=0.0,
+                   help="camera azimuth, degrees from the subject's front (0)")
+    p.add_argument("--elevation", type=float, default=5.0, help="camera elevation, degrees (5)")
+    p.add_argument("--focal-px", type=float, help="focal length, px (default: 60-degree FOV)")
+    p.add_argument("--seed", type=int, default=0, help="seeds noise and lighting (0)")
+    p.add_argument("--noise", type=float, default=2.0,
+                   help="sensor noise, 8-bit steps at mid-grey (2)")
+    p.add_argument("--truth-out", type=Path, help="truth JSON to write")
+    p.add_argument("--tracks-out", type=Path, help="true tracks CSV to write")
+    p.add_argument("--joint-map", type=Path, help="TOML joint map for an unknown skeleton")
+    p.add_argument("--start", type=float, default=0.0,
+                   help="seconds into the clip (after any T-pose) to start at (0)")
+    p.add_argument("--duration", type=float, help="seconds to render (default: to the end)")
+    p.set_defaults(run=run)
+
+
+def plan_render(motion: Path, fps: float = 20.0, distance: float | None = None,
+                azimuth: float = 0.0, elevation: float = 5.0, focal_px: float | None = None,
+                joint_map: Path | None = None, start: float = 0.0,
+                duration: float | None = None) -> SynthResult:
+    """Return the truth a render of ``motion`` draws: synth's clip and camera, noise-free,
+    cut to ``start`` .. ``start + duration`` seconds (the camera is placed for the
+    whole clip, so frame k here is frame k + start * fps of ``monocap synth``)."""
+    result = synthesize(motion, fps=fps, distance=distance, azimuth=azimuth,
+                        elevation=elevation, focal_px=focal_px, joint_map=joint_map)
+    n = result.tracks.n_frames
+    first = int(round(start * fps))
+    last = n if duration is None else min(n, first + int(round(duration * fps)))
+    if start < 0 or first >= n or last <= first:
+        raise ValueError(f"--start {start} s / --duration {duration} s select no frames of "
+                         f"{motion}, which lasts {n / fps:.2f} s at {fps:g} fps after its "
+                         "T-pose; choose a start inside the clip")
+    return _cut(result, first, last)
+
+
+def _cut(result: SynthResult, first: int, last: int) -> SynthResult:
+    """Return frames ``first:last`` of a synthesized clip."""
+    t, m = result.tracks, result.motion
+    tracks = Tracks(t.points[first:last], t.confidence[first:last], t.width, t.height, t.fps)
+    motion = Motion(m.skeleton, m.root_positions[first:last], m.local_rotations[first:last],
+                    m.fps)
+    info = result.info | {"start_frame": first, "start_s": first / t.fps}
+    return SynthResult(tracks, result.points_clean[first:last], result.camera,
+                       result.positions_world[first:last],
+                       result.positions_camera[first:last], motion, info)
+
+
+def iter_render_job(plan: SynthResult, video: Path, label_colours_bgr: np.ndarray,
+                    seed: int = 0, noise: float = 2.0,
+                    cancel: threading.Event | None = None) -> Iterator[tuple[int, np.ndarray]]:
+    """Render ``plan`` to ``video``; yield each frame's index and label visibility (17,).
+
+    The video appears at ``video`` only after the last frame has been written and read
+    back; a cancel (:class:`tracking.render_video.RenderCancelled`) or an error leaves
+    no file behind.
+    """
+    cam = plan.camera
+    up = cam.camera_from_world[:3, :3] @ np.array([0.0, 1.0, 0.0])
+    visible: list[np.ndarray] = []
+
+    def frames():
+        for frame, vis, _ in iter_render_frames(
+                plan.positions_camera, cam.focal_px, cam.cx, cam.cy, label_colours_bgr,
+                cam.width, cam.height, seed=seed, fps=plan.tracks.fps, up_camera=up, noise_dn=noise, cancel=cancel):
+            visible.append(vis)
+            yield frame
+
+    with contextlib.closing(write_video(video, frames(), plan.tracks.fps, cam.width,
+                                        cam.height)) as job:
+        for index in job:
+            yield index, visible[index]
+
+
+def true_tracks(plan: SynthResult, visible: np.ndarray) -> Tracks:
+    """Return the true tracks: every joint's projection, confidence 1 where its label is
+    visible (F, 17) and 0 (position left empty, as the tracks file has it) elsewhere."""
+    t = plan.tracks
+    return Tracks(plan.points_clean, visible.astype(float), t.width, t.height, t.fps)
+
+
+def with_render_info(plan: SynthResult, visible: np.ndarray, video: Path, seed: int,
+                     noise: float) -> SynthResult:
+    """Return ``plan`` whose truth also holds the labels' visibility and the render options."""
+    info = plan.info | {"label_visible": visible.astype(int).tolist(),
+                        "video": str(video),
+                        "render": {"seed": seed, "noise_dn": noise,
+                                   "label_radius_m": LABEL_RADIUS_M,
+                                   "occlusion_margin_m": OCCLUSION_MARGIN_M}}
+    return dataclasses.replace(plan, info=info)
+
+
+def label_colours(markers_path: Path | None) -> np.ndarray:
+    """Return the display BGR (17, 3) of each canonical joint's label."""
+    markers = load_markers(markers_path)
+    missing = [j for j in JOINTS if j not in markers.joints]
+    if missing:
+        raise ValueError(f"marker set {markers_path} has no label for {', '.join(missing)}; "
+                         "a render needs all 17 joints")
+    return np.array([markers.display_bgr(j) for j in JOINTS])
+
+
+def run(args: argparse.Namespace) -> int:
+    """Render the video, then write the tracks and truth files asked for."""
+    colours = label_colours(args.markers)
+    plan = plan_render(args.motion, args.fps, args.distance, args.azimuth, args.elevation,
+                       args.focal_px, args.joint_map, args.start, args.duration)
+    n_frames = plan.tracks.n_frames
+    visible = np.zeros((n_frames, len(JOINTS)), bool)
+    with tqdm(total=n_frames, unit="frame", file=sys.stderr, desc="render") as bar:
+        for index, vis in iter_render_job(plan, args.output, colours, args.seed, args.noise):
+            visible[index] = vis
+            bar.update()
+    if args.tracks_out is not None:
+        write_tracks(args.tracks_out, true_tracks(plan, visible))
+    if args.truth_out is not None:
+        write_truth(args.truth_out, with_render_info(plan, visible, args.output, args.seed,
+                                                     args.noise))
+    hidden = 1.0 - visible.mean()
+    print(f"wrote {args.output}: {n_frames} frames, {n_frames / plan.tracks.fps:.2f} s, "
+          f"camera {plan.camera.focal_px:.1f} px at {plan.info['camera_distance_m']:.2f} m, "
+          f"{100 * hidden:.1f} % of label-frames hidden", file=sys.stderr)
+    return 0
