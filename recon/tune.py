@@ -107,7 +107,7 @@ def random_conditions(rng: np.random.Generator, fps: float = 20.0) -> EvalCondit
         seed=int(rng.integers(2 ** 31)), modes=("mtp",), inits=("true",))
 
 
-def make_cases(clips: Sequence[str | Path], *, cases_per_clip: int = 2, window: int = 60,
+def make_cases(clips: Sequence[str | Path], *, cases_per_clip: int = 1, window: int = 40,
                seed: int = 0, fps: float = 20.0, skip_frames: int = 1,
                cancel: threading.Event | None = None) -> list[Case]:
     """Return the tuning cases: ``cases_per_clip`` random windows of each clip.
@@ -189,7 +189,7 @@ def _coordinate_deltas(steps: np.ndarray) -> Iterator[tuple[int, int, np.ndarray
         sweep += 1
 
 
-def iter_tune(cases: Sequence[Case], start, *, mode: str = "mtp+", trials: int = 40,
+def iter_tune(cases: Sequence[Case], start, *, mode: str = "mtp+", trials: int = 30,
               seed: int = 0, cancel: threading.Event | None = None) -> Iterator[Trial]:
     """Yield every :class:`Trial`, the starting weights first, searching to lower the score.
 

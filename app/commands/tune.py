@@ -33,11 +33,11 @@ def add_parser(subparsers) -> None:
     add_clip_arguments(p)
     p.add_argument("-o", "--output", type=Path, required=True, metavar="WEIGHTS.toml",
                    help="where to write the tuned weights")
-    p.add_argument("--trials", type=int, default=40, help="weight sets tried after the start (40)")
+    p.add_argument("--trials", type=int, default=30, help="weight sets tried after the start (30)")
     p.add_argument("--seed", type=int, default=0, help="seeds cameras, noise, windows, search (0)")
     p.add_argument("--mode", choices=MODES, default="mtp+", help="mode to tune for (mtp+)")
-    p.add_argument("--window", type=int, default=60, help="frames per tuning window (60)")
-    p.add_argument("--cases-per-clip", type=int, default=2, help="windows per clip (2)")
+    p.add_argument("--window", type=int, default=40, help="frames per tuning window (40)")
+    p.add_argument("--cases-per-clip", type=int, default=1, help="windows per clip (1)")
     p.add_argument("--fps", type=float, default=20.0, help="resample the clips to this rate (20)")
     p.add_argument("--start", type=Path, metavar="WEIGHTS.toml",
                    help="weights to start from (default: the shipped ones)")
