@@ -45,6 +45,9 @@ BONE_SHARE: dict[str, float] = {
 GATE_PX = 60.0
 """Assignments costing more than this (pixels, prediction plus bone terms) are refused."""
 
+ACCELERATION_PX = 20.0
+"""A change of velocity beyond this (px/frame, in one frame) waits for a second frame."""
+
 BONE_WEIGHT = 0.5
 """Weight of the bone-length change, relative to the distance from the prediction."""
 
@@ -56,24 +59,48 @@ def bones(joints: tuple[str, ...]) -> np.ndarray:
     return np.array(pairs, dtype=int).reshape(-1, 2)
 
 
-def predict(last: np.ndarray, previous: np.ndarray, frames_missing: np.ndarray,
+def predict(last: np.ndarray, velocity: np.ndarray, frames_missing: np.ndarray,
             damping: float = 0.7) -> np.ndarray:
     """Return constant-velocity predictions (J, 2) for the next frame.
 
     Parameters
     ----------
-    last : ndarray, shape (J, 2), last known position of each joint (NaN: never seen)
-    previous : ndarray, shape (J, 2), the known position one frame before ``last``
-        (NaN when there is none: then the prediction is ``last``)
+    last : ndarray, shape (J, 2), last known position of each joint, pixels
+    velocity : ndarray, shape (J, 2), pixels per frame at the last sighting (NaN: none)
     frames_missing : ndarray, shape (J,), frames since ``last`` was seen (0: last frame)
     damping : the velocity decays by this factor per missing frame, since a joint that
         is hidden rarely keeps its speed
     """
-    velocity = np.nan_to_num(last - previous)
     steps = frames_missing + 1
     # Sum of the damped velocity over the frames since the last sighting.
     gain = np.where(steps > 1, (1 - damping ** steps) / (1 - damping), 1.0)
-    return last + velocity * gain[:, None]
+    return last + np.nan_to_num(velocity) * gain[:, None]
+
+
+def update_velocity(velocity: np.ndarray, suspect: np.ndarray, last: np.ndarray,
+                    current: np.ndarray, frames_missing: np.ndarray,
+                    max_change: float = ACCELERATION_PX) -> tuple[np.ndarray, np.ndarray]:
+    """Return the new velocity (J, 2) and which joints' latest jump is still suspect (J,).
+
+    A velocity that changes by more than ``max_change`` px/frame in one frame is not
+    believed at once: a single wrong detection would otherwise throw every later
+    prediction off. If the next frame confirms it, it is taken. A joint seen again after
+    missing frames gets the mean velocity over its gap.
+
+    Parameters
+    ----------
+    velocity, last : ndarray, shape (J, 2), before this frame
+    suspect : ndarray, shape (J,), bool, before this frame
+    current : ndarray, shape (J, 2), this frame's detections (NaN: not seen)
+    frames_missing : ndarray, shape (J,), frames missing before this one
+    """
+    seen = np.isfinite(current[:, 0])
+    new = (current - last) / (frames_missing[:, None] + 1)
+    change = np.linalg.norm(np.nan_to_num(new - velocity, nan=0.0), axis=1)
+    jump = seen & (frames_missing == 0) & np.isfinite(velocity[:, 0]) & (change > max_change)
+    take = seen & (~jump | suspect)
+    velocity = np.where(take[:, None], new, velocity)
+    return velocity, np.where(seen, jump & ~suspect, suspect)
 
 
 def directed_bones(joints: tuple[str, ...]) -> np.ndarray:
@@ -123,11 +150,13 @@ def assign(costs: np.ndarray, gate: float | np.ndarray = GATE_PX) -> list[tuple[
     if costs.size == 0:
         return []
     gates = np.broadcast_to(np.asarray(gate, float), (costs.shape[0],))
-    # Costs beyond a row's gate are made prohibitive before solving, so that a refused
-    # pair cannot steal a blob that another row could take within its gate.
-    limited = np.where(costs <= gates[:, None], costs, 1e6 + costs)
-    rows, cols = linear_sum_assignment(limited)
-    return [(int(r), int(c)) for r, c in zip(rows, cols) if costs[r, c] <= gates[r]]
+    # Each row may also take "no blob" at the price of its gate, so a refused pair never
+    # steals a blob that another row could take within its gate.
+    none = np.full((len(gates), len(gates)), np.inf)
+    np.fill_diagonal(none, gates)
+    limited = np.where(costs <= gates[:, None], costs, np.inf)
+    rows, cols = linear_sum_assignment(np.concatenate([limited, none], axis=1))
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if c < costs.shape[1]]
 
 
 def initial_assignment(joints: tuple[str, ...], joint_label: np.ndarray,

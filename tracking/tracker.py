@@ -25,7 +25,7 @@ from .detect import Blobs, LabelDetector, window_around
 from .flags import TrackFlag
 from .gaps import fill_gaps, reject_spikes
 from .identity import (GATE_PX, assign, assignment_costs, bones, directed_bones,
-                       initial_assignment, predict)
+                       initial_assignment, predict, update_velocity)
 from .markers import MarkerSet, load_markers
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
 
@@ -116,7 +116,8 @@ class FrameTracker:
         self.pairs = directed_bones(markers.joints)
         n = len(markers.joints)
         self.last = np.full((n, 2), np.nan)
-        self.previous = np.full((n, 2), np.nan)
+        self.velocity = np.full((n, 2), np.nan)
+        self.suspect = np.zeros(n, bool)
         self.missing = np.zeros(n, int)
         self.area = np.zeros(n)
         self.bone_length = np.full((n, n), np.nan)
@@ -126,7 +127,7 @@ class FrameTracker:
         """Return the detections in ``frame`` (H, W, 3) uint8 BGR, and advance the state."""
         if not self.started:
             return self._first(frame, index)
-        predicted = predict(self.last, self.previous, self.missing)
+        predicted = predict(self.last, self.velocity, self.missing)
         found = self._assign(self._window_blobs(frame, predicted), predicted)
         lost = ~np.isfinite(found.points[:, 0])
         if np.any(lost & (self.missing % FALLBACK_EVERY == 0)):
@@ -193,7 +194,7 @@ class FrameTracker:
     def _half_windows(self) -> np.ndarray:
         """Return (J,) half-sizes (px) of each joint's search window: blob, speed, time lost."""
         radius = np.sqrt(np.maximum(self.area, 1.0) / np.pi)
-        speed = np.linalg.norm(np.nan_to_num(self.last - self.previous), axis=1)
+        speed = np.linalg.norm(np.nan_to_num(self.velocity), axis=1)
         return 2.5 * radius + 12 + 1.5 * speed + 6 * np.minimum(self.missing, self.max_gap)
 
     def _assign(self, blobs: list[Blobs], predicted: np.ndarray) -> FrameDetections:
@@ -210,10 +211,19 @@ class FrameTracker:
         missing = self.missing
         gates = np.where(missing > self.max_gap, 8 * GATE_PX,
                          GATE_PX + 10 * np.minimum(missing, self.max_gap))
-        for j, col in assign(costs, gates):
-            found.points[j] = all_blobs.centroids[col]
-            found.areas[j] = all_blobs.areas[col]
-            found.flags[j] = TrackFlag.DETECTED
+        # Joints seen in the last frame choose first; joints that were missing, with their
+        # wider gates, then take from the blobs left, so they never steal a tracked blob.
+        free = np.ones(len(all_blobs), bool)
+        for rows in (np.flatnonzero(missing == 0), np.flatnonzero(missing > 0)):
+            columns = np.flatnonzero(free)
+            if not rows.size or not columns.size:
+                continue
+            for r, c in assign(costs[np.ix_(rows, columns)], gates[rows]):
+                j, col = rows[r], columns[c]
+                found.points[j] = all_blobs.centroids[col]
+                found.areas[j] = all_blobs.areas[col]
+                found.flags[j] = TrackFlag.DETECTED
+                free[col] = False
         return found
 
     def _flag_merges(self, predicted: np.ndarray, found: FrameDetections) -> None:
@@ -235,8 +245,9 @@ class FrameTracker:
     # -- state -------------------------------------------------------------------------
     def _update(self, found: FrameDetections) -> None:
         seen = np.isfinite(found.points[:, 0])
-        self.previous[seen] = np.where(self.missing[seen, None] == 0, self.last[seen],
-                                       np.nan)
+        if self.started:
+            self.velocity, self.suspect = update_velocity(
+                self.velocity, self.suspect, self.last, found.points, self.missing)
         self.last[seen] = found.points[seen]
         self.missing[seen] = 0
         self.missing[~seen] += 1

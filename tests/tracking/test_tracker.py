@@ -1,0 +1,183 @@
+"""The tracker on synthetic videos with known answers, and its identity and gap pieces."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from recon.skeleton import JOINTS, PARENTS
+from tracking.flags import TrackFlag
+from tracking.gaps import fill_gaps, gap_confidence, reject_spikes
+from tracking.identity import PARENT_OF, assign, initial_assignment, predict, update_velocity
+from tracking.markers import HsvRange, Label, MarkerSet, load_markers
+from tracking.synthetic import figure_positions, write_disc_video
+from tracking.tracker import TrackingError, track_video
+
+MARKERS = load_markers()
+COLOURS = np.array([MARKERS.display_bgr(j) for j in MARKERS.joints])
+
+
+def pair_markers():
+    """Two joints wearing one red label, plus a lone green one."""
+    red = Label("red", HsvRange(173, 6), (30, 30, 230))
+    green = Label("green", HsvRange(53, 67), (30, 230, 30))
+    return MarkerSet((red, green), ("a", "b", "c"), ("red", "red", "green"))
+
+
+def test_parent_table_matches_recon():
+    assert {JOINTS[j]: JOINTS[p] for j, p in enumerate(PARENTS) if p >= 0} == PARENT_OF
+
+
+def test_figure_is_tracked_to_a_fraction_of_a_pixel(tmp_path):
+    truth = figure_positions(MARKERS.joints, 40, seed=1)
+    write_disc_video(tmp_path / "fig.mp4", truth, COLOURS, radius=5, seed=1)
+    result = track_video(tmp_path / "fig.mp4")
+    assert result.points.shape == (40, 17, 2) and result.joints == JOINTS
+    assert (result.confidence == 1).all()
+    error = np.linalg.norm(result.points - truth, axis=2)
+    assert error.mean() < 0.3 and error.max() < 1.0
+
+
+def test_same_colour_labels_keep_their_identity_through_a_crossing(tmp_path):
+    n = 50
+    t = np.arange(n)
+    a = np.stack([150 + 7 * t, 240 + 0 * t], axis=1).astype(float)
+    b = np.stack([500 - 7 * t, 246 + 0 * t], axis=1).astype(float)
+    c = np.stack([320 + 0 * t, 100 + 0 * t], axis=1).astype(float)
+    truth = np.stack([a, b, c], axis=1)
+    colours = np.array([(30, 30, 230), (30, 30, 230), (30, 230, 30)])
+    write_disc_video(tmp_path / "cross.mp4", truth, colours, radius=6, seed=2)
+    result = track_video(tmp_path / "cross.mp4", pair_markers())
+    if np.linalg.norm(result.points[0, 0] - b[0]) < 1:  # a, b look alike: either may be "a"
+        truth = truth[:, [1, 0, 2]]
+    error = np.linalg.norm(result.points - truth, axis=2)
+    settled = np.abs(a[:, 0] - b[:, 0]) > 20  # frames where the discs are apart
+    assert error[settled].max() < 1.0  # a swap would put each one far from its truth
+    merged = result.flags[:, :2] & TrackFlag.MERGED
+    assert merged[~settled].any() and not merged[settled].any()
+
+
+def test_hidden_label_is_filled_and_marked(tmp_path):
+    truth = figure_positions(MARKERS.joints, 40, seed=4)
+    visible = np.ones((40, 17), bool)
+    wrist = MARKERS.joints.index("l_wrist")
+    visible[15:18, wrist] = False
+    write_disc_video(tmp_path / "gap.mp4", truth, COLOURS, radius=5, visible=visible, seed=4)
+    result = track_video(tmp_path / "gap.mp4", max_gap=10)
+    gap = result.confidence[15:18, wrist]
+    assert ((gap > 0) & (gap < 1)).all()
+    assert (result.flags[15:18, wrist] & TrackFlag.FILLED).all()
+    assert np.linalg.norm(result.points[15:18, wrist] - truth[15:18, wrist], axis=1).max() < 2
+
+
+def test_gap_longer_than_max_gap_stays_empty(tmp_path):
+    truth = figure_positions(MARKERS.joints, 40, seed=5)
+    visible = np.ones((40, 17), bool)
+    knee = MARKERS.joints.index("r_knee")
+    visible[10:25, knee] = False
+    write_disc_video(tmp_path / "long.mp4", truth, COLOURS, radius=5, visible=visible, seed=5)
+    result = track_video(tmp_path / "long.mp4", max_gap=10)
+    assert (result.confidence[10:25, knee] == 0).all()
+    assert np.isnan(result.points[10:25, knee]).all()
+    assert (result.confidence[26:, knee] == 1).all()  # found again when it shows
+
+
+def test_a_distractor_for_one_frame_is_rejected_as_a_spike(tmp_path):
+    n = 40
+    t = np.arange(n)
+    a = np.stack([200 + 4 * t, 240 + 10 * np.sin(t / 4)], axis=1)
+    c = np.stack([320 + 0 * t, 100 + 0 * t], axis=1).astype(float)
+    far = np.stack([a[:, 0] + 35, a[:, 1] + 25], axis=1)
+    truth = np.stack([a, far, c], axis=1)  # joint "b" plays the distractor's role here
+    visible = np.zeros((n, 3), bool)
+    visible[:, [0, 2]] = True
+    visible[20, 0] = False   # the label hides for one frame ...
+    visible[20, 1] = True    # ... while a same-coloured blob shows nearby
+    colours = np.array([(30, 30, 230), (30, 30, 230), (30, 230, 30)])
+    markers = MarkerSet(pair_markers().labels, ("a", "c"), ("red", "green"))
+    write_disc_video(tmp_path / "spike.mp4", truth, colours, radius=6, visible=visible, seed=6)
+    result = track_video(tmp_path / "spike.mp4", markers)
+    assert result.flags[20, 0] & TrackFlag.SPIKE
+    assert np.linalg.norm(result.points[20, 0] - a[20]) < 2
+
+
+def test_labels_missing_in_the_first_frame_are_named(tmp_path):
+    truth = figure_positions(MARKERS.joints, 10, seed=7)
+    visible = np.ones((10, 17), bool)
+    visible[0, MARKERS.joints.index("r_wrist")] = False
+    write_disc_video(tmp_path / "miss.mp4", truth, COLOURS, radius=5, visible=visible)
+    with pytest.raises(TrackingError, match="'yellow' \\(r_wrist, l_knee\\): 1 of 2"):
+        track_video(tmp_path / "miss.mp4")
+
+
+def test_cancelled_tracking_returns_none(tmp_path):
+    truth = figure_positions(MARKERS.joints, 10, seed=8)
+    write_disc_video(tmp_path / "c.mp4", truth, COLOURS, radius=5)
+    cancel = threading.Event()
+    cancel.set()
+    assert track_video(tmp_path / "c.mp4", cancel=cancel) is None
+
+
+def test_prediction_extrapolates_with_damped_velocity():
+    last = np.array([[10.0, 0.0], [5.0, 5.0]])
+    velocity = np.array([[2.0, 0.0], [np.nan, np.nan]])
+    p = predict(last, velocity, np.array([0, 0]))
+    assert np.allclose(p, [[12, 0], [5, 5]])
+    far = predict(last, velocity, np.array([3, 0]), damping=0.5)
+    assert np.allclose(far[0], [10 + 2 * (1 + 0.5 + 0.25 + 0.125), 0])
+
+
+def test_a_sudden_jump_changes_the_velocity_only_when_confirmed():
+    velocity, suspect = np.array([[2.0, 0.0]]), np.array([False])
+    last = np.array([[10.0, 0.0]])
+    jumped = np.array([[50.0, 0.0]])
+    v1, s1 = update_velocity(velocity, suspect, last, jumped, np.array([0]))
+    assert np.allclose(v1, velocity) and s1[0]
+    v2, s2 = update_velocity(v1, s1, jumped, jumped + [40.0, 0.0], np.array([0]))
+    assert np.allclose(v2, [[40.0, 0.0]]) and not s2[0]
+    v3, _ = update_velocity(velocity, suspect, last, np.array([[19.0, 0.0]]), np.array([2]))
+    assert np.allclose(v3, [[3.0, 0.0]])  # mean velocity over a gap of two frames
+
+
+def test_assignment_is_one_to_one_and_gated():
+    costs = np.array([[1.0, 2.0], [1.5, 50.0], [90.0, 80.0]])
+    assert sorted(assign(costs, gate=60)) == [(0, 1), (1, 0)]
+    assert assign(costs, gate=np.array([60, 1, 60])) == [(0, 0)]
+
+
+def test_initial_assignment_prefers_the_compact_skeleton():
+    truth = figure_positions(MARKERS.joints, 1, seed=9)[0]
+    labels = MARKERS.joint_label_index
+    rng = np.random.default_rng(9)
+    shuffled = []
+    for k in range(len(MARKERS.labels)):
+        blobs = truth[labels == k]
+        shuffled.append(blobs[rng.permutation(len(blobs))])
+    assert np.allclose(initial_assignment(MARKERS.joints, labels, shuffled), truth)
+
+
+def test_spikes_are_found_and_smooth_fast_motion_is_not():
+    rng = np.random.default_rng(10)
+    t = np.arange(80)
+    smooth = np.stack([100 + 3 * t + 20 * np.sin(t / 5), 200 + 30 * np.cos(t / 7)], axis=1)
+    kick = np.stack([300 + 150 * np.exp(-((t - 40) / 3.0) ** 2), 200 + 0 * t], axis=1)
+    points = np.stack([smooth, kick], axis=1) + rng.normal(0, 0.2, (80, 2, 2))
+    valid = np.ones((80, 2), bool)
+    assert not reject_spikes(points, valid).any()
+    points[10, 0] += 30
+    points[50:52, 0] += [25, -20]
+    assert np.flatnonzero(reject_spikes(points, valid)[:, 0]).tolist() == [10, 50, 51]
+
+
+def test_gap_fill_follows_the_curve_and_confidence_falls_with_length():
+    t = np.arange(60.0)
+    track = np.stack([100 + 3 * t + 20 * np.sin(t / 5), 200 + 30 * np.cos(t / 7)], axis=1)
+    valid = np.ones((60, 1), bool)
+    valid[10:13] = valid[30:40] = False
+    valid[55:] = False
+    filled, confidence = fill_gaps(track[:, None], valid, max_gap=10)
+    assert np.abs(filled[10:13, 0] - track[10:13]).max() < 0.3
+    assert np.abs(filled[30:40, 0] - track[30:40]).max() < 3
+    assert np.isnan(filled[55:]).all() and (confidence[55:] == 0).all()
+    assert 1 > confidence[11, 0] > confidence[35, 0] > 0
+    assert confidence[11, 0] == gap_confidence(3)
