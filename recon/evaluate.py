@@ -246,14 +246,28 @@ def iter_evaluate(clips: list[str | Path], conditions: EvalConditions, *, weight
                                first_frame=first_frames[init], cancel=cancel)
 
 
+def _aggregate(name: str, values: list[float]) -> float:
+    """Combine one metric over clips: frames add up, maxima take the largest, others average."""
+    if name == "frames":
+        return float(np.nansum(values))
+    if name.endswith("_max_px"):
+        finite = [v for v in values if math.isfinite(v)]
+        return max(finite) if finite else float("nan")
+    return _nanmean(values)
+
+
 def mean_rows(results: list[RunResult]) -> list[RunResult]:
-    """Return one row per (mode, init) with each metric averaged over the clips."""
+    """Return one row per (mode, init) over the clips, each clip counting once.
+
+    Metrics are averaged over the clips, except the 2D maximum (the largest of the
+    clips') and the frame count (the total).
+    """
     keys = list(dict.fromkeys((r.mode, r.init) for r in results))
     rows = []
     for mode, init in keys:
         group = [r for r in results if (r.mode, r.init) == (mode, init)]
         names = group[0].metrics.keys()
-        avg = {k: _nanmean([r.metrics[k] for r in group]) for k in names}
+        avg = {k: _aggregate(k, [r.metrics[k] for r in group]) for k in names}
         rows.append(RunResult("mean", mode, init, avg, sum(r.seconds for r in group),
                               sum(r.failed_frames for r in group)))
     return rows

@@ -130,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         cancel.set()
         bar.close()
-    print(format_table(f"\nmean over {len(clips)} clip(s)", mean_rows(results), show_targets=True))
+    title = f"\nmean over {len(clips)} clip(s), each counting once (2D max: the largest)"
+    print(format_table(title, mean_rows(results), show_targets=True))
     if args.json is not None:
         command = shlex.join(["monocap"] + sys.argv[1:])
         data = results_to_json(results, conditions, clips, command)

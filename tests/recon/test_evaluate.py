@@ -141,6 +141,9 @@ def test_mean_rows_tables_and_json(monkeypatch):
     assert [(r.mode, r.init) for r in means] == [("independent", "true"), ("mtp", "true")]
     assert means[0].metrics["mpjpe_mm"] == pytest.approx(
         np.mean([r.metrics["mpjpe_mm"] for r in results if r.mode == "independent"]))
+    assert means[0].metrics["residual_2d_max_px"] == max(
+        r.metrics["residual_2d_max_px"] for r in results if r.mode == "independent")
+    assert means[0].metrics["frames"] == 2 * FRAMES
     table = format_table("mean", means, show_targets=True)
     assert "MPJPE mm" in table and table.count("\n") == 3
     data = results_to_json(results, cond, ["a.bvh", "b.bvh"], "monocap eval a.bvh b.bvh")
