@@ -193,7 +193,17 @@ def guess_joint_map(bvh: BvhData) -> JointMap:
             f"{where}: could not tell which joints are our {', '.join(missing)} "
             f"(the file has {', '.join(bvh.names)}); write a TOML joint map (format in "
             "the recon.retarget docstring) and pass it with --joint-map")
-    return JointMap(specs, up, None, f"guessed from the names in {bvh.source or 'the file'}")
+    joint_map = JointMap(specs, up, None, f"guessed from the names in {bvh.source or 'the file'}")
+    mapped = mapped_positions(bvh.positions(), bvh.names, joint_map)
+    bones = np.linalg.norm(mapped[:, 1:] - mapped[:, list(PARENTS[1:])], axis=2)
+    size = np.ptp(mapped.reshape(-1, 3), axis=0).max() or 1.0
+    short = [JOINTS[j + 1] for j in np.flatnonzero(np.median(bones, axis=0) < 0.01 * size)]
+    if short:
+        raise RetargetError(
+            f"{bvh.source or 'the BVH file'}: the guessed joint map gives bones of zero length "
+            f"ending at {', '.join(short)} ({specs}); write a TOML joint map (format in the "
+            "recon.retarget docstring) and pass it with --joint-map")
+    return joint_map
 
 
 def up_rotation(up: str) -> np.ndarray:

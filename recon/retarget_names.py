@@ -130,8 +130,23 @@ def _limb_joints(h: Hierarchy) -> dict[str, int]:
     return found
 
 
+_AMBIGUOUS = {"shoulder", "hip"}
+"""Bases that name the collar or the hip bone in some rigs and the limb joint in others."""
+
+
 def _repair_chains(h: Hierarchy, found: dict[str, int]) -> None:
-    """Drop limb joints that break the chain order; fill gaps from nearest ancestors."""
+    """Drop limb joints that break the chain order; fill gaps from nearest ancestors.
+
+    An upper joint found only by an ambiguous name ('LeftShoulder') must be the nearest
+    ancestor of the middle joint that is apart from it, else it is the collar.
+    """
+    for side in ("l", "r"):
+        for upper, middle in (("shoulder", "elbow"), ("hip", "knee")):
+            u, m = f"{side}_{upper}", f"{side}_{middle}"
+            if u in found and m in found and side_and_base(h.names[found[u]])[1] in _AMBIGUOUS:
+                above = [a for a in h.ancestors(found[m]) if h.apart(a, found[m])]
+                if above and above[0] != found[u] and h.is_ancestor(found[u], above[0]):
+                    found[u] = above[0]
     for side in ("l", "r"):
         for chain in (("shoulder", "elbow", "wrist"), ("hip", "knee", "ankle")):
             keys = [f"{side}_{c}" for c in chain]

@@ -208,7 +208,7 @@ def bone_length_spread(positions: np.ndarray) -> dict:
     """Return {joint: largest relative deviation of its bone length from the median}."""
     bones = np.linalg.norm(positions[:, 1:] - positions[:, list(PARENTS[1:])], axis=2)
     med = np.median(bones, axis=0)
-    spread = np.abs(bones - med).max(axis=0) / med
+    spread = np.abs(bones - med).max(axis=0) / np.maximum(med, 1e-12)
     return {name: float(s) for name, s in zip(JOINTS[1:], spread)}
 
 

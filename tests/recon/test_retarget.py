@@ -276,6 +276,18 @@ def test_toml_joint_map(tmp_path):
         read_joint_map(tmp_path / "bad.toml")
 
 
+def test_a_few_unknown_names_are_filled_in_from_the_hierarchy():
+    walk = next(p for p in CLIPS if p.name == "02_01_walk.bvh")
+    text = walk.read_text()
+    for old, new in (("Hips", "Root"), ("LeftUpLeg", "Bone1"), ("RightUpLeg", "Bone2"),
+                     ("LeftArm", "Bone3")):
+        text = text.replace(f" {old}\n", f" {new}\n")
+    joints = select_joint_map(parse_bvh(text)).joints
+    # LeftShoulder is CMU's collar: the upper arm is the joint above the elbow.
+    assert joints["l_shoulder"] == "Bone3" and joints["l_hip"] == "Bone1"
+    assert joints["pelvis"] == "Bone1+Bone2" and joints["waist"] == "LowerBack"
+
+
 def test_unknown_skeleton_error_names_the_joints_and_the_toml_map():
     text, names = _generated_clip(CONVENTIONS["smpl"])
     for i, name in enumerate(sorted(names, key=len, reverse=True)):
