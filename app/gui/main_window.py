@@ -61,7 +61,7 @@ class MainWindow(QMainWindow):
         self._build_menu()
         self._connect()
         self.autosave_timer = QTimer(self)
-        self.autosave_timer.timeout.connect(self.model.save)
+        self.autosave_timer.timeout.connect(self.model.save_if_dirty)
         self.autosave_timer.start(AUTOSAVE_INTERVAL_MS)
         self.tabs.setCurrentIndex(self._first_useful_tab())
         self._on_video_changed()
@@ -149,6 +149,8 @@ class MainWindow(QMainWindow):
 
     def _on_video_changed(self) -> None:
         self.frame_view.set_frame_count(self.workspace.n_frames)
+        if self.workspace.video is not None:
+            self.frame_view.set_fps(self.workspace.video.fps)
         self.refresh_frame()
         path = self.model.path
         self.setWindowTitle(f"Monocap - {path.name}" if path else "Monocap - open a video")
@@ -178,9 +180,12 @@ class MainWindow(QMainWindow):
         ws, view, mode = self.workspace, self.frame_view, self.mode
         index = ws.frame_index
         view.set_frame_index(index)
-        view.show_image(ws.frame_rgb(index))
+        key = (id(ws.video), index)
+        if not view.is_showing(key):
+            view.show_image(ws.frame_rgb(index), key)
         tracks = ws.tracks
-        if tracks is not None and index < tracks.n_frames:
+        # While calibrating, the labels themselves must be visible to be clicked.
+        if tracks is not None and index < tracks.n_frames and mode != "calibrate":
             view.show_labels(tracks.points[index], tracks.confidence[index], ws.colours)
         else:
             view.show_labels(None, None, ws.colours)

@@ -153,21 +153,29 @@ class ProjectModel:
         self.path: Path | None = Path(path) if path is not None else None
         self.changed = Emitter()
         self.saved = Emitter()
+        self.dirty = False
 
     @property
     def project(self) -> Project:
         """The current project (immutable; change it with :meth:`update`)."""
         return self._project
 
-    def update(self, **changes) -> None:
-        """Replace the given fields, save, and emit ``changed`` with the names that changed."""
+    def update(self, save: bool = True, **changes) -> None:
+        """Replace the given fields, save, and emit ``changed`` with the names that changed.
+
+        ``save=False`` leaves the write to the autosave timer (:meth:`save_if_dirty`),
+        for changes that come many times a second and cost nothing to lose (the frame
+        on screen while playing).
+        """
         new = replace(self._project, **changes)
         names = {k for k in changes if getattr(self._project, k) is not getattr(new, k)
                  and _differs(getattr(self._project, k), getattr(new, k))}
         if not names:
             return
         self._project = new
-        self.save()
+        self.dirty = True
+        if save:
+            self.save()
         self.changed.emit(names)
 
     def replace_project(self, project: Project, path: str | os.PathLike | None) -> None:
@@ -182,7 +190,13 @@ class ProjectModel:
         if self.path is None:
             return
         write_project(self.path, self._project)
+        self.dirty = False
         self.saved.emit(self.path)
+
+    def save_if_dirty(self) -> None:
+        """Save if anything changed since the last save (the autosave timer calls this)."""
+        if self.dirty:
+            self.save()
 
     @property
     def outputs(self) -> Path:

@@ -101,7 +101,7 @@ class Workspace(QObject):
     def set_frame(self, index: int) -> None:
         """Show frame ``index`` (kept in the project so that it reopens there)."""
         index = int(np.clip(index, 0, max(self.n_frames - 1, 0)))
-        self.model.update(current_frame=index)
+        self.model.update(save=False, current_frame=index)
 
     # --- reloading -----------------------------------------------------------------------
     def _on_model_changed(self, names: set) -> None:

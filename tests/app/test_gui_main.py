@@ -63,10 +63,11 @@ def test_autosave_timer_writes_the_project(qtbot, tmp_path, config):
     qtbot.addWidget(window)
     window.open_path(video)
     path = tmp_path / "clip.monocap.json"
-    path.unlink()
+    window.workspace.set_frame(4)  # moving through frames is left to the timer
+    assert read_project(path).current_frame == 0 and window.model.dirty
     window.autosave_timer.setInterval(50)
-    qtbot.waitUntil(path.is_file, timeout=3000)
-    assert read_project(path).video_path == str(video.resolve())
+    qtbot.waitUntil(lambda: read_project(path).current_frame == 4, timeout=3000)
+    assert not window.model.dirty
 
 
 def test_errors_reach_the_operator_through_one_route(qtbot, tmp_path, config):
@@ -96,3 +97,13 @@ def test_pose_tab_overlays_the_skeleton_on_frame_zero(qtbot, tmp_path, config):
 def test_gui_command_is_registered_and_takes_a_path():
     args = build_parser().parse_args(["gui", "clip.mp4"])
     assert args.path == "clip.mp4" and callable(args.run)
+
+
+def test_the_command_line_does_not_load_qt_until_the_gui_runs():
+    import subprocess
+    import sys
+    code = ("import sys; from app.cli import build_parser; build_parser().parse_args(['gui']); "
+            "import app.gui.project, app.gui.pipeline, app.gui.posing; "
+            "print('PySide6' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -255,3 +255,16 @@ def test_pose_panel_side_view_shows_a_forward_bend_in_front(qtbot, workspace):
 
 def model_pose(workspace):
     return workspace.model.project.pose
+
+
+def test_play_steps_through_the_frames_and_wraps(qtbot):
+    view = FrameView()
+    qtbot.addWidget(view)
+    view.set_frame_count(3)
+    view.set_fps(200)
+    frames = []
+    view.frame_requested.connect(frames.append)
+    view.play_button.setChecked(True)
+    qtbot.waitUntil(lambda: len(frames) >= 4, timeout=3000)
+    view.play_button.setChecked(False)
+    assert frames[:4] == [1, 2, 0, 1] and view.play_button.text() == "Play"

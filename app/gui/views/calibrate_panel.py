@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from PySide6.QtGui import QColor, QIcon, QPixmap
 from PySide6.QtWidgets import (QHBoxLayout, QLabel, QListWidget, QListWidgetItem, QPushButton,
                                QVBoxLayout, QWidget)
 
@@ -45,6 +46,8 @@ class CalibratePanel(QWidget):
         self.derive_button.clicked.connect(self.derive)
         self.default_button.clicked.connect(lambda: workspace.model.update(markers_path=None))
         workspace.model.changed.connect(self._on_model_changed)
+        workspace.colours_changed.connect(self._show_colours)
+        self._show_colours()
         self._refresh()
 
     @property
@@ -105,6 +108,13 @@ class CalibratePanel(QWidget):
         if names & {"calibration_points", "markers_path", "calibration_frame"}:
             self._refresh()
 
+    def _show_colours(self) -> None:
+        """Put each joint's label colour (the marker set's display colour) beside its name."""
+        for row in range(len(JOINTS)):
+            swatch = QPixmap(14, 14)
+            swatch.fill(QColor(*[int(c) for c in self.workspace.colours[row]]))
+            self.joints.item(row).setIcon(QIcon(swatch))
+
     def _refresh(self) -> None:
         project = self.workspace.model.project
         for row, name in enumerate(JOINTS):
@@ -113,6 +123,8 @@ class CalibratePanel(QWidget):
             self.joints.item(row).setText(text)
         done = len(project.calibration_points)
         markers = project.markers_path or "the default marker set"
-        self.markers_label.setText(f"{done} of {len(JOINTS)} joints clicked on frame "
-                                   f"{project.calibration_frame}. Tracking uses {markers}.")
+        where = (f" on frame {project.calibration_frame}" if done else
+                 "; the clicks go on the frame shown when the first one is made")
+        self.markers_label.setText(f"{done} of {len(JOINTS)} joints clicked{where}. "
+                                   f"Tracking uses {markers}.")
         self.derive_button.setEnabled(done == len(JOINTS))

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Qt, Signal
-from PySide6.QtWidgets import QHBoxLayout, QLabel, QSlider, QSpinBox, QVBoxLayout, QWidget
+from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtWidgets import (QHBoxLayout, QLabel, QPushButton, QSlider, QSpinBox, QVBoxLayout,
+                               QWidget)
 
 from recon.skeleton import JOINTS
 
@@ -43,6 +44,12 @@ class FrameView(QWidget):
         self.slider = QSlider(Qt.Orientation.Horizontal)
         self.spin = QSpinBox()
         self.info = QLabel("no video")
+        self.play_button = QPushButton("Play")
+        self.play_button.setCheckable(True)
+        self.play_timer = QTimer(self)
+        self.play_timer.timeout.connect(self._next_frame)
+        self.play_button.toggled.connect(self._on_play)
+        self._shown_image_key = None
         self._build_layout()
         self.slider.valueChanged.connect(self._on_slider)
         self.spin.valueChanged.connect(self._on_slider)
@@ -52,6 +59,7 @@ class FrameView(QWidget):
 
     def _build_layout(self) -> None:
         row = QHBoxLayout()
+        row.addWidget(self.play_button)
         row.addWidget(QLabel("Frame"))
         row.addWidget(self.slider, 1)
         row.addWidget(self.spin)
@@ -80,13 +88,38 @@ class FrameView(QWidget):
             widget.blockSignals(False)
         self.info.setText(f"{index} / {self.slider.maximum()}")
 
+    def set_fps(self, fps: float) -> None:
+        """Play at ``fps`` frames per second."""
+        self.play_timer.setInterval(int(1000 / max(fps, 1.0)))
+
+    def _on_play(self, playing: bool) -> None:
+        self.play_button.setText("Pause" if playing else "Play")
+        if playing:
+            self.play_timer.start()
+        else:
+            self.play_timer.stop()
+
+    def _next_frame(self) -> None:
+        top = self.slider.maximum()
+        self.slider.setValue(0 if self.slider.value() >= top else self.slider.value() + 1)
+
     def _on_slider(self, value: int) -> None:
         self.set_frame_index(value)
         self.frame_requested.emit(value)
 
     # --- what is shown -----------------------------------------------------------------------
-    def show_image(self, rgb: np.ndarray | None) -> None:
-        """Show an RGB frame (H, W, 3) uint8, or clear the image."""
+    def is_showing(self, key) -> bool:
+        """True if the frame named ``key`` (see :meth:`show_image`) is on screen."""
+        return key is not None and key == self._shown_image_key
+
+    def show_image(self, rgb: np.ndarray | None, key=None) -> None:
+        """Show an RGB frame (H, W, 3) uint8, or clear the image.
+
+        ``key`` names the frame (e.g. video and index): the same key again is not redrawn.
+        """
+        if key is not None and key == self._shown_image_key:
+            return
+        self._shown_image_key = key
         if rgb is None:
             self.image.clear()
             return
