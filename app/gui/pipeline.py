@@ -11,7 +11,6 @@ can be exercised without tracking a video or solving a motion.
 
 from __future__ import annotations
 
-import inspect
 import json
 import os
 import queue
@@ -23,7 +22,7 @@ from typing import Callable, Generator, NamedTuple
 import numpy as np
 
 from recon.atomic import write_text_atomic
-from recon.camera import CAMERA_FROM_UPRIGHT, Camera
+from recon.camera import Camera
 from recon.motion import Motion
 from recon.skeleton import JOINTS, Skeleton
 from recon.tracks import Tracks, read_tracks, write_tracks
@@ -148,13 +147,6 @@ def progress_from_callback(func: Callable, cancel: threading.Event, total_hint: 
     if last.done < last.total:  # some functions count steps from 0: show them complete
         yield Progress(last.total, last.total)
     return outcome["result"]
-
-
-def _accepts(func: Callable, name: str) -> bool:
-    try:
-        return name in inspect.signature(func).parameters
-    except (TypeError, ValueError):
-        return False
 
 
 class Pipeline:
@@ -317,7 +309,3 @@ def _fallback_colours() -> np.ndarray:
     import colorsys
     return np.array([colorsys.hsv_to_rgb(h, 0.9, 1.0) for h in hues]) * 255
 
-
-def upright_from_camera() -> np.ndarray:
-    """Return the rotation (3, 3) from camera coordinates to a level Y-up world."""
-    return CAMERA_FROM_UPRIGHT.T

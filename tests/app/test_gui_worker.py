@@ -12,7 +12,7 @@ from .gui_fakes import generated_motion, review_of
 from recon.camera import Camera
 
 
-def counting_job(n, seen_cancel=None):
+def counting_job(n):
     def job(cancel):
         total = 0
         for k in range(n):
