@@ -275,6 +275,7 @@ def synthesize(bvh_path: str | os.PathLike, fps: float = 20.0, distance: float |
             "joint_map": joint_map.name, "units_m_per_unit": source.units_m,
             "units_note": source.units_note,
             "fit_max_error_m": float(errors.max()), "fit_mean_error_m": float(errors.mean()),
+            "fit_p99_error_m": float(np.percentile(errors.max(axis=1), 99)),
             "source_bone_length_spread": spread,
             "camera_position_world": centre.tolist(),
             "camera_distance_m": float(np.linalg.norm(centre - _aim_point(world))),
@@ -294,7 +295,8 @@ def write_truth(path: str | os.PathLike, result: SynthResult) -> None:
     (F x 17 x 3, metres, Y up), ``skeleton_offsets`` (17 x 3, metres, rest T-pose),
     ``source``, ``source_fps``, ``source_frames``, ``skipped_tpose_frames``,
     ``joint_map``, ``units_m_per_unit``, ``units_note``, ``fit_max_error_m``,
-    ``fit_mean_error_m`` (truth vs the retargeted mocap), ``source_bone_length_spread``,
+    ``fit_mean_error_m``, ``fit_p99_error_m`` (truth vs the retargeted mocap; p99: the 99th
+    percentile over frames of the worst joint), ``source_bone_length_spread``,
     ``camera_position_world`` and ``options``.
     """
     write_text_atomic(path, json.dumps(result.truth_dict()) + "\n")
