@@ -41,13 +41,13 @@ EXTRA = (("cmu_cgspeed_max/14_14_jumping_jacks.bvh", 0.0, 4.0, 15.0),
 
 
 def truth_of(video: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Return the true points (F, 17, 2) and label visibility (F, 17) of a rendered video."""
+    """Return the true points (F, 17, 2) and the seen share of each label (F, 17) of a
+    rendered video."""
     data = json.loads(video.with_name(video.stem + "_truth.json").read_text())
     camera = Camera.from_dict(data["camera"])
     points = project_points(np.array(data["positions_camera"]), camera.focal_px,
                             camera.cx, camera.cy)
-    visible = np.array(data["label_visible"], dtype=bool)
-    return points, visible
+    return points, np.array(data["label_visible_fraction"], dtype=float)
 
 
 def evaluate(video: Path) -> dict:

@@ -8,14 +8,16 @@ atomically. The camera is the pinhole model of :mod:`recon.camera`: camera coord
 x right, y down, z forward, metres; pixels ``c + f * (x, y) / z`` from the top-left.
 
 A label is a disc facing the camera, centred on its joint's projection and lying on
-the body surface there (a band around the joint, seen from any side). It is hidden
-when another part of the body is nearer the camera at its centre by more than
-``occlusion_margin_m``, or when its centre falls outside the image.
+the body surface there (a band around the joint, seen from any side). Parts of it are
+hidden where another part of the body is nearer the camera by more than
+``occlusion_margin_m``, where a nearer label covers it, or outside the image; it counts
+as visible while at least half of it shows (:data:`VISIBLE_FRACTION`).
 """
 
 from __future__ import annotations
 
 import threading
+from dataclasses import dataclass
 from typing import Iterator
 
 import numpy as np
@@ -26,9 +28,11 @@ from .render_scene import (Lighting, contact_shadow, lighting_at, render_room,
                            room_for_positions, sensor, SensorNoise, shade_room, vignette)
 from .render_video import RenderCancelled
 
-LABEL_RADIUS_M = 0.035
-"""Label disc radius, metres: 5-8 px at the 2.4-3.9 m of a full-body shot (60-degree lens)."""
+LABEL_RADIUS_M = 0.03
+"""Label disc radius, metres: 5-8 px at the 2-3.3 m of a full-body shot (60-degree lens)."""
 OCCLUSION_MARGIN_M = 0.04
+VISIBLE_FRACTION = 0.5
+"""A label counts as visible when at least this share of its disc is seen."""
 LOCAL_REACH = 2.5
 SUPERSAMPLE = 4
 
@@ -112,43 +116,51 @@ def _shade_body(image: np.ndarray, buf: DepthBuffer, light: Lighting) -> None:
     view[body] = colour[body]
 
 
-def _draw_labels(image: np.ndarray, buf: DepthBuffer, points_2d: np.ndarray,
-                 depths: np.ndarray, z_joint: np.ndarray, colours: np.ndarray,
-                 light: Lighting, focal_px: float, margin: float) -> None:
-    """Composite the anti-aliased label discs into ``image`` where the body allows."""
-    height, width = buf.depth.shape
+def _disc_samples(u: float, v: float, radius: float, width: int, height: int):
+    """Return the pixel window (x0, x1, y0, y1) of a disc and its sub-pixel sample
+    coordinates gx (1, w, 1, S), gy (h, 1, S, 1), or None when the disc is off the image."""
+    x0, x1 = max(0, int(u - radius - 1)), min(width, int(u + radius + 2))
+    y0, y1 = max(0, int(v - radius - 1)), min(height, int(v + radius + 2))
+    if x0 >= x1 or y0 >= y1:
+        return None
     offsets = (np.arange(SUPERSAMPLE) + 0.5) / SUPERSAMPLE - 0.5
+    gx = np.arange(x0, x1)[None, :, None, None] + offsets[None, None, None, :]
+    gy = np.arange(y0, y1)[:, None, None, None] + offsets[None, None, :, None]
+    return (x0, x1, y0, y1), gx, gy
+
+
+def draw_labels(image: np.ndarray, buf: DepthBuffer, points_2d: np.ndarray,
+                depths: np.ndarray, radii_px: np.ndarray, colours: np.ndarray,
+                light: Lighting, margin: float) -> np.ndarray:
+    """Composite anti-aliased label discs into ``image`` where the body allows; return
+    the visible fraction (17,) of each disc's area.
+
+    Labels are drawn far to near; a disc's sample counts as visible when no nearer body
+    part (by more than ``margin`` m) and no nearer label's disc covers it, and it lies
+    in the image.
+    """
+    height, width = buf.depth.shape
     shade = (light.ambient + light.diffuse * max(-light.direction[2], 0.0) + 0.1) * light.gain
-    for j in np.argsort(-depths):
-        radius = focal_px * LABEL_RADIUS_M / z_joint[j]
-        u, v = points_2d[j]
-        x0, x1 = max(0, int(u - radius - 1)), min(width, int(u + radius + 2))
-        y0, y1 = max(0, int(v - radius - 1)), min(height, int(v + radius + 2))
-        if x0 >= x1 or y0 >= y1:
+    order = np.argsort(-depths)
+    fraction = np.zeros(N_JOINTS)
+    for rank, j in enumerate(order):
+        (u, v), radius = points_2d[j], radii_px[j]
+        window = _disc_samples(u, v, radius, width, height)
+        if window is None:
             continue
-        gx = np.arange(x0, x1)[None, :, None, None] + offsets[None, None, None, :]
-        gy = np.arange(y0, y1)[:, None, None, None] + offsets[None, None, :, None]
+        (x0, x1, y0, y1), gx, gy = window
         inside = (gx - u) ** 2 + (gy - v) ** 2 <= radius * radius
-        coverage = inside.mean(axis=(2, 3)).astype(np.float32)
-        coverage *= buf.depth[y0:y1, x0:x1] >= depths[j] - margin
+        uncovered = inside & (buf.depth[y0:y1, x0:x1] >= depths[j] - margin)[..., None, None]
+        coverage = uncovered.mean(axis=(2, 3)).astype(np.float32)
         view = image[y0:y1, x0:x1]
         view *= 1.0 - coverage[..., None]
         view += coverage[..., None] * (colours[j] * shade).astype(np.float32)
-
-
-def visible_labels(points_2d: np.ndarray, depths: np.ndarray, radii_px: np.ndarray,
-                   buf: DepthBuffer, margin: float) -> np.ndarray:
-    """Return which labels (17,) bool are in the image, not covered by the body and
-    not covered by a nearer label's disc."""
-    height, width = buf.depth.shape
-    visible = np.zeros(N_JOINTS, bool)
-    for j, (u, v) in enumerate(points_2d):
-        col, row = int(round(u)), int(round(v))
-        if 0 <= col < width and 0 <= row < height:
-            visible[j] = buf.depth[row, col] >= depths[j] - margin
-    gap = np.linalg.norm(points_2d[:, None] - points_2d[None], axis=2)
-    covers = (gap < radii_px[None, :]) & (depths[None, :] < depths[:, None])
-    return visible & ~covers.any(axis=1)
+        for k in order[rank + 1:]:
+            (uk, vk), rk = points_2d[k], radii_px[k]
+            if (uk - u) ** 2 + (vk - v) ** 2 < (rk + radius) ** 2:
+                uncovered &= (gx - uk) ** 2 + (gy - vk) ** 2 > rk * rk
+        fraction[j] = uncovered.sum() / (np.pi * radius * radius * SUPERSAMPLE ** 2)
+    return np.clip(fraction, 0.0, 1.0)
 
 
 MAX_SUBFRAMES = 9
@@ -178,27 +190,48 @@ def _subframe_times(frame: int, subframes: int, shutter: float) -> np.ndarray:
 def _render_instant(pose: np.ndarray, background: np.ndarray, rays: np.ndarray,
                     light: Lighting, colours: np.ndarray, focal_px: float, cx: float, cy: float,
                     margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """Return the image (H, W, 3) float of one instant's pose (17, 3) and its label
-    visibility (17,)."""
+    """Return the image (H, W, 3) float of one instant's pose (17, 3) and the visible
+    fraction (17,) of each label."""
     spheres = spheres_for_pose(pose)
     buf = rasterize_spheres(spheres, rays, focal_px, cx, cy)
-    depths = label_depths(pose, spheres)
-    pts = project(pose, focal_px, cx, cy)
     image = background.copy()
     _shade_body(image, buf, light)
-    _draw_labels(image, buf, pts, depths, pose[:, 2], colours, light, focal_px, margin)
-    radii_px = focal_px * LABEL_RADIUS_M / pose[:, 2]
-    return image, visible_labels(pts, depths, radii_px, buf, margin)
+    fraction = draw_labels(image, buf, project(pose, focal_px, cx, cy),
+                           label_depths(pose, spheres), focal_px * LABEL_RADIUS_M / pose[:, 2],
+                           colours, light, margin)
+    return image, fraction
 
 
-def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float, cy: float,
-                       label_colours_bgr: np.ndarray, width: int = 640, height: int = 480,
-                       seed: int = 0, fps: float = 20.0, up_camera: np.ndarray | None = None,
-                       noise_dn: float = 2.0, subframes: int | None = None, shutter: float = 0.5,
-                       occlusion_margin_m: float = OCCLUSION_MARGIN_M,
-                       cancel: threading.Event | None = None,
-                       ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Yield rendered frames with the true label positions and their visibility.
+@dataclass(frozen=True)
+class RenderedFrame:
+    """One rendered frame and its truth.
+
+    Attributes
+    ----------
+    frame_bgr : ndarray, shape (H, W, 3), uint8
+    visible_fraction : ndarray, shape (17,), in [0, 1]: share of each label's disc that
+        the camera sees (in the image, covered neither by the body nor a nearer label)
+    points_2d : ndarray, shape (17, 2), pixels: each joint's projection (its label's centre)
+    """
+
+    frame_bgr: np.ndarray
+    visible_fraction: np.ndarray
+    points_2d: np.ndarray
+
+    @property
+    def visible(self) -> np.ndarray:
+        """Boolean (17,): at least :data:`VISIBLE_FRACTION` of the label is seen."""
+        return self.visible_fraction >= VISIBLE_FRACTION
+
+
+def iter_rendered_frames(positions_camera: np.ndarray, focal_px: float, cx: float,
+                         cy: float, label_colours_bgr: np.ndarray, width: int = 640,
+                         height: int = 480, seed: int = 0, fps: float = 20.0,
+                         up_camera: np.ndarray | None = None, noise_dn: float = 2.0,
+                         subframes: int | None = None, shutter: float = 0.5,
+                         occlusion_margin_m: float = OCCLUSION_MARGIN_M,
+                         cancel: threading.Event | None = None) -> Iterator[RenderedFrame]:
+    """Yield each rendered frame with the true label positions and how much of each shows.
 
     Parameters
     ----------
@@ -230,9 +263,7 @@ def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float,
 
     Yields
     ------
-    frame_bgr : ndarray, shape (height, width, 3), uint8
-    visible : ndarray, shape (17,), bool: the label's centre is in view and uncovered
-    points_2d : ndarray, shape (17, 2), pixels: each joint's projection (its label's centre)
+    RenderedFrame
     """
     p = check_positions_camera(positions_camera)
     colours = _check_colours(label_colours_bgr)
@@ -259,12 +290,32 @@ def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float,
         n_sub = subframes if subframes is not None else blur_subframes(points_all, frame, shutter)
         total = np.zeros((height, width, 3), np.float32)
         for k, time in enumerate(_subframe_times(frame, n_sub, shutter)):
-            image, instant_visible = _render_instant(
+            image, instant_fraction = _render_instant(
                 _pose_at(p, time), background, rays, light, colours, focal_px, cx, cy,
                 occlusion_margin_m)
             total += image
             if k == n_sub // 2:
                 # The middle of an odd number of sub-frames is the frame's instant.
-                visible = instant_visible
-        frame_bgr = sensor(total / n_sub * falloff, noise, noise_dn)
-        yield frame_bgr, visible, project(p[frame], focal_px, cx, cy)
+                fraction = instant_fraction
+        yield RenderedFrame(sensor(total / n_sub * falloff, noise, noise_dn), fraction,
+                            points_all[frame])
+
+
+def iter_render_frames(positions_camera: np.ndarray, focal_px: float, cx: float, cy: float,
+                       label_colours_bgr: np.ndarray, width: int = 640, height: int = 480,
+                       seed: int = 0, **options,
+                       ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Yield ``(frame_bgr, visible, points_2d)`` for each frame: :func:`iter_rendered_frames`
+    as plain arrays (same parameters).
+
+    Yields
+    ------
+    frame_bgr : ndarray, shape (height, width, 3), uint8
+    visible : ndarray, shape (17,), bool: at least half the label's disc is in the image
+        and covered neither by the body nor by a nearer label
+    points_2d : ndarray, shape (17, 2), pixels: each joint's projection (its label's
+        centre), for hidden labels too
+    """
+    for rendered in iter_rendered_frames(positions_camera, focal_px, cx, cy, label_colours_bgr,
+                                         width, height, seed, **options):
+        yield rendered.frame_bgr, rendered.visible, rendered.points_2d

@@ -1,8 +1,9 @@
 """How well tracks match a rendered video's truth: label error, swaps, gap fills, false hits.
 
 All arrays are in the canonical 17-joint order; pixels from the top-left, x right, y
-down. The truth is every joint's projection ``true_points`` (F, J, 2) and whether its
-label was visible (``true_visible``, the renderer's flag). The tracks are ``points``
+down. The truth is every joint's projection ``true_points`` (F, J, 2) and how much of its
+label the camera saw (``visible_fraction`` (F, J) in [0, 1], the renderer's; a label
+counts as visible from half, as in :mod:`tracking.render`). The tracks are ``points``
 (F, J, 2), NaN where missing, and ``confidence`` (F, J): 1 for a detection, between 0
 and 1 for a filled gap, 0 for missing (see the tracks file in :mod:`recon.tracks`).
 """
@@ -15,6 +16,8 @@ import numpy as np
 
 FILL_TOLERANCE_PX = 3.0
 """A filled or reported position this close to the truth counts as right."""
+VISIBLE_FRACTION = 0.5
+"""A label counts as visible when at least this share of it is seen (as the renderer)."""
 STRAY_PX = 10.0
 """A detection farther than this from every joint's truth is a false detection."""
 
@@ -35,9 +38,10 @@ class TrackAccuracy:
     filled_within_tol_share : float, share of those with a position within 3 px
     short_gap_label_frames, short_gap_filled_share : int, float: the same, counting
         only occlusions of at most ``max_gap`` frames (the ones a tracker may fill)
-    false_detections : int, label-frames reported (confidence > 0) where the label was
-        hidden and the position is more than 3 px off, plus detections more than
-        10 px from every joint's truth
+    false_detections : int, label-frames reported (confidence > 0) where none of the
+        label was seen and the position is more than 3 px off, plus detections more
+        than 10 px from every joint's truth (a partly seen label, under half, pulls a
+        detection off its centre: that counts against the fill share, not here)
     """
 
     visible_label_frames: int
@@ -102,7 +106,7 @@ def short_gap_mask(hidden: np.ndarray, max_gap: int) -> np.ndarray:
 
 
 def track_accuracy(points: np.ndarray, confidence: np.ndarray, true_points: np.ndarray,
-                   true_visible: np.ndarray, width: int = 640, height: int = 480,
+                   visible_fraction: np.ndarray, width: int = 640, height: int = 480,
                    max_gap: int = 10) -> TrackAccuracy:
     """Return the accuracy of tracks against a rendered video's truth.
 
@@ -111,12 +115,13 @@ def track_accuracy(points: np.ndarray, confidence: np.ndarray, true_points: np.n
     points : ndarray, shape (F, J, 2), pixels; NaN where missing
     confidence : ndarray, shape (F, J), in [0, 1]
     true_points : ndarray, shape (F, J, 2), pixels: every joint's projection
-    true_visible : ndarray, shape (F, J), bool: the label was visible
+    visible_fraction : ndarray, shape (F, J), in [0, 1] (or bool): share of the label seen
     width, height : int, image size (hidden labels outside it are not counted as occluded)
     max_gap : int, longest occlusion (frames) counted among the short gaps
     """
     pts, conf = np.asarray(points, float), np.asarray(confidence, float)
-    truth, vis = np.asarray(true_points, float), np.asarray(true_visible, bool)
+    truth, seen = np.asarray(true_points, float), np.asarray(visible_fraction, float)
+    vis = seen >= VISIBLE_FRACTION
     if not (pts.shape == truth.shape and conf.shape == vis.shape == pts.shape[:2]):
         raise ValueError(f"tracks {pts.shape}/{conf.shape} and truth {truth.shape}/"
                          f"{vis.shape} differ in shape; track the same clip the truth is of")
@@ -131,7 +136,7 @@ def track_accuracy(points: np.ndarray, confidence: np.ndarray, true_points: np.n
     short = short_gap_mask(hidden, max_gap)
     nearest = np.linalg.norm(pts[:, :, None, :] - truth[:, None, :, :], axis=-1).min(axis=2)
     stray = detected & ~(nearest <= STRAY_PX)
-    wrong_fill = reported & ~vis & ~(error <= FILL_TOLERANCE_PX)
+    wrong_fill = reported & (seen == 0) & ~(error <= FILL_TOLERANCE_PX)
     return TrackAccuracy(
         visible_label_frames=int(vis.sum()),
         detected_share=_share(hit.sum(), vis.sum()),

@@ -24,7 +24,8 @@ from recon.skeleton import JOINTS
 from recon.synth import SynthResult, synthesize, write_truth
 from recon.tracks import Tracks, write_tracks
 from tracking.markers import load_markers
-from tracking.render import LABEL_RADIUS_M, OCCLUSION_MARGIN_M, iter_render_frames
+from tracking.render import (LABEL_RADIUS_M, OCCLUSION_MARGIN_M, VISIBLE_FRACTION,
+                             iter_rendered_frames)
 from tracking.render_video import write_video
 
 DESCRIPTION = """\
@@ -34,7 +35,9 @@ compression. The camera options mean what they mean in `monocap synth`. Beside t
 video it can write the true tracks (every joint's projection; confidence 1 where its
 label is visible, 0 where the body hides it) and the truth JSON in synth's format
 (its `points_2d_clean` holds every joint's projection, hidden ones too), plus
-`label_visible` (frames x 17, 1 where the label is visible) and the render options.
+`label_visible` (frames x 17, 1 where at least half the label is seen),
+`label_visible_fraction` (frames x 17, the share of each label seen) and the render
+options.
 """
 
 
@@ -98,7 +101,8 @@ def _cut(result: SynthResult, first: int, last: int) -> SynthResult:
 def iter_render_job(plan: SynthResult, video: Path, label_colours_bgr: np.ndarray,
                     seed: int = 0, noise: float = 2.0,
                     cancel: threading.Event | None = None) -> Iterator[tuple[int, np.ndarray]]:
-    """Render ``plan`` to ``video``; yield each frame's index and label visibility (17,).
+    """Render ``plan`` to ``video``; yield each frame's index and the visible fraction
+    (17,) of each label (see :class:`tracking.render.RenderedFrame`).
 
     The video appears at ``video`` only after the last frame has been written and read
     back; a cancel (:class:`tracking.render_video.RenderCancelled`) or an error leaves
@@ -106,32 +110,36 @@ def iter_render_job(plan: SynthResult, video: Path, label_colours_bgr: np.ndarra
     """
     cam = plan.camera
     up = cam.camera_from_world[:3, :3] @ np.array([0.0, 1.0, 0.0])
-    visible: list[np.ndarray] = []
+    fractions: list[np.ndarray] = []
 
     def frames():
-        for frame, vis, _ in iter_render_frames(
+        for rendered in iter_rendered_frames(
                 plan.positions_camera, cam.focal_px, cam.cx, cam.cy, label_colours_bgr,
-                cam.width, cam.height, seed=seed, fps=plan.tracks.fps, up_camera=up, noise_dn=noise, cancel=cancel):
-            visible.append(vis)
-            yield frame
+                cam.width, cam.height, seed=seed, fps=plan.tracks.fps, up_camera=up,
+                noise_dn=noise, cancel=cancel):
+            fractions.append(rendered.visible_fraction)
+            yield rendered.frame_bgr
 
     with contextlib.closing(write_video(video, frames(), plan.tracks.fps, cam.width,
                                         cam.height)) as job:
         for index in job:
-            yield index, visible[index]
+            yield index, fractions[index]
 
 
-def true_tracks(plan: SynthResult, visible: np.ndarray) -> Tracks:
+def true_tracks(plan: SynthResult, fraction: np.ndarray) -> Tracks:
     """Return the true tracks: every joint's projection, confidence 1 where its label is
-    visible (F, 17) and 0 (position left empty, as the tracks file has it) elsewhere."""
+    visible (``fraction`` (F, 17) >= :data:`~tracking.render.VISIBLE_FRACTION`) and 0
+    (position left empty, as the tracks file has it) elsewhere."""
     t = plan.tracks
-    return Tracks(plan.points_clean, visible.astype(float), t.width, t.height, t.fps)
+    visible = (fraction >= VISIBLE_FRACTION).astype(float)
+    return Tracks(plan.points_clean, visible, t.width, t.height, t.fps)
 
 
-def with_render_info(plan: SynthResult, visible: np.ndarray, video: Path, seed: int,
+def with_render_info(plan: SynthResult, fraction: np.ndarray, video: Path, seed: int,
                      noise: float) -> SynthResult:
     """Return ``plan`` whose truth also holds the labels' visibility and the render options."""
-    info = plan.info | {"label_visible": visible.astype(int).tolist(),
+    info = plan.info | {"label_visible": (fraction >= VISIBLE_FRACTION).astype(int).tolist(),
+                        "label_visible_fraction": np.round(fraction, 3).tolist(),
                         "video": str(video),
                         "render": {"seed": seed, "noise_dn": noise,
                                    "label_radius_m": LABEL_RADIUS_M,
@@ -155,17 +163,17 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_render(args.motion, args.fps, args.distance, args.azimuth, args.elevation,
                        args.focal_px, args.joint_map, args.start, args.duration)
     n_frames = plan.tracks.n_frames
-    visible = np.zeros((n_frames, len(JOINTS)), bool)
+    fraction = np.zeros((n_frames, len(JOINTS)))
     with tqdm(total=n_frames, unit="frame", file=sys.stderr, desc="render") as bar:
-        for index, vis in iter_render_job(plan, args.output, colours, args.seed, args.noise):
-            visible[index] = vis
+        for index, seen in iter_render_job(plan, args.output, colours, args.seed, args.noise):
+            fraction[index] = seen
             bar.update()
     if args.tracks_out is not None:
-        write_tracks(args.tracks_out, true_tracks(plan, visible))
+        write_tracks(args.tracks_out, true_tracks(plan, fraction))
     if args.truth_out is not None:
-        write_truth(args.truth_out, with_render_info(plan, visible, args.output, args.seed,
+        write_truth(args.truth_out, with_render_info(plan, fraction, args.output, args.seed,
                                                      args.noise))
-    hidden = 1.0 - visible.mean()
+    hidden = np.mean(fraction < VISIBLE_FRACTION)
     print(f"wrote {args.output}: {n_frames} frames, {n_frames / plan.tracks.fps:.2f} s, "
           f"camera {plan.camera.focal_px:.1f} px at {plan.info['camera_distance_m']:.2f} m, "
           f"{100 * hidden:.1f} % of label-frames hidden", file=sys.stderr)
