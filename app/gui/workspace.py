@@ -103,6 +103,17 @@ class Workspace(QObject):
         index = int(np.clip(index, 0, max(self.n_frames - 1, 0)))
         self.model.update(save=False, current_frame=index)
 
+    def take_output(self, **paths: str) -> None:
+        """Record files a step wrote (e.g. ``tracks_path=...``) and reload them.
+
+        A step that rewrites the same file leaves the project unchanged, so the
+        reload is forced rather than left to the change event.
+        """
+        unchanged = {k for k, v in paths.items() if getattr(self.model.project, k) == v}
+        self.model.update(**paths)
+        if unchanged:
+            self._on_model_changed(unchanged)
+
     # --- reloading -----------------------------------------------------------------------
     def _on_model_changed(self, names: set) -> None:
         project = self.model.project

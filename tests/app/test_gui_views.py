@@ -180,6 +180,9 @@ def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, 
     assert len(x) == 12 and np.allclose(y, np.abs(np.sin(np.arange(12))))
     assert list(panel.plots.failed.getData()[0]) == [3]
     assert "1 could not be fitted" in panel.summary.text()
+    assert "reconstruct again" not in panel.summary.text()
+    model.update(pose=default_pose().with_angles(JOINT_INDEX["l_knee"], [30, 0, 0]))
+    assert "reconstruct again" in panel.summary.text()
 
 
 def test_reconstruct_panel_asks_for_the_missing_step(qtbot, workspace):
@@ -268,3 +271,13 @@ def test_play_steps_through_the_frames_and_wraps(qtbot):
     qtbot.waitUntil(lambda: len(frames) >= 4, timeout=3000)
     view.play_button.setChecked(False)
     assert frames[:4] == [1, 2, 0, 1] and view.play_button.text() == "Play"
+
+
+def test_tracking_again_reloads_the_rewritten_tracks(qtbot, workspace, model):
+    panel = TrackPanel(workspace)
+    qtbot.addWidget(panel)
+    for _ in range(2):
+        with qtbot.waitSignal(workspace.tracks_changed, timeout=5000):
+            panel.start()
+        qtbot.waitUntil(lambda: workspace.runner.worker is None, timeout=3000)
+    assert workspace.pipeline.calls.count("track") == 2

@@ -93,7 +93,7 @@ class CalibratePanel(QWidget):
         except (ValueError, OSError, ImportError) as exc:
             self.workspace.error.emit(f"calibration failed: {exc}")
             return
-        self.workspace.model.update(markers_path=str(path))
+        self.workspace.take_output(markers_path=str(path))
         self.workspace.message.emit(f"marker set written to {path}")
 
     def _clear_current(self) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QFormLayout, QLabel, QVBoxLayout, QWidget
 
 from ..workspace import Workspace
@@ -29,6 +31,7 @@ class ReconstructPanel(QWidget):
         self.focal_spin.setSuffix(" px")
         self.focal_spin.setKeyboardTracking(False)
         self.controls = TaskControls("Reconstruct")
+        self._pose_at_last_run: dict | None = None
         self.summary = QLabel()
         self.summary.setWordWrap(True)
         self.plots = FramePlots()
@@ -70,6 +73,7 @@ class ReconstructPanel(QWidget):
             self.workspace.error.emit(f"writing the pose file failed: {exc}")
             return
         self.workspace.model.update(pose_path=str(pose_path))
+        self._pose_at_last_run = project.pose.to_dict()
         job = self.workspace.pipeline.reconstruct_job(
             project.tracks_path, str(pose_path), project.focal_px, project.mode,
             folder / "reconstruction.npz", folder / "report.json")
@@ -79,11 +83,8 @@ class ReconstructPanel(QWidget):
         if review is None:
             return
         folder = self.workspace.outputs()
-        self.workspace.model.update(reconstruction_path=str(folder / "reconstruction.npz"),
-                                    report_path=str(folder / "report.json"))
-        # the same path may be rewritten: reload explicitly
-        self.workspace.review = review
-        self.workspace.review_changed.emit()
+        self.workspace.take_output(reconstruction_path=str(folder / "reconstruction.npz"),
+                                   report_path=str(folder / "report.json"))
 
     def _on_settings(self, *_):
         mode = self.mode_box.currentData() or None
@@ -94,6 +95,8 @@ class ReconstructPanel(QWidget):
     def _on_model_changed(self, names: set) -> None:
         if names & {"mode", "focal_px"}:
             self._refresh_settings()
+        if names & {"pose", "tracks_path"}:
+            self._show_review()
 
     def _refresh_settings(self) -> None:
         project = self.workspace.model.project
@@ -111,5 +114,19 @@ class ReconstructPanel(QWidget):
             self.summary.setText("No reconstruction yet.")
             return
         failed = int((~review.ok).sum())
-        self.summary.setText(f"{review.motion.n_frames} frames reconstructed; "
-                             f"{failed} could not be fitted.")
+        text = f"{review.motion.n_frames} frames reconstructed; {failed} could not be fitted."
+        if self._is_stale():
+            text += " The tracks or the first-frame pose changed since: reconstruct again."
+        self.summary.setText(text)
+
+    def _is_stale(self) -> bool:
+        """True if the tracks or the pose are newer than the reconstruction on disk."""
+        project = self.workspace.model.project
+        try:
+            made = os.path.getmtime(project.reconstruction_path)
+            inputs = [os.path.getmtime(p) for p in (project.tracks_path,) if p]
+        except (OSError, TypeError):
+            return False
+        pose_changed = self._pose_at_last_run is not None and project.pose is not None \
+            and project.pose.to_dict() != self._pose_at_last_run
+        return pose_changed or any(t > made for t in inputs)

@@ -50,7 +50,7 @@ class TrackPanel(QWidget):
 
     def _on_result(self, tracks_path) -> None:
         if tracks_path is not None:
-            self.workspace.model.update(tracks_path=str(tracks_path))
+            self.workspace.take_output(tracks_path=str(tracks_path))
 
     def _refresh(self) -> None:
         tracks = self.workspace.tracks
