@@ -163,13 +163,20 @@ class Pipeline:
         return np.array([markers.display_bgr(name)[::-1] for name in JOINTS], dtype=float)
 
     def calibrate(self, video_path: str, frame_index: int, points: dict,
-                  out_path: str | os.PathLike) -> str:
-        """Derive a marker set from one clicked point per joint; return the TOML path written."""
-        from tracking import calibrate as calibration
+                  out_path: str | os.PathLike) -> tuple[str, list[str]]:
+        """Derive a marker set from one clicked point per joint and write it as TOML.
+
+        Returns the path written and the calibration's warnings (labels narrowed
+        to keep them apart), which the operator should read.
+        """
+        from tracking.calibrate import calibrate_markers
         from tracking.markers import save_markers
-        markers = calibration.calibrate_from_points(video_path, frame_index, points)
+        from tracking.video import read_frame
+        frame = read_frame(video_path, frame_index)
+        clicks = {name: (float(x), float(y)) for name, (x, y) in points.items()}
+        markers, warnings = calibrate_markers(frame, clicks, JOINTS)
         save_markers(out_path, markers)
-        return os.fspath(out_path)
+        return os.fspath(out_path), list(warnings)
 
     # --- tracking --------------------------------------------------------------------
     def track_job(self, video_path: str, markers_path: str | None,

@@ -74,7 +74,7 @@ class FakePipeline(Pipeline):
     def calibrate(self, video_path, frame_index, points, out_path):
         self.calls.append("calibrate")
         Path(out_path).write_text(json.dumps({"frame": frame_index, "points": points}))
-        return str(out_path)
+        return str(out_path), ["labels 'red'/'orange' were narrowed to meet halfway"]
 
     def track_job(self, video_path, markers_path, out_path, max_gap=10):
         def job(cancel: threading.Event):

@@ -129,3 +129,20 @@ def test_tracking_job_stops_when_cancelled(tmp_path):
         while True:
             next(generator)
     assert stop.value.value is None and not (tmp_path / "tracks.csv").exists()
+
+
+def test_calibration_from_clicks_gives_a_marker_set_that_tracks(tmp_path):
+    from tracking.markers import load_markers
+    centres = disc_video(tmp_path / "clip.mp4")
+    clicks = {name: tuple(centres[2, j] + 0.7) for j, name in enumerate(JOINTS)}  # near the centre
+    pipeline = Pipeline()
+    path, warnings = pipeline.calibrate(str(tmp_path / "clip.mp4"), 2, clicks,
+                                        tmp_path / "markers.toml")
+    markers = load_markers(path)
+    assert markers.joints == JOINTS and isinstance(warnings, list)
+    colours = pipeline.label_colours(path)
+    assert colours.shape == (17, 3)
+    written, _ = run_job(pipeline.track_job(str(tmp_path / "clip.mp4"), path,
+                                            tmp_path / "tracks.csv"))
+    tracks = read_tracks(written)
+    assert np.nanmedian(np.linalg.norm(tracks.points - centres, axis=2)) < 1.0

@@ -93,6 +93,7 @@ def test_calibration_clicks_are_kept_in_the_project_and_derive_a_marker_set(qtbo
     assert panel.derive_button.isEnabled()
     panel.derive()
     assert model.project.markers_path.endswith("markers.toml") and workspace.errors == []
+    assert "narrowed" in panel.warnings_label.text()
 
 
 def test_calibration_refuses_to_derive_with_joints_missing(qtbot, workspace):

@@ -23,6 +23,9 @@ class CalibratePanel(QWidget):
         self.joints.setCurrentRow(0)
         self.markers_label = QLabel()
         self.markers_label.setWordWrap(True)
+        self.warnings_label = QLabel()
+        self.warnings_label.setWordWrap(True)
+        self.warnings_label.setStyleSheet("color: #b06000")
         self.clear_button = QPushButton("Clear point")
         self.clear_all_button = QPushButton("Clear all")
         self.derive_button = QPushButton("Derive marker set")
@@ -41,6 +44,7 @@ class CalibratePanel(QWidget):
         layout.addWidget(self.derive_button)
         layout.addWidget(self.default_button)
         layout.addWidget(self.markers_label)
+        layout.addWidget(self.warnings_label)
         self.clear_button.clicked.connect(self._clear_current)
         self.clear_all_button.clicked.connect(self._clear_all)
         self.derive_button.clicked.connect(self.derive)
@@ -87,14 +91,15 @@ class CalibratePanel(QWidget):
         if folder is None:
             return
         try:
-            path = self.workspace.pipeline.calibrate(project.video_path, project.calibration_frame,
-                                                     dict(project.calibration_points),
-                                                     folder / "markers.toml")
+            path, warnings = self.workspace.pipeline.calibrate(
+                project.video_path, project.calibration_frame, dict(project.calibration_points),
+                folder / "markers.toml")
         except (ValueError, OSError, ImportError) as exc:
             self.workspace.error.emit(f"calibration failed: {exc}")
             return
         self.workspace.take_output(markers_path=str(path))
         self.workspace.message.emit(f"marker set written to {path}")
+        self.warnings_label.setText("\n".join(warnings))
 
     def _clear_current(self) -> None:
         points = dict(self.workspace.model.project.calibration_points)
