@@ -79,3 +79,13 @@ def test_bad_file_names_the_file(tmp_path):
         load_markers(path)
     with pytest.raises(MarkerSetError, match="does not exist"):
         load_markers(tmp_path / "none.toml")
+
+
+def test_shipped_swatch_is_the_swatch_of_the_default_set():
+    from tracking.markers import DEFAULT_MARKERS_PATH
+    from tracking.swatch import swatch_image
+
+    shipped = cv2.imread(str(DEFAULT_MARKERS_PATH.with_name("swatch.png")))
+    drawn = swatch_image(load_markers())
+    assert shipped is not None and shipped.shape == drawn.shape
+    assert np.abs(shipped.astype(int) - drawn).mean() < 1.0
