@@ -3,12 +3,15 @@
 The operator's first frame (the paper's manual adjustment, Section 3) is a
 :class:`Pose`: bone offsets, the pelvis position and one set of local Euler angles
 per joint, all in the reconstructor's frame, i.e. **camera coordinates** (metres,
-x right, y down, z forward; see :mod:`recon.camera`). Row 0 of the angles is the
-pelvis rotation relative to the camera axes; the others follow
-:mod:`recon.skeleton` (intrinsic ``'ZXY'``, limits ``LIMITS_DEG``, axes
-``DOF_AXES``). A subject standing upright and facing the camera has the pelvis
-angles (180, 0, 0): the skeleton's Y-up, facing +Z rest pose turned half a turn
-about x, since the camera's y points down.
+x right, y down, z forward; see :mod:`recon.camera`). Joint angles follow
+:mod:`recon.skeleton` (intrinsic ``'ZXY'``, limits ``LIMITS_DEG``, axes ``DOF_AXES``).
+
+Row 0, the pelvis, is measured from a subject **standing upright and facing the
+camera** (all zeros), about the axes of a level Y-up world: x leans forward (+) or
+back, y turns about the vertical, z leans sideways. Its rotation relative to the
+camera axes, as the reconstructor and the pose file take it, is
+``CAMERA_FROM_UPRIGHT @ R(angles)`` (:data:`recon.camera.CAMERA_FROM_UPRIGHT`, half
+a turn about x, since the camera's y points down).
 """
 
 from __future__ import annotations
@@ -17,13 +20,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from recon.camera import Camera
+from recon.camera import CAMERA_FROM_UPRIGHT, Camera
 from recon.kinematics import (euler_from_matrices, forward_kinematics, global_matrices,
                               matrices_from_euler, matrices_from_rotvecs, rotvecs_from_matrices)
 from recon.skeleton import DOF_AXES, JOINTS, LIMITS_DEG, PARENTS, Skeleton, default_skeleton
 
-UPRIGHT_FACING_CAMERA_DEG = (180.0, 0.0, 0.0)
-"""Pelvis Euler angles (x, y, z) of a subject standing upright and facing the camera."""
 
 _AXES = "xyz"
 
@@ -70,7 +71,8 @@ class Pose:
     offsets : ndarray, shape (17, 3), metres
         Rest offsets of the skeleton (:class:`recon.skeleton.Skeleton`).
     root_position : ndarray, shape (3,), metres, camera coordinates
-    euler_deg : ndarray, shape (17, 3), degrees, local (x, y, z) Euler angles
+    euler_deg : ndarray, shape (17, 3), degrees, local (x, y, z) Euler angles; row 0
+        (the pelvis) from upright facing the camera (see the module docstring)
     """
 
     offsets: np.ndarray = field(repr=False)
@@ -97,12 +99,18 @@ class Pose:
 
     def rotvecs(self) -> np.ndarray:
         """Return the local rotations as rotation vectors, shape (17, 3), radians."""
-        return rotvecs_from_matrices(matrices_from_euler(self.euler_deg))
+        return rotvecs_from_matrices(self.local_matrices())
+
+    def local_matrices(self) -> np.ndarray:
+        """Return the local rotations (17, 3, 3); the pelvis's relative to the camera axes."""
+        local = matrices_from_euler(self.euler_deg)
+        local[0] = CAMERA_FROM_UPRIGHT @ local[0]
+        return local
 
     def positions(self) -> np.ndarray:
         """Return joint positions, shape (17, 3), metres, camera coordinates."""
         return forward_kinematics(self.skeleton, self.root_position[None],
-                                  matrices_from_euler(self.euler_deg)[None])[0]
+                                  self.local_matrices()[None])[0]
 
     def projected(self, camera: Camera) -> np.ndarray:
         """Return the joints' pixel positions through ``camera``, shape (17, 2)."""
@@ -133,14 +141,18 @@ class Pose:
 def default_pose(height: float = 1.75, depth: float = 4.0) -> Pose:
     """Return a T-pose of a ``height`` m skeleton standing ``depth`` m in front of the camera."""
     euler = np.zeros((len(JOINTS), 3))
-    euler[0] = UPRIGHT_FACING_CAMERA_DEG
     return Pose(default_skeleton(height).offsets, np.array([0.0, 0.0, depth]), euler)
 
 
 def pose_from_rotvecs(offsets: np.ndarray, root_position: np.ndarray,
                       rotvecs: np.ndarray) -> Pose:
-    """Return a pose from local rotation vectors (17, 3), radians, clamped to the limits."""
-    euler = euler_from_matrices(matrices_from_rotvecs(np.asarray(rotvecs, dtype=float)))
+    """Return a pose from local rotation vectors (17, 3), radians, clamped to the limits.
+
+    The pelvis's rotation vector is relative to the camera axes (as in a pose file).
+    """
+    local = matrices_from_rotvecs(np.asarray(rotvecs, dtype=float))
+    local[0] = CAMERA_FROM_UPRIGHT.T @ local[0]
+    euler = euler_from_matrices(local)
     euler = np.array([clamp_angles(j, euler[j]) if j else euler[j] for j in range(len(JOINTS))])
     return Pose(offsets, root_position, euler)
 
@@ -228,10 +240,10 @@ def fit_to_labels(pose: Pose, camera: Camera, points_2d: np.ndarray, rounds: int
 
 def _children_position_function(pose: Pose, joint: int, children: list[int]):
     """Return f(angles (N, 3) of ``joint``) -> positions (N, C, 3) of its ``children``."""
-    local = matrices_from_euler(pose.euler_deg)[None]
+    local = pose.local_matrices()[None]
     world = global_matrices(local)[0]
     positions = forward_kinematics(pose.skeleton, pose.root_position[None], local)[0]
-    above = world[PARENTS[joint]] if joint else np.eye(3)
+    above = world[PARENTS[joint]] if joint else CAMERA_FROM_UPRIGHT
     offsets = pose.offsets[children]  # (C, 3)
 
     def at(angles: np.ndarray) -> np.ndarray:

@@ -28,6 +28,15 @@ def test_default_pose_stands_upright_facing_the_camera():
     assert np.allclose(px[J["pelvis"]], [CAMERA.cx, CAMERA.cy])
 
 
+def test_pelvis_angles_count_from_upright_facing_the_camera():
+    pose = default_pose()
+    assert np.allclose(np.abs(pose.rotvecs()[0]), [np.pi, 0, 0])  # as the reconstructor takes it
+    lean = pose.with_angles(0, [20, 0, 0]).positions()
+    assert lean[J["head"], 2] < pose.positions()[J["head"], 2] - 0.2  # forward: towards us
+    turn = pose.with_angles(0, [0, 90, 0]).positions()
+    assert abs(turn[J["l_shoulder"], 0] - turn[J["r_shoulder"], 0]) < 1e-9  # side on
+
+
 def test_angles_are_clamped_to_the_joint_limits_and_locked_axes():
     pose = default_pose().with_angles(J["l_elbow"], [30.0, -300.0, 10.0])
     assert np.allclose(pose.euler_deg[J["l_elbow"]], [0.0, -135.0, 0.0])

@@ -23,6 +23,13 @@ class ExportPanel(QWidget):
         for preset in workspace.pipeline.bvh_name_presets():
             self.names_box.addItem(preset, preset)
         self.export_button = QPushButton("Export BVH...")
+        self.about = QLabel("Y up, root position and rotations in the BVH convention that "
+                            "Blender, Maya and Unity import upright. Joint names "
+                            "'conventional': Hips, Spine, Chest, Neck, Head, LeftArm, "
+                            "LeftForeArm, LeftHand, ..., LeftUpLeg, LeftLeg, LeftFoot, ... "
+                            "(recognised by humanoid retargeting tools); 'monocap': our "
+                            "joint names (pelvis, waist, chest, ...).")
+        self.about.setWordWrap(True)
         self.status = QLabel()
         self.status.setWordWrap(True)
         form = QFormLayout()
@@ -30,6 +37,7 @@ class ExportPanel(QWidget):
         form.addRow("Joint names", self.names_box)
         layout = QVBoxLayout(self)
         layout.addLayout(form)
+        layout.addWidget(self.about)
         layout.addWidget(self.export_button)
         layout.addWidget(self.status)
         layout.addStretch(1)
@@ -80,6 +88,12 @@ class ExportPanel(QWidget):
             box.blockSignals(True)
             box.setCurrentIndex(max(box.findData(value), 0))
             box.blockSignals(False)
-        self.export_button.setEnabled(self.workspace.review is not None)
+        review = self.workspace.review
+        self.export_button.setEnabled(review is not None)
+        if review is None:
+            motion = "Nothing to export yet: reconstruct first."
+        else:
+            m = review.motion
+            motion = f"{m.n_frames} frames at {m.fps:g} fps ({m.n_frames / m.fps:.1f} s)."
         last = f"Last export: {project.bvh_path}" if project.bvh_path else "Not exported yet."
-        self.status.setText(last)
+        self.status.setText(f"{motion}\n{last}")

@@ -62,7 +62,7 @@ class PosePanel(QWidget):
         return spin
 
     def _build_layout(self) -> None:
-        angles = QGroupBox("Joint rotation (local Euler angles, within the joint's limits)")
+        angles = self.angles_box = QGroupBox()
         grid = QGridLayout(angles)
         for axis, name in enumerate(_AXES):
             slider = QSlider(Qt.Orientation.Horizontal)
@@ -256,6 +256,10 @@ class PosePanel(QWidget):
 
     def _refresh_values(self) -> None:
         pose = self.pose()
+        self.angles_box.setTitle(
+            "Body orientation: x leans forward, y turns, z leans sideways (0: upright, "
+            "facing the camera)" if self.joint == 0 else
+            "Joint rotation (local Euler angles, within the joint's limits)")
         self.orbit.show_skeleton(world_from_camera_points(pose.positions()))
         bounds = angle_bounds(self.joint)
         for axis in range(3):
