@@ -285,7 +285,7 @@ def _parse_hierarchy(tokens: _Tokens):
             if not stack:
                 raise tokens.error("JOINT after the root was closed", tok_line)
             pending = ("JOINT", tok_line, stack[-1])
-        elif tok == "End":
+        elif tok.lower() == "end":
             pending = ("End", tok_line, stack[-1] if stack else -1)
         else:
             raise tokens.error(f"expected 'JOINT', 'End Site' or '}}', found '{tok}'", tok_line)
@@ -378,9 +378,8 @@ def read_bvh(path: str | os.PathLike) -> BvhData:
         raise BvhError(f"BVH file {path} does not exist") from None
     except IsADirectoryError:
         raise BvhError(f"{path} is a folder, not a BVH file") from None
-    text = raw.decode("latin-1")
-    if text.startswith("\ufeff") or raw.startswith(b"\xef\xbb\xbf"):
-        text = raw.decode("utf-8-sig", errors="replace")
+    # Joint names are ASCII in practice; latin-1 never fails, and a UTF-8 BOM is dropped.
+    text = raw[3:].decode("latin-1") if raw.startswith(b"\xef\xbb\xbf") else raw.decode("latin-1")
     data = parse_bvh(text, where=path)
     return BvhData(data.names, data.parents, data.offsets, data.channels, data.motion,
                    data.frame_time, data.end_sites, data.declared_frames, path)

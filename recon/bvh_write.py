@@ -119,7 +119,8 @@ def _hierarchy_lines(motion: Motion, names: tuple[str, ...], scale: float) -> li
         for c in children_of(j):
             joint(c, depth + 1)
         if JOINTS[j] in LEAVES:
-            direction = offsets[j] / max(np.linalg.norm(offsets[j]), 1e-12)
+            length = np.linalg.norm(offsets[j])
+            direction = offsets[j] / length if length > 0 else np.array([0.0, 1.0, 0.0])
             end = direction * END_SITE_M[JOINTS[j]] * scale
             lines.extend([f"{pad}  End Site", f"{pad}  {{",
                           f"{pad}    OFFSET {end[0]:.6f} {end[1]:.6f} {end[2]:.6f}",
@@ -145,6 +146,14 @@ def motion_channels(motion: Motion, units: str = "cm") -> np.ndarray:
     return np.hstack([motion.root_positions * scale, zxy])
 
 
+def _check_finite(motion: Motion) -> None:
+    bad = ~(np.isfinite(motion.root_positions).all(axis=1)
+            & np.isfinite(motion.local_rotations).all(axis=(1, 2)))
+    if bad.any():
+        raise BvhWriteError(f"the motion has NaN or infinite values at frame "
+                            f"{int(np.flatnonzero(bad)[0])}; fill or drop those frames first")
+
+
 def _scale(units: str) -> float:
     if units not in UNITS:
         raise BvhWriteError(f"unknown BVH units {units!r}; choose one of {', '.join(UNITS)}")
@@ -161,6 +170,7 @@ def _names(preset: str) -> tuple[str, ...]:
 def bvh_text(motion: Motion, units: str = "cm", names: str = "conventional") -> str:
     """Return the BVH file text of ``motion`` (see the module docstring for the format)."""
     lines = _hierarchy_lines(motion, _names(names), _scale(units))
+    _check_finite(motion)
     lines += ["MOTION", f"Frames: {motion.n_frames}",
               f"Frame Time: {_frame_time_text(motion.fps)}"]
     values = motion_channels(motion, units)

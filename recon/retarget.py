@@ -8,7 +8,8 @@ metres one file unit is. Maps come from, in this order:
 1. a TOML file given by the user (``--joint-map``), format below;
 2. a built-in map for the skeleton conventions in ``../shared/mocap``
    (:data:`BUILTIN_MAPS`: cgspeed MotionBuilder, cgspeed 3dsMax, cgspeed Daz, Meta fair1),
-   chosen when every joint it names is in the file;
+   chosen when the file has every joint of that convention's skeleton
+   (:data:`BUILTIN_SIGNATURES`);
 3. automatic matching for any other skeleton (:func:`guess_joint_map`): limb joints by
    name with common aliases and left/right markers (``LeftUpLeg``, ``L_Hip``, ``lThigh``,
    ``thigh_l``, ``Bip01_L_Thigh``, case-insensitive), the spine from the hierarchy.
@@ -140,7 +141,33 @@ BUILTIN_MAPS: dict[str, JointMap] = {
         ("{S}Arm", "{S}ForeArm", "{S}Hand"), ("{S}UpLeg", "{S}Leg", "{S}Foot"), _LR,
         up="z", name="Meta fair1 (Z-up)"),
 }
-"""Built-in joint maps, tried in this order; one is used when all its joints exist."""
+"""Built-in joint maps, tried in this order; one is used when its convention's signature
+joints (:data:`BUILTIN_SIGNATURES`) are all in the file."""
+
+
+def _sided(*patterns: str) -> frozenset:
+    return frozenset(p.format(S=S, s=s) for p in patterns for S, s in _LR)
+
+
+BUILTIN_SIGNATURES: dict[str, frozenset] = {
+    "cgspeed MotionBuilder (CMU)": frozenset({"Hips", "LHipJoint", "RHipJoint", "LowerBack",
+                                              "Spine", "Spine1", "Neck", "Neck1", "Head"})
+    | _sided("{S}Shoulder", "{S}Arm", "{S}ForeArm", "{S}Hand", "{S}UpLeg", "{S}Leg",
+             "{S}Foot", "{S}ToeBase"),
+    "cgspeed 3dsMax (CMU)": frozenset({"Hips", "LHipJoint", "RHipJoint", "lowerback", "Chest",
+                                       "Chest2", "lowerneck", "Neck", "Head"})
+    | _sided("{S}Collar", "{S}Shoulder", "{S}Elbow", "{S}Wrist", "{S}Hip", "{S}Knee",
+             "{S}Ankle", "{S}Toe"),
+    "cgspeed Daz (CMU)": frozenset({"hip", "abdomen", "chest", "neck", "head"})
+    | _sided("{s}Collar", "{s}Shldr", "{s}ForeArm", "{s}Hand", "{s}Buttock", "{s}Thigh",
+             "{s}Shin", "{s}Foot"),
+    "Meta fair1 (Z-up)": frozenset({"Hips", "Spine", "Spine1", "Spine2", "Spine3", "Neck",
+                                    "Head"})
+    | _sided("{S}Shoulder", "{S}Arm", "{S}ForeArm", "{S}Hand", "{S}HandEnd",
+             "{S}HandThumb1", "{S}UpLeg", "{S}Leg", "{S}Foot", "{S}ToeBase"),
+}
+"""The joints (from ../shared/mocap/PROVENANCE.md) whose presence identifies a convention;
+a skeleton that merely shares the common names (Mixamo, LAFAN1, ...) is guessed instead."""
 
 
 def read_joint_map(path: str | os.PathLike) -> JointMap:
@@ -171,8 +198,8 @@ def read_joint_map(path: str | os.PathLike) -> JointMap:
 def select_joint_map(bvh: BvhData) -> JointMap:
     """Return the built-in map that fits ``bvh``'s joint names, else a guessed one."""
     names = set(bvh.names)
-    for joint_map in BUILTIN_MAPS.values():
-        if joint_map.source_names() <= names:
+    for key, joint_map in BUILTIN_MAPS.items():
+        if joint_map.source_names() <= names and BUILTIN_SIGNATURES[key] <= names:
             return joint_map
     return guess_joint_map(bvh)
 
@@ -185,16 +212,17 @@ def guess_joint_map(bvh: BvhData) -> JointMap:
     RetargetError
         Naming our joints it could not find, and pointing to the TOML joint map.
     """
-    specs, up, missing = guess_joint_specs(bvh.names, bvh.parents, bvh.offsets,
-                                           bvh.positions())
+    positions = bvh.positions()
+    specs, missing = guess_joint_specs(bvh.names, bvh.parents, bvh.offsets, positions)
     if missing:
         where = bvh.source or "the BVH file"
         raise RetargetError(
             f"{where}: could not tell which joints are our {', '.join(missing)} "
             f"(the file has {', '.join(bvh.names)}); write a TOML joint map (format in "
             "the recon.retarget docstring) and pass it with --joint-map")
-    joint_map = JointMap(specs, up, None, f"guessed from the names in {bvh.source or 'the file'}")
-    mapped = mapped_positions(bvh.positions(), bvh.names, joint_map)
+    joint_map = JointMap(specs, "y", None, f"guessed from the names in {bvh.source or 'the file'}")
+    mapped = mapped_positions(positions, bvh.names, joint_map)
+    joint_map = JointMap(specs, data_up_axis(mapped), None, joint_map.name)
     bones = np.linalg.norm(mapped[:, 1:] - mapped[:, list(PARENTS[1:])], axis=2)
     size = np.ptp(mapped.reshape(-1, 3), axis=0).max() or 1.0
     short = [JOINTS[j + 1] for j in np.flatnonzero(np.median(bones, axis=0) < 0.01 * size)]
@@ -283,16 +311,46 @@ class Retargeted:
     units_note: str
 
 
+def data_up_axis(ours_file_axes: np.ndarray) -> str:
+    """Return the file axis ('y', '-z', ...) nearest the median ankles-to-head direction.
+
+    Parameters
+    ----------
+    ours_file_axes : ndarray, shape (F, 17, 3), our joints in the file's axes
+    """
+    p = ours_file_axes
+    v = np.median(p[:, JOINT_INDEX["head"]] - p[:, [JOINT_INDEX["l_ankle"],
+                                                    JOINT_INDEX["r_ankle"]]].mean(axis=1), axis=0)
+    axis = int(np.argmax(np.abs(v)))
+    return ("-" if v[axis] < 0 else "") + "xyz"[axis]
+
+
 def retarget_positions(positions: np.ndarray, names: tuple[str, ...], fps: float,
                        joint_map: JointMap) -> Retargeted:
-    """Return our joints in metres, Y up, from source world positions (F, J, 3) in file units."""
-    ours = mapped_positions(positions, names, joint_map) @ up_rotation(joint_map.up).T
-    if joint_map.units_m is not None:
-        scale = joint_map.units_m
-        note = f"units from the joint map {joint_map.name}: {scale:g} m per unit"
+    """Return our joints in metres, Y up, from source world positions (F, J, 3) in file units.
+
+    A built-in map's up axis and unit are checked against the data: a file of a known
+    convention that was re-exported Z-up or rescaled is still read right (and the
+    note says so). A TOML map is taken as written.
+    """
+    mapped = mapped_positions(positions, names, joint_map)
+    builtin = joint_map.name in BUILTIN_MAPS
+    up, notes = joint_map.up, []
+    if builtin and data_up_axis(mapped) != up.lstrip("+"):
+        up = data_up_axis(mapped)
+        notes.append(f"up axis {up} from the data, not {joint_map.up} as {joint_map.name}")
+    ours = mapped @ up_rotation(up).T
+    low, high = PLAUSIBLE_HEIGHT_M
+    scale = joint_map.units_m
+    if scale is not None and builtin and not low <= standing_height(ours) * scale <= high:
+        scale = None
+        notes.append(f"the {joint_map.name} unit gives an implausible height")
+    if scale is not None:
+        notes.append(f"units from the joint map {joint_map.name}: {scale:g} m per unit")
     else:
         scale, note = infer_units(standing_height(ours))
-    return Retargeted(ours * scale, fps, joint_map, scale, note)
+        notes.append(note)
+    return Retargeted(ours * scale, fps, joint_map, scale, "; ".join(notes))
 
 
 def retarget(bvh: BvhData, joint_map: JointMap | None = None) -> Retargeted:

@@ -8,7 +8,7 @@ aliases below. The spine comes from the hierarchy: pelvis = the midpoint
 of the two hip joints; waist = the pivot of the lowest spine joint on the way from the
 hips' common ancestor to the chest; chest = the common ancestor of the two shoulders
 (or the midpoint of the collar pivots when the collars rotate the shoulders); neck =
-the first joint above the chest on the way to the head that is not at the chest. The up axis is the file axis closest to ankles-to-head.
+the first joint above the chest on the way to the head that is not at the chest.
 """
 
 from __future__ import annotations
@@ -114,19 +114,37 @@ class Hierarchy:
         return float(np.abs(d - med).max() / med) if med > 0 else np.inf
 
 
+def _parsed(h: Hierarchy, strip_digits: bool) -> list[tuple[str, str]]:
+    parsed = [side_and_base(n) for n in h.names]
+    return [(s, b.rstrip("0123456789")) for s, b in parsed] if strip_digits else parsed
+
+
+def _find(h: Hierarchy, side: str, aliases: tuple[str, ...], nearest_wins: bool) -> int | None:
+    """Return the joint of ``side`` named by the first alias that matches, or None.
+
+    Exact names first, then names without trailing digits ('Head1'); among several
+    joints of one alias (or of any alias, with ``nearest_wins``) the one nearest the root.
+    """
+    for strip in (False, True):
+        parsed = _parsed(h, strip)
+        groups = [[j for j, (s, b) in enumerate(parsed) if s == side and b == alias]
+                  for alias in aliases]
+        if nearest_wins:
+            groups = [[j for g in groups for j in g]]
+        matches = next((g for g in groups if g), None)
+        if matches:
+            return min(matches, key=lambda j: len(h.ancestors(j)))
+    return None
+
+
 def _limb_joints(h: Hierarchy) -> dict[str, int]:
     """Return {'l_hip': index, ...} for the limb joints found by name."""
-    parsed = [side_and_base(n) for n in h.names]
     found: dict[str, int] = {}
     for side in ("l", "r"):
         for role, aliases in LIMB_ALIASES.items():
-            groups = [[j for j, (s, b) in enumerate(parsed) if s == side and b == alias]
-                      for alias in aliases]
-            if role in _NEAREST_WINS:
-                groups = [[j for g in groups for j in g]]
-            matches = next((g for g in groups if g), None)
-            if matches:
-                found[f"{side}_{role}"] = min(matches, key=lambda j: len(h.ancestors(j)))
+            j = _find(h, side, aliases, role in _NEAREST_WINS)
+            if j is not None:
+                found[f"{side}_{role}"] = j
     return found
 
 
@@ -160,12 +178,7 @@ def _repair_chains(h: Hierarchy, found: dict[str, int]) -> None:
 
 
 def _centre_joint(h: Hierarchy, role: str) -> int | None:
-    parsed = [side_and_base(n) for n in h.names]
-    for alias in CENTRE_ALIASES[role]:
-        matches = [j for j, (s, b) in enumerate(parsed) if not s and b == alias]
-        if matches:
-            return min(matches, key=lambda j: len(h.ancestors(j)))
-    return None
+    return _find(h, "", CENTRE_ALIASES[role], False)
 
 
 def _chest_spec(h: Hierarchy, l_sh: int, r_sh: int) -> tuple[str, int]:
@@ -195,15 +208,8 @@ def _waist_spec(h: Hierarchy, hips: tuple[int, int], pelvis: int, chest: int) ->
     return f"{h.names[pelvis]}+{h.names[chest]}"
 
 
-def up_axis(h: Hierarchy, head: int, ankles: list[int]) -> str:
-    """Return the file axis ('y', '-z', ...) closest to the median ankles-to-head vector."""
-    v = np.median(h.positions[:, head] - h.positions[:, ankles].mean(axis=1), axis=0)
-    axis = int(np.argmax(np.abs(v)))
-    return ("-" if v[axis] < 0 else "") + "xyz"[axis]
-
-
-def guess_joint_specs(names, parents, offsets, positions) -> tuple[dict, str, list[str]]:
-    """Return ({our joint: source spec}, up axis, [our joints not found]).
+def guess_joint_specs(names, parents, offsets, positions) -> tuple[dict, list[str]]:
+    """Return ({our joint: source spec}, [our joints not found]).
 
     Parameters
     ----------
@@ -232,7 +238,4 @@ def guess_joint_specs(names, parents, offsets, positions) -> tuple[dict, str, li
         if chest is not None and h.is_ancestor(pelvis, chest):
             specs["waist"] = _waist_spec(h, (found["l_hip"], found["r_hip"]), pelvis, chest)
     missing = [j for j in JOINTS if j not in specs]
-    up = "y"
-    if head is not None and "l_ankle" in found and "r_ankle" in found:
-        up = up_axis(h, head, [found["l_ankle"], found["r_ankle"]])
-    return specs, up, missing
+    return specs, missing

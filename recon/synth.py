@@ -197,10 +197,9 @@ def _source_positions(bvh: BvhData, joint_map: JointMap, fps: float,
     rot, trans = resample_transforms(rot, trans, bvh.fps, fps, start=skip)
     moved = retarget_positions(world_positions(bvh.parents, rot, trans), bvh.names, fps,
                                joint_map)
-    if joint_map.units_m is None:
-        # The unit is inferred once, from the whole clip, not again from the part kept.
-        moved = Retargeted(moved.positions / moved.units_m * full.units_m, fps, joint_map,
-                           full.units_m, full.units_note)
+    # The unit is chosen once, from the whole clip, not again from the part kept.
+    moved = Retargeted(moved.positions / moved.units_m * full.units_m, fps, joint_map,
+                       full.units_m, full.units_note)
     return moved, skip, bone_length_spread(full.positions[skip:])
 
 

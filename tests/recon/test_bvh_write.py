@@ -121,4 +121,10 @@ def test_unknown_options_list_the_choices(tmp_path):
         write_bvh(tmp_path / "x.bvh", generated_motion(5), units="inch")
     with pytest.raises(BvhWriteError, match="conventional"):
         write_bvh(tmp_path / "x.bvh", generated_motion(5), names="mixamo")
+    broken = generated_motion(5)
+    rotations = broken.local_rotations.copy()
+    rotations[2, 3] = np.nan
+    with pytest.raises(BvhWriteError, match="frame 2"):
+        write_bvh(tmp_path / "x.bvh", Motion(broken.skeleton, broken.root_positions,
+                                             rotations, broken.fps))
     assert not list(tmp_path.iterdir())

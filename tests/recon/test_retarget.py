@@ -7,9 +7,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from recon.bvh import parse_bvh, read_bvh
-from recon.retarget import (BUILTIN_MAPS, CMU_UNIT_M, RetargetError, infer_units,
-                            leading_tpose_count, read_joint_map, retarget, select_joint_map,
-                            standing_height, up_rotation)
+from recon.retarget import (BUILTIN_MAPS, CMU_UNIT_M, RetargetError, data_up_axis,
+                            infer_units, leading_tpose_count, mapped_positions, read_joint_map,
+                            retarget, select_joint_map, standing_height, up_rotation)
 from recon.retarget_names import guess_joint_specs, side_and_base
 from recon.skeleton import JOINT_INDEX, JOINTS, PARENTS, default_skeleton, rest_positions
 
@@ -52,9 +52,10 @@ def test_every_clip_stands_up_with_a_plausible_height(clip):
 def test_builtin_maps_are_chosen_and_agree_with_the_name_guesser(clip):
     _, data, result = clip
     assert result.joint_map.name in BUILTIN_MAPS
-    specs, up, missing = guess_joint_specs(data.names, data.parents, data.offsets,
-                                           data.positions())
-    assert not missing and specs == result.joint_map.joints and up == result.joint_map.up
+    specs, missing = guess_joint_specs(data.names, data.parents, data.offsets, data.positions())
+    assert not missing and specs == result.joint_map.joints
+    assert data_up_axis(mapped_positions(data.positions(), data.names, result.joint_map)) \
+        == result.joint_map.up
 
 
 @pytest.mark.parametrize("name", ["02_01_walk.bvh", "fair1_zombie_walk.bvh"])
@@ -119,6 +120,14 @@ CONVENTIONS = {
                    head="head", end="head_end", side="{part}_{s}",
                    parts=("clavicle", "upperarm", "lowerarm", "hand", "thigh", "calf", "foot",
                           "ball")),
+    "bandai": dict(root="Hips", spine=("Spine", "Chest", "UpperChest"), neck="Neck",
+                   head="Head", end="Head_End", side="{part}_{S}",
+                   parts=("Shoulder", "UpperArm", "LowerArm", "Hand", "UpperLeg", "LowerLeg",
+                          "Foot", "Toe")),
+    # LAFAN1 style: every joint has 6 channels, its position channels holding the offset.
+    "lafan": dict(root="Hips", spine=("Spine", "Spine1", "Spine2"), neck="Neck", head="Head",
+                  end="HeadEnd", side="{Side}{part}", positions_everywhere=True,
+                  parts=("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot", "Toe")),
     "biped": dict(root="Bip01 Pelvis", spine=("Bip01 Spine", "Bip01 Spine1", "Bip01 Spine2"),
                   neck="Bip01 Neck", head="Bip01 Head", end="Bip01 HeadNub",
                   side="Bip01 {S} {part}",
@@ -169,7 +178,8 @@ def _source_skeleton(conv):
     return names, parents, offsets
 
 
-def _bvh_text(names, parents, offsets, root, rotations, order="XYZ", fps=30):
+def _bvh_text(names, parents, offsets, root, rotations, order="XYZ", fps=30,
+              positions_everywhere=False):
     """Return BVH text for a hierarchy (children after parents) with Euler channels."""
     children = {j: [c for c, p in enumerate(parents) if p == j] for j in range(len(names))}
     lines = ["HIERARCHY"]
@@ -180,8 +190,9 @@ def _bvh_text(names, parents, offsets, root, rotations, order="XYZ", fps=30):
         lines.append(pad + "{")
         lines.append(f"{pad}\tOFFSET " + " ".join(f"{v:.6f}" for v in offsets[j]))
         rot = " ".join(f"{a}rotation" for a in order)
+        six = parents[j] < 0 or positions_everywhere
         lines.append(f"{pad}\tCHANNELS " + (f"6 Xposition Yposition Zposition {rot}"
-                                            if parents[j] < 0 else f"3 {rot}"))
+                                            if six else f"3 {rot}"))
         for c in children[j]:
             joint(c, depth + 1)
         if not children[j]:
@@ -194,7 +205,9 @@ def _bvh_text(names, parents, offsets, root, rotations, order="XYZ", fps=30):
     euler = Rotation.from_matrix(rotations.reshape(-1, 3, 3)).as_euler(order, degrees=True)
     euler = euler.reshape(len(root), len(names), 3)
     for f in range(len(root)):
-        values = list(root[f]) + [v for j in order_index for v in euler[f, j]]
+        values = list(root[f]) + list(euler[f, 0])
+        for j in order_index[1:]:
+            values += (list(offsets[j]) if positions_everywhere else []) + list(euler[f, j])
         lines.append(" ".join(f"{v:.6f}" for v in values))
     return "\n".join(lines) + "\n"
 
@@ -230,7 +243,8 @@ def _generated_clip(conv, up="z", unit_m=0.001, n_frames=20, seed=0):
     file_offsets = offsets @ to_file.T / unit_m
     file_rot = to_file @ rot @ to_file.T
     file_root = root @ to_file.T / unit_m
-    text = _bvh_text(names, parents, file_offsets, file_root, file_rot)
+    text = _bvh_text(names, parents, file_offsets, file_root, file_rot,
+                     positions_everywhere=conv.get("positions_everywhere", False))
     return text, names
 
 
