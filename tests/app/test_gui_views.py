@@ -282,3 +282,39 @@ def test_tracking_again_reloads_the_rewritten_tracks(qtbot, workspace, model):
             panel.start()
         qtbot.waitUntil(lambda: workspace.runner.worker is None, timeout=3000)
     assert workspace.pipeline.calls.count("track") == 2
+
+
+def test_dragging_a_skeleton_node_with_the_mouse_asks_for_that_joint(qtbot):
+    from PySide6.QtCore import QEvent, QPointF, Qt
+    from PySide6.QtGui import QMouseEvent
+    from PySide6.QtWidgets import QApplication
+    view = FrameView()
+    qtbot.addWidget(view)
+    view.resize(900, 700)
+    view.show()
+    view.show_image(np.zeros((480, 640, 3), np.uint8))
+    nodes = np.tile([[100.0, 100.0]], (17, 1))
+    nodes[JOINT_INDEX["l_wrist"]] = [300.0, 200.0]
+    view.show_pose(nodes)
+    qtbot.waitExposed(view)
+    asked, chosen = [], []
+    view.pose.signals.joint_dragged.connect(lambda j, x, y: asked.append((j, x, y)))
+    view.pose.signals.joint_selected.connect(chosen.append)
+    viewport = view.graphics.viewport()
+
+    def at(x, y):
+        return QPointF(view.graphics.mapFromScene(view.view.mapViewToScene(QPointF(x, y))))
+
+    def send(kind, pos, buttons):
+        QApplication.sendEvent(viewport, QMouseEvent(
+            kind, pos, viewport.mapToGlobal(pos), Qt.MouseButton.LeftButton, buttons,
+            Qt.KeyboardModifier.NoModifier))
+    start, end = at(300, 200), at(350, 260)
+    send(QEvent.Type.MouseButtonPress, start, Qt.MouseButton.LeftButton)
+    for t in np.linspace(0.2, 1, 5):
+        qtbot.wait(40)  # pyqtgraph drops mouse moves that come faster than its frame rate
+        send(QEvent.Type.MouseMove, start + (end - start) * t, Qt.MouseButton.LeftButton)
+    send(QEvent.Type.MouseButtonRelease, end, Qt.MouseButton.NoButton)
+    assert chosen[0] == JOINT_INDEX["l_wrist"]
+    joint, x, y = asked[-1]
+    assert joint == JOINT_INDEX["l_wrist"] and abs(x - 350) < 1.5 and abs(y - 260) < 1.5
