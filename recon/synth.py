@@ -211,13 +211,17 @@ def bone_length_spread(positions: np.ndarray) -> dict:
     return {name: float(s) for name, s in zip(JOINTS[1:], spread)}
 
 
+def _in_image(points: np.ndarray, camera: Camera) -> np.ndarray:
+    """Return a mask (...) of pixel positions (..., 2) inside the image."""
+    return ((points[..., 0] >= 0) & (points[..., 0] <= camera.width - 1)
+            & (points[..., 1] >= 0) & (points[..., 1] <= camera.height - 1))
+
+
 def _observe(clean: np.ndarray, camera: Camera, fps: float, noise_px: float,
              drop_rate: float, seed: int) -> Tracks:
     rng = np.random.default_rng(seed)
     noisy = clean + rng.normal(0.0, noise_px, size=clean.shape) if noise_px > 0 else clean.copy()
-    seen = rng.random(clean.shape[:2]) >= drop_rate
-    seen &= ((noisy[..., 0] >= 0) & (noisy[..., 0] <= camera.width - 1)
-             & (noisy[..., 1] >= 0) & (noisy[..., 1] <= camera.height - 1))
+    seen = (rng.random(clean.shape[:2]) >= drop_rate) & _in_image(noisy, camera)
     noisy[~seen] = np.nan
     return Tracks(noisy, seen.astype(float), camera.width, camera.height, fps)
 
@@ -276,6 +280,7 @@ def synthesize(bvh_path: str | os.PathLike, fps: float = 20.0, distance: float |
             "fit_max_error_m": float(errors.max()), "fit_mean_error_m": float(errors.mean()),
             "fit_p99_error_m": float(np.percentile(errors.max(axis=1), 99)),
             "source_bone_length_spread": spread,
+            "labels_outside_image": int(np.sum(~_in_image(clean, camera))),
             "camera_position_world": centre.tolist(),
             "camera_distance_m": float(np.linalg.norm(centre - _aim_point(world))),
             "options": {"fps": fps, "distance": distance, "azimuth": azimuth,
@@ -293,7 +298,7 @@ def write_truth(path: str | os.PathLike, result: SynthResult) -> None:
     ``points_2d_clean`` (F x 17 x 2 px, noise-free projections), ``positions_world``
     (F x 17 x 3, metres, Y up), ``skeleton_offsets`` (17 x 3, metres, rest T-pose),
     ``source``, ``source_fps``, ``source_frames``, ``skipped_tpose_frames``,
-    ``joint_map``, ``units_m_per_unit``, ``units_note``, ``fit_max_error_m``,
+    ``joint_map``, ``units_m_per_unit``, ``units_note``, ``labels_outside_image``, ``fit_max_error_m``,
     ``fit_mean_error_m``, ``fit_p99_error_m`` (truth vs the retargeted mocap; p99: the 99th
     percentile over frames of the worst joint), ``source_bone_length_spread``,
     ``camera_position_world`` and ``options``.

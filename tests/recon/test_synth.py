@@ -123,6 +123,17 @@ def test_cli_writes_tracks_truth_and_bvh(tmp_path):
         np.linalg.norm(world[0, 6] - world[0, 5]), abs=1e-5)
 
 
+@pytest.mark.parametrize("clip", sorted(MOCAP.rglob("*.bvh")), ids=lambda p: p.name)
+def test_every_shared_clip_synthesizes(clip):
+    result = synthesize(clip, fps=20.0, noise_px=1.0)
+    assert result.tracks.n_frames >= 50
+    assert result.info["fit_max_error_m"] < 0.07 and result.info["fit_mean_error_m"] < 0.006
+    assert result.info["labels_outside_image"] == 0 and result.tracks.visible.all()
+    bones = _bones(result.positions_world)
+    assert np.allclose(bones, bones[0], atol=1e-9)
+    assert np.all(result.positions_camera[..., 2] > 1.0)
+
+
 def test_bad_inputs(tmp_path, capsys):
     with pytest.raises(SynthError, match="fps"):
         synthesize(WALK, fps=0.0)
