@@ -34,10 +34,12 @@ class Blobs:
     ----------
     centroids : ndarray, shape (N, 2), pixels, x right, y down (full-frame coordinates)
     areas : ndarray, shape (N,), pixels inside the thresholded blob
+    outlines : tuple of N ndarrays (M_i, 2), the boundary pixels of each blob (full frame)
     """
 
     centroids: np.ndarray
     areas: np.ndarray
+    outlines: tuple = ()
 
     def __len__(self) -> int:
         return len(self.areas)
@@ -45,7 +47,7 @@ class Blobs:
     @staticmethod
     def empty() -> Blobs:
         """Return a Blobs holding none."""
-        return Blobs(np.zeros((0, 2)), np.zeros(0))
+        return Blobs(np.zeros((0, 2)), np.zeros(0), ())
 
     @staticmethod
     def concatenate(parts: list[Blobs]) -> Blobs:
@@ -54,7 +56,46 @@ class Blobs:
         if not parts:
             return Blobs.empty()
         return Blobs(np.concatenate([p.centroids for p in parts]),
-                     np.concatenate([p.areas for p in parts]))
+                     np.concatenate([p.areas for p in parts]),
+                     tuple(o for p in parts for o in p.outlines))
+
+
+def fit_disc_centre(outline: np.ndarray, radius: float, prior: np.ndarray,
+                    tolerance: float = 0.75) -> np.ndarray:
+    """Return the centre (2,) of a disc of known ``radius`` of which ``outline`` is what shows.
+
+    A label partly hidden (by the body or by another label) keeps a piece of its round
+    edge: those boundary pixels lie ``radius`` from the true centre, the edge of what hides
+    it lies closer. Every centre within ``radius`` of the visible part is tried on a
+    quarter-pixel grid; the one with the most boundary pixels on the circle (and none far
+    outside it) wins, ties going to the one nearest ``prior`` (the prediction). The
+    winner is refined by least squares on its circle's pixels.
+
+    Parameters
+    ----------
+    outline : ndarray, shape (M, 2), boundary pixel centres, pixels
+    radius : float, the disc's radius measured at boundary pixel centres, pixels
+    prior : ndarray, shape (2,), where the centre is expected, pixels
+    """
+    points = np.asarray(outline, float)
+    middle = points.mean(axis=0)
+    steps = np.arange(-radius, radius + 0.01, 0.25)
+    grid = (middle + np.stack(np.meshgrid(steps, steps), axis=-1).reshape(-1, 2))
+    dist = np.linalg.norm(points[None, :, :] - grid[:, None, :], axis=2)
+    outside = (dist > radius + tolerance).sum(axis=1)
+    on_circle = (np.abs(dist - radius) <= tolerance).sum(axis=1)
+    score = on_circle - 3 * outside - 0.01 * np.linalg.norm(grid - prior, axis=1)
+    centre = grid[np.argmax(score)]
+    inliers = points[np.abs(np.linalg.norm(points - centre, axis=1) - radius) <= tolerance]
+    for _ in range(3):  # Gauss-Newton on the fixed-radius circle
+        if len(inliers) < 3:
+            break
+        offsets = inliers - centre
+        lengths = np.maximum(np.linalg.norm(offsets, axis=1), 1e-6)
+        jacobian = -offsets / lengths[:, None]
+        step, *_ = np.linalg.lstsq(jacobian, -(lengths - radius), rcond=None)
+        centre = centre + step
+    return centre
 
 
 class LabelDetector:
@@ -112,7 +153,7 @@ class LabelDetector:
         hsv = cv2.cvtColor(frame[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
         ids = self.label_image(hsv)
         opened = cv2.morphologyEx(cv2.compare(ids, 0, cv2.CMP_GT), cv2.MORPH_OPEN, _KERNEL)
-        contours, _ = cv2.findContours(opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        contours, _ = cv2.findContours(opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         weights = cv2.subtract(cv2.extractChannel(hsv, 1), self._rim_floor)
         found: list[list[tuple[float, float, float, bool]]] = [[] for _ in self.markers.labels]
         inner = (x0 > 0, y0 > 0, x1 < width, y1 < height)
@@ -127,14 +168,16 @@ class LabelDetector:
             sx1, sy1 = min(bx + bw + 1, rw), min(by + bh + 1, rh)
             patch = _Patch(contour, sx0, sy0, hsv[sy0:sy1, sx0:sx1], ids[sy0:sy1, sx0:sx1],
                            weights[sy0:sy1, sx0:sx1])
-            for label, cx, cy, area in self._measure(patch):
-                found[label].append((cx + sx0 + x0, cy + sy0 + y0, area, at_border))
+            for label, cx, cy, area, outline in self._measure(patch):
+                found[label].append((cx + sx0 + x0, cy + sy0 + y0, area, at_border,
+                                     outline + (sx0 + x0, sy0 + y0)))
         blobs = [Blobs(np.array([b[:2] for b in f], float).reshape(-1, 2),
-                       np.array([b[2] for b in f], float)) for f in found]
+                       np.array([b[2] for b in f], float), tuple(b[4] for b in f))
+                 for f in found]
         return blobs, [np.array([b[3] for b in f], bool) for f in found]
 
     def _measure(self, patch: _Patch):
-        """Yield (label, x, y, area) in patch pixels for each label in one contour."""
+        """Yield (label, x, y, area, outline (M, 2)) in patch pixels per label in one contour."""
         filled = np.zeros(patch.ids.shape, np.uint8)
         cv2.drawContours(filled, [patch.contour], -1, 255, -1, offset=(-patch.x0, -patch.y0))
         low, high = cv2.minMaxLoc(patch.ids, filled)[:2]
@@ -145,13 +188,15 @@ class LabelDetector:
                 # leaves counts too, by its saturation.
                 grown = cv2.drawContours(filled, [patch.contour], -1, 255, 3,
                                          offset=(-patch.x0, -patch.y0))
-                yield (int(low) - 1, *_weighted_centroid(patch.weights, grown), float(area))
+                outline = patch.contour.reshape(-1, 2) - (patch.x0, patch.y0)
+                yield (int(low) - 1, *_weighted_centroid(patch.weights, grown), float(area),
+                       outline)
             return
         for value in range(int(low), int(high) + 1):
             yield from self._measure_label(patch, filled, value)
 
     def _measure_label(self, patch: _Patch, filled: np.ndarray, value: int):
-        """Yield the (label, x, y, area) of label ``value - 1`` in a contour of several colours."""
+        """Yield (label, x, y, area, outline) of label ``value - 1`` in a contour of several colours."""
         label = value - 1
         own = cv2.compare(patch.ids, value, cv2.CMP_EQ)
         mask = cv2.bitwise_and(own, filled)
@@ -164,7 +209,10 @@ class LabelDetector:
         # The rim grows into background only, never into a touching label of another colour.
         rim_ok = cv2.bitwise_or(own, cv2.compare(patch.ids, 0, cv2.CMP_EQ))
         grown = cv2.bitwise_and(cv2.dilate(mask, _KERNEL), rim_ok)
-        yield (label, *_weighted_centroid(patch.weights, grown), float(area))
+        # The contour was drawn round all colours together: outline this one alone.
+        outlines, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        outline = max(outlines, key=len).reshape(-1, 2)
+        yield (label, *_weighted_centroid(patch.weights, grown), float(area), outline)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,8 @@ class TrackFlag(enum.IntFlag):
         the merged centroid lies between the two, so the position is not used as detected.
     SPIKE: a detection far from where the track went before and after it; rejected.
     FILLED: the position was filled in over a gap (confidence between 0 and 1).
+    PARTIAL: only part of the label showed (its blob was much smaller than usual); the
+        position is the centre of the circle that fits the visible part of its edge.
     """
 
     NONE = 0
@@ -22,3 +24,4 @@ class TrackFlag(enum.IntFlag):
     MERGED = 4
     SPIKE = 8
     FILLED = 16
+    PARTIAL = 32

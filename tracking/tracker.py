@@ -21,7 +21,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .detect import Blobs, LabelDetector, window_around
+from .detect import Blobs, LabelDetector, fit_disc_centre, window_around
 from .flags import TrackFlag
 from .gaps import fill_gaps, reject_spikes
 from .identity import (GATE_PX, assign, assignment_costs, bones, directed_bones,
@@ -31,6 +31,15 @@ from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
 
 FALLBACK_EVERY = 4
 """While a joint is missing, the whole frame is searched for its colour every this many frames."""
+
+PARTIAL_SHARE = 0.75
+"""A blob smaller than this share of its joint's usual area is a partly hidden label."""
+
+TOO_PARTIAL_SHARE = 0.2
+"""A label showing less than this share of its usual area is not placed at all."""
+
+AREA_COST_PX = 4.0
+"""Assignment cost (px) per halving of a blob's area below its joint's usual area."""
 
 PREFETCH_FRAMES = 8
 """Frames decoded ahead in a background thread, so decoding overlaps detection."""
@@ -208,23 +217,48 @@ class FrameTracker:
         labels = np.concatenate([np.full(len(b), k) for k, b in enumerate(blobs)])
         costs = assignment_costs(all_blobs.centroids, labels, self.joint_label, predicted,
                                  self.bone_length, self.pairs)
+        # A fragment of a label (cut by something in front of it) is a worse match than
+        # the label itself: a blob far smaller than the joint's usual size costs more.
+        typical = np.maximum(self.area, 1.0)[:, None]
+        costs += AREA_COST_PX * np.log2(np.maximum(typical / np.maximum(all_blobs.areas, 1.0), 1.0))
         missing = self.missing
         gates = np.where(missing > self.max_gap, 8 * GATE_PX,
                          GATE_PX + 10 * np.minimum(missing, self.max_gap))
         # Joints seen in the last frame choose first; joints that were missing, with their
         # wider gates, then take from the blobs left, so they never steal a tracked blob.
         free = np.ones(len(all_blobs), bool)
+        chosen = {}
         for rows in (np.flatnonzero(missing == 0), np.flatnonzero(missing > 0)):
             columns = np.flatnonzero(free)
             if not rows.size or not columns.size:
                 continue
             for r, c in assign(costs[np.ix_(rows, columns)], gates[rows]):
-                j, col = rows[r], columns[c]
-                found.points[j] = all_blobs.centroids[col]
-                found.areas[j] = all_blobs.areas[col]
-                found.flags[j] = TrackFlag.DETECTED
-                free[col] = False
+                chosen[rows[r]] = columns[c]
+                free[columns[c]] = False
+        for j, col in chosen.items():
+            self._place(j, col, all_blobs, labels, free, predicted, found)
         return found
+
+    def _place(self, j: int, col: int, blobs: Blobs, labels: np.ndarray, free: np.ndarray,
+               predicted: np.ndarray, found: FrameDetections) -> None:
+        """Put joint ``j`` on blob ``col``, with the fragments of it that lie beside it."""
+        radius = np.sqrt(max(self.area[j], 1.0) / np.pi)
+        near = np.linalg.norm(blobs.centroids - blobs.centroids[col], axis=1) < 2 * radius
+        pieces = np.flatnonzero(near & free & (labels == labels[col]))
+        free[pieces] = False
+        parts = np.concatenate([[col], pieces])
+        area = blobs.areas[parts].sum()
+        found.points[j] = (blobs.centroids[parts] * blobs.areas[parts, None]).sum(axis=0) / area
+        found.areas[j] = area
+        found.flags[j] = TrackFlag.DETECTED
+        if area < PARTIAL_SHARE * self.area[j]:
+            if area < TOO_PARTIAL_SHARE * self.area[j]:
+                found.points[j] = np.nan  # too little shows to place it; the gap filler will
+                found.flags[j] = TrackFlag.PARTIAL
+                return
+            outline = np.concatenate([blobs.outlines[k] for k in parts])
+            found.points[j] = fit_disc_centre(outline, radius - 0.5, predicted[j])
+            found.flags[j] |= np.uint8(TrackFlag.PARTIAL)
 
     def _flag_merges(self, predicted: np.ndarray, found: FrameDetections) -> None:
         """Flag joints whose blob swallowed that of another joint of the same colour."""
@@ -251,7 +285,7 @@ class FrameTracker:
         self.last[seen] = found.points[seen]
         self.missing[seen] = 0
         self.missing[~seen] += 1
-        grow = seen & ~(found.flags & TrackFlag.MERGED).astype(bool)
+        grow = seen & ~(found.flags & (TrackFlag.MERGED | TrackFlag.PARTIAL)).astype(bool)
         self.area[grow] = np.where(self.area[grow] > 0,
                                    0.8 * self.area[grow] + 0.2 * found.areas[grow],
                                    found.areas[grow])
