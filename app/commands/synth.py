@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 
 from recon.bvh_write import NAME_PRESETS, UNITS, write_bvh
 from recon.synth import MARGIN_FRACTION, synthesize, write_truth
@@ -16,13 +17,15 @@ its leading T-pose, resamples it to --fps, retargets it to the 17 joints, fits o
 skeleton to it (that fit is the truth) and films it with a pinhole camera aimed at the
 subject: azimuth 0 is in front of the subject as it faces at the first frame, positive
 azimuth towards its left; the default distance is the nearest at which every joint of
-every frame stays {MARGIN_FRACTION:.0%} of the image size inside the 640x480 frame; the
-default focal length is a 60-degree horizontal field of view (554.3 px). Writes the 2D
+every frame stays {MARGIN_FRACTION:.0%} of the image size inside the 640x480 frame;
+the default focal length is a 60-degree horizontal field of view (554.3 px). Writes the 2D
 tracks CSV (Gaussian --noise-px, labels dropped at --drop-rate, labels outside the
 image missing) and the truth JSON (joints, fps, camera, positions_camera, bone_lengths,
 points_2d_clean, positions_world, fit errors, skipped frames, ...).
 
-BVH name presets for --bvh-names: {'; '.join(f'{k}: {" ".join(v)}' for k, v in NAME_PRESETS.items())}."""
+BVH name presets for --bvh-names:
+{chr(10).join(textwrap.fill(f'{k}: {" ".join(v)}', 88, subsequent_indent='  ')
+              for k, v in NAME_PRESETS.items())}"""
 
 
 def add_parser(subparsers) -> None:

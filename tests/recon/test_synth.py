@@ -5,6 +5,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pybvh
 import pytest
 
 from app.cli import main
@@ -119,6 +120,9 @@ def test_cli_writes_tracks_truth_and_bvh(tmp_path):
     assert np.abs(ours - world).max() < 1e-5
     m = np.array(truth["camera"]["camera_from_world"])
     assert np.abs(ours @ m[:3, :3].T + m[:3, 3] - cam_points).max() < 1e-5
+    reference = pybvh.read_bvh_file(bvh_path)
+    theirs = reference.joint_positions()[:, [reference.joint_names.index(n) for n in JOINTS]]
+    assert np.abs(theirs - world).max() < 1e-5
     assert truth["bone_lengths"]["l_elbow"] == pytest.approx(
         np.linalg.norm(world[0, 6] - world[0, 5]), abs=1e-5)
 
