@@ -41,6 +41,11 @@ class FrameView(QWidget):
         for item in (self.bones, self.fit, self.labels, self.clicks, self.pose):
             self.view.addItem(item)
         self._click_texts: list[pg.TextItem] = []
+        self.hint = pg.TextItem("Open a video: File > Open video... (Ctrl+O)",
+                                color=(220, 220, 220), anchor=(0.5, 0.5))
+        self.hint.setPos(320, 240)
+        self.view.addItem(self.hint)
+        self.view.setRange(xRange=(0, 640), yRange=(0, 480), padding=0.02)
         self.slider = QSlider(Qt.Orientation.Horizontal)
         self.spin = QSpinBox()
         self.info = QLabel("no video")
@@ -77,8 +82,8 @@ class FrameView(QWidget):
             widget.blockSignals(True)
             widget.setRange(0, top)
             widget.blockSignals(False)
-        self.slider.setEnabled(n_frames > 1)
-        self.spin.setEnabled(n_frames > 1)
+        for widget in (self.slider, self.spin, self.play_button):
+            widget.setEnabled(n_frames > 1)
 
     def set_frame_index(self, index: int) -> None:
         """Move the slider to ``index`` without asking for the frame again (no echo)."""
@@ -120,6 +125,7 @@ class FrameView(QWidget):
         if key is not None and key == self._shown_image_key:
             return
         self._shown_image_key = key
+        self.hint.setVisible(rgb is None)
         if rgb is None:
             self.image.clear()
             return
