@@ -23,6 +23,10 @@ from .markers import MarkerSet
 MIN_AREA_PX = 3
 """Smallest blob (pixels, after the opening) that counts as a label; noise is smaller."""
 
+FRINGE_SHARE = 0.15
+"""In a contour of several colours, a colour covering less than this share of the largest
+is the blended edge between two labels, not a label."""
+
 _KERNEL = np.ones((3, 3), np.uint8)
 
 
@@ -192,8 +196,12 @@ class LabelDetector:
                 yield (int(low) - 1, *_weighted_centroid(patch.weights, grown), float(area),
                        outline)
             return
-        for value in range(int(low), int(high) + 1):
-            yield from self._measure_label(patch, filled, value)
+        measured = [m for value in range(int(low), int(high) + 1)
+                    for m in self._measure_label(patch, filled, value)]
+        # Where two colours meet, the blend of their edges can take a third hue: a thin
+        # fringe, far smaller than the labels it lies between, is not a label.
+        largest = max((m[3] for m in measured), default=0.0)
+        yield from (m for m in measured if m[3] >= FRINGE_SHARE * largest)
 
     def _measure_label(self, patch: _Patch, filled: np.ndarray, value: int):
         """Yield (label, x, y, area, outline) of label ``value - 1`` in a contour of several colours."""

@@ -1,0 +1,94 @@
+"""Label detection: sub-pixel centroids, the red wrap, touching labels, partly hidden labels."""
+
+import cv2
+import numpy as np
+
+from tracking.detect import LabelDetector, fit_disc_centre, window_around
+from tracking.markers import load_markers
+from tracking.synthetic import draw_discs, textured_background, write_disc_video
+from tracking.video import iter_frames
+
+MARKERS = load_markers()
+DETECTOR = LabelDetector(MARKERS)
+
+
+def label_index(name):
+    return MARKERS.label_names.index(name)
+
+
+def nearest_error(blobs, point):
+    return np.linalg.norm(blobs.centroids - point, axis=1).min()
+
+
+def test_centroids_are_sub_pixel_after_compression(tmp_path):
+    rng = np.random.default_rng(0)
+    n_labels = len(MARKERS.labels)
+    centres = np.stack([np.linspace(60, 580, n_labels), np.full(n_labels, 240.0)], axis=1)
+    track = centres[None] + rng.uniform(-15, 15, (20, n_labels, 2))
+    colours = np.array([label.display_bgr for label in MARKERS.labels])
+    write_disc_video(tmp_path / "d.mp4", track, colours, radius=5, seed=0)
+    errors = []
+    for f, frame in iter_frames(tmp_path / "d.mp4"):
+        blobs, _ = DETECTOR.detect(frame)
+        for k in range(n_labels):
+            assert len(blobs[k]) == 1  # no false blobs from the textured background
+            errors.append(nearest_error(blobs[k], track[f, k]))
+    assert np.mean(errors) < 0.25 and np.max(errors) < 0.7
+
+
+def test_window_finds_the_same_centroid_as_the_whole_frame():
+    frame = draw_discs(textured_background(), np.array([[200.3, 150.6]]),
+                       np.array([MARKERS.label("blue").display_bgr]), radius=6)
+    whole, _ = DETECTOR.detect(frame)
+    window, at_border = DETECTOR.detect(frame, window_around(np.array([203.0, 148.0]), 20, (640, 480)))
+    k = label_index("blue")
+    assert np.allclose(whole[k].centroids, window[k].centroids) and not at_border[k].any()
+
+
+def test_a_blob_cut_by_the_window_is_marked():
+    frame = draw_discs(textured_background(), np.array([[200.0, 150.0]]),
+                       np.array([MARKERS.label("blue").display_bgr]), radius=6)
+    _, at_border = DETECTOR.detect(frame, (203, 130, 260, 170))
+    assert at_border[label_index("blue")].tolist() == [True]
+
+
+def test_red_is_found_on_both_sides_of_hue_zero():
+    hues = (176, 3)
+    colours = [cv2.cvtColor(np.uint8([[[h, 220, 220]]]), cv2.COLOR_HSV2BGR)[0, 0] for h in hues]
+    centres = np.array([[100.0, 100.0], [300.0, 300.0]])
+    frame = draw_discs(textured_background(), centres, np.array(colours), radius=6)
+    red = DETECTOR.detect(frame)[0][label_index("red")]
+    assert len(red) == 2
+    assert max(nearest_error(red, c) for c in centres) < 0.3
+
+
+def test_touching_labels_of_two_colours_are_measured_apart():
+    centres = np.array([[300.0, 200.0], [311.0, 200.0]])  # radius 6: they overlap by 1 px
+    colours = np.array([MARKERS.label("green").display_bgr, MARKERS.label("magenta").display_bgr])
+    frame = draw_discs(textured_background(), centres, colours, radius=6)
+    blobs, _ = DETECTOR.detect(frame)
+    assert nearest_error(blobs[label_index("green")], centres[0]) < 0.8
+    assert nearest_error(blobs[label_index("magenta")], centres[1]) < 0.8
+
+
+def test_a_half_hidden_label_is_placed_by_its_visible_edge():
+    centre = np.array([300.4, 200.7])
+    frame = draw_discs(textured_background(), centre[None],
+                       np.array([MARKERS.label("cyan").display_bgr]), radius=7)
+    full = DETECTOR.detect(frame)[0][label_index("cyan")]
+    frame[:, 302:] = 90  # something grey in front hides the right part of the label
+    part = DETECTOR.detect(frame)[0][label_index("cyan")]
+    assert nearest_error(part, centre) > 1.5  # the visible part's centroid is off ...
+    radius = np.sqrt(full.areas[0] / np.pi) - 0.5
+    fitted = fit_disc_centre(part.outlines[0], radius, prior=centre + [1.5, -1.0])
+    assert np.linalg.norm(fitted - centre) < 0.7  # ... the circle through its edge is not
+
+
+def test_label_image_marks_each_label_and_nothing_else():
+    colours = np.array([label.display_bgr for label in MARKERS.labels])
+    centres = np.stack([np.linspace(50, 590, len(colours)), np.full(len(colours), 100.0)], axis=1)
+    frame = draw_discs(textured_background(), centres, colours, radius=8)
+    ids = DETECTOR.label_image(cv2.cvtColor(frame, cv2.COLOR_BGR2HSV))
+    for k, (x, y) in enumerate(centres):
+        assert ids[int(y), int(x)] == k + 1
+    assert (ids[300:] == 0).all()  # the textured background holds no label colour
