@@ -77,8 +77,9 @@ def _texture(name: str, tint_bgr: np.ndarray) -> np.ndarray:
         grey = np.rot90(grey)  # skimage's bricks run vertically; a wall's run across
     # Mirrored tiles wrap without seams.
     grey = np.block([[grey, grey[:, ::-1]], [grey[::-1], grey[::-1, ::-1]]])
-    grey = 0.55 + 0.6 * (grey - grey.mean())
-    grey = cv2.GaussianBlur(grey, (0, 0), 0.8)
+    grey = 0.55 + 0.5 * (grey - grey.mean())
+    # Softened: the camera's depth of field, and fewer bits for the codec's key frames.
+    grey = cv2.GaussianBlur(grey, (0, 0), 1.6)
     return np.clip(grey[..., None] * tint_bgr[None, None, :], 0, 1).astype(np.float32)
 
 
