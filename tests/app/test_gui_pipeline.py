@@ -41,6 +41,18 @@ def run_job(job):
         return stop.value, steps
 
 
+def cancel_after_first_step(job):
+    """Run ``job`` one step, set its cancel event, and return what it returns."""
+    cancel = threading.Event()
+    generator = job(cancel)
+    next(generator)
+    cancel.set()
+    with pytest.raises(StopIteration) as stop:
+        while True:
+            next(generator)
+    return stop.value.value
+
+
 def test_pose_file_written_by_the_gui_is_the_pose_the_reconstructor_reads(tmp_path):
     pose = walking_poses(1)[0]
     Pipeline().write_pose_file(tmp_path / "pose.json", pose)
@@ -81,14 +93,7 @@ def test_cancelled_reconstruction_returns_nothing(tmp_path):
     Pipeline().write_pose_file(tmp_path / "pose.json", poses[0])
     job = Pipeline().reconstruct_job(str(tmp_path / "tracks.csv"), str(tmp_path / "pose.json"),
                                      None, None, tmp_path / "rec.npz", tmp_path / "report.json")
-    cancel = threading.Event()
-    generator = job(cancel)
-    next(generator)
-    cancel.set()
-    with pytest.raises(StopIteration) as stop:
-        while True:
-            next(generator)
-    assert stop.value.value is None and not (tmp_path / "rec.npz").exists()
+    assert cancel_after_first_step(job) is None and not (tmp_path / "rec.npz").exists()
 
 
 def test_name_presets_come_from_the_bvh_writer():
@@ -121,14 +126,7 @@ def test_tracking_job_writes_the_tracks_of_a_label_video(tmp_path):
 def test_tracking_job_stops_when_cancelled(tmp_path):
     disc_video(tmp_path / "clip.mp4")
     job = Pipeline().track_job(str(tmp_path / "clip.mp4"), None, tmp_path / "tracks.csv")
-    cancel = threading.Event()
-    generator = job(cancel)
-    next(generator)
-    cancel.set()
-    with pytest.raises(StopIteration) as stop:
-        while True:
-            next(generator)
-    assert stop.value.value is None and not (tmp_path / "tracks.csv").exists()
+    assert cancel_after_first_step(job) is None and not (tmp_path / "tracks.csv").exists()
 
 
 def test_calibration_from_clicks_gives_a_marker_set_that_tracks(tmp_path):

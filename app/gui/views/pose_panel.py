@@ -153,44 +153,37 @@ class PosePanel(QWidget):
 
     def place_on_labels(self) -> None:
         """Move the body so that it covers the labels of frame 0."""
-        tracks = self.workspace.tracks
-        if tracks is None:
-            self.workspace.error.emit("track the video first: placing needs the labels")
-            return
-        try:
-            self.set_pose(place_on_labels(self.pose(), self.workspace.camera, tracks.points[0]))
-        except ValueError as exc:
-            self.workspace.error.emit(str(exc))
+        self._pose_from_labels("placing", lambda pose, camera, tracks:
+                               place_on_labels(pose, camera, tracks.points[0]))
 
     def fit_to_labels(self) -> None:
         """Turn every limb so that the skeleton covers the labels of frame 0."""
-        tracks = self.workspace.tracks
-        if tracks is None:
-            self.workspace.error.emit("track the video first: fitting needs the labels")
-            return
-        try:
-            self.set_pose(fit_to_labels(self.pose(), self.workspace.camera, tracks.points[0]))
-        except ValueError as exc:
-            self.workspace.error.emit(str(exc))
-            return
-        self.status.setText("Limbs fitted to the labels. Depth is ambiguous in one view: "
-                            "check that each limb points to the right side (front or back) "
-                            "in the Review tab's orbit view after a trial reconstruction.")
+        if self._pose_from_labels("fitting", lambda pose, camera, tracks:
+                                  fit_to_labels(pose, camera, tracks.points[0])):
+            self.status.setText("Limbs fitted to the labels. Depth is ambiguous in one view: "
+                                "check in the side view below that each limb is on the "
+                                "right side (in front or behind).")
 
     def auto_pose(self) -> None:
         """Solve the first posture from the labels (the reconstructor's auto-init)."""
+        height = self.height_spin.value()
+        if self._pose_from_labels("the automatic pose", lambda pose, camera, tracks:
+                                  self.workspace.pipeline.auto_pose(tracks, camera, height)):
+            self.status.setText("Pose solved from the labels; check each limb's front/back "
+                                "in the side view below.")
+
+    def _pose_from_labels(self, what: str, solve) -> bool:
+        """Set the pose to ``solve(pose, camera, tracks)``; report a failure; True on success."""
         tracks = self.workspace.tracks
         if tracks is None:
-            self.workspace.error.emit("track the video first: the automatic pose needs labels")
-            return
+            self.workspace.error.emit(f"track the video first: {what} needs the labels")
+            return False
         try:
-            pose = self.workspace.pipeline.auto_pose(tracks, self.workspace.camera,
-                                                     self.height_spin.value())
+            self.set_pose(solve(self.pose(), self.workspace.camera, tracks))
         except (ValueError, ImportError) as exc:
-            self.workspace.error.emit(f"automatic pose failed: {exc}")
-            return
-        self.set_pose(pose)
-        self.status.setText("Pose solved from the labels; check each limb's front/back.")
+            self.workspace.error.emit(f"{what} failed: {exc}")
+            return False
+        return True
 
     def reset(self) -> None:
         """Return to a T-pose placed on the labels."""
