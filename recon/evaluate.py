@@ -137,7 +137,11 @@ class Scene:
 
 @dataclass(frozen=True)
 class RunResult:
-    """The metrics of one reconstruction of one clip (see :func:`recon.metrics.summarize`)."""
+    """The metrics of one reconstruction of one clip (see :func:`recon.metrics.summarize`).
+
+    ``focal_px`` is (true, assumed by the reconstructor); ``failed_frames`` counts
+    the frames the reconstructor reported it could not fit.
+    """
 
     clip: str
     mode: str
@@ -145,6 +149,7 @@ class RunResult:
     metrics: dict
     seconds: float
     failed_frames: int = 0
+    focal_px: tuple[float, float] = (float("nan"), float("nan"))
 
 
 def _synthesize(bvh_path, **kwargs):
@@ -211,7 +216,8 @@ def run_once(scene: Scene, mode: str, init: str, conditions: EvalConditions, *,
         points_pred = camera.project(pred)
     summary = metrics.summarize(pred, scene.positions_truth, scene.tracks.fps,
                                 points_pred=points_pred, points_ref=scene.points_clean)
-    return RunResult(scene.name, mode, init, summary, seconds, _failed_frames(rec))
+    return RunResult(scene.name, mode, init, summary, seconds, _failed_frames(rec),
+                     (float(scene.camera.focal_px), float(camera.focal_px)))
 
 
 def _failed_frames(rec) -> int:
@@ -333,13 +339,19 @@ def format_table(title: str, rows: list[RunResult], *, show_targets: bool = Fals
     return "\n".join(lines)
 
 
+def _json_number(value: float) -> float | None:
+    return None if math.isnan(value) else value
+
+
 def results_to_json(results: list[RunResult], conditions: EvalConditions, clips: list,
                     command: str = "") -> dict:
     """Return all numbers of an evaluation as JSON-ready data."""
     def row(r: RunResult) -> dict:
         return {"clip": r.clip, "mode": r.mode, "init": r.init, "seconds": r.seconds,
                 "failed_frames": r.failed_frames,
-                "metrics": {k: (None if math.isnan(v) else v) for k, v in r.metrics.items()},
+                "focal_px_true": _json_number(r.focal_px[0]),
+                "focal_px_recon": _json_number(r.focal_px[1]),
+                "metrics": {k: _json_number(v) for k, v in r.metrics.items()},
                 "targets_missed": target_misses(r)}
     return {"schema_version": 1, "command": command,
             "conditions": {k: list(v) if isinstance(v, tuple) else v

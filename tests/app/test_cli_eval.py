@@ -21,6 +21,7 @@ def test_eval_prints_a_table_per_clip_and_the_mean(monkeypatch, tmp_path, capsys
     assert text.count("PA-MPJPE mm") == 3 and "mean over 2 clip(s)" in text
     data = json.loads(out.read_text())
     assert len(data["runs"]) == 4 and data["conditions"]["recon_focal_px"] == 600.0
+    assert data["runs"][0]["focal_px_recon"] == 600.0 and data["runs"][0]["focal_px_true"] == 554.3
     assert all(r["metrics"]["mpjpe_mm"] > 0 for r in data["runs"])
 
 
