@@ -301,7 +301,8 @@ class Retargeted:
     fps : float
     joint_map : JointMap, the map used
     units_m : float, metres per file unit used
-    units_note : str, how the unit was chosen
+    units_note : str, how the unit (and, for built-in maps, the up axis) was chosen, and
+        whether the file was mirrored
     """
 
     positions: np.ndarray = field(repr=False)
@@ -325,6 +326,32 @@ def data_up_axis(ours_file_axes: np.ndarray) -> str:
     return ("-" if v[axis] < 0 else "") + "xyz"[axis]
 
 
+def knees_forward_fraction(positions: np.ndarray, min_votes: int = 50) -> float:
+    """Return the share of bent-knee frames whose knee points forward (1.0 if too few).
+
+    Forward is hip line x up, which holds in a right-handed Y-up world; a knee always
+    bends so that it points forward, so a share near 0 means the file is left-handed
+    (mirrored). Knees bent less than 10 degrees do not vote.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, 17, 3), Y up
+    """
+    p = positions
+    forward = np.cross(p[:, JOINT_INDEX["l_hip"]] - p[:, JOINT_INDEX["r_hip"]], [0.0, 1.0, 0.0])
+    votes = []
+    for side in ("l", "r"):
+        hip, knee, ankle = (p[:, JOINT_INDEX[f"{side}_{j}"]] for j in ("hip", "knee", "ankle"))
+        axis = (ankle - hip) / np.maximum(np.linalg.norm(ankle - hip, axis=1, keepdims=True),
+                                          1e-12)
+        out = (knee - hip) - np.sum((knee - hip) * axis, axis=1, keepdims=True) * axis
+        thigh = np.maximum(np.linalg.norm(knee - hip, axis=1), 1e-12)
+        bent = np.linalg.norm(out, axis=1) / thigh > np.sin(np.radians(10.0))
+        votes.append(np.sum(out * forward, axis=1)[bent] > 0)
+    votes = np.concatenate(votes)
+    return float(votes.mean()) if votes.size >= min_votes else 1.0
+
+
 def retarget_positions(positions: np.ndarray, names: tuple[str, ...], fps: float,
                        joint_map: JointMap) -> Retargeted:
     """Return our joints in metres, Y up, from source world positions (F, J, 3) in file units.
@@ -340,6 +367,9 @@ def retarget_positions(positions: np.ndarray, names: tuple[str, ...], fps: float
         up = data_up_axis(mapped)
         notes.append(f"up axis {up} from the data, not {joint_map.up} as {joint_map.name}")
     ours = mapped @ up_rotation(up).T
+    if knees_forward_fraction(ours) < 0.2:
+        ours = ours * [-1.0, 1.0, 1.0]
+        notes.append("mirrored: the knees bent backwards, so the file's axes are left-handed")
     low, high = PLAUSIBLE_HEIGHT_M
     scale = joint_map.units_m
     if scale is not None and builtin and not low <= standing_height(ours) * scale <= high:

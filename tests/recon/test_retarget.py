@@ -9,7 +9,8 @@ from scipy.spatial.transform import Rotation
 from recon.bvh import parse_bvh, read_bvh
 from recon.retarget import (BUILTIN_MAPS, CMU_UNIT_M, RetargetError, data_up_axis,
                             infer_units, leading_tpose_count, mapped_positions, read_joint_map,
-                            retarget, select_joint_map, standing_height, up_rotation)
+                            retarget, retarget_positions, select_joint_map, standing_height,
+                            up_rotation)
 from recon.retarget_names import guess_joint_specs, side_and_base
 from recon.skeleton import JOINT_INDEX, JOINTS, PARENTS, default_skeleton, rest_positions
 
@@ -68,6 +69,16 @@ def test_walks_go_forward_and_left_is_left(name):
     step = np.gradient(p[start:, 0], axis=0)
     moving = np.linalg.norm(step[:, [0, 2]], axis=1) > 1e-4
     assert np.mean(np.sum(forward * step, axis=1)[moving] > 0) > 0.8
+
+
+def test_a_left_handed_file_is_mirrored_back():
+    path = next(p for p in CLIPS if p.name == "02_01_walk.bvh")
+    data = read_bvh(path)
+    right = retarget(data)
+    left = retarget_positions(data.positions() * [-1, 1, 1], data.names, data.fps,
+                              right.joint_map)
+    assert "mirrored" in left.units_note and "mirrored" not in right.units_note
+    assert np.allclose(left.positions, right.positions)
 
 
 def test_units_per_convention():
