@@ -28,6 +28,19 @@ BVH name presets for --bvh-names:
               for k, v in NAME_PRESETS.items())}"""
 
 
+def add_camera_arguments(p: argparse.ArgumentParser) -> None:
+    """Add --distance, --azimuth, --elevation and --focal-px as synth means them.
+
+    The video renderer films with the same :func:`recon.synth.camera_for_clip`, so it can
+    share these options.
+    """
+    p.add_argument("--distance", type=float, help="camera distance, m (default: fit the frame)")
+    p.add_argument("--azimuth", type=float, default=0.0,
+                   help="camera azimuth, degrees; 0 = in front of the subject (0)")
+    p.add_argument("--elevation", type=float, default=5.0, help="camera elevation, degrees (5)")
+    p.add_argument("--focal-px", type=float, help="focal length, px (default: 60 deg FOV)")
+
+
 def add_parser(subparsers) -> None:
     """Register ``monocap synth``."""
     p = subparsers.add_parser("synth", help="project a mocap BVH to 2D tracks and truth",
@@ -39,11 +52,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--truth-out", required=True, metavar="TRUTH.json",
                    help="ground truth to write")
     p.add_argument("--fps", type=float, default=20.0, help="output frame rate (20)")
-    p.add_argument("--distance", type=float, help="camera distance, m (default: fit the frame)")
-    p.add_argument("--azimuth", type=float, default=0.0,
-                   help="camera azimuth, degrees; 0 = in front of the subject (0)")
-    p.add_argument("--elevation", type=float, default=5.0, help="camera elevation, degrees (5)")
-    p.add_argument("--focal-px", type=float, help="focal length, px (default: 60 deg FOV)")
+    add_camera_arguments(p)
     p.add_argument("--noise-px", type=float, default=0.0, help="label noise sigma, px (0)")
     p.add_argument("--drop-rate", type=float, default=0.0,
                    help="probability that a label is missing in a frame (0)")
