@@ -10,6 +10,8 @@ from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import (QApplication, QFileDialog, QMainWindow, QMessageBox, QSplitter,
                                QTabWidget)
 
+from recon.tracks import read_tracks
+
 from .pipeline import Pipeline
 from .project import ProjectModel, open_or_create, remember_last_project
 from .views.calibrate_panel import CalibratePanel
@@ -73,6 +75,7 @@ class MainWindow(QMainWindow):
         for text, shortcut, slot in (("Open video...", QKeySequence.StandardKey.Open,
                                       self._ask_open_video),
                                      ("Open project...", None, self._ask_open_project),
+                                     ("Import tracks...", None, self._ask_import_tracks),
                                      ("Save", QKeySequence.StandardKey.Save, self.model.save),
                                      ("Quit", QKeySequence.StandardKey.Quit, self.close)):
             action = QAction(text, self)
@@ -140,6 +143,24 @@ class MainWindow(QMainWindow):
         path, _ = QFileDialog.getOpenFileName(self, "Open project", "", "Monocap project (*.monocap.json)")
         if path:
             self.open_path(path)
+
+    def import_tracks(self, path: str | Path) -> bool:
+        """Use an existing tracks CSV (e.g. a sample video's true tracks) instead of tracking."""
+        if self.model.path is None:
+            self.show_error("open a video first: imported tracks belong to its project")
+            return False
+        try:
+            read_tracks(path)
+        except (ValueError, OSError) as exc:
+            self.show_error(str(exc))
+            return False
+        self.workspace.take_output(tracks_path=str(Path(path).resolve()))
+        return True
+
+    def _ask_import_tracks(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Import tracks", "", "Tracks CSV (*.csv)")
+        if path:
+            self.import_tracks(path)
 
     # --- keeping the frame view current ------------------------------------------------
     @property

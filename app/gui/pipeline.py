@@ -209,6 +209,26 @@ class Pipeline:
         first = auto_init(tracks.points, tracks.confidence, camera, height=height)
         return pose_from_first_frame(first)
 
+    def pose_from_3d(self, path: str | os.PathLike, points_2d_frame0: np.ndarray,
+                     camera: Camera) -> Pose:
+        """Return the first-frame pose fitted to 3D joint positions in a JSON file.
+
+        The file is ``{"joints": [...], "positions": [[x, y, z], ...]}`` in camera
+        coordinates, metres (``--first-frame-3d``), or a truth file as ``monocap
+        synth`` and ``monocap render`` write it (its frame 0 is used). The depth is
+        re-fitted to the labels of frame 0.
+        """
+        from recon.mtp.init import first_frame_from_3d
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise PipelineError(f"cannot read 3D positions from {path}: {exc}") from None
+        if isinstance(data, dict) and "positions_camera" in data:
+            data = {"joints": data.get("joints", list(JOINTS)),
+                    "positions": data["positions_camera"][0]}
+        first = first_frame_from_3d(data, points_2d_frame0, camera)
+        return pose_from_first_frame(first)
+
     def write_pose_file(self, path: str | os.PathLike, pose: Pose) -> str:
         """Write the pose file the reconstructor reads (``--first-frame``); return its path."""
         from recon.mtp.init import write_pose_file

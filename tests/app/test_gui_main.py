@@ -107,3 +107,20 @@ def test_the_command_line_does_not_load_qt_until_the_gui_runs():
             "print('PySide6' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_imported_tracks_replace_tracking(qtbot, tmp_path, config):
+    from recon.camera import Camera
+    from recon.tracks import write_tracks
+
+    from .gui_fakes import tracks_of_pose
+    window = MainWindow(pipeline=FakePipeline(), dialogs=False)
+    qtbot.addWidget(window)
+    assert not window.import_tracks(tmp_path / "t.csv")  # no video open yet
+    window.open_path(write_video(tmp_path / "clip.mp4"))
+    (tmp_path / "bad.csv").write_text("# width=640\n")
+    assert not window.import_tracks(tmp_path / "bad.csv") and "bad.csv" in window.last_error
+    write_tracks(tmp_path / "true.csv", tracks_of_pose(default_pose(), Camera.default()))
+    assert window.import_tracks(tmp_path / "true.csv")
+    assert window.workspace.tracks.n_frames == 12
+    assert read_project(tmp_path / "clip.monocap.json").tracks_path == str(tmp_path / "true.csv")

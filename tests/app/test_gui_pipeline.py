@@ -144,3 +144,14 @@ def test_calibration_from_clicks_gives_a_marker_set_that_tracks(tmp_path):
                                             tmp_path / "tracks.csv"))
     tracks = read_tracks(written)
     assert np.nanmedian(np.linalg.norm(tracks.points - centres, axis=2)) < 1.0
+
+
+def test_first_frame_from_a_truth_file_lands_on_the_labels(tmp_path):
+    import json
+    pose = walking_poses(1)[0]
+    truth = {"joints": list(JOINTS), "positions_camera": [pose.positions().tolist()] * 2}
+    (tmp_path / "truth.json").write_text(json.dumps(truth))
+    labels = CAMERA.project(pose.positions())
+    got = Pipeline().pose_from_3d(tmp_path / "truth.json", labels, CAMERA)
+    assert np.linalg.norm(got.projected(CAMERA) - labels, axis=1).mean() < 2.0
+    assert np.linalg.norm(got.positions() - pose.positions(), axis=1).mean() < 0.03

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QGridLayout, QGroupBox,
-                               QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QGridLayout,
+                               QGroupBox, QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout,
+                               QWidget)
 
 from recon.camera import CAMERA_FROM_UPRIGHT
 from recon.skeleton import JOINTS, default_skeleton
@@ -39,6 +40,7 @@ class PosePanel(QWidget):
         self.fit_button = QPushButton("Fit limbs to labels")
         self.auto_button = QPushButton("Auto pose (3D solve)")
         self.reset_button = QPushButton("T-pose")
+        self.from_3d_button = QPushButton("From 3D positions...")
         self.write_button = QPushButton("Write pose file")
         self.status = QLabel()
         self.status.setWordWrap(True)
@@ -82,7 +84,7 @@ class PosePanel(QWidget):
         form.addRow("Body height", self.height_spin)
         buttons = QGridLayout()
         for i, b in enumerate((self.place_button, self.fit_button, self.auto_button,
-                               self.reset_button, self.write_button)):
+                               self.from_3d_button, self.reset_button, self.write_button)):
             buttons.addWidget(b, i // 2, i % 2)
         help_text = QLabel("Frame 0 is posed. Drag a joint in the video to turn its parent, "
                            "or pick a joint and use the sliders. Drag the pelvis to move the "
@@ -111,6 +113,7 @@ class PosePanel(QWidget):
         self.fit_button.clicked.connect(self.fit_to_labels)
         self.auto_button.clicked.connect(self.auto_pose)
         self.reset_button.clicked.connect(self.reset)
+        self.from_3d_button.clicked.connect(self._ask_3d_file)
         self.write_button.clicked.connect(self.write_pose_file)
 
     # --- the pose --------------------------------------------------------------------------
@@ -172,6 +175,18 @@ class PosePanel(QWidget):
             self.status.setText("Pose solved from the labels; check each limb's front/back "
                                 "in the side view below.")
 
+    def pose_from_3d(self, path: str) -> bool:
+        """Take the first frame from 3D joint positions in a JSON file (see the pipeline)."""
+        return self._pose_from_labels("the 3D first frame", lambda pose, camera, tracks:
+                                      self.workspace.pipeline.pose_from_3d(
+                                          path, tracks.points[0], camera))
+
+    def _ask_3d_file(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "3D positions of frame 0", "",
+                                              "JSON (*.json)")
+        if path:
+            self.pose_from_3d(path)
+
     def _pose_from_labels(self, what: str, solve) -> bool:
         """Set the pose to ``solve(pose, camera, tracks)``; report a failure; True on success."""
         tracks = self.workspace.tracks
@@ -180,7 +195,7 @@ class PosePanel(QWidget):
             return False
         try:
             self.set_pose(solve(self.pose(), self.workspace.camera, tracks))
-        except (ValueError, ImportError) as exc:
+        except (ValueError, OSError, ImportError) as exc:
             self.workspace.error.emit(f"{what} failed: {exc}")
             return False
         return True
