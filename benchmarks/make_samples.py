@@ -32,7 +32,7 @@ OUT = ROOT / "sample_videos"
 # name: (clip under ../shared/mocap, extra render options)
 SAMPLES = {
     "kick": ("cmu_cgspeed_daz/10_01_soccer_kick.bvh", ["--azimuth", "15", "--seed", "1"]),
-    "walk": ("cmu_cgspeed_max/131_01_start_walk_stop.bvh", ["--azimuth", "40", "--seed", "2"]),
+    "walk": ("cmu_cgspeed_max/131_01_start_walk_stop.bvh", ["--azimuth", "20", "--seed", "2"]),
     "squat": ("cmu_cgspeed_max/14_14_squats.bvh", ["--azimuth", "25", "--seed", "3"]),
     "stretch": ("cmu_cgspeed_max/14_14_arm_stretches.bvh", ["--azimuth", "10", "--seed", "4"]),
 }
@@ -64,10 +64,21 @@ def main(argv: list[str] | None = None) -> int:
         code = monocap(args)
         if code:
             return code
+        _warn_first_frame(name)
     write_text_atomic(OUT / "README.md", readme_text())
     total = sum(p.stat().st_size for p in OUT.iterdir() if p.is_file())
     print(f"sample_videos/: {total / 1e6:.2f} MB in all (limit {SIZE_LIMIT_BYTES / 1e6:.2f} MB)")
     return 0 if total < SIZE_LIMIT_BYTES else 1
+
+
+def _warn_first_frame(name: str) -> None:
+    """Warn when a label is partly hidden in frame 0: the tracker needs all of them there."""
+    truth = json.loads((OUT / f"{name}_truth.json").read_text())
+    seen = np.array(truth["label_visible_fraction"][0])
+    partial = [f"{j} ({s:.0%})" for j, s in zip(truth["joints"], seen) if s < 0.9]
+    if partial:
+        print(f"warning: {name}: frame 0 shows these labels only in part: "
+              f"{', '.join(partial)}; the tracker may not start", file=sys.stderr)
 
 
 def _clip_line(name: str) -> str:

@@ -99,8 +99,9 @@ def capsules_for_pose(p: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float
         # The head: a spheroid-like capsule along the neck-head axis, face forward.
         (p[HEAD] - 0.1 * neck_len * head_axis, p[HEAD] + 0.25 * neck_len * head_axis,
          0.095, 0.09, SKIN),
-        (p[HEAD] + 0.3 * neck_len * head_axis - 0.03 * forward,
-         p[HEAD] - 0.05 * neck_len * head_axis - 0.045 * forward, 0.085, 0.07, HAIR),
+        # Hair: a cap over the back and top of the head, showing a hairline from the front.
+        (p[HEAD] + 0.3 * neck_len * head_axis - 0.012 * forward,
+         p[HEAD] - 0.05 * neck_len * head_axis - 0.04 * forward, 0.092, 0.075, HAIR),
     ]
     for shoulder, elbow, wrist in ((L_SHOULDER, L_ELBOW, L_WRIST), (R_SHOULDER, R_ELBOW, R_WRIST)):
         hand_tip = p[wrist] + 0.55 * (p[wrist] - p[elbow])
