@@ -130,13 +130,17 @@ class FrameTracker:
         self.missing = np.zeros(n, int)
         self.area = np.zeros(n)
         self.bone_length = np.full((n, n), np.nan)
+        self.adjacency = np.zeros((n, n))
+        self.adjacency[self.pairs[:, 0], self.pairs[:, 1]] = 1.0
+        self.drift = np.zeros((n, 2))
+        self.body_step = np.full((n, 2), np.nan)
         self.started = False
 
     def step(self, frame: np.ndarray, index: int = 0) -> FrameDetections:
         """Return the detections in ``frame`` (H, W, 3) uint8 BGR, and advance the state."""
         if not self.started:
             return self._first(frame, index)
-        predicted = predict(self.last, self.velocity, self.missing)
+        predicted = self._predict()
         found = self._assign(self._window_blobs(frame, predicted), predicted)
         lost = ~np.isfinite(found.points[:, 0])
         if np.any(lost & (self.missing % FALLBACK_EVERY == 0)):
@@ -277,9 +281,37 @@ class FrameTracker:
                         found.points[[j, k]] = np.nan
 
     # -- state -------------------------------------------------------------------------
+    def _predict(self) -> np.ndarray:
+        """Return (J, 2): where each joint should be in the next frame.
+
+        A joint seen in the last frame moves on at its own velocity. A hidden joint is
+        carried by the body: it moves as its seen neighbours moved since it was lost (a
+        walker's hidden shoulder keeps walking), or, with no neighbour in sight, at its own
+        velocity, decaying.
+        """
+        predicted = predict(self.last, self.velocity, self.missing)
+        hidden = self.missing > 0
+        step = np.where(np.isfinite(self.body_step), self.body_step, self._own_step())
+        predicted[hidden] = (self.last + self.drift + step)[hidden]
+        return predicted
+
+    def _own_step(self, damping: float = 0.7) -> np.ndarray:
+        return np.nan_to_num(self.velocity) * damping ** (self.missing[:, None] + 1)
+
+    def _follow_body(self, found: FrameDetections, seen: np.ndarray) -> None:
+        """Update each joint's body step (its neighbours' mean motion) and hidden drift."""
+        moved = np.where((seen & (self.missing == 0))[:, None], found.points - self.last, 0.0)
+        counts = self.adjacency @ (seen & (self.missing == 0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self.body_step = np.where(counts[:, None] > 0, (self.adjacency @ moved)
+                                      / counts[:, None], np.nan)
+        step = np.where(np.isfinite(self.body_step), self.body_step, self._own_step())
+        self.drift = np.where(seen[:, None], 0.0, self.drift + step)
+
     def _update(self, found: FrameDetections) -> None:
         seen = np.isfinite(found.points[:, 0])
         if self.started:
+            self._follow_body(found, seen)
             self.velocity, self.suspect = update_velocity(
                 self.velocity, self.suspect, self.last, found.points, self.missing)
         self.last[seen] = found.points[seen]
