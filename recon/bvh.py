@@ -23,6 +23,7 @@ least one token per step and reads the motion lines once, so it cannot hang.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass, field
@@ -110,12 +111,15 @@ class BvhData:
         rot = np.broadcast_to(np.eye(3), (n, j_count, 3, 3)).copy()
         trans = np.broadcast_to(self.offsets, (n, j_count, 3)).copy()
         for j, cols in enumerate(self.channel_columns()):
+            turns = []
             for name, col in zip(self.channels[j], cols):
                 values = self.motion[:, col]
                 if name in POSITION_CHANNELS:
                     trans[:, j, POSITION_CHANNELS.index(name)] = values
                 else:
-                    rot[:, j] = rot[:, j] @ _axis_matrices(name[0], values)
+                    turns.append(_axis_matrices(name[0], values))
+            if turns:
+                rot[:, j] = functools.reduce(np.matmul, turns)
         return rot, trans
 
     def positions(self) -> np.ndarray:
