@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -236,6 +237,8 @@ class MainWindow(QMainWindow):
 def run_app(path: str | None = None, pipeline: Pipeline | None = None) -> int:
     """Start the GUI on ``path`` (video or project file) or the last project; return its exit code."""
     from .project import recall_last_project
+    # Ctrl+C in the terminal closes the window: every change is already saved.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     app = QApplication.instance() or QApplication(["monocap"])
     window = MainWindow(pipeline=pipeline)
     target = path or recall_last_project()

@@ -56,6 +56,8 @@ class ReviewData:
     residual_px : ndarray, shape (F, 17), pixels; NaN where a label was missing
     deviation : ndarray, shape (F,), the summed DF of each frame (pixels)
     ok : ndarray, shape (F,), bool: False for frames the solver could not fit
+    flagged : ndarray, shape (F,), bool: True where the residual jumps (a likely
+        depth flip, as the reconstruction report flags it); None: no frame flagged
     """
 
     motion: Motion
@@ -63,11 +65,14 @@ class ReviewData:
     residual_px: np.ndarray = field(repr=False)
     deviation: np.ndarray = field(repr=False)
     ok: np.ndarray = field(repr=False)
+    flagged: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         n = self.motion.n_frames
+        if self.flagged is None:
+            object.__setattr__(self, "flagged", np.zeros(n, dtype=bool))
         shapes = {"positions_camera": (n, 17, 3), "residual_px": (n, 17),
-                  "deviation": (n,), "ok": (n,)}
+                  "deviation": (n,), "ok": (n,), "flagged": (n,)}
         for name, shape in shapes.items():
             value = np.asarray(getattr(self, name))
             if value.shape != shape:
@@ -86,7 +91,8 @@ class ReviewData:
         np.savez_compressed(tmp, offsets=m.skeleton.offsets, root_positions=m.root_positions,
                             local_rotations=m.local_rotations, fps=m.fps,
                             positions_camera=self.positions_camera,
-                            residual_px=self.residual_px, deviation=self.deviation, ok=self.ok)
+                            residual_px=self.residual_px, deviation=self.deviation, ok=self.ok,
+                            flagged=self.flagged)
         os.replace(tmp, path)
 
     @classmethod
@@ -96,8 +102,9 @@ class ReviewData:
             with np.load(path) as data:
                 motion = Motion(Skeleton(data["offsets"]), data["root_positions"],
                                 data["local_rotations"], float(data["fps"]))
+                flagged = data["flagged"] if "flagged" in data.files else None
                 return cls(motion, data["positions_camera"], data["residual_px"],
-                           data["deviation"], data["ok"])
+                           data["deviation"], data["ok"], flagged)
         except (KeyError, ValueError, OSError) as exc:
             raise PipelineError(f"cannot read the reconstruction {path}: {exc}; "
                                 "run Reconstruct again") from None
@@ -311,7 +318,12 @@ def review_from_reconstruction(rec) -> ReviewData:
         residual[k] = np.asarray(fit.residual_px, dtype=float)
         deviation[k] = _frame_deviation(fit)
         ok[k] = bool(fit)
-    return ReviewData(rec.motion, np.asarray(rec.positions_camera), residual, deviation, ok)
+    flagged = np.zeros(n, dtype=bool)
+    for entry in (getattr(rec, "report", None) or {}).get("flagged_frames", []):
+        if 0 <= int(entry["frame"]) < n:
+            flagged[int(entry["frame"])] = True
+    return ReviewData(rec.motion, np.asarray(rec.positions_camera), residual, deviation, ok,
+                      flagged)
 
 
 def _frame_deviation(fit) -> float:

@@ -57,7 +57,9 @@ def review_of(motion: Motion, camera: Camera) -> ReviewData:
     residual = np.abs(np.sin(np.arange(motion.n_frames)))[:, None] * np.ones((1, 17))
     ok = np.ones(motion.n_frames, dtype=bool)
     ok[3] = False
-    return ReviewData(motion, cam, residual, residual.sum(axis=1), ok)
+    flagged = np.zeros(motion.n_frames, dtype=bool)
+    flagged[7] = True
+    return ReviewData(motion, cam, residual, residual.sum(axis=1), ok, flagged)
 
 
 class FakePipeline(Pipeline):

@@ -122,5 +122,5 @@ def test_review_data_round_trip(tmp_path):
     review.save(tmp_path / "r.npz")
     again = ReviewData.load(tmp_path / "r.npz")
     assert np.allclose(again.positions_world(), review.positions_world())
-    assert np.array_equal(again.ok, review.ok)
+    assert np.array_equal(again.ok, review.ok) and np.array_equal(again.flagged, review.flagged)
     assert [p.name for p in tmp_path.iterdir()] == ["r.npz"]

@@ -33,6 +33,9 @@ class FramePlots(QWidget):
         self.deviation_curve = self.deviation_plot.plot(pen=pg.mkPen(120, 220, 120, width=2))
         self.failed = self.deviation_plot.plot(pen=None, symbol="x", symbolSize=9,
                                                symbolBrush=(255, 60, 60), symbolPen=(255, 60, 60))
+        self.flagged = self.residual_plot.plot(pen=None, symbol="t", symbolSize=10,
+                                               symbolBrush=(255, 200, 0), symbolPen=None,
+                                               name="residual jump")
         self.cursors = []
         for plot in (self.residual_plot, self.deviation_plot):
             cursor = pg.InfiniteLine(angle=90, movable=True, pen=pg.mkPen(255, 255, 0))
@@ -46,7 +49,8 @@ class FramePlots(QWidget):
     def show_review(self, review: ReviewData | None) -> None:
         """Plot ``review``'s per-frame numbers (or clear the plots)."""
         if review is None:
-            for curve in (self.mean_curve, self.max_curve, self.deviation_curve, self.failed):
+            for curve in (self.mean_curve, self.max_curve, self.deviation_curve, self.failed,
+                          self.flagged):
                 curve.setData([], [])
             return
         frames = np.arange(review.motion.n_frames)
@@ -62,6 +66,8 @@ class FramePlots(QWidget):
         self.deviation_curve.setData(frames, review.deviation, connect="finite")
         bad = np.flatnonzero(~np.asarray(review.ok, dtype=bool))
         self.failed.setData(bad, np.zeros(len(bad)))
+        jumps = np.flatnonzero(review.flagged)
+        self.flagged.setData(jumps, np.nan_to_num(peak[jumps]))
 
     def set_frame_index(self, index: int) -> None:
         """Move the cursors to ``index`` (no echo)."""

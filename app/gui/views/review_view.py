@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from PySide6.QtWidgets import QCheckBox, QLabel, QVBoxLayout, QWidget
 
+from recon.skeleton import JOINTS
+
 from ..workspace import Workspace
 from .orbit import OrbitPlot
 
@@ -46,5 +48,19 @@ class ReviewView(QWidget):
         target = path[frame] if self.follow.isChecked() else np.nanmean(path, axis=0)
         floor_y = float(np.nanmin(pos[:, [13, 16], 1]))
         self.orbit.show_skeleton(pos[frame], target, path, floor_y)
-        ok = self.workspace.review.ok[frame]
-        self.info.setText(f"frame {frame}" + ("" if ok else ": could not be fitted"))
+        self.info.setText(frame_summary(self.workspace.review, frame))
+
+
+def frame_summary(review, frame: int) -> str:
+    """Return one line on how well ``frame`` of a reconstruction fits its labels."""
+    text = f"frame {frame}"
+    residual = review.residual_px[frame]
+    if np.isfinite(residual).any():
+        worst = int(np.nanargmax(residual))
+        text += (f": residual mean {np.nanmean(residual):.1f} px, worst {JOINTS[worst]} "
+                 f"{residual[worst]:.1f} px")
+    if not review.ok[frame]:
+        text += "; could not be fitted"
+    if review.flagged[frame]:
+        text += "; the residual jumps here (a limb may have flipped in depth)"
+    return text
