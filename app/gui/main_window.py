@@ -90,9 +90,9 @@ class MainWindow(QMainWindow):
         ws.error.connect(self.show_error)
         ws.message.connect(lambda text: self.statusBar().showMessage(text, 8000))
         ws.video_changed.connect(self._on_video_changed)
-        for signal in (ws.tracks_changed, ws.review_changed, ws.colours_changed,
-                       ws.frame_changed):
-            signal.connect(self.refresh_frame)
+        for event in (ws.tracks_changed, ws.review_changed, ws.colours_changed,
+                      ws.frame_changed):
+            event.connect(self.refresh_frame)
         self.model.changed.connect(self._on_model_changed)
         self.model.saved.connect(self._on_saved)
         self.frame_view.frame_requested.connect(ws.set_frame)
