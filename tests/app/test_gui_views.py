@@ -321,3 +321,21 @@ def test_dragging_a_skeleton_node_with_the_mouse_asks_for_that_joint(qtbot):
     assert chosen[0] == JOINT_INDEX["l_wrist"]
     joint, x, y = asked[-1]
     assert joint == JOINT_INDEX["l_wrist"] and abs(x - 350) < 1.5 and abs(y - 260) < 1.5
+
+
+def test_arrow_keys_on_the_video_step_frames(qtbot):
+    from PySide6.QtCore import Qt
+    view = FrameView()
+    qtbot.addWidget(view)
+    view.set_frame_count(10)
+    view.show()
+    qtbot.waitExposed(view)
+    view.graphics.setFocus()
+    qtbot.waitUntil(view.graphics.hasFocus, timeout=2000)
+    asked = []
+    view.frame_requested.connect(asked.append)
+    qtbot.keyClick(view.graphics, Qt.Key.Key_Right)
+    qtbot.keyClick(view.graphics, Qt.Key.Key_Right)
+    qtbot.keyClick(view.graphics, Qt.Key.Key_Left)
+    qtbot.keyClick(view.graphics, Qt.Key.Key_End)
+    assert asked == [1, 2, 1, 9]

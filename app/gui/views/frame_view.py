@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (QHBoxLayout, QLabel, QPushButton, QSlider, QSpinBox, QVBoxLayout,
                                QWidget)
 
@@ -56,6 +57,7 @@ class FrameView(QWidget):
         self.play_button.toggled.connect(self._on_play)
         self._shown_image_key = None
         self._build_layout()
+        self._add_shortcuts()
         self.slider.valueChanged.connect(self._on_slider)
         self.spin.valueChanged.connect(self._on_slider)
         self.view.scene().sigMouseClicked.connect(self._on_scene_click)
@@ -73,6 +75,22 @@ class FrameView(QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.graphics, 1)
         layout.addLayout(row)
+
+    def _add_shortcuts(self) -> None:
+        """Left/Right step a frame, Home/End jump, Space plays, while the video has focus."""
+        self.graphics.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
+        keys = ((Qt.Key.Key_Left, lambda: self.step(-1)), (Qt.Key.Key_Right, lambda: self.step(1)),
+                (Qt.Key.Key_Home, lambda: self.slider.setValue(0)),
+                (Qt.Key.Key_End, lambda: self.slider.setValue(self.slider.maximum())),
+                (Qt.Key.Key_Space, self.play_button.toggle))
+        for key, action in keys:
+            shortcut = QShortcut(QKeySequence(key), self.graphics)
+            shortcut.setContext(Qt.ShortcutContext.WidgetShortcut)
+            shortcut.activated.connect(action)
+
+    def step(self, frames: int) -> None:
+        """Move ``frames`` frames forward (or back), within the video."""
+        self.slider.setValue(self.slider.value() + frames)
 
     # --- frame selection -----------------------------------------------------------------
     def set_frame_count(self, n_frames: int) -> None:
