@@ -9,6 +9,12 @@ from pathlib import Path
 from typing import Iterator, TextIO
 
 
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_text(path: str | os.PathLike, newline: str = "\n") -> Iterator[TextIO]:
     """Yield a text stream that replaces ``path`` only when the block ends without error."""
@@ -22,6 +28,8 @@ def atomic_text(path: str | os.PathLike, newline: str = "\n") -> Iterator[TextIO
             yield stream
             stream.flush()
             os.fsync(stream.fileno())
+        # mkstemp makes the file private (0600); give it the mode a plain open() would.
+        os.chmod(tmp, 0o666 & ~_current_umask())
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

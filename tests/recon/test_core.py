@@ -119,3 +119,21 @@ def test_bad_tracks_rows_name_their_line(tmp_path, row, message):
     path.write_text(f"# width=640\n# height=480\n# fps=20\nframe,joint,x,y,confidence\n{row}\n")
     with pytest.raises(TracksError, match=message):
         read_tracks(path)
+
+
+def test_atomic_write_leaves_no_part_file_and_normal_mode(tmp_path):
+    import os
+    import stat
+    from recon.atomic import atomic_text
+    target = tmp_path / "out.txt"
+    with pytest.raises(RuntimeError):
+        with atomic_text(target) as out:
+            out.write("half")
+            raise RuntimeError("interrupted")
+    assert list(tmp_path.iterdir()) == []
+    with atomic_text(target) as out:
+        out.write("whole\n")
+    assert target.read_text() == "whole\n"
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~mask
