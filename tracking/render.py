@@ -3,8 +3,8 @@
 :func:`iter_render_frames` draws, frame by frame, a shaded human figure
 (:mod:`tracking.render_body`) wearing a colour label at each of the 17 joints, in a
 textured room under slowly changing light (:mod:`tracking.render_scene`), with motion
-blur and sensor noise; :func:`write_video` streams the frames into an mp4v video
-atomically. The camera is the pinhole model of :mod:`recon.camera`: camera coordinates
+blur and sensor noise; :func:`tracking.render_video.write_video` streams the frames
+into an mp4v video atomically. The camera is the pinhole model of :mod:`recon.camera`: camera coordinates
 x right, y down, z forward, metres; pixels ``c + f * (x, y) / z`` from the top-left.
 
 A label is a disc facing the camera, centred on its joint's projection and lying on
@@ -31,10 +31,15 @@ from .render_video import RenderCancelled
 LABEL_RADIUS_M = 0.03
 """Label disc radius, metres: 5-8 px at the 2-3.3 m of a full-body shot (60-degree lens)."""
 OCCLUSION_MARGIN_M = 0.04
+"""A body part must be this much nearer (metres) than a label to hide it: a few cm,
+so that the label's own body part, curving away under it, does not."""
 VISIBLE_FRACTION = 0.5
 """A label counts as visible when at least this share of its disc is seen."""
 LOCAL_REACH = 2.5
+"""Body spheres within this many surface radii of a joint carry its label (see
+:func:`label_depths`)."""
 SUPERSAMPLE = 4
+"""Label discs are anti-aliased with SUPERSAMPLE x SUPERSAMPLE samples per pixel."""
 
 
 class RenderError(ValueError):

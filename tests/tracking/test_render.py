@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from recon.camera import Camera, focal_from_fov, look_at, project_points
 from recon.kinematics import forward_kinematics
 from recon.skeleton import JOINT_INDEX, default_skeleton
-from tracking.render import RenderError, iter_render_frames
+from tracking.render import RenderError, blur_subframes, iter_render_frames
 from tracking.render_accuracy import track_accuracy
 from tracking.render_video import RenderCancelled, VideoWriteError, check_video, write_video
 
@@ -183,3 +183,12 @@ def test_accuracy_of_gap_fills_and_false_detections():
     assert result.filled_within_tol_share == pytest.approx(4 / 17)
     assert result.short_gap_filled_share == pytest.approx(4 / 7)
     assert result.false_detections == 3 and result.swap_events == 0
+
+
+def test_motion_blur_sub_frames_follow_the_speed():
+    still = np.zeros((3, 17, 2))
+    moving = still + np.arange(3)[:, None, None] * np.array([12.0, 0.0])
+    racing = still + np.arange(3)[:, None, None] * np.array([200.0, 0.0])
+    assert blur_subframes(still, 1, 0.5) == 1
+    assert blur_subframes(moving, 1, 0.5) == 5
+    assert blur_subframes(racing, 1, 0.5) == 9
