@@ -13,7 +13,9 @@ The fit is closed-form and vectorised over frames (no iterations):
 * **shoulders and hips**: the upper arm or thigh points at the elbow or knee and its
   twist puts the forearm or shin in the hinge plane of the 1-DOF elbow (local Y) or
   knee (local X); when the limb is nearly straight the hinge plane is undefined, so
-  the twist blends smoothly into the least turn from the parent;
+  the twist carries on from the previous frame (relative to the least turn from the
+  parent); a limb bent up to 15 degrees the wrong way may be hyperextended (negative
+  hinge angle) rather than twisted a half turn, whichever keeps the twist continuous;
 * each joint aims from its *fitted* position at the *observed* child, so errors do
   not accumulate down the chains.
 
@@ -22,6 +24,8 @@ error left is the data's own bone-length and shape variation (:func:`fit_errors`
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -32,7 +36,11 @@ from .skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, SkeletonError, res
 _J = JOINT_INDEX
 _ARMS = (("l", 1.0), ("r", -1.0))
 _STRAIGHT_SIN = np.sin(np.radians(3.0))
-"""Below this bend (sine of the elbow or knee angle) the twist blends to the parent's."""
+"""Below this bend (sine of the elbow or knee angle) the twist blends to the carried one."""
+_HYPER_COS = np.cos(np.radians(15.0))
+"""Bends the wrong way up to this angle are read as hyperextension, not as a twist."""
+_HYPER_DOT = -0.5
+"""... when they point this far from the parent's bend direction (cosine; -0.5 = 120 deg)."""
 
 
 class FitError(ValueError):
@@ -178,10 +186,8 @@ class _Fitter:
         fallback = _least_turn(parent_rot @ rest_dir, u) @ parent_rot
         b_fb = bend_sign * fallback[..., 2]
         b_fb = _unit(b_fb - np.sum(b_fb * u, axis=-1, keepdims=True) * u)
-        w = f - np.sum(f * u, axis=-1, keepdims=True) * u
-        s = np.linalg.norm(w, axis=-1, keepdims=True)
-        blend = _STRAIGHT_SIN * np.clip(1.0 - s / _STRAIGHT_SIN, 0.0, 1.0) ** 2
-        b = _unit(w + blend * b_fb)
+        along = np.sum(f * u, axis=-1)
+        b = _bend_directions(u, f - along[:, None] * u, b_fb, along)
         z = bend_sign * b
         if arm:
             x = sign * u
@@ -203,6 +209,51 @@ class _Fitter:
         self.place(lower)
 
 
+def _bend_directions(u: np.ndarray, w: np.ndarray, b_fb: np.ndarray,
+                     along: np.ndarray) -> np.ndarray:
+    """Return the unit direction (F, 3) each forearm or shin bends towards, normal to u.
+
+    Parameters
+    ----------
+    u : ndarray (F, 3), unit direction of the upper arm or thigh
+    w : ndarray (F, 3), the lower bone's unit direction minus its part along ``u``
+    b_fb : ndarray (F, 3), the bend direction of the least turn from the parent
+    along : ndarray (F,), cosine of the bend angle
+
+    The twist is carried from frame to frame as an angle about ``u`` from ``b_fb``: a
+    nearly straight limb, whose bend direction is noise, keeps the previous frame's
+    twist (the first frame: ``b_fb``'s). A limb bent less than 15 degrees may be read as
+    hyperextended (bend reversed, a small negative hinge angle) instead of twisted by
+    up to a half turn: whichever lies nearer the carried twist (the first frame: the
+    hyperextension when the bend points more than 120 degrees away from ``b_fb``).
+    """
+    s = np.linalg.norm(w, axis=-1)
+    blend = _STRAIGHT_SIN * np.clip(1.0 - s / _STRAIGHT_SIN, 0.0, 1.0) ** 2
+    side = np.cross(u, b_fb)
+    out = []
+    twist = 0.0
+    # A sequential pass (each frame needs the previous twist) in plain floats: numpy's
+    # per-call cost on 3-vectors would make it 20 times slower.
+    rows = zip(w.tolist(), b_fb.tolist(), side.tolist(), blend.tolist(), s.tolist(),
+               (along > _HYPER_COS).tolist())
+    for f, (wf, bf, sf, k, size, may_flip) in enumerate(rows):
+        c, d = math.cos(twist), math.sin(twist)
+        r0, r1, r2 = c * bf[0] + d * sf[0], c * bf[1] + d * sf[1], c * bf[2] + d * sf[2]
+        n0, n1, n2 = wf[0] + k * r0, wf[1] + k * r1, wf[2] + k * r2
+        h0, h1, h2 = k * r0 - wf[0], k * r1 - wf[1], k * r2 - wf[2]
+        if f == 0:
+            flip = wf[0] * r0 + wf[1] * r1 + wf[2] * r2 < _HYPER_DOT * size
+        else:
+            cos_h = (h0 * r0 + h1 * r1 + h2 * r2) / (math.sqrt(h0 * h0 + h1 * h1 + h2 * h2) or 1e-12)
+            cos_n = (n0 * r0 + n1 * r1 + n2 * r2) / (math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) or 1e-12)
+            flip = cos_h > cos_n
+        x0, x1, x2 = (h0, h1, h2) if flip and may_flip else (n0, n1, n2)
+        out.append((x0, x1, x2))
+        twist = math.atan2(x0 * sf[0] + x1 * sf[1] + x2 * sf[2],
+                           x0 * bf[0] + x1 * bf[1] + x2 * bf[2])
+    return _unit(np.array(out))
+
+
 def _axis_rotations(axis: int, angle: np.ndarray) -> np.ndarray:
     """Return rotations (F, 3, 3) about local X (0) or Y (1) by ``angle`` radians."""
     c, s = np.cos(angle), np.sin(angle)
@@ -217,17 +268,22 @@ def _axis_rotations(axis: int, angle: np.ndarray) -> np.ndarray:
 def continuous_rotvecs(rotvecs: np.ndarray) -> np.ndarray:
     """Return rotation vectors (F, J, 3) with no 2-pi jumps between frames.
 
-    A rotation vector r and r - 2 pi r/|r| are the same rotation; each frame takes the
-    one nearer the previous frame, so the vectors can be filtered and interpolated.
+    A rotation vector r and r - 2 pi r/|r| are the same rotation. The quaternions are
+    made sign-continuous over frames (each one in the hemisphere of the previous) and
+    turned back into rotation vectors with angles in [0, 2 pi], so the vectors can be
+    filtered and interpolated.
     """
-    rv = np.array(rotvecs, dtype=float)
-    for f in range(1, rv.shape[0]):
-        theta = np.linalg.norm(rv[f], axis=-1, keepdims=True)
-        alt = rv[f] - 2 * np.pi * rv[f] / np.maximum(theta, 1e-12)
-        closer = (np.linalg.norm(alt - rv[f - 1], axis=-1)
-                  < np.linalg.norm(rv[f] - rv[f - 1], axis=-1)) & (theta[:, 0] > 1e-9)
-        rv[f, closer] = alt[closer]
-    return rv
+    rv = np.asarray(rotvecs, dtype=float)
+    theta = np.linalg.norm(rv, axis=-1, keepdims=True)
+    axis = rv / np.maximum(theta, 1e-12)
+    quat = np.concatenate([np.cos(theta / 2), np.sin(theta / 2) * axis], axis=-1)
+    flips = np.sum(quat[1:] * quat[:-1], axis=-1) < 0
+    sign = np.concatenate([np.ones((1,) + quat.shape[1:-1]),
+                           np.cumprod(np.where(flips, -1.0, 1.0), axis=0)], axis=0)
+    quat = quat * sign[..., None]
+    vec = quat[..., 1:]
+    half = np.arctan2(np.linalg.norm(vec, axis=-1, keepdims=True), quat[..., :1])
+    return 2.0 * half * _unit(vec)
 
 
 def motion_from_positions(positions: np.ndarray, fps: float,
