@@ -8,7 +8,8 @@ Usage::
 
 Each video ``NAME.mp4`` needs ``NAME_truth.json`` beside it (``monocap render
 --truth-out``), which holds every joint's position and whether its label was visible.
-Prints per clip: label error on visible labels (mean, max, px), identity swaps (events),
+Prints per clip: the share of visible label-frames detected; label error on visible
+labels (mean, max, px; "whole": the mean on labels seen whole), identity swaps (events),
 the share of occluded label-frames filled within 3 px (all, and those in gaps of at most
 10 frames), and false detections. Targets: mean <= 0.5 px, zero swaps, >= 95 % filled.
 """
@@ -80,11 +81,12 @@ def render_extra(out_dir: Path) -> list[Path]:
 
 def print_table(rows: list[tuple[str, dict]]) -> None:
     """Print one line per clip."""
-    print(f"{'clip':<34} {'frames':>6} {'detect%':>7} {'mean px':>7} {'max px':>7} "
+    print(f"{'clip':<34} {'frames':>6} {'detect%':>7} {'mean px':>7} {'whole':>6} {'max px':>7} "
           f"{'swaps':>5} {'occl':>5} {'fill3%':>6} {'short':>5} {'sfill%':>6} {'false':>5}")
     for name, r in rows:
         print(f"{name:<34} {r['frames']:>6} {100 * r['detected_share']:>7.2f} "
-              f"{r['mean_error_px']:>7.3f} {r['max_error_px']:>7.2f} {r['swap_events']:>5} "
+              f"{r['mean_error_px']:>7.3f} {r['mean_error_whole_px']:>6.3f} "
+              f"{r['max_error_px']:>7.2f} {r['swap_events']:>5} "
               f"{r['occluded_label_frames']:>5} {100 * r['filled_within_tol_share']:>6.1f} "
               f"{r['short_gap_label_frames']:>5} {100 * r['short_gap_filled_share']:>6.1f} "
               f"{r['false_detections']:>5}")
@@ -105,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     for video in videos:
         try:
             rows.append((video.name, evaluate(video)))
-        except ValueError as exc:
+        except (ValueError, OSError) as exc:
             print(f"{video.name}: not tracked: {exc}", file=sys.stderr)
     print_table(rows)
     return 0

@@ -18,6 +18,8 @@ FILL_TOLERANCE_PX = 3.0
 """A filled or reported position this close to the truth counts as right."""
 VISIBLE_FRACTION = 0.5
 """A label counts as visible when at least this share of it is seen (as the renderer)."""
+WHOLE_FRACTION = 0.95
+"""A label seen at least this much counts as seen whole."""
 STRAY_PX = 10.0
 """A detection farther than this from every joint's truth is a false detection."""
 
@@ -31,6 +33,8 @@ class TrackAccuracy:
     visible_label_frames : int, label-frames whose label the renderer shows
     detected_share : float, share of those the tracker detected (confidence 1)
     mean_error_px, max_error_px : float, label error on visible, detected labels
+    mean_error_whole_px : float, the same on labels seen whole (at least 95 %): the
+        error without the pull of a partial cover
     swap_events : int, runs of frames in which a detection lies nearer another joint's
         truth than its own (and more than the fill tolerance from its own); an
         exchange of two labels over a run of frames is one event
@@ -48,6 +52,7 @@ class TrackAccuracy:
     detected_share: float
     mean_error_px: float
     max_error_px: float
+    mean_error_whole_px: float
     swap_events: int
     occluded_label_frames: int
     filled_within_tol_share: float
@@ -140,8 +145,9 @@ def track_accuracy(points: np.ndarray, confidence: np.ndarray, true_points: np.n
     return TrackAccuracy(
         visible_label_frames=int(vis.sum()),
         detected_share=_share(hit.sum(), vis.sum()),
-        mean_error_px=float(error[hit].mean()) if hit.any() else float("nan"),
+        mean_error_px=_mean(error[hit]),
         max_error_px=float(error[hit].max()) if hit.any() else float("nan"),
+        mean_error_whole_px=_mean(error[hit & (seen >= WHOLE_FRACTION)]),
         swap_events=_runs_started(swapped_pairs(pts, detected, truth).reshape(len(pts), -1)),
         occluded_label_frames=int(hidden.sum()),
         filled_within_tol_share=_share((good_fill & hidden).sum(), hidden.sum()),
@@ -149,6 +155,10 @@ def track_accuracy(points: np.ndarray, confidence: np.ndarray, true_points: np.n
         short_gap_filled_share=_share((good_fill & short).sum(), short.sum()),
         false_detections=int((wrong_fill | stray).sum()),
     )
+
+
+def _mean(values: np.ndarray) -> float:
+    return float(values.mean()) if values.size else float("nan")
 
 
 def _share(part, whole) -> float:

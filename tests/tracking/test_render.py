@@ -154,7 +154,8 @@ def _truth_tracks(n_frames: int = 30, seed: int = 0):
 def test_accuracy_of_perfect_tracks_is_perfect():
     truth, visible = _truth_tracks()
     result = track_accuracy(truth, np.ones(visible.shape), truth, visible)
-    assert result.mean_error_px == 0 and result.swap_events == 0
+    assert result.mean_error_px == 0 and result.mean_error_whole_px == 0
+    assert result.swap_events == 0
     assert result.detected_share == 1 and result.false_detections == 0
 
 
