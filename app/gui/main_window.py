@@ -95,6 +95,7 @@ class MainWindow(QMainWindow):
             event.connect(self.refresh_frame)
         self.model.changed.connect(self._on_model_changed)
         self.model.saved.connect(self._on_saved)
+        self.model.save_failed.connect(self.show_error)
         self.frame_view.frame_requested.connect(ws.set_frame)
         self.frame_view.image_clicked.connect(self._on_image_clicked)
         self.frame_view.pose.signals.joint_dragged.connect(self.pose_panel.drag_to)

@@ -106,9 +106,20 @@ class Project:
 
 
 def project_path_for_video(video_path: str | os.PathLike) -> Path:
-    """Return the project file that belongs beside ``video_path`` (``NAME.monocap.json``)."""
+    """Return the project file of ``video_path``: ``NAME.monocap.json`` beside it.
+
+    If the video's folder cannot be written (a shared or read-only folder), the
+    project goes to ``$MONOCAP_DATA_DIR`` (default ``~/.local/share/monocap``) instead.
+    """
     video = Path(video_path).resolve()
-    return video.with_name(video.stem + PROJECT_SUFFIX)
+    beside = video.with_name(video.stem + PROJECT_SUFFIX)
+    if beside.is_file() or os.access(video.parent, os.W_OK):
+        return beside
+    base = os.environ.get("MONOCAP_DATA_DIR") or (
+        Path(os.environ.get("XDG_DATA_HOME", Path.home() / ".local" / "share")) / "monocap")
+    folder = Path(base) / "projects"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder / beside.name
 
 
 def output_folder(project_path: str | os.PathLike) -> Path:
@@ -144,8 +155,10 @@ def write_project(path: str | os.PathLike, project: Project) -> None:
 class ProjectModel:
     """The open project: holds a :class:`Project`, announces and autosaves every change.
 
-    ``changed`` is emitted with the set of field names that changed. ``path`` is
-    where the project is saved; None until a video is opened.
+    ``changed`` is emitted with the set of field names that changed, ``saved``
+    with the path after each write, ``save_failed`` with a message when a write
+    fails (the change itself stands; the next save tries again). ``path`` is where
+    the project is saved; None until a video is opened.
     """
 
     def __init__(self, project: Project | None = None, path: str | os.PathLike | None = None):
@@ -153,6 +166,7 @@ class ProjectModel:
         self.path: Path | None = Path(path) if path is not None else None
         self.changed = Emitter()
         self.saved = Emitter()
+        self.save_failed = Emitter()
         self.dirty = False
 
     @property
@@ -185,13 +199,19 @@ class ProjectModel:
         self.save()
         self.changed.emit({f.name for f in fields(Project)})
 
-    def save(self) -> None:
-        """Write the project to :attr:`path` (no-op without a path)."""
+    def save(self) -> bool:
+        """Write the project to :attr:`path` (no-op without a path); False if it failed."""
         if self.path is None:
-            return
-        write_project(self.path, self._project)
+            return True
+        try:
+            write_project(self.path, self._project)
+        except (OSError, ValueError) as exc:
+            self.save_failed.emit(f"could not save the project to {self.path}: {exc}; "
+                                  "check that its folder exists and can be written")
+            return False
         self.dirty = False
         self.saved.emit(self.path)
+        return True
 
     def save_if_dirty(self) -> None:
         """Save if anything changed since the last save (the autosave timer calls this)."""

@@ -76,11 +76,27 @@ def test_autosave_is_atomic_a_failed_write_keeps_the_old_file(tmp_path, monkeypa
 
     def broken_dumps(*args, **kwargs):
         raise OSError("disk full")
+    failures = []
+    model.save_failed.connect(failures.append)
     monkeypatch.setattr("app.gui.project.json.dumps", broken_dumps)
-    with pytest.raises(OSError):
-        model.update(current_frame=2)
+    model.update(current_frame=2)  # the change stands; the operator is told
+    assert model.project.current_frame == 2 and model.dirty
+    assert "disk full" in failures[0] and "could not save" in failures[0]
     assert path.read_text() == before
     assert [p.name for p in tmp_path.iterdir()] == ["clip.monocap.json"]
+    monkeypatch.undo()
+    model.save_if_dirty()
+    assert read_project(path).current_frame == 2
+
+
+def test_a_video_in_a_read_only_folder_keeps_its_project_elsewhere(tmp_path, monkeypatch):
+    from app.gui.project import project_path_for_video
+    (tmp_path / "ro").mkdir()
+    video = tmp_path / "ro" / "clip.mp4"
+    video.write_bytes(b"x")
+    monkeypatch.setenv("MONOCAP_DATA_DIR", str(tmp_path / "data"))
+    monkeypatch.setattr("app.gui.project.os.access", lambda path, mode: False)
+    assert project_path_for_video(video) == tmp_path / "data" / "projects" / "clip.monocap.json"
 
 
 def test_open_or_create_reopens_the_project_beside_a_video(tmp_path):
