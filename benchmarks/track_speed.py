@@ -61,7 +61,8 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        videos = args.videos or sorted((ROOT / "sample_videos").glob("*.mp4"))
+        videos = args.videos or sorted(p for p in (ROOT / "sample_videos").glob("*.mp4")
+                                       if not p.name.startswith("."))  # skip partial writes
         if not videos:
             videos = [synthetic_video(Path(tmp))]
         print(f"{'video':28s} {'frames':>6s} {'decode fps':>11s} {'track fps':>10s} {'ratio':>6s}")

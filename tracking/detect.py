@@ -70,10 +70,10 @@ def fit_disc_centre(outline: np.ndarray, radius: float, prior: np.ndarray,
 
     A label partly hidden (by the body or by another label) keeps a piece of its round
     edge: those boundary pixels lie ``radius`` from the true centre, the edge of what hides
-    it lies closer. Every centre within ``radius`` of the visible part is tried on a
-    quarter-pixel grid; the one with the most boundary pixels on the circle (and none far
-    outside it) wins, ties going to the one nearest ``prior`` (the prediction). The
-    winner is refined by least squares on its circle's pixels.
+    it lies closer. Centres within ``radius`` of the visible part are tried on a 1 px grid,
+    then on a quarter-pixel grid around the best; the one with the most boundary pixels on
+    the circle (and none far outside it) wins, ties going to the one nearest ``prior``
+    (the prediction). The winner is refined by least squares on its circle's pixels.
 
     Parameters
     ----------
@@ -82,14 +82,21 @@ def fit_disc_centre(outline: np.ndarray, radius: float, prior: np.ndarray,
     prior : ndarray, shape (2,), where the centre is expected, pixels
     """
     points = np.asarray(outline, float)
+    if len(points) > 48:  # a few dozen edge pixels place a circle as well as all of them
+        points = points[np.linspace(0, len(points) - 1, 48).astype(int)]
     middle = points.mean(axis=0)
-    steps = np.arange(-radius, radius + 0.01, 0.25)
-    grid = (middle + np.stack(np.meshgrid(steps, steps), axis=-1).reshape(-1, 2))
-    dist = np.linalg.norm(points[None, :, :] - grid[:, None, :], axis=2)
-    outside = (dist > radius + tolerance).sum(axis=1)
-    on_circle = (np.abs(dist - radius) <= tolerance).sum(axis=1)
-    score = on_circle - 3 * outside - 0.01 * np.linalg.norm(grid - prior, axis=1)
-    centre = grid[np.argmax(score)]
+
+    def best_of(grid: np.ndarray) -> np.ndarray:
+        dist = np.sqrt(((points[None, :, :] - grid[:, None, :]) ** 2).sum(axis=2))
+        outside = (dist > radius + tolerance).sum(axis=1)
+        on_circle = (np.abs(dist - radius) <= tolerance).sum(axis=1)
+        prior_distance = np.sqrt(((grid - prior) ** 2).sum(axis=1))
+        return grid[np.argmax(on_circle - 3 * outside - 0.01 * prior_distance)]
+
+    coarse = np.arange(-np.ceil(radius), np.ceil(radius) + 0.5, 1.0)
+    centre = best_of(middle + np.stack(np.meshgrid(coarse, coarse), axis=-1).reshape(-1, 2))
+    fine = np.arange(-1.0, 1.01, 0.25)
+    centre = best_of(centre + np.stack(np.meshgrid(fine, fine), axis=-1).reshape(-1, 2))
     inliers = points[np.abs(np.linalg.norm(points - centre, axis=1) - radius) <= tolerance]
     for _ in range(3):  # Gauss-Newton on the fixed-radius circle
         if len(inliers) < 3:
@@ -163,6 +170,8 @@ class LabelDetector:
         inner = (x0 > 0, y0 > 0, x1 < width, y1 < height)
         rw, rh = x1 - x0, y1 - y0
         for contour in contours:
+            if len(contour) < 4:  # a speck of a pixel or two: noise, not a label
+                continue
             bx, by, bw, bh = cv2.boundingRect(contour)
             if bw * bh < self.min_area:
                 continue
@@ -170,8 +179,8 @@ class LabelDetector:
                          or (inner[2] and bx + bw >= rw) or (inner[3] and by + bh >= rh))
             sx0, sy0 = max(bx - 1, 0), max(by - 1, 0)
             sx1, sy1 = min(bx + bw + 1, rw), min(by + bh + 1, rh)
-            patch = _Patch(contour, sx0, sy0, hsv[sy0:sy1, sx0:sx1], ids[sy0:sy1, sx0:sx1],
-                           weights[sy0:sy1, sx0:sx1])
+            patch = (contour, sx0, sy0, hsv[sy0:sy1, sx0:sx1], ids[sy0:sy1, sx0:sx1],
+                     weights[sy0:sy1, sx0:sx1])
             for label, cx, cy, area, outline in self._measure(patch):
                 found[label].append((cx + sx0 + x0, cy + sy0 + y0, area, at_border,
                                      outline + (sx0 + x0, sy0 + y0)))
@@ -180,72 +189,67 @@ class LabelDetector:
                  for f in found]
         return blobs, [np.array([b[3] for b in f], bool) for f in found]
 
-    def _measure(self, patch: _Patch):
-        """Yield (label, x, y, area, outline (M, 2)) in patch pixels per label in one contour."""
-        filled = np.zeros(patch.ids.shape, np.uint8)
-        cv2.drawContours(filled, [patch.contour], -1, 255, -1, offset=(-patch.x0, -patch.y0))
-        low, high = cv2.minMaxLoc(patch.ids, filled)[:2]
+    def _measure(self, patch: tuple):
+        """Yield (label, x, y, area, outline (M, 2)) in patch pixels per label in one contour.
+
+        ``patch`` is (contour, x0, y0, hsv, ids, weights): the contour in window pixels,
+        the patch's corner in the window, and the window's arrays cut to the patch.
+        """
+        contour, x0, y0, hsv, ids, weights = patch
+        filled = np.zeros(ids.shape, np.uint8)
+        cv2.drawContours(filled, [contour], -1, 255, -1, offset=(-x0, -y0))
+        low, high = cv2.minMaxLoc(ids, filled)[:2]
         if low == high and self._own_bounds[int(low) - 1] is None:
             area = cv2.countNonZero(filled)
             if area >= self.min_area:
                 # Grow the blob by one pixel (a 3 px outline) so that the soft rim a codec
                 # leaves counts too, by its saturation.
-                grown = cv2.drawContours(filled, [patch.contour], -1, 255, 3,
-                                         offset=(-patch.x0, -patch.y0))
-                outline = patch.contour.reshape(-1, 2) - (patch.x0, patch.y0)
-                yield (int(low) - 1, *_weighted_centroid(patch.weights, grown), float(area),
-                       outline)
+                grown = cv2.drawContours(filled, [contour], -1, 255, 3, offset=(-x0, -y0))
+                outline = contour.reshape(-1, 2) - (x0, y0)
+                yield (int(low) - 1, *_weighted_centroid(weights, grown), float(area), outline)
             return
         measured = [m for value in range(int(low), int(high) + 1)
-                    for m in self._measure_label(patch, filled, value)]
+                    for m in self._measure_label(hsv, ids, weights, filled, value)]
         # Where two colours meet, the blend of their edges can take a third hue: a thin
         # fringe, far smaller than the labels it lies between, is not a label.
         largest = max((m[3] for m in measured), default=0.0)
         yield from (m for m in measured if m[3] >= FRINGE_SHARE * largest)
 
-    def _measure_label(self, patch: _Patch, filled: np.ndarray, value: int):
+    def _measure_label(self, hsv: np.ndarray, ids: np.ndarray, weights: np.ndarray,
+                       filled: np.ndarray, value: int):
         """Yield (label, x, y, area, outline) of label ``value - 1`` in a contour of several colours."""
         label = value - 1
-        own = cv2.compare(patch.ids, value, cv2.CMP_EQ)
+        own = cv2.compare(ids, value, cv2.CMP_EQ)
         mask = cv2.bitwise_and(own, filled)
         bounds = self._own_bounds[label]
         if bounds is not None:
-            mask = cv2.bitwise_and(mask, cv2.inRange(patch.hsv, *bounds))
+            mask = cv2.bitwise_and(mask, cv2.inRange(hsv, *bounds))
         area = cv2.countNonZero(mask)
         if area < self.min_area:
             return
         # The rim grows into background only, never into a touching label of another colour.
-        rim_ok = cv2.bitwise_or(own, cv2.compare(patch.ids, 0, cv2.CMP_EQ))
+        rim_ok = cv2.bitwise_or(own, cv2.compare(ids, 0, cv2.CMP_EQ))
         grown = cv2.bitwise_and(cv2.dilate(mask, _KERNEL), rim_ok)
         # The contour was drawn round all colours together: outline this one alone.
         outlines, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         outline = max(outlines, key=len).reshape(-1, 2)
-        yield (label, *_weighted_centroid(patch.weights, grown), float(area), outline)
-
-
-@dataclass(frozen=True)
-class _Patch:
-    """One contour and the pixels of its bounding box (grown by one) in a search window."""
-
-    contour: np.ndarray
-    x0: int
-    y0: int
-    hsv: np.ndarray
-    ids: np.ndarray
-    weights: np.ndarray
+        yield (label, *_weighted_centroid(weights, grown), float(area), outline)
 
 
 def _weighted_centroid(weights: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
     """Return the (x, y) centroid (patch pixels) of ``weights`` (uint8) inside ``mask``."""
     w = cv2.bitwise_and(weights, weights, mask=mask)
     columns = w.sum(axis=0, dtype=np.float64)
-    rows = w.sum(axis=1, dtype=np.float64)
     total = columns.sum()
     if total <= 0:
         ys, xs = np.nonzero(mask)
         return float(xs.mean()), float(ys.mean())
-    return (float(columns @ np.arange(len(columns)) / total),
-            float(rows @ np.arange(len(rows)) / total))
+    rows = w.sum(axis=1, dtype=np.float64)
+    return (float(columns @ _RAMP[:len(columns)] / total),
+            float(rows @ _RAMP[:len(rows)] / total))
+
+
+_RAMP = np.arange(4096, dtype=np.float64)  # pixel indices, for centroid sums
 
 
 def window_around(center: np.ndarray, half: float, size: tuple[int, int]) -> tuple[int, int, int, int]:

@@ -29,8 +29,13 @@ from .identity import (GATE_PX, assign, assignment_costs, bones, directed_bones,
 from .markers import MarkerSet, load_markers
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
 
-FALLBACK_EVERY = 4
-"""While a joint is missing, the whole frame is searched for its colour every this many frames."""
+FALLBACK_AFTER = 3
+"""A joint missing this many frames is searched for over the whole frame ..."""
+
+FALLBACK_EVERY = 6
+"""... and again every this many frames while it stays missing. Before that, its search
+window grows with every frame it is missing; a label hidden behind the body is usually
+found again there."""
 
 PARTIAL_SHARE = 0.75
 """A blob smaller than this share of its joint's usual area is a partly hidden label."""
@@ -143,7 +148,7 @@ class FrameTracker:
         predicted = self._predict()
         found = self._assign(self._window_blobs(frame, predicted), predicted)
         lost = ~np.isfinite(found.points[:, 0])
-        if np.any(lost & (self.missing % FALLBACK_EVERY == 0)):
+        if np.any(lost & (self.missing % FALLBACK_EVERY == FALLBACK_AFTER - 1)):
             again = self._assign(self.detector.detect(frame)[0], predicted)
             again.flags[lost & np.isfinite(again.points[:, 0])] |= np.uint8(TrackFlag.REACQUIRED)
             found = again
@@ -239,30 +244,51 @@ class FrameTracker:
             for r, c in assign(costs[np.ix_(rows, columns)], gates[rows]):
                 chosen[rows[r]] = columns[c]
                 free[columns[c]] = False
-        for j, col in chosen.items():
+        if not chosen:
+            return found
+        joints, cols = np.array(list(chosen.keys())), np.array(list(chosen.values()))
+        found.points[joints] = all_blobs.centroids[cols]
+        found.areas[joints] = all_blobs.areas[cols]
+        found.flags[joints] = TrackFlag.DETECTED
+        # Most labels show whole, alone: only partial ones, or ones with a same-coloured
+        # fragment left over nearby, need a closer look.
+        radius = np.sqrt(np.maximum(self.area[joints], 1.0) / np.pi)
+        partial = all_blobs.areas[cols] < PARTIAL_SHARE * self.area[joints]
+        spare = free & np.isin(labels, labels[cols])
+        if spare.any():
+            gaps = np.linalg.norm(all_blobs.centroids[cols, None] - all_blobs.centroids[None, spare],
+                                  axis=2)
+            partial |= (gaps < 2 * radius[:, None]).any(axis=1)
+        for j, col in zip(joints[partial], cols[partial]):
             self._place(j, col, all_blobs, labels, free, predicted, found)
         return found
 
     def _place(self, j: int, col: int, blobs: Blobs, labels: np.ndarray, free: np.ndarray,
                predicted: np.ndarray, found: FrameDetections) -> None:
         """Put joint ``j`` on blob ``col``, with the fragments of it that lie beside it."""
-        radius = np.sqrt(max(self.area[j], 1.0) / np.pi)
-        near = np.linalg.norm(blobs.centroids - blobs.centroids[col], axis=1) < 2 * radius
-        pieces = np.flatnonzero(near & free & (labels == labels[col]))
-        free[pieces] = False
-        parts = np.concatenate([[col], pieces])
-        area = blobs.areas[parts].sum()
-        found.points[j] = (blobs.centroids[parts] * blobs.areas[parts, None]).sum(axis=0) / area
+        usual = float(self.area[j])
+        radius = np.sqrt(max(usual, 1.0) / np.pi)
+        x, y = blobs.centroids[col]
+        parts = [int(col)]
+        for k in np.flatnonzero(free & (labels == labels[col])):  # usually none
+            if np.hypot(blobs.centroids[k, 0] - x, blobs.centroids[k, 1] - y) < 2 * radius:
+                parts.append(int(k))
+                free[k] = False
+        area = float(blobs.areas[parts].sum())
+        if len(parts) > 1:
+            x, y = (blobs.centroids[parts] * blobs.areas[parts, None]).sum(axis=0) / area
+        found.points[j] = (x, y)
         found.areas[j] = area
         found.flags[j] = TrackFlag.DETECTED
-        if area < PARTIAL_SHARE * self.area[j]:
-            if area < TOO_PARTIAL_SHARE * self.area[j]:
-                found.points[j] = np.nan  # too little shows to place it; the gap filler will
-                found.flags[j] = TrackFlag.PARTIAL
-                return
-            outline = np.concatenate([blobs.outlines[k] for k in parts])
-            found.points[j] = fit_disc_centre(outline, radius - 0.5, predicted[j])
-            found.flags[j] |= np.uint8(TrackFlag.PARTIAL)
+        if area >= PARTIAL_SHARE * usual:
+            return
+        if area < TOO_PARTIAL_SHARE * usual:
+            found.points[j] = np.nan  # too little shows to place it; the gap filler will
+            found.flags[j] = TrackFlag.PARTIAL
+            return
+        outline = np.concatenate([blobs.outlines[k] for k in parts])
+        found.points[j] = fit_disc_centre(outline, radius - 0.5, predicted[j])
+        found.flags[j] |= np.uint8(TrackFlag.PARTIAL)
 
     def _flag_merges(self, predicted: np.ndarray, found: FrameDetections) -> None:
         """Flag joints whose blob swallowed that of another joint of the same colour."""
@@ -296,7 +322,8 @@ class FrameTracker:
         return predicted
 
     def _own_step(self, damping: float = 0.7) -> np.ndarray:
-        return np.nan_to_num(self.velocity) * damping ** (self.missing[:, None] + 1)
+        # The k-th frame after the last sighting (k = frames missing so far) moves v * d^k.
+        return np.nan_to_num(self.velocity) * damping ** self.missing[:, None]
 
     def _follow_body(self, found: FrameDetections, seen: np.ndarray) -> None:
         """Update each joint's body step (its neighbours' mean motion) and hidden drift."""
