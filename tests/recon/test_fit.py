@@ -97,3 +97,21 @@ def test_given_skeleton_and_bad_inputs():
     twisted[JOINT_INDEX["l_elbow"]] = [0.2, 0.1, 0.0]
     with pytest.raises(SkeletonError, match="l_elbow"):
         motion_from_positions(positions, 20.0, skeleton=Skeleton(twisted))
+
+
+def test_straight_and_hyperextended_limbs_keep_their_twist():
+    n = 80
+    angles = np.zeros((n, 17, 3))
+    phase = np.linspace(0, 2 * np.pi, n)
+    angles[:, JOINT_INDEX["l_shoulder"]] = [20.0, -30.0, 10.0]
+    angles[:, JOINT_INDEX["l_elbow"], 1] = -20 * np.cos(phase) - 12    # to +8: hyperextended
+    angles[:, JOINT_INDEX["r_hip"]] = [-30.0, 20.0, 5.0]
+    angles[:, JOINT_INDEX["r_knee"], 0] = 15 * np.cos(phase) + 10      # to -5
+    positions = forward_kinematics(default_skeleton(1.7), np.zeros((n, 3)),
+                                   matrices_from_euler(angles))
+    motion = motion_from_positions(positions, fps=20.0)
+    assert fit_errors(motion, positions).max() < 0.003
+    for joint in ("l_shoulder", "r_hip"):
+        turn = np.linalg.norm(np.diff(motion.local_rotations[:, JOINT_INDEX[joint]], axis=0),
+                              axis=-1)
+        assert turn.max() < np.radians(10), joint
