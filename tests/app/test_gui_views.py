@@ -217,6 +217,7 @@ def test_orbit_camera_sees_the_subject_from_the_chosen_side():
 def test_review_view_draws_the_frame_from_the_sliders(qtbot, workspace):
     view = ReviewView(workspace)
     qtbot.addWidget(view)
+    view.show()
     assert "No reconstruction" in view.info.text()
     workspace.review = review_of(generated_motion(), workspace.camera)
     workspace.review_changed.emit()

@@ -36,8 +36,15 @@ class ReviewView(QWidget):
         self._positions = None if review is None else review.positions_world()
         self.redraw()
 
+    def showEvent(self, event):  # noqa: N802 (Qt override)
+        """Draw what changed while the tab was hidden."""
+        super().showEvent(event)
+        self.redraw()
+
     def redraw(self, *_):
-        """Draw the current frame."""
+        """Draw the current frame (only while shown: hidden tabs cost nothing per frame)."""
+        if not self.isVisible():
+            return
         pos = self._positions
         if pos is None:
             self.orbit.show_skeleton(None)
