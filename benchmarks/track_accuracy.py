@@ -36,9 +36,10 @@ SAMPLES = ROOT / "sample_videos"
 MOCAP = ROOT.parent / "shared" / "mocap"
 # Other motions, rendered to /tmp with --extra: (clip, seconds to start at, duration, azimuth).
 EXTRA = (("cmu_cgspeed_max/14_14_jumping_jacks.bvh", 0.0, 4.0, 15.0),
-         ("cmu_cgspeed_max/14_14_jog_in_place.bvh", 0.0, 4.0, -30.0),
-         ("cmu_cgspeed_mb/01_01_forward_jumps_turn_around.bvh", 1.0, 10.0, 0.0),
-         ("meta_fair1/fair1_zombie_walk.bvh", 2.0, 10.0, 30.0))
+         ("cmu_cgspeed_max/14_14_jog_in_place.bvh", 0.0, 3.5, -30.0),
+         ("cmu_cgspeed_mb/01_01_forward_jumps_turn_around.bvh", 1.0, 8.0, 0.0),
+         ("meta_fair1/fair1_zombie_walk.bvh", 2.0, 8.0, 30.0),
+         ("cmu_cgspeed_mb/02_01_walk.bvh", 0.0, 2.8, 60.0))
 
 
 def truth_of(video: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -64,17 +65,34 @@ def evaluate(video: Path) -> dict:
     return accuracy.as_dict() | {"frames": result.n_frames, "seconds": seconds}
 
 
+def _render(clip: str, video: Path, start: float, duration: float, azimuth: float) -> None:
+    subprocess.run([sys.executable, "-m", "app.cli", "render", str(MOCAP / clip), "-o",
+                    str(video), "--truth-out", str(video.with_name(video.stem + "_truth.json")),
+                    "--start", f"{start:g}", "--duration", f"{duration:g}",
+                    "--azimuth", f"{azimuth:g}", "--seed", "7"], check=True, cwd=ROOT)
+
+
+def _first_whole_frame(video: Path) -> int:
+    """Return the first frame in which every label is seen whole (the tracker starts there)."""
+    _, seen = truth_of(video)
+    whole = np.flatnonzero((seen >= 0.95).all(axis=1))
+    return int(whole[0]) if whole.size else 0
+
+
 def render_extra(out_dir: Path) -> list[Path]:
-    """Render the extra motions into ``out_dir``; return the video paths."""
+    """Render the extra motions into ``out_dir`` (once); return the video paths.
+
+    A render whose first frame hides part of a label is made again from the first
+    frame that shows every label whole, since the tracker needs them all to start.
+    """
     videos = []
     for clip, start, duration, azimuth in EXTRA:
         video = out_dir / (Path(clip).stem + ".mp4")
         if not video.exists():
-            subprocess.run([sys.executable, "-m", "app.cli", "render", str(MOCAP / clip),
-                            "-o", str(video), "--truth-out",
-                            str(out_dir / (video.stem + "_truth.json")),
-                            "--start", str(start), "--duration", str(duration),
-                            "--azimuth", str(azimuth), "--seed", "7"], check=True, cwd=ROOT)
+            _render(clip, video, start, duration, azimuth)
+            skip = _first_whole_frame(video)
+            if skip:
+                _render(clip, video, start + skip / 20.0, duration, azimuth)
         videos.append(video)
     return videos
 

@@ -21,7 +21,8 @@ from tqdm import tqdm
 
 from recon.motion import Motion
 from recon.skeleton import JOINTS
-from recon.synth import SynthResult, synthesize, write_truth
+from recon.camera import Camera
+from recon.synth import SynthResult, camera_for_clip, synthesize, write_truth
 from recon.tracks import Tracks, write_tracks
 from tracking.markers import load_markers
 from tracking.render import (LABEL_RADIUS_M, OCCLUSION_MARGIN_M, VISIBLE_FRACTION,
@@ -62,7 +63,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--tracks-out", type=Path, help="true tracks CSV to write")
     p.add_argument("--joint-map", type=Path, help="TOML joint map for an unknown skeleton")
     p.add_argument("--start", type=float, default=0.0,
-                   help="seconds into the clip (after any T-pose) to start at (0)")
+                   help="seconds into the clip (after any T-pose) to start at (0); with "
+                        "--start or --duration the camera is placed for the part rendered")
     p.add_argument("--duration", type=float, help="seconds to render (default: to the end)")
     p.set_defaults(run=run)
 
@@ -71,11 +73,19 @@ def plan_render(motion: Path, fps: float = 20.0, distance: float | None = None,
                 azimuth: float = 0.0, elevation: float = 5.0, focal_px: float | None = None,
                 joint_map: Path | None = None, start: float = 0.0,
                 duration: float | None = None) -> SynthResult:
-    """Return the truth a render of ``motion`` draws: synth's clip and camera, noise-free,
-    cut to ``start`` .. ``start + duration`` seconds (the camera is placed for the
-    whole clip, so frame k here is frame k + start * fps of ``monocap synth``)."""
+    """Return the truth a render of ``motion`` draws: synth's clip, noise-free.
+
+    Without ``start`` and ``duration`` it is exactly what ``monocap synth`` makes with
+    the same options, camera included. With them, the clip is cut to ``start`` ..
+    ``start + duration`` seconds and the camera placed for the part kept (by the same
+    :func:`recon.synth.camera_for_clip`: azimuth 0 faces the subject at the cut's first
+    frame, the default distance frames the cut), so that a short piece of a long walk
+    still fills the image.
+    """
     result = synthesize(motion, fps=fps, distance=distance, azimuth=azimuth,
                         elevation=elevation, focal_px=focal_px, joint_map=joint_map)
+    if start == 0 and duration is None:
+        return result
     n = result.tracks.n_frames
     first = int(round(start * fps))
     last = n if duration is None else min(n, first + int(round(duration * fps)))
@@ -83,19 +93,31 @@ def plan_render(motion: Path, fps: float = 20.0, distance: float | None = None,
         raise ValueError(f"--start {start} s / --duration {duration} s select no frames of "
                          f"{motion}, which lasts {n / fps:.2f} s at {fps:g} fps after its "
                          "T-pose; choose a start inside the clip")
-    return _cut(result, first, last)
+    camera = camera_for_clip(result.positions_world[first:last], distance, azimuth,
+                             elevation, focal_px, result.camera.width, result.camera.height)
+    return _cut(result, first, last, camera)
 
 
-def _cut(result: SynthResult, first: int, last: int) -> SynthResult:
-    """Return frames ``first:last`` of a synthesized clip."""
-    t, m = result.tracks, result.motion
-    tracks = Tracks(t.points[first:last], t.confidence[first:last], t.width, t.height, t.fps)
+def _cut(result: SynthResult, first: int, last: int, camera: Camera) -> SynthResult:
+    """Return frames ``first:last`` of a synthesized clip, filmed by ``camera``."""
+    m = result.motion
+    world = result.positions_world[first:last]
+    positions_camera = camera.camera_points_from_world(world)
+    if np.any(positions_camera[..., 2] <= 0.3):
+        raise ValueError("the camera is within 0.3 m of the subject or in front of it; "
+                         "increase --distance or leave it out")
+    points = camera.project(positions_camera)
+    t = result.tracks
+    tracks = Tracks(points, np.ones(points.shape[:2]), t.width, t.height, t.fps)
     motion = Motion(m.skeleton, m.root_positions[first:last], m.local_rotations[first:last],
                     m.fps)
-    info = result.info | {"start_frame": first, "start_s": first / t.fps}
-    return SynthResult(tracks, result.points_clean[first:last], result.camera,
-                       result.positions_world[first:last],
-                       result.positions_camera[first:last], motion, info)
+    centre = camera.camera_from_world[:3, :3].T @ -camera.camera_from_world[:3, 3]
+    info = result.info | {"start_frame": first, "start_s": first / t.fps,
+                          "camera_position_world": centre.tolist(),
+                          "camera_distance_m": float(np.linalg.norm(
+                              centre - world.reshape(-1, 3).min(0) / 2
+                              - world.reshape(-1, 3).max(0) / 2))}
+    return SynthResult(tracks, points, camera, world, positions_camera, motion, info)
 
 
 def iter_render_job(plan: SynthResult, video: Path, label_colours_bgr: np.ndarray,

@@ -11,7 +11,7 @@ import pytest
 from app.cli import main
 from app.commands import render as render_command
 from recon.camera import Camera
-from recon.synth import synthesize
+from recon.synth import camera_for_clip, synthesize
 from recon.tracks import read_tracks
 from tracking.markers import load_markers
 from tracking.render_video import RenderCancelled
@@ -68,14 +68,23 @@ def test_labels_show_their_colour_where_the_tracks_say(rendered):
             assert label.hsv.contains(hsv[v, u]), (f, markers.joints[j], hsv[v, u])
 
 
-def test_same_options_same_camera_as_synth(rendered):
+def test_same_options_same_camera_as_synth():
+    plan = render_command.plan_render(CLIP, azimuth=30.0, elevation=10.0)
+    synth = synthesize(CLIP, azimuth=30.0, elevation=10.0)
+    np.testing.assert_allclose(plan.camera.camera_from_world, synth.camera.camera_from_world)
+    np.testing.assert_allclose(plan.positions_camera, synth.positions_camera)
+
+
+def test_a_cut_is_framed_by_synths_placement_rule(rendered):
     truth = json.loads((rendered / "walk.json").read_text())
-    synth = synthesize(CLIP, azimuth=30.0)
-    np.testing.assert_allclose(truth["camera"]["camera_from_world"],
-                               synth.camera.camera_from_world, atol=1e-9)
+    synth = synthesize(CLIP)
     first = truth["start_frame"]
-    np.testing.assert_allclose(truth["positions_camera"],
-                               synth.positions_camera[first:first + 8], atol=1e-5)
+    assert first == 10
+    kept = synth.positions_world[first:first + 8]
+    camera = camera_for_clip(kept, azimuth=30.0)
+    np.testing.assert_allclose(truth["camera"]["camera_from_world"], camera.camera_from_world,
+                               atol=1e-9)
+    np.testing.assert_allclose(truth["positions_world"], kept, atol=1e-5)
 
 
 def test_interrupted_render_leaves_no_file(tmp_path, monkeypatch):
