@@ -150,10 +150,11 @@ def assign(costs: np.ndarray, gate: float | np.ndarray = GATE_PX) -> list[tuple[
     if costs.size == 0:
         return []
     gates = np.broadcast_to(np.asarray(gate, float), (costs.shape[0],))
-    # Each row may also take "no blob" at the price of its gate, so a refused pair never
-    # steals a blob that another row could take within its gate.
+    # Each row may also take "no blob", at one price for all rows (the widest gate): a
+    # refused pair never steals a blob another row could take, and a row with a wider
+    # gate gets no advantage from it; only the costs decide who takes a blob.
     none = np.full((len(gates), len(gates)), np.inf)
-    np.fill_diagonal(none, gates)
+    np.fill_diagonal(none, gates.max())
     limited = np.where(costs <= gates[:, None], costs, np.inf)
     rows, cols = linear_sum_assignment(np.concatenate([limited, none], axis=1))
     return [(int(r), int(c)) for r, c in zip(rows, cols) if c < costs.shape[1]]

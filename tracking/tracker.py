@@ -40,7 +40,7 @@ found again there."""
 PARTIAL_SHARE = 0.75
 """A blob smaller than this share of its joint's usual area is a partly hidden label."""
 
-TOO_PARTIAL_SHARE = 0.2
+TOO_PARTIAL_SHARE = 0.25
 """A label showing less than this share of its usual area is not placed at all."""
 
 AREA_COST_PX = 4.0
