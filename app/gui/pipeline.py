@@ -245,8 +245,12 @@ class Pipeline:
     # --- reconstruction --------------------------------------------------------------
     def reconstruct_job(self, tracks_path: str, pose_path: str, focal_px: float | None,
                         mode: str | None, out_path: str | os.PathLike,
-                        report_path: str | os.PathLike) -> Job:
-        """Return a job that reconstructs the motion and saves it (and the report)."""
+                        report_path: str | os.PathLike, **options) -> Job:
+        """Return a job that reconstructs the motion and saves it (and the report).
+
+        ``options`` go to :func:`recon.reconstruct.reconstruct` (``filter_passes``,
+        ``cutoff_hz``); None values keep its defaults.
+        """
         def job(cancel: threading.Event):
             from recon.mtp.init import first_frame_from_pose_file
             from recon.reconstruct import reconstruct
@@ -255,6 +259,7 @@ class Pipeline:
                       "focal_px": focal_px}
             if mode:
                 kwargs["mode"] = mode
+            kwargs.update({k: v for k, v in options.items() if v is not None})
             try:
                 rec = yield from progress_from_callback(reconstruct, cancel, tracks.n_frames,
                                                         tracks=tracks, **kwargs)

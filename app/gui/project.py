@@ -15,6 +15,7 @@ File format (JSON)::
      "pose": {"offsets": [[...17 x 3...]], "root_position": [x, y, z],
               "euler_deg": [[...17 x 3...]]},
      "pose_path": ..., "focal_px": null, "mode": "mtp+",
+     "filter_passes": null, "cutoff_hz": null,         # null: the reconstructor's default
      "reconstruction_path": ..., "report_path": ..., "bvh_path": ...,
      "bvh_units": "cm", "bvh_names": "conventional", "current_frame": 0}
 """
@@ -55,6 +56,8 @@ class Project:
     pose_path: str | None = None
     focal_px: float | None = None
     mode: str | None = None
+    filter_passes: int | None = None
+    cutoff_hz: float | None = None
     reconstruction_path: str | None = None
     report_path: str | None = None
     bvh_path: str | None = None

@@ -99,9 +99,11 @@ class FakePipeline(Pipeline):
         Path(path).write_text(json.dumps(pose.to_dict()))
         return str(path)
 
-    def reconstruct_job(self, tracks_path, pose_path, focal_px, mode, out_path, report_path):
+    def reconstruct_job(self, tracks_path, pose_path, focal_px, mode, out_path, report_path,
+                        **options):
         def job(cancel: threading.Event):
             self.calls.append("reconstruct")
+            self.options = dict(options, mode=mode, focal_px=focal_px)
             for k in range(N_FRAMES):
                 if cancel.is_set():
                     return None

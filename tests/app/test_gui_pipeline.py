@@ -69,7 +69,8 @@ def test_reconstruction_job_recovers_a_known_motion_and_exports_it(tmp_path):
     pipeline = Pipeline()
     pipeline.write_pose_file(tmp_path / "pose.json", poses[0])
     job = pipeline.reconstruct_job(str(tmp_path / "tracks.csv"), str(tmp_path / "pose.json"),
-                                   None, None, tmp_path / "rec.npz", tmp_path / "report.json")
+                                   None, None, tmp_path / "rec.npz", tmp_path / "report.json",
+                                   filter_passes=1, cutoff_hz=None)
     review, steps = run_job(job)
     assert steps and steps[-1].done == steps[-1].total
     error_mm = 1000 * np.linalg.norm(review.positions_camera - truth, axis=2)

@@ -173,10 +173,13 @@ def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, 
     panel = ReconstructPanel(workspace)
     qtbot.addWidget(panel)
     panel.mode_box.setCurrentIndex(panel.mode_box.findData("mtp"))
-    assert read_project(model.path).mode == "mtp"
+    panel.passes_spin.setValue(2)
+    assert read_project(model.path).mode == "mtp" and model.project.filter_passes == 2
     with qtbot.waitSignal(workspace.review_changed, timeout=5000):
         panel.controls.start_button.click()
     assert model.project.reconstruction_path.endswith("reconstruction.npz")
+    assert workspace.pipeline.options == {"mode": "mtp", "focal_px": None, "filter_passes": 2,
+                                          "cutoff_hz": None}
     x, y = panel.plots.mean_curve.getData()
     assert len(x) == 12 and np.allclose(y, np.abs(np.sin(np.arange(12))))
     assert list(panel.plots.failed.getData()[0]) == [3]

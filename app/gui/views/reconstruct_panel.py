@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import os
 
-from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QFormLayout, QLabel, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QLabel, QSpinBox,
+                               QVBoxLayout, QWidget)
 
 from ..workspace import Workspace
 from .common import TaskControls
@@ -30,6 +31,16 @@ class ReconstructPanel(QWidget):
         self.focal_spin.setSpecialValueText("default (60 deg field of view)")
         self.focal_spin.setSuffix(" px")
         self.focal_spin.setKeyboardTracking(False)
+        self.passes_spin = QSpinBox()
+        self.passes_spin.setRange(-1, 10)
+        self.passes_spin.setSpecialValueText("default")
+        self.cutoff_spin = QDoubleSpinBox()
+        self.cutoff_spin.setRange(0, 20)
+        self.cutoff_spin.setDecimals(1)
+        self.cutoff_spin.setSuffix(" Hz")
+        self.cutoff_spin.setSpecialValueText("default")
+        for spin in (self.passes_spin, self.cutoff_spin):
+            spin.setKeyboardTracking(False)
         self.controls = TaskControls("Reconstruct")
         self._pose_at_last_run: dict | None = None
         self.summary = QLabel()
@@ -38,6 +49,8 @@ class ReconstructPanel(QWidget):
         form = QFormLayout()
         form.addRow("Mode", self.mode_box)
         form.addRow("Focal length", self.focal_spin)
+        form.addRow("Filter passes", self.passes_spin)
+        form.addRow("Low-pass cut-off", self.cutoff_spin)
         layout = QVBoxLayout(self)
         layout.addLayout(form)
         layout.addWidget(self.controls)
@@ -45,7 +58,8 @@ class ReconstructPanel(QWidget):
         layout.addWidget(self.plots, 1)
         self.controls.start_clicked.connect(self.start)
         self.mode_box.currentIndexChanged.connect(self._on_settings)
-        self.focal_spin.valueChanged.connect(self._on_settings)
+        for widget in (self.focal_spin, self.passes_spin, self.cutoff_spin):
+            widget.valueChanged.connect(self._on_settings)
         self.plots.frame_requested.connect(workspace.set_frame)
         workspace.review_changed.connect(self._show_review)
         workspace.frame_changed.connect(self.plots.set_frame_index)
@@ -76,7 +90,8 @@ class ReconstructPanel(QWidget):
         self._pose_at_last_run = project.pose.to_dict()
         job = self.workspace.pipeline.reconstruct_job(
             project.tracks_path, str(pose_path), project.focal_px, project.mode,
-            folder / "reconstruction.npz", folder / "report.json")
+            folder / "reconstruction.npz", folder / "report.json",
+            filter_passes=project.filter_passes, cutoff_hz=project.cutoff_hz)
         self.workspace.runner.run(job, self.controls, self._on_result, "Reconstruction")
 
     def _on_result(self, review) -> None:
@@ -87,24 +102,29 @@ class ReconstructPanel(QWidget):
                                    report_path=str(folder / "report.json"))
 
     def _on_settings(self, *_):
-        mode = self.mode_box.currentData() or None
-        focal = self.focal_spin.value() or None
+        passes = self.passes_spin.value()
         with self.workspace.model.changed.blocked(self._on_model_changed):
-            self.workspace.model.update(mode=mode, focal_px=focal)
+            self.workspace.model.update(mode=self.mode_box.currentData() or None,
+                                        focal_px=self.focal_spin.value() or None,
+                                        filter_passes=None if passes < 0 else passes,
+                                        cutoff_hz=self.cutoff_spin.value() or None)
 
     def _on_model_changed(self, names: set) -> None:
-        if names & {"mode", "focal_px"}:
+        if names & {"mode", "focal_px", "filter_passes", "cutoff_hz"}:
             self._refresh_settings()
         if names & {"pose", "tracks_path"}:
             self._show_review()
 
     def _refresh_settings(self) -> None:
         project = self.workspace.model.project
-        for widget in (self.mode_box, self.focal_spin):
+        widgets = (self.mode_box, self.focal_spin, self.passes_spin, self.cutoff_spin)
+        for widget in widgets:
             widget.blockSignals(True)
         self.mode_box.setCurrentIndex(max(self.mode_box.findData(project.mode or ""), 0))
         self.focal_spin.setValue(project.focal_px or 0.0)
-        for widget in (self.mode_box, self.focal_spin):
+        self.passes_spin.setValue(-1 if project.filter_passes is None else project.filter_passes)
+        self.cutoff_spin.setValue(project.cutoff_hz or 0.0)
+        for widget in widgets:
             widget.blockSignals(False)
 
     def _show_review(self) -> None:
