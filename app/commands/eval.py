@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import subprocess
 import sys
 import threading
 from pathlib import Path
@@ -111,6 +112,19 @@ def load_weights_arg(path: Path | None):
     return load_weights(path)
 
 
+def code_version() -> dict:
+    """Return the git commit of the checkout and the recon files changed since (if git can say)."""
+    repo = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--", "recon"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {}
+    return {"commit": head, "recon_uncommitted": [line[3:] for line in dirty.splitlines()]}
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation and print its tables."""
     clips = resolve_clips(args)
@@ -134,6 +148,6 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(title, mean_rows(results), show_targets=True))
     if args.json is not None:
         command = shlex.join(["monocap"] + sys.argv[1:])
-        data = results_to_json(results, conditions, clips, command)
+        data = results_to_json(results, conditions, clips, command) | {"code": code_version()}
         write_text_atomic(args.json, json.dumps(data, indent=1) + "\n")
     return 0

@@ -22,6 +22,7 @@ def test_eval_prints_a_table_per_clip_and_the_mean(monkeypatch, tmp_path, capsys
     data = json.loads(out.read_text())
     assert len(data["runs"]) == 4 and data["conditions"]["recon_focal_px"] == 600.0
     assert data["runs"][0]["focal_px_recon"] == 600.0 and data["runs"][0]["focal_px_true"] == 554.3
+    assert data["code"] == {} or len(data["code"]["commit"]) == 40  # {} outside a git checkout
     assert all(r["metrics"]["mpjpe_mm"] > 0 for r in data["runs"])
 
 
