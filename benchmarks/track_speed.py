@@ -6,12 +6,15 @@ Without arguments it uses sample_videos/*.mp4, or, while there are none, a synth
 640x480 video (17 labels of the default set on a moving stick figure, 300 frames, mp4v).
 Decode-only is a bare ``cv2.VideoCapture.read`` loop over the same file. Each figure is the
 best of ``--repeats`` runs (the machine is shared; the best run is the least disturbed).
-The target is tracking >= 1/2 of decode-only.
+The target is tracking >= 1/2 of decode-only. CPU milliseconds per frame (all threads of
+the process) are printed too: they vary less than wall time when other work shares the
+cores, and the load average at the end says how shared they were.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -28,21 +31,24 @@ from tracking.synthetic import figure_positions, write_disc_video  # noqa: E402
 from tracking.tracker import track_video  # noqa: E402
 
 
-def decode_only_fps(path: Path) -> float:
-    """Return frames per second of decoding every frame of ``path`` and nothing else."""
+def decode_only_fps(path: Path) -> tuple[float, float]:
+    """Return frames per second of decoding ``path`` and nothing else, and CPU ms per frame."""
     capture = cv2.VideoCapture(str(path))
-    start, frames = time.perf_counter(), 0
+    start, cpu, frames = time.perf_counter(), time.process_time(), 0
     while capture.read()[0]:
         frames += 1
     capture.release()
-    return frames / (time.perf_counter() - start)
+    return (frames / (time.perf_counter() - start),
+            (time.process_time() - cpu) / frames * 1e3)
 
 
-def track_fps(path: Path) -> tuple[float, int]:
-    """Return frames per second of ``track_video`` on ``path`` (decode included), and frames."""
-    start = time.perf_counter()
+def track_fps(path: Path) -> tuple[float, float, int]:
+    """Return frames per second of ``track_video`` on ``path`` (decode included), CPU ms per
+    frame (all threads), and the number of frames."""
+    start, cpu = time.perf_counter(), time.process_time()
     result = track_video(path)
-    return result.n_frames / (time.perf_counter() - start), result.n_frames
+    return (result.n_frames / (time.perf_counter() - start),
+            (time.process_time() - cpu) / result.n_frames * 1e3, result.n_frames)
 
 
 def synthetic_video(folder: Path) -> Path:
@@ -65,17 +71,21 @@ def main() -> int:
                                        if not p.name.startswith("."))  # skip partial writes
         if not videos:
             videos = [synthetic_video(Path(tmp))]
-        print(f"{'video':28s} {'frames':>6s} {'decode fps':>11s} {'track fps':>10s} {'ratio':>6s}")
+        print(f"{'video':20s} {'frames':>6s} {'decode fps':>11s} {'track fps':>10s} {'ratio':>6s}"
+              f" {'decode cpu ms':>14s} {'track cpu ms':>13s}")
         ratios = []
         for path in videos:
-            decode, track = 0.0, 0.0
+            decode, track, decode_cpu, track_cpu = 0.0, 0.0, np.inf, np.inf
             for _ in range(args.repeats):
-                decode = max(decode, decode_only_fps(path))
-                fps, frames = track_fps(path)
-                track = max(track, fps)
+                fps, cpu = decode_only_fps(path)
+                decode, decode_cpu = max(decode, fps), min(decode_cpu, cpu)
+                fps, cpu, frames = track_fps(path)
+                track, track_cpu = max(track, fps), min(track_cpu, cpu)
             ratios.append(track / decode)
-            print(f"{path.name:28s} {frames:6d} {decode:11.0f} {track:10.0f} {track / decode:6.2f}")
-        print(f"mean ratio track/decode: {np.mean(ratios):.2f} (target >= 0.50)")
+            print(f"{path.name:20s} {frames:6d} {decode:11.0f} {track:10.0f} {track / decode:6.2f}"
+                  f" {decode_cpu:14.2f} {track_cpu:13.2f}")
+        print(f"mean ratio track/decode: {np.mean(ratios):.2f} (target >= 0.50); "
+              f"load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     return 0
 
 

@@ -202,9 +202,9 @@ class LabelDetector:
         if low == high and self._own_bounds[int(low) - 1] is None:
             area = cv2.countNonZero(filled)
             if area >= self.min_area:
-                # Grow the blob by one pixel (a 3 px outline) so that the soft rim a codec
-                # leaves counts too, by its saturation.
-                grown = cv2.drawContours(filled, [contour], -1, 255, 3, offset=(-x0, -y0))
+                # Grow the blob by one pixel so that the soft rim a codec leaves counts
+                # too, by its saturation.
+                grown = cv2.dilate(filled, _KERNEL)
                 outline = contour.reshape(-1, 2) - (x0, y0)
                 yield (int(low) - 1, *_weighted_centroid(weights, grown), float(area), outline)
             return
