@@ -44,6 +44,10 @@ class _Runner(QObject):
                 self.cancelled.emit()
             else:
                 self.finished.emit(result)
+        finally:
+            # End the thread's event loop from inside, so that a GUI thread waiting
+            # for it (closing the window) is not waiting for itself.
+            QThread.currentThread().quit()
 
     def _report(self, exc: Exception) -> None:
         if isinstance(exc, (ValueError, OSError)):

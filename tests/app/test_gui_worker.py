@@ -124,3 +124,24 @@ def test_review_data_round_trip(tmp_path):
     assert np.allclose(again.positions_world(), review.positions_world())
     assert np.array_equal(again.ok, review.ok) and np.array_equal(again.flagged, review.flagged)
     assert [p.name for p in tmp_path.iterdir()] == ["r.npz"]
+
+
+def test_waiting_for_a_cancelled_worker_returns_at_once(qtbot):
+    import time
+
+    def endless(cancel):
+        k = 0
+        while True:
+            k += 1
+            threading.Event().wait(0.002)
+            yield Progress(k, 0)
+
+    worker = Worker(endless)
+    worker.start()
+    qtbot.waitUntil(lambda: worker.running, timeout=2000)
+    worker.cancel()
+    start = time.monotonic()
+    assert worker.wait(3000)  # the GUI thread blocks here, as when the window closes
+    assert time.monotonic() - start < 1.0
+    with qtbot.waitSignal(worker.done, timeout=2000):
+        pass
