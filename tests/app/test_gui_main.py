@@ -124,3 +124,16 @@ def test_imported_tracks_replace_tracking(qtbot, tmp_path, config):
     assert window.import_tracks(tmp_path / "true.csv")
     assert window.workspace.tracks.n_frames == 12
     assert read_project(tmp_path / "clip.monocap.json").tracks_path == str(tmp_path / "true.csv")
+
+
+def test_closing_during_tracking_stops_it_and_saves(qtbot, tmp_path, config):
+    import time
+    window = MainWindow(pipeline=FakePipeline(step_delay=0.2), dialogs=False)
+    qtbot.addWidget(window)
+    window.open_path(write_video(tmp_path / "clip.mp4"))
+    window.track_panel.start()
+    qtbot.waitUntil(lambda: window.workspace.runner.busy, timeout=2000)
+    start = time.monotonic()
+    window.close()
+    assert time.monotonic() - start < 2.0
+    assert read_project(tmp_path / "clip.monocap.json").tracks_path is None
