@@ -4,9 +4,9 @@
 
 Per clip: the joint map chosen, the unit, the T-pose frames skipped, the frames made,
 the fit of our skeleton to the retargeted mocap (max, 99th percentile over frames of
-the worst joint, and mean joint error, mm: this is how far the truth is from the mocap), the largest bone-length
-spread of the retargeted mocap (max |L - median| / median over bones and frames), the
-camera distance and the seconds taken.
+the worst joint, and mean joint error, mm: how far the truth is from the mocap), the
+largest bone-length spread of the retargeted mocap (max |L - median| / median over
+bones and frames), the camera distance and the seconds taken.
 """
 
 from __future__ import annotations

@@ -74,7 +74,8 @@ class BvhData:
         if not (len(self.names) == len(self.parents) == len(self.channels) == len(offsets)):
             raise BvhError("BVH data: names, parents, channels and offsets differ in length")
         if motion.ndim != 2 or motion.shape[1] != n_channels:
-            raise BvhError(f"BVH data: motion must have shape (F, {n_channels}), got {motion.shape}")
+            raise BvhError(f"BVH data: motion must have shape (F, {n_channels}), "
+                           f"got {motion.shape}")
         if not (self.frame_time > 0 and math.isfinite(self.frame_time)):
             raise BvhError(f"BVH data: frame time must be positive, got {self.frame_time}")
         for arr in (offsets, motion):

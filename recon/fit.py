@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from .kinematics import forward_kinematics, rotvecs_from_matrices
+from .kinematics import rotvecs_from_matrices
 from .motion import Motion
 from .skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, SkeletonError, rest_positions
 
@@ -244,8 +244,10 @@ def _bend_directions(u: np.ndarray, w: np.ndarray, b_fb: np.ndarray,
         if f == 0:
             flip = wf[0] * r0 + wf[1] * r1 + wf[2] * r2 < _HYPER_DOT * size
         else:
-            cos_h = (h0 * r0 + h1 * r1 + h2 * r2) / (math.sqrt(h0 * h0 + h1 * h1 + h2 * h2) or 1e-12)
-            cos_n = (n0 * r0 + n1 * r1 + n2 * r2) / (math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) or 1e-12)
+            norm_h = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2) or 1e-12
+            norm_n = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) or 1e-12
+            cos_h = (h0 * r0 + h1 * r1 + h2 * r2) / norm_h
+            cos_n = (n0 * r0 + n1 * r1 + n2 * r2) / norm_n
             flip = cos_h > cos_n
         x0, x1, x2 = (h0, h1, h2) if flip and may_flip else (n0, n1, n2)
         out.append((x0, x1, x2))

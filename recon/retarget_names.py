@@ -169,7 +169,8 @@ def _repair_chains(h: Hierarchy, found: dict[str, int]) -> None:
         for chain in (("shoulder", "elbow", "wrist"), ("hip", "knee", "ankle")):
             keys = [f"{side}_{c}" for c in chain]
             for upper, lower in ((keys[1], keys[2]), (keys[0], keys[1])):
-                if lower in found and upper in found and not h.is_ancestor(found[upper], found[lower]):
+                if (lower in found and upper in found
+                        and not h.is_ancestor(found[upper], found[lower])):
                     del found[upper]
                 if lower in found and upper not in found:
                     above = [a for a in h.ancestors(found[lower]) if h.apart(a, found[lower])]

@@ -298,9 +298,10 @@ def write_truth(path: str | os.PathLike, result: SynthResult) -> None:
     ``points_2d_clean`` (F x 17 x 2 px, noise-free projections), ``positions_world``
     (F x 17 x 3, metres, Y up), ``skeleton_offsets`` (17 x 3, metres, rest T-pose),
     ``source``, ``source_fps``, ``source_frames``, ``skipped_tpose_frames``,
-    ``joint_map``, ``units_m_per_unit``, ``units_note``, ``labels_outside_image``, ``fit_max_error_m``,
-    ``fit_mean_error_m``, ``fit_p99_error_m`` (truth vs the retargeted mocap; p99: the 99th
-    percentile over frames of the worst joint), ``source_bone_length_spread``,
-    ``camera_position_world`` and ``options``.
+    ``joint_map``, ``units_m_per_unit``, ``units_note``, ``labels_outside_image``,
+    ``fit_max_error_m``, ``fit_mean_error_m``, ``fit_p99_error_m`` (truth vs the
+    retargeted mocap; p99: the 99th percentile over frames of the worst joint),
+    ``source_bone_length_spread``, ``camera_position_world``, ``camera_distance_m``
+    and ``options``.
     """
     write_text_atomic(path, json.dumps(result.truth_dict()) + "\n")

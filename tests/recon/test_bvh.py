@@ -104,7 +104,7 @@ def test_brace_on_the_joint_line_and_names_with_spaces():
 
 @pytest.mark.parametrize("edit, line", [
     (lambda t: t.replace("OFFSET 10 0 0", "OFFSET 10 zero 0"), 8),
-    (lambda t: t.replace("Zrotation Xrotation Yrotation\n    End", "Zrotation Xrotation Wrotation\n    End"), 9),
+    (lambda t: t.replace("Yrotation\n    End", "Wrotation\n    End"), 9),
     (lambda t: t.replace("0 0 0 0 0 0 0 0 0", "0 0 0 0 0 0 0 0"), 19),
     (lambda t: t.replace("1 2 3 90 0 0 0 0 90", "1 2 3 90 0 0 0 0 nan"), 20),
     (lambda t: t.replace("Frame Time: 0.0333333", "Frame Time: -1"), 18),

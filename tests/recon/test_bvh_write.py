@@ -19,7 +19,8 @@ def generated_motion(n_frames=60, seed=0) -> Motion:
     """A motion with a spinning root, big random rotations and a pass near gimbal lock."""
     rng = np.random.default_rng(seed)
     t = np.linspace(0, 1, n_frames)
-    rv = rng.normal(scale=0.5, size=(1, 17, 3)) + np.outer(t, rng.normal(size=51)).reshape(-1, 17, 3)
+    drift = np.outer(t, rng.normal(size=51)).reshape(-1, 17, 3)
+    rv = rng.normal(scale=0.5, size=(1, 17, 3)) + drift
     yaw = Rotation.from_euler("y", 3 * 360 * t[:, None], degrees=True)      # three full turns
     rv[:, 0] = (yaw * Rotation.from_rotvec(rv[:, 0])).as_rotvec()
     # Chest through x = 90 degrees, the gimbal lock of 'ZXY'.
