@@ -31,7 +31,8 @@ inferred: the first of m, cm, mm, inch, CMU units that puts ankle-to-head betwee
 1.2 and 2.1 m, else a scale that makes it 1.75 m (:attr:`Retargeted.units_note` says
 which).
 
-TOML joint map format (``schema_version = 1``)::
+TOML joint map format (``schema_version = 1``; a commented example ships as
+``recon/data/joint_map_mixamo.toml``)::
 
     schema_version = 1
     up = "y"            # file axis that points up: "x", "y", "z", "-x", "-y" or "-z"

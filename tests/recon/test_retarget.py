@@ -313,6 +313,17 @@ def test_a_few_unknown_names_are_filled_in_from_the_hierarchy():
     assert joints["pelvis"] == "Bone1+Bone2" and joints["waist"] == "LowerBack"
 
 
+def test_shipped_example_map_matches_the_guess(tmp_path):
+    example = Path(__file__).resolve().parents[2] / "recon" / "data" / "joint_map_mixamo.toml"
+    text, _ = _generated_clip(CONVENTIONS["mixamo"], up="y", unit_m=0.01)
+    (tmp_path / "clip.bvh").write_text(text)
+    data = read_bvh(tmp_path / "clip.bvh")
+    from_file = retarget(data, read_joint_map(example))
+    guessed = retarget(data)
+    assert from_file.joint_map.joints == guessed.joint_map.joints
+    assert np.allclose(from_file.positions, guessed.positions)
+
+
 def test_unknown_skeleton_error_names_the_joints_and_the_toml_map():
     text, names = _generated_clip(CONVENTIONS["smpl"])
     for i, name in enumerate(sorted(names, key=len, reverse=True)):
