@@ -11,6 +11,7 @@ from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import (QApplication, QFileDialog, QMainWindow, QMessageBox, QSplitter,
                                QTabWidget)
 
+from recon.skeleton import JOINTS
 from recon.tracks import read_tracks
 
 from .pipeline import Pipeline
@@ -101,6 +102,7 @@ class MainWindow(QMainWindow):
         self.frame_view.pose.signals.joint_dragged.connect(self.pose_panel.drag_to)
         self.frame_view.pose.signals.joint_selected.connect(self.pose_panel.select_joint)
         self.pose_panel.selection_changed.connect(lambda _: self.refresh_frame())
+        self.calibrate_panel.joints.currentRowChanged.connect(lambda _: self.refresh_frame())
         self.tabs.currentChanged.connect(self._on_tab_changed)
 
     def _first_useful_tab(self) -> int:
@@ -212,7 +214,12 @@ class MainWindow(QMainWindow):
             view.show_labels(tracks.points[index], tracks.confidence[index], ws.colours)
         else:
             view.show_labels(None, None, ws.colours)
-        view.show_clicks(dict(self.model.project.calibration_points) if mode == "calibrate" else {})
+        if mode == "calibrate":
+            colours = {name: tuple(ws.colours[j]) for j, name in enumerate(JOINTS)}
+            view.show_clicks(dict(self.model.project.calibration_points),
+                             self.calibrate_panel.current_joint, colours)
+        else:
+            view.show_clicks({})
         if mode == "pose" and index == 0:
             view.show_pose(self.pose_panel.pose().projected(ws.camera), self.pose_panel.joint)
         else:

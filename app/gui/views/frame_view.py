@@ -50,6 +50,9 @@ class FrameView(QWidget):
         self.slider = QSlider(Qt.Orientation.Horizontal)
         self.spin = QSpinBox()
         self.info = QLabel("no video")
+        self.fit_button = QPushButton("Fit")
+        self.fit_button.setToolTip("Show the whole frame (the wheel zooms, dragging pans)")
+        self.fit_button.clicked.connect(lambda: self.view.autoRange(padding=0.01))
         self.play_button = QPushButton("Play")
         self.play_button.setCheckable(True)
         self.play_timer = QTimer(self)
@@ -71,6 +74,7 @@ class FrameView(QWidget):
         row.addWidget(self.slider, 1)
         row.addWidget(self.spin)
         row.addWidget(self.info)
+        row.addWidget(self.fit_button)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.graphics, 1)
@@ -178,19 +182,25 @@ class FrameView(QWidget):
         pairs = segments(points_px)
         self.fit.setData(pairs[:, 0], pairs[:, 1])
 
-    def show_clicks(self, clicks: dict) -> None:
-        """Show calibration clicks {joint: (x, y)} as crosses named by joint."""
+    def show_clicks(self, clicks: dict, current: str | None = None,
+                    colours: dict | None = None) -> None:
+        """Show calibration clicks {joint: (x, y)} as crosses; only ``current`` is named.
+
+        ``colours`` ({joint: (r, g, b)}) draws each cross in its label's colour, so a
+        click on the wrong label stands out.
+        """
         for text in self._click_texts:
             self.view.removeItem(text)
         self._click_texts = []
         if not clicks:
             self.clicks.setData([], [])
             return
-        pos = np.array([clicks[name] for name in clicks], dtype=float)
-        self.clicks.setData(pos=pos)
-        for name, (x, y) in clicks.items():
-            text = pg.TextItem(name, color=(255, 255, 0), anchor=(0, 1))
-            text.setPos(x + 4, y - 4)
+        names = list(clicks)
+        pens = [pg.mkPen(*(colours or {}).get(name, (255, 255, 0)), width=2) for name in names]
+        self.clicks.setData(pos=np.array([clicks[n] for n in names], dtype=float), pen=pens)
+        if current in clicks:
+            text = pg.TextItem(current, color=(255, 255, 0), anchor=(0, 1))
+            text.setPos(clicks[current][0] + 5, clicks[current][1] - 5)
             self.view.addItem(text)
             self._click_texts.append(text)
 
