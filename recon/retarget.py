@@ -201,8 +201,23 @@ def select_joint_map(bvh: BvhData) -> JointMap:
     names = set(bvh.names)
     for key, joint_map in BUILTIN_MAPS.items():
         if joint_map.source_names() <= names and BUILTIN_SIGNATURES[key] <= names:
-            return joint_map
+            return _with_data_chest(bvh, joint_map)
     return guess_joint_map(bvh)
+
+
+def _with_data_chest(bvh: BvhData, joint_map: JointMap) -> JointMap:
+    """Return ``joint_map`` with the chest the data asks for.
+
+    Where this clip's collars rotate the shoulders (or keep still, unlike the clip the
+    map was made from), the chest is the point that keeps the shoulder bones rigid:
+    the collar pivots' midpoint or the joint they branch from.
+    """
+    specs, missing = guess_joint_specs(bvh.names, bvh.parents, bvh.offsets, bvh.positions())
+    chest = specs.get("chest")
+    if missing or chest is None or chest == joint_map.joints["chest"]:
+        return joint_map
+    return JointMap({**joint_map.joints, "chest": chest}, joint_map.up, joint_map.units_m,
+                    joint_map.name)
 
 
 def guess_joint_map(bvh: BvhData) -> JointMap:

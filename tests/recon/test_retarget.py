@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from recon.bvh import parse_bvh, read_bvh
+from recon.bvh import BvhData, parse_bvh, read_bvh
 from recon.retarget import (BUILTIN_MAPS, CMU_UNIT_M, RetargetError, data_up_axis,
                             infer_units, leading_tpose_count, mapped_positions, read_joint_map,
                             retarget, retarget_positions, select_joint_map, standing_height,
@@ -79,6 +79,20 @@ def test_a_left_handed_file_is_mirrored_back():
                               right.joint_map)
     assert "mirrored" in left.units_note and "mirrored" not in right.units_note
     assert np.allclose(left.positions, right.positions)
+
+
+def test_builtin_chest_follows_the_collars():
+    path = next(p for p in CLIPS if p.name == "fair1_zombie_walk.bvh")
+    data = read_bvh(path)
+    assert select_joint_map(data).joints["chest"] == "LeftShoulder+RightShoulder"
+    motion = data.motion.copy()
+    cols = data.channel_columns()
+    for collar in ("LeftShoulder", "RightShoulder"):
+        motion[:, cols[data.index(collar)]] = 0.0
+    still = BvhData(data.names, data.parents, data.offsets, data.channels, motion,
+                    data.frame_time, data.end_sites, data.declared_frames, data.source)
+    joint_map = select_joint_map(still)
+    assert joint_map.name == "Meta fair1 (Z-up)" and joint_map.joints["chest"] == "Spine3"
 
 
 def test_units_per_convention():
