@@ -22,6 +22,7 @@ far from 1; ``velocity_gain`` is a fraction and is searched linearly):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from dataclasses import dataclass
@@ -38,12 +39,11 @@ FLIP_PENALTY_MM = 200.0
 """Score added per unit of flip rate: 1 % of frames flipped costs 2 mm."""
 
 PAPER_PARAMETERS: tuple[str, ...] = (
-    "w_orientation", "w_length", "w_3d", "w_z", "w_leaf", "w_depth_trend")
-"""Weights the paper's DF uses; ``w_position`` stays 1 as the unit of the others."""
+    "w_orientation", "w_length", "w_3d", "w_z", "w_leaf", "w_depth_trend", "w_refine_prior")
+"""Weights the paper's DF (and the filter's re-solve) uses; ``w_position`` stays 1 as
+the unit of the others."""
 
-MTP_PLUS_PARAMETERS: tuple[str, ...] = PAPER_PARAMETERS + (
-    "w_lookahead", "velocity_gain", "w_refine_prior")
-"""The weights "mtp+" adds (see :class:`recon.mtp.weights.Weights`)."""
+FIXED_PARAMETERS: tuple[str, ...] = ("w_position",)
 
 LINEAR_BOUNDS: dict[str, tuple[float, float]] = {"velocity_gain": (0.0, 1.2)}
 """Parameters searched linearly within bounds; all others in log space."""
@@ -90,12 +90,18 @@ class Trial:
 
 
 def parameters_for(mode: str) -> tuple[str, ...]:
-    """Return the weight names that influence ``mode`` ("independent" uses the 2D terms)."""
+    """Return the weight names searched for ``mode``.
+
+    "mtp+" searches every field of :class:`recon.mtp.weights.Weights` but
+    ``w_position`` (the unit); "mtp" the paper's; "independent" the 2D terms.
+    """
     if mode == "mtp+":
-        return MTP_PLUS_PARAMETERS
+        from .mtp.weights import Weights
+        return tuple(f.name for f in dataclasses.fields(Weights)
+                     if f.name not in FIXED_PARAMETERS)
     if mode == "mtp":
         return PAPER_PARAMETERS
-    return ("w_orientation", "w_length")
+    return ("w_orientation", "w_length", "w_refine_prior")
 
 
 def random_conditions(rng: np.random.Generator, fps: float = 20.0) -> EvalConditions:
