@@ -136,6 +136,7 @@ class MainWindow(QMainWindow):
             return False
         remember_last_project(project_path, self.config_dir)
         self.tabs.setCurrentIndex(self._first_useful_tab())
+        self._on_tab_changed(self.tabs.currentIndex())  # even if the tab stayed the same
         return True
 
     def _ask_open_video(self) -> None:
