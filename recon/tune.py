@@ -195,6 +195,35 @@ def _coordinate_deltas(steps: np.ndarray) -> Iterator[tuple[int, int, np.ndarray
         sweep += 1
 
 
+def _stopped(cancel: threading.Event | None) -> bool:
+    return cancel is not None and cancel.is_set()
+
+
+def _coordinate_phase(attempt, best: dict, steps: np.ndarray, first_index: int, last_index: int,
+                      cancel: threading.Event | None) -> Iterator[Trial]:
+    """Yield coordinate-refinement trials ``first_index..last_index``.
+
+    A step that helped is kept (and its opposite skipped); after a whole sweep
+    without improvement the steps halve.
+    """
+    scale, improved_in_sweep, skip, current_sweep = 1.0, False, None, 0
+    index = first_index
+    for sweep, i, delta in _coordinate_deltas(steps):
+        if index > last_index or _stopped(cancel):
+            return
+        if sweep != current_sweep:
+            scale = scale if improved_in_sweep else scale / 2.0
+            improved_in_sweep, current_sweep = False, sweep
+        if skip == i:
+            skip = None
+            continue
+        trial, improved = attempt(index, "coordinate", best["x"] + scale * delta)
+        index += 1
+        if improved:
+            improved_in_sweep, skip = True, (i if delta[i] > 0 else None)
+        yield trial
+
+
 def iter_tune(cases: Sequence[Case], start, *, mode: str = "mtp+", trials: int = 30,
               seed: int = 0, cancel: threading.Event | None = None) -> Iterator[Trial]:
     """Yield every :class:`Trial`, the starting weights first, searching to lower the score.
@@ -215,7 +244,7 @@ def iter_tune(cases: Sequence[Case], start, *, mode: str = "mtp+", trials: int =
     steps = _steps(names)
     best = {"x": _encode(start, names), "score": math.inf}
 
-    def attempt(index: int, phase: str, x: np.ndarray) -> Trial:
+    def attempt(index: int, phase: str, x: np.ndarray) -> tuple[Trial, bool]:
         weights = start if phase == "start" else _decode(x, start, names)
         score, mpjpe, flip = score_weights(cases, weights, mode, cancel)
         improved = score < best["score"]
@@ -223,32 +252,13 @@ def iter_tune(cases: Sequence[Case], start, *, mode: str = "mtp+", trials: int =
             best.update(x=_encode(weights, names), score=score)
         return Trial(index, phase, weights, score, mpjpe, flip, best["score"]), improved
 
-    trial, _ = attempt(0, "start", best["x"])
-    yield trial
+    yield attempt(0, "start", best["x"])[0]
     n_random = trials // 2
     for index in range(1, n_random + 1):
-        if cancel is not None and cancel.is_set():
+        if _stopped(cancel):
             return
-        trial, _ = attempt(index, "random", best["x"] + rng.normal(size=len(names)) * steps)
-        yield trial
-    # Coordinate refinement: a step that helped is kept (and its opposite skipped);
-    # after a whole sweep without improvement the steps halve.
-    scale, improved_in_sweep, skip, current_sweep = 1.0, False, None, 0
-    index = n_random + 1
-    for sweep, i, delta in _coordinate_deltas(steps):
-        if index > trials or (cancel is not None and cancel.is_set()):
-            return
-        if sweep != current_sweep:
-            scale = scale if improved_in_sweep else scale / 2.0
-            improved_in_sweep, current_sweep = False, sweep
-        if skip == i:
-            skip = None
-            continue
-        trial, improved = attempt(index, "coordinate", best["x"] + scale * delta)
-        index += 1
-        if improved:
-            improved_in_sweep, skip = True, (i if delta[i] > 0 else None)
-        yield trial
+        yield attempt(index, "random", best["x"] + rng.normal(size=len(names)) * steps)[0]
+    yield from _coordinate_phase(attempt, best, steps, n_random + 1, trials, cancel)
 
 
 def best_trial(trials: Sequence[Trial]) -> Trial:
