@@ -343,3 +343,20 @@ def test_arrow_keys_on_the_video_step_frames(qtbot):
     qtbot.keyClick(view.graphics, Qt.Key.Key_Left)
     qtbot.keyClick(view.graphics, Qt.Key.Key_End)
     assert asked == [1, 2, 1, 9]
+
+
+def test_pose_undo_takes_back_a_burst_of_changes_as_one_step(qtbot, workspace, model, monkeypatch):
+    clock = iter([0.0, 0.1, 0.2, 5.0, 5.1, 20.0])
+    monkeypatch.setattr("app.gui.views.pose_panel.time.monotonic", lambda: next(clock))
+    panel = PosePanel(workspace)
+    qtbot.addWidget(panel)
+    knee = JOINT_INDEX["l_knee"]
+    panel.select_joint(knee)
+    for value in (10, 20, 30):  # one slider movement: 0.0 .. 0.2 s
+        panel.sliders[0].setValue(value)
+    panel.sliders[0].setValue(90)  # a later, separate change
+    panel.undo()
+    assert model.project.pose.euler_deg[knee, 0] == pytest.approx(30)
+    panel.undo()
+    assert model.project.pose.euler_deg[knee, 0] == pytest.approx(0)
+    assert not panel.undo_button.isEnabled()

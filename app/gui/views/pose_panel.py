@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from PySide6.QtCore import Qt, Signal
+from PySide6.QtGui import QKeySequence
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QGridLayout,
                                QGroupBox, QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout,
                                QWidget)
@@ -17,6 +20,9 @@ from ..workspace import Workspace
 from .orbit import OrbitPlot
 
 _AXES = ("x", "y", "z")
+UNDO_BURST_S = 0.6
+"""Changes closer together than this (a drag, a slider moving) undo as one step."""
+UNDO_DEPTH = 50
 
 
 class PosePanel(QWidget):
@@ -42,6 +48,11 @@ class PosePanel(QWidget):
         self.reset_button = QPushButton("T-pose")
         self.from_3d_button = QPushButton("From 3D positions...")
         self.write_button = QPushButton("Write pose file")
+        self.undo_button = QPushButton("Undo")
+        self.undo_button.setShortcut(QKeySequence.StandardKey.Undo)
+        self.undo_button.setEnabled(False)
+        self._undo: list[Pose] = []
+        self._last_change_s = float("-inf")
         self.status = QLabel()
         self.status.setWordWrap(True)
         # seen from the subject's left: front/back mistakes, invisible in the video, show here
@@ -84,7 +95,8 @@ class PosePanel(QWidget):
         form.addRow("Body height", self.height_spin)
         buttons = QGridLayout()
         for i, b in enumerate((self.place_button, self.fit_button, self.auto_button,
-                               self.from_3d_button, self.reset_button, self.write_button)):
+                               self.from_3d_button, self.reset_button, self.write_button,
+                               self.undo_button)):
             buttons.addWidget(b, i // 2, i % 2)
         help_text = QLabel("Frame 0 is posed. Drag a joint in the video to turn its parent, "
                            "or pick a joint and use the sliders. Drag the pelvis to move the "
@@ -115,6 +127,7 @@ class PosePanel(QWidget):
         self.reset_button.clicked.connect(self.reset)
         self.from_3d_button.clicked.connect(self._ask_3d_file)
         self.write_button.clicked.connect(self.write_pose_file)
+        self.undo_button.clicked.connect(self.undo)
 
     # --- the pose --------------------------------------------------------------------------
     @property
@@ -141,9 +154,28 @@ class PosePanel(QWidget):
         self.set_pose(pose)
 
     def set_pose(self, pose: Pose) -> None:
-        """Store ``pose`` in the project (autosaved) without echoing into this panel."""
+        """Store ``pose`` in the project (autosaved) without echoing into this panel.
+
+        The pose it replaces goes on the undo list, except within a burst of changes
+        (a drag, a slider moving), which undoes as one step.
+        """
+        now = time.monotonic()
+        if now - self._last_change_s > UNDO_BURST_S:
+            self._undo.append(self.pose())
+            del self._undo[:-UNDO_DEPTH]
+        self._last_change_s = now
+        self._store(pose)
+
+    def undo(self) -> None:
+        """Go back to the pose before the last change."""
+        if self._undo:
+            self._store(self._undo.pop())
+            self._last_change_s = float("-inf")
+
+    def _store(self, pose: Pose) -> None:
         with self.workspace.model.changed.blocked(self._on_model_changed):
             self.workspace.model.update(pose=pose)
+        self.undo_button.setEnabled(bool(self._undo))
         self._refresh_values()
 
     def select_joint(self, joint: int) -> None:
