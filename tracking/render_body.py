@@ -86,7 +86,9 @@ def capsules_for_pose(p: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float
     shoulder_mid = {s: 0.55 * p[s] + 0.45 * p[CHEST] for s in (L_SHOULDER, R_SHOULDER)}
     caps = [
         (p[L_HIP], p[R_HIP], 0.105, 0.105, TROUSERS),
-        (p[PELVIS], p[WAIST], 0.115, 0.11, SHIRT),
+        # Trousers up to a belt line between pelvis and waist, the shirt above.
+        (p[PELVIS], 0.5 * (p[PELVIS] + p[WAIST]), 0.115, 0.112, TROUSERS),
+        (0.5 * (p[PELVIS] + p[WAIST]), p[WAIST], 0.113, 0.11, SHIRT),
         (p[WAIST], p[CHEST], 0.11, 0.12, SHIRT),
         (p[CHEST], 0.5 * (p[CHEST] + p[NECK]), 0.12, 0.11, SHIRT),
         (shoulder_mid[L_SHOULDER], shoulder_mid[R_SHOULDER], 0.095, 0.095, SHIRT),
