@@ -237,26 +237,33 @@ class Pipeline:
         return pose_from_first_frame(first)
 
     def write_pose_file(self, path: str | os.PathLike, pose: Pose) -> str:
-        """Write the pose file the reconstructor reads (``--first-frame``); return its path."""
+        """Write the pose file the reconstructor reads (``--first-frame``); return its path.
+
+        The file keeps bone lengths, not bone directions: a skeleton measured from 3D
+        positions comes back from it with the default directions.
+        """
         from recon.mtp.init import write_pose_file
         write_pose_file(path, pose.skeleton, pose.root_position, pose.rotvecs())
         return os.fspath(path)
 
     # --- reconstruction --------------------------------------------------------------
-    def reconstruct_job(self, tracks_path: str, pose_path: str, focal_px: float | None,
+    def reconstruct_job(self, tracks_path: str, pose: Pose, focal_px: float | None,
                         mode: str | None, out_path: str | os.PathLike,
                         report_path: str | os.PathLike, **options) -> Job:
         """Return a job that reconstructs the motion and saves it (and the report).
 
-        ``options`` go to :func:`recon.reconstruct.reconstruct` (``filter_passes``,
-        ``cutoff_hz``); None values keep its defaults.
+        The first frame is ``pose`` itself, skeleton offsets included, so the
+        reconstruction starts from exactly what the operator sees (a pose file keeps
+        only bone lengths). ``options`` go to :func:`recon.reconstruct.reconstruct`
+        (``filter_passes``, ``cutoff_hz``); None values keep its defaults.
         """
         def job(cancel: threading.Event):
-            from recon.mtp.init import first_frame_from_pose_file
+            from recon.mtp.init import FirstFrame
             from recon.reconstruct import reconstruct
             tracks = read_tracks(tracks_path)
-            kwargs = {"first_frame": first_frame_from_pose_file(pose_path),
-                      "focal_px": focal_px}
+            first = FirstFrame(pose.skeleton, pose.root_position, pose.rotvecs(),
+                               source="pose set in the GUI")
+            kwargs = {"first_frame": first, "focal_px": focal_px}
             if mode:
                 kwargs["mode"] = mode
             kwargs.update({k: v for k, v in options.items() if v is not None})
@@ -302,14 +309,8 @@ def tracks_in_canonical_order(result) -> Tracks:
 
 
 def pose_from_first_frame(first) -> Pose:
-    """Return the GUI pose of a :class:`recon.mtp.init.FirstFrame`.
-
-    The skeleton keeps the bone lengths and takes the default bone directions,
-    because that is what a pose file stores and the reconstructor reads back.
-    """
-    from recon.mtp.init import skeleton_from_bone_lengths
-    skeleton = skeleton_from_bone_lengths(first.skeleton.bone_lengths)
-    return pose_from_rotvecs(skeleton.offsets, first.root, first.rotations)
+    """Return the GUI pose of a :class:`recon.mtp.init.FirstFrame` (its skeleton as it is)."""
+    return pose_from_rotvecs(first.skeleton.offsets, first.root, first.rotations)
 
 
 def review_from_reconstruction(rec) -> ReviewData:

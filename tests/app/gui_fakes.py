@@ -99,7 +99,7 @@ class FakePipeline(Pipeline):
         Path(path).write_text(json.dumps(pose.to_dict()))
         return str(path)
 
-    def reconstruct_job(self, tracks_path, pose_path, focal_px, mode, out_path, report_path,
+    def reconstruct_job(self, tracks_path, pose, focal_px, mode, out_path, report_path,
                         **options):
         def job(cancel: threading.Event):
             self.calls.append("reconstruct")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.gui.pipeline import Pipeline, ReviewData, pose_from_first_frame
-from app.gui.posing import default_pose
+from app.gui.posing import Pose, default_pose
 from recon.bvh import read_bvh
 from recon.camera import Camera
 from recon.mtp.init import first_frame_from_pose_file
@@ -68,8 +68,8 @@ def test_reconstruction_job_recovers_a_known_motion_and_exports_it(tmp_path):
     write_tracks(tmp_path / "tracks.csv", tracks)
     pipeline = Pipeline()
     pipeline.write_pose_file(tmp_path / "pose.json", poses[0])
-    job = pipeline.reconstruct_job(str(tmp_path / "tracks.csv"), str(tmp_path / "pose.json"),
-                                   None, None, tmp_path / "rec.npz", tmp_path / "report.json",
+    job = pipeline.reconstruct_job(str(tmp_path / "tracks.csv"), poses[0], None, None,
+                                   tmp_path / "rec.npz", tmp_path / "report.json",
                                    filter_passes=1, cutoff_hz=None)
     review, steps = run_job(job)
     assert steps and steps[-1].done == steps[-1].total
@@ -92,8 +92,8 @@ def test_cancelled_reconstruction_returns_nothing(tmp_path):
     write_tracks(tmp_path / "tracks.csv",
                  Tracks(CAMERA.project(truth), np.ones((40, 17)), 640, 480, 20.0))
     Pipeline().write_pose_file(tmp_path / "pose.json", poses[0])
-    job = Pipeline().reconstruct_job(str(tmp_path / "tracks.csv"), str(tmp_path / "pose.json"),
-                                     None, None, tmp_path / "rec.npz", tmp_path / "report.json")
+    job = Pipeline().reconstruct_job(str(tmp_path / "tracks.csv"), poses[0], None, None,
+                                     tmp_path / "rec.npz", tmp_path / "report.json")
     assert cancel_after_first_step(job) is None and not (tmp_path / "rec.npz").exists()
 
 
@@ -154,5 +154,19 @@ def test_first_frame_from_a_truth_file_lands_on_the_labels(tmp_path):
     (tmp_path / "truth.json").write_text(json.dumps(truth))
     labels = CAMERA.project(pose.positions())
     got = Pipeline().pose_from_3d(tmp_path / "truth.json", labels, CAMERA)
-    assert np.linalg.norm(got.projected(CAMERA) - labels, axis=1).mean() < 2.0
-    assert np.linalg.norm(got.positions() - pose.positions(), axis=1).mean() < 0.03
+    assert np.linalg.norm(got.projected(CAMERA) - labels, axis=1).mean() < 0.5
+    assert np.linalg.norm(got.positions() - pose.positions(), axis=1).mean() < 0.005
+
+
+def test_reconstruction_starts_from_the_exact_pose_even_with_measured_bone_directions(tmp_path):
+    rng = np.random.default_rng(5)
+    poses = walking_poses(6)
+    bent = poses[0].offsets + rng.normal(0, 0.02, (17, 3))  # not the default directions
+    poses = [Pose(bent, p.root_position, p.euler_deg) for p in poses]
+    truth = np.array([p.positions() for p in poses])
+    write_tracks(tmp_path / "tracks.csv",
+                 Tracks(CAMERA.project(truth), np.ones((6, 17)), 640, 480, 20.0))
+    review, _ = run_job(Pipeline().reconstruct_job(
+        str(tmp_path / "tracks.csv"), poses[0], None, None, tmp_path / "rec.npz",
+        tmp_path / "report.json"))
+    assert np.linalg.norm(review.positions_camera[0] - truth[0], axis=1).max() < 0.005

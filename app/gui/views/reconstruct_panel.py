@@ -89,7 +89,7 @@ class ReconstructPanel(QWidget):
         self.workspace.model.update(pose_path=str(pose_path))
         self._pose_at_last_run = project.pose.to_dict()
         job = self.workspace.pipeline.reconstruct_job(
-            project.tracks_path, str(pose_path), project.focal_px, project.mode,
+            project.tracks_path, project.pose, project.focal_px, project.mode,
             folder / "reconstruction.npz", folder / "report.json",
             filter_passes=project.filter_passes, cutoff_hz=project.cutoff_hz)
         self.workspace.runner.run(job, self.controls, self._on_result, "Reconstruction")
