@@ -38,7 +38,9 @@ class Blobs:
     ----------
     centroids : ndarray, shape (N, 2), pixels, x right, y down (full-frame coordinates)
     areas : ndarray, shape (N,), pixels inside the thresholded blob
-    outlines : tuple of N ndarrays (M_i, 2), the boundary pixels of each blob (full frame)
+    outlines : tuple of N (points (M_i, 2), (dx, dy)): the boundary pixels of each blob,
+        to be shifted by (dx, dy) into full-frame pixels (see :meth:`outline`); kept apart
+        because only partly hidden labels need them
     """
 
     centroids: np.ndarray
@@ -47,6 +49,11 @@ class Blobs:
 
     def __len__(self) -> int:
         return len(self.areas)
+
+    def outline(self, k: int) -> np.ndarray:
+        """Return the boundary pixels (M, 2) of blob ``k``, full-frame pixels."""
+        points, offset = self.outlines[k]
+        return points + offset
 
     @staticmethod
     def empty() -> Blobs:
@@ -138,6 +145,8 @@ class LabelDetector:
                             for r in ranges]
         # Saturation below half the lowest threshold is background: it weighs nothing.
         self._rim_floor = min(r.s_low for r in ranges) // 2
+        self._hue_centres = [((r.h_low + ((r.h_high - r.h_low) % 180) / 2) % 180)
+                             for r in ranges]
 
     def label_image(self, hsv: np.ndarray) -> np.ndarray:
         """Return (H, W) uint8: 1 + the label index whose range holds each pixel, 0 for none."""
@@ -183,7 +192,7 @@ class LabelDetector:
                      weights[sy0:sy1, sx0:sx1])
             for label, cx, cy, area, outline in self._measure(patch):
                 found[label].append((cx + sx0 + x0, cy + sy0 + y0, area, at_border,
-                                     outline + (sx0 + x0, sy0 + y0)))
+                                     (outline, (x0, y0))))
         blobs = [Blobs(np.array([b[:2] for b in f], float).reshape(-1, 2),
                        np.array([b[2] for b in f], float), tuple(b[4] for b in f))
                  for f in found]
@@ -205,35 +214,57 @@ class LabelDetector:
                 # Grow the blob by one pixel so that the soft rim a codec leaves counts
                 # too, by its saturation.
                 grown = cv2.dilate(filled, _KERNEL)
-                outline = contour.reshape(-1, 2) - (x0, y0)
-                yield (int(low) - 1, *_weighted_centroid(weights, grown), float(area), outline)
+                yield (int(low) - 1, *_weighted_centroid(weights, grown), float(area),
+                       contour.reshape(-1, 2))
             return
         measured = [m for value in range(int(low), int(high) + 1)
                     for m in self._measure_label(hsv, ids, weights, filled, value)]
-        # Where two colours meet, the blend of their edges can take a third hue: a thin
-        # fringe, far smaller than the labels it lies between, is not a label.
+        # Where two colours meet, the blend of their edges can take a third hue: a piece
+        # far smaller than the largest label of the contour, or one lying between two
+        # labels whose hues enclose its own, is such a fringe, not a label.
         largest = max((m[3] for m in measured), default=0.0)
-        yield from (m for m in measured if m[3] >= FRINGE_SHARE * largest)
+        for label, x, y, area, outline, touching in measured:
+            if area >= FRINGE_SHARE * largest and not self._is_blend(label, touching):
+                yield label, x, y, area, outline + (x0, y0)
+
+    def _is_blend(self, label: int, touching: set[int]) -> bool:
+        """True when ``label``'s hue lies between the hues of two labels it touches."""
+        hue = self._hue_centres[label]
+        others = sorted(touching - {label})
+        for i, a in enumerate(others):
+            for b in others[i + 1:]:
+                ha, hb = self._hue_centres[a], self._hue_centres[b]
+                span = (hb - ha) % 180
+                if span > 90:  # the short way round goes from b to a
+                    ha, span = hb, 180 - span
+                if 0 < (hue - ha) % 180 < span:
+                    return True
+        return False
 
     def _measure_label(self, hsv: np.ndarray, ids: np.ndarray, weights: np.ndarray,
                        filled: np.ndarray, value: int):
-        """Yield (label, x, y, area, outline) of label ``value - 1`` in a contour of several colours."""
+        """Yield (label, x, y, area, outline, touching labels) for each piece of label
+        ``value - 1`` in a contour of several colours (patch pixels)."""
         label = value - 1
         own = cv2.compare(ids, value, cv2.CMP_EQ)
         mask = cv2.bitwise_and(own, filled)
         bounds = self._own_bounds[label]
         if bounds is not None:
             mask = cv2.bitwise_and(mask, cv2.inRange(hsv, *bounds))
-        area = cv2.countNonZero(mask)
-        if area < self.min_area:
-            return
         # The rim grows into background only, never into a touching label of another colour.
         rim_ok = cv2.bitwise_or(own, cv2.compare(ids, 0, cv2.CMP_EQ))
-        grown = cv2.bitwise_and(cv2.dilate(mask, _KERNEL), rim_ok)
-        # The contour was drawn round all colours together: outline this one alone.
-        outlines, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        outline = max(outlines, key=len).reshape(-1, 2)
-        yield (label, *_weighted_centroid(weights, grown), float(area), outline)
+        pieces, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        for piece in pieces:
+            region = cv2.drawContours(np.zeros_like(mask), [piece], -1, 255, -1)
+            region = cv2.bitwise_and(region, mask)
+            area = cv2.countNonZero(region)
+            if area < self.min_area:
+                continue
+            ring = cv2.dilate(region, _KERNEL)
+            touching = {int(v) - 1 for v in np.unique(ids[(ring > 0) & (filled > 0)]) if v}
+            grown = cv2.bitwise_and(ring, rim_ok)
+            yield (label, *_weighted_centroid(weights, grown), float(area),
+                   piece.reshape(-1, 2), touching)
 
 
 def _weighted_centroid(weights: np.ndarray, mask: np.ndarray) -> tuple[float, float]:

@@ -286,7 +286,7 @@ class FrameTracker:
             found.points[j] = np.nan  # too little shows to place it; the gap filler will
             found.flags[j] = TrackFlag.PARTIAL
             return
-        outline = np.concatenate([blobs.outlines[k] for k in parts])
+        outline = np.concatenate([blobs.outline(k) for k in parts])
         found.points[j] = fit_disc_centre(outline, radius - 0.5, predicted[j])
         found.flags[j] |= np.uint8(TrackFlag.PARTIAL)
 

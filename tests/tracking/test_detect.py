@@ -80,7 +80,7 @@ def test_a_half_hidden_label_is_placed_by_its_visible_edge():
     part = DETECTOR.detect(frame)[0][label_index("cyan")]
     assert nearest_error(part, centre) > 1.5  # the visible part's centroid is off ...
     radius = np.sqrt(full.areas[0] / np.pi) - 0.5
-    fitted = fit_disc_centre(part.outlines[0], radius, prior=centre + [1.5, -1.0])
+    fitted = fit_disc_centre(part.outline(0), radius, prior=centre + [1.5, -1.0])
     assert np.linalg.norm(fitted - centre) < 0.7  # ... the circle through its edge is not
 
 
