@@ -137,3 +137,19 @@ def test_closing_during_tracking_stops_it_and_saves(qtbot, tmp_path, config):
     window.close()
     assert time.monotonic() - start < 2.0
     assert read_project(tmp_path / "clip.monocap.json").tracks_path is None
+
+
+def test_monocap_gui_opens_the_video_and_returns_when_the_app_quits(tmp_path, config):
+    # In its own process: quitting the application would end the event loops of this one.
+    import os
+    import subprocess
+    import sys
+    video = write_video(tmp_path / "clip.mp4")
+    code = ("import sys; from PySide6.QtCore import QTimer; from PySide6.QtWidgets import "
+            "QApplication; from app.cli import main; app = QApplication(['monocap']); "
+            "QTimer.singleShot(500, app.quit); sys.exit(main(['gui', sys.argv[1]]))")
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    done = subprocess.run([sys.executable, "-c", code, str(video)], env=env, timeout=60,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert read_project(tmp_path / "clip.monocap.json").video_path == str(video.resolve())
