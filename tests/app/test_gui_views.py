@@ -112,6 +112,7 @@ def test_track_panel_runs_the_job_and_the_project_gets_the_tracks(qtbot, workspa
         assert not panel.controls.start_button.isEnabled()  # the GUI keeps running meanwhile
     assert model.project.tracks_path.endswith("tracks.csv")
     assert workspace.tracks.n_frames == 12 and "100.0 % of labels detected" in panel.summary.text()
+    assert panel.table.item(JOINT_INDEX["r_knee"], 0).text() == "100.0"
     qtbot.waitUntil(lambda: panel.controls.start_button.isEnabled(), timeout=2000)
 
 
@@ -360,3 +361,18 @@ def test_pose_undo_takes_back_a_burst_of_changes_as_one_step(qtbot, workspace, m
     panel.undo()
     assert model.project.pose.euler_deg[knee, 0] == pytest.approx(0)
     assert not panel.undo_button.isEnabled()
+
+
+def test_track_panel_shows_each_joints_share_of_detected_filled_and_missing(qtbot, workspace,
+                                                                            model, tmp_path):
+    from recon.tracks import Tracks
+    base = tracks_of_pose(default_pose(), workspace.camera)
+    conf = np.ones((12, 17))
+    conf[:6, JOINT_INDEX["l_wrist"]] = 0.0     # half the frames missing
+    conf[6:9, JOINT_INDEX["l_wrist"]] = 0.5    # a quarter filled
+    write_tracks(tmp_path / "t.csv", Tracks(base.points, conf, 640, 480, 20.0))
+    panel = TrackPanel(workspace)
+    qtbot.addWidget(panel)
+    model.update(tracks_path=str(tmp_path / "t.csv"))
+    row = JOINT_INDEX["l_wrist"]
+    assert [panel.table.item(row, c).text() for c in range(3)] == ["25.0", "25.0", "50.0"]

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from PySide6.QtWidgets import QFormLayout, QLabel, QSpinBox, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (QFormLayout, QHeaderView, QLabel, QSpinBox, QTableWidget,
+                               QTableWidgetItem, QVBoxLayout, QWidget)
+
+from recon.skeleton import JOINTS
 
 from ..workspace import Workspace
 from .common import TaskControls
@@ -22,13 +25,19 @@ class TrackPanel(QWidget):
         self.controls = TaskControls("Track")
         self.summary = QLabel()
         self.summary.setWordWrap(True)
+        # per joint: which label is hard to see, so the operator knows what to fix
+        self.table = QTableWidget(len(JOINTS), 3)
+        self.table.setHorizontalHeaderLabels(["detected %", "filled %", "missing %"])
+        self.table.setVerticalHeaderLabels(list(JOINTS))
+        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
+        self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         form = QFormLayout()
         form.addRow("Fill gaps up to", self.max_gap)
         layout = QVBoxLayout(self)
         layout.addLayout(form)
         layout.addWidget(self.controls)
         layout.addWidget(self.summary)
-        layout.addStretch(1)
+        layout.addWidget(self.table, 1)
         self.controls.start_clicked.connect(self.start)
         workspace.tracks_changed.connect(self._refresh)
         workspace.runner.busy_changed.connect(
@@ -54,9 +63,16 @@ class TrackPanel(QWidget):
 
     def _refresh(self) -> None:
         tracks = self.workspace.tracks
+        self.table.setVisible(tracks is not None)
         if tracks is None:
             self.summary.setText("No tracks yet.")
             return
+        per_joint = np.stack([tracks.confidence >= 1,
+                              (tracks.confidence > 0) & (tracks.confidence < 1),
+                              tracks.confidence == 0]).mean(axis=1).T * 100  # (17, 3)
+        for row, shares in enumerate(per_joint):
+            for col, share in enumerate(shares):
+                self.table.setItem(row, col, QTableWidgetItem(f"{share:.1f}"))
         detected = float(np.mean(tracks.confidence >= 1)) * 100
         filled = float(np.mean((tracks.confidence > 0) & (tracks.confidence < 1))) * 100
         self.summary.setText(f"{tracks.n_frames} frames at {tracks.fps:g} fps: "
