@@ -51,6 +51,16 @@ class PosePanel(QWidget):
         self.undo_button = QPushButton("Undo")
         self.undo_button.setShortcut(QKeySequence.StandardKey.Undo)
         self.undo_button.setEnabled(False)
+        tips = {self.place_button: "Move the body (depth and position) onto the labels of frame 0",
+                self.fit_button: "Turn every joint so that the skeleton covers the labels",
+                self.auto_button: "Solve the first frame from the labels, as --auto-init does",
+                self.from_3d_button: "Read 3D joint positions of frame 0 (camera coordinates) "
+                                     "from a JSON file or a truth file",
+                self.reset_button: "Back to a T-pose facing the camera",
+                self.write_button: "Write pose.json for `monocap reconstruct --first-frame`",
+                self.undo_button: "Take back the last change (Ctrl+Z)"}
+        for button, tip in tips.items():
+            button.setToolTip(tip)
         self._undo: list[Pose] = []
         self._last_change_s = float("-inf")
         self.status = QLabel()
