@@ -71,8 +71,12 @@ def _body_frame(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return up, _unit(np.cross(left, up))
 
 
-def capsules_for_pose(p: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float, float, int]]:
-    """Return the figure's capsules (start (3,), end (3,), r_start, r_end, material).
+Capsule = tuple[np.ndarray, np.ndarray, float, float, int]
+"""A tapered capsule: start (3,), end (3,), radius at the start, at the end (metres), material."""
+
+
+def capsules_for_pose(p: np.ndarray) -> list[Capsule]:
+    """Return the figure's capsules for one pose.
 
     Parameters
     ----------
@@ -81,30 +85,44 @@ def capsules_for_pose(p: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float
         about 1.7 m tall); they do not scale with the skeleton.
     """
     up, forward = _body_frame(p)
-    head_axis = _unit(p[HEAD] - p[NECK])
-    neck_len = float(np.linalg.norm(p[HEAD] - p[NECK]))
+    return _torso_capsules(p) + _head_capsules(p, forward) + _limb_capsules(p, forward)
+
+
+def _torso_capsules(p: np.ndarray) -> list[Capsule]:
+    """Hip block, belly, chest, shoulder girdle and flanks."""
     shoulder_mid = {s: 0.55 * p[s] + 0.45 * p[CHEST] for s in (L_SHOULDER, R_SHOULDER)}
+    belt = 0.5 * (p[PELVIS] + p[WAIST])
     caps = [
         (p[L_HIP], p[R_HIP], 0.105, 0.105, TROUSERS),
         # Trousers up to a belt line between pelvis and waist, the shirt above.
-        (p[PELVIS], 0.5 * (p[PELVIS] + p[WAIST]), 0.115, 0.112, TROUSERS),
-        (0.5 * (p[PELVIS] + p[WAIST]), p[WAIST], 0.113, 0.11, SHIRT),
+        (p[PELVIS], belt, 0.115, 0.112, TROUSERS),
+        (belt, p[WAIST], 0.113, 0.11, SHIRT),
         (p[WAIST], p[CHEST], 0.11, 0.12, SHIRT),
         (p[CHEST], 0.5 * (p[CHEST] + p[NECK]), 0.12, 0.11, SHIRT),
         (shoulder_mid[L_SHOULDER], shoulder_mid[R_SHOULDER], 0.095, 0.095, SHIRT),
-        (shoulder_mid[L_SHOULDER], 0.3 * p[L_HIP] + 0.7 * p[WAIST], 0.085, 0.09, SHIRT),
-        (shoulder_mid[R_SHOULDER], 0.3 * p[R_HIP] + 0.7 * p[WAIST], 0.085, 0.09, SHIRT),
-        (shoulder_mid[L_SHOULDER], p[L_SHOULDER], 0.08, 0.058, SHIRT),
-        (shoulder_mid[R_SHOULDER], p[R_SHOULDER], 0.08, 0.058, SHIRT),
-        (p[NECK] - 0.1 * neck_len * head_axis, p[NECK] + 0.45 * neck_len * head_axis,
-         0.055, 0.05, SKIN),
-        # The head: a spheroid-like capsule along the neck-head axis, face forward.
-        (p[HEAD] - 0.1 * neck_len * head_axis, p[HEAD] + 0.25 * neck_len * head_axis,
-         0.095, 0.09, SKIN),
-        # Hair: a cap over the back and top of the head, showing a hairline from the front.
-        (p[HEAD] + 0.3 * neck_len * head_axis - 0.012 * forward,
-         p[HEAD] - 0.05 * neck_len * head_axis - 0.04 * forward, 0.092, 0.075, HAIR),
     ]
+    for shoulder, hip in ((L_SHOULDER, L_HIP), (R_SHOULDER, R_HIP)):
+        caps += [(shoulder_mid[shoulder], 0.3 * p[hip] + 0.7 * p[WAIST], 0.085, 0.09, SHIRT),
+                 (shoulder_mid[shoulder], p[shoulder], 0.08, 0.058, SHIRT)]
+    return caps
+
+
+def _head_capsules(p: np.ndarray, forward: np.ndarray) -> list[Capsule]:
+    """Neck, head (a spheroid-like capsule along the neck-head axis) and hair."""
+    axis = _unit(p[HEAD] - p[NECK])
+    length = float(np.linalg.norm(p[HEAD] - p[NECK]))
+    return [
+        (p[NECK] - 0.1 * length * axis, p[NECK] + 0.45 * length * axis, 0.055, 0.05, SKIN),
+        (p[HEAD] - 0.1 * length * axis, p[HEAD] + 0.25 * length * axis, 0.095, 0.09, SKIN),
+        # Hair: a cap over the back and top of the head, a hairline from the front.
+        (p[HEAD] + 0.3 * length * axis - 0.012 * forward,
+         p[HEAD] - 0.05 * length * axis - 0.04 * forward, 0.092, 0.075, HAIR),
+    ]
+
+
+def _limb_capsules(p: np.ndarray, forward: np.ndarray) -> list[Capsule]:
+    """Arms with hands, legs with shoes pointing the way the body faces."""
+    caps = []
     for shoulder, elbow, wrist in ((L_SHOULDER, L_ELBOW, L_WRIST), (R_SHOULDER, R_ELBOW, R_WRIST)):
         hand_tip = p[wrist] + 0.55 * (p[wrist] - p[elbow])
         caps += [(p[shoulder], p[elbow], 0.056, 0.045, SHIRT),
