@@ -2,7 +2,10 @@
 
 ``reconstruct`` runs the per-frame MTP solve (:mod:`recon.mtp.sequence`), then
 ``filter_passes`` times: a zero-phase low-pass (:mod:`recon.mtp.filter`), the joint
-limits re-enforced and a short re-solve of every frame against its labels. The
+limits re-enforced and a short re-solve of every frame against its labels. Mode
+"mtp+" then refines the whole clip at once (:mod:`recon.mtp.positions`: labels,
+bone lengths and smoothness as soft constraints over all frames) and fits the
+skeleton's rotations to the result (:func:`recon.fit.motion_from_positions`). The
 reconstructor works in camera coordinates (it never sees the camera pose); the
 Motion is turned into a Y-up world by :func:`world_from_camera`.
 """
@@ -18,7 +21,9 @@ import numpy as np
 from .camera import CAMERA_FROM_UPRIGHT, Camera
 from .kinematics import matrices_from_rotvecs, rotvecs_from_matrices
 from .motion import Motion
+from .fit import motion_from_positions
 from .mtp.filter import default_cutoff, filter_motion
+from .mtp.positions import refine_positions
 from .mtp.init import FirstFrame
 from .mtp.report import build_report
 from .mtp.sequence import iter_reconstruct, refine_frame
@@ -113,6 +118,21 @@ def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights:
     return fits
 
 
+def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
+                 weights: Weights) -> list[FrameFit]:
+    """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`)."""
+    start = np.array([f.positions for f in fits])
+    refined = refine_positions(start, tracks.points, tracks.confidence, camera,
+                               first_frame.skeleton, w_smooth=weights.w_smooth,
+                               w_bone=weights.w_bone)
+    # No clipping to the joint limits here: the per-frame solve kept them, and real
+    # motion that the labels demand sometimes goes past them (clipping measured worse).
+    motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)
+    return [refine_frame(camera, first_frame.skeleton, weights, motion.root_positions[k],
+                         motion.local_rotations[k], tracks.points[k], tracks.confidence[k],
+                         steps=()) for k in range(len(fits))]
+
+
 def _filter_pass(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
                  weights: Weights, cutoff_hz: float, cancel, progress, done: int,
                  total_steps: int) -> list[FrameFit]:
@@ -162,6 +182,8 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     for p in range(filter_passes):
         fits = _filter_pass(fits, tracks, camera, first_frame, weights, cutoff, cancel,
                             progress, n * (p + 1), total_steps)
+    if mode == "mtp+" and weights.w_smooth > 0:
+        fits = _refine_clip(fits, tracks, camera, first_frame, weights)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions)
     motion = motion_in_world(first_frame.skeleton, np.array([f.root for f in fits]),

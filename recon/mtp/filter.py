@@ -15,8 +15,8 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
-from ..kinematics import euler_from_matrices, matrices_from_euler, rotvecs_from_matrices
-from ..skeleton import limits_array
+from ..kinematics import matrices_from_euler, matrices_from_rotvecs, rotvecs_from_matrices
+from .angles import clip_to_limits, euler_within_limits
 
 DEFAULT_CUTOFF_HZ = 5.0
 FILTER_ORDER = 2
@@ -68,12 +68,11 @@ def continuous_quaternions(rotvecs: np.ndarray) -> np.ndarray:
 
 def enforce_limits(rotvecs: np.ndarray) -> np.ndarray:
     """Return rotvecs (F, 17, 3) with every non-root joint's Euler angles clipped to its limits."""
-    limits = limits_array()
-    mats = Rotation.from_rotvec(rotvecs.reshape(-1, 3)).as_matrix().reshape(rotvecs.shape + (3,))
-    euler = euler_from_matrices(mats[:, 1:])
-    clipped = np.clip(euler, limits[1:, :, 0], limits[1:, :, 1])
+    rotvecs = np.array(rotvecs, dtype=float)
+    mats = matrices_from_rotvecs(rotvecs)
+    clipped = clip_to_limits(euler_within_limits(mats))
     out = rotvecs.copy()
-    out[:, 1:] = rotvecs_from_matrices(matrices_from_euler(clipped))
+    out[:, 1:] = rotvecs_from_matrices(matrices_from_euler(clipped[:, 1:]))
     return out
 
 

@@ -38,10 +38,11 @@ from scipy.optimize import least_squares
 
 from ..atomic import write_text_atomic
 from ..camera import Camera
-from ..kinematics import (euler_from_matrices, forward_kinematics, matrices_from_euler,
+from ..fit import motion_from_positions, skeleton_for_positions
+from ..kinematics import (forward_kinematics, matrices_from_euler,
                           matrices_from_rotvecs, rotvecs_from_matrices)
-from ..skeleton import (DOF_AXES, JOINT_INDEX, JOINTS, Skeleton, default_skeleton,
-                        limits_array, skeleton_from_positions)
+from .angles import euler_within_limits
+from ..skeleton import DOF_AXES, JOINT_INDEX, JOINTS, Skeleton, default_skeleton, limits_array
 
 POSE_SCHEMA_VERSION = 1
 COORDINATES_NOTE = ("camera: metres, x right, y down, z forward; local rotations relative "
@@ -217,7 +218,7 @@ def _unpack(params: np.ndarray) -> np.ndarray:
 
 
 def _pack(local: np.ndarray) -> np.ndarray:
-    euler = euler_from_matrices(local)
+    euler = euler_within_limits(local)
     inner = [np.clip(euler[j, a], _LIMITS[j, a, 0], _LIMITS[j, a, 1]) for j, a in _AXIS_SLOTS]
     return np.concatenate([rotvecs_from_matrices(local[0]), inner])
 
@@ -238,11 +239,13 @@ def _root_rotation_guess(skeleton: Skeleton, positions: np.ndarray) -> np.ndarra
     return u @ np.diag([1.0, 1.0, d]) @ vt
 
 
-def fit_posture(skeleton: Skeleton, positions: np.ndarray) -> np.ndarray:
+def fit_posture(skeleton: Skeleton, positions: np.ndarray,
+                guess: np.ndarray | None = None) -> np.ndarray:
     """Return local rotation vectors (17, 3) whose FK best matches ``positions`` (17, 3).
 
     A bounded least-squares fit within the joint limits, root at ``positions[0]``,
-    started twice (limbs straight and half bent) because a straight limb hides its twist.
+    started from ``guess`` (rotation vectors) and from limbs straight and half bent
+    (a straight limb hides its twist); the best fit wins.
     """
     target = np.asarray(positions, float)
     lo, hi = _bounds()
@@ -251,14 +254,17 @@ def fit_posture(skeleton: Skeleton, positions: np.ndarray) -> np.ndarray:
         pos = forward_kinematics(skeleton, target[:1], _unpack(params)[None])[0]
         return (pos - target).ravel()
 
-    best = None
+    starts = [] if guess is None else [_pack(matrices_from_rotvecs(guess))]
     for bend in (0.0, 50.0):
         local = matrices_from_euler(np.zeros((len(JOINTS), 3)))
         local[0] = _root_rotation_guess(skeleton, target)
         start = _pack(local)
         for k, (j, a) in enumerate(_AXIS_SLOTS):
             if JOINTS[j] in ("l_elbow", "r_elbow", "l_knee", "r_knee"):
-                start[3 + k] = np.clip(np.sign(_LIMITS[j, a].sum()) * bend, lo[3 + k], hi[3 + k])
+                start[3 + k] = np.sign(_LIMITS[j, a].sum()) * bend
+        starts.append(start)
+    best = None
+    for start in starts:
         fit = least_squares(residual, np.clip(start, lo, hi), bounds=(lo, hi), x_scale="jac")
         if best is None or fit.cost < best.cost:
             best = fit
@@ -294,8 +300,9 @@ def first_frame_from_3d(source, points_2d_frame0: np.ndarray, camera: Camera) ->
     if positions[0, 2] <= 0:
         raise FirstFrameError("3D positions put the pelvis behind the camera (z <= 0); "
                               "they must be camera coordinates (z forward, metres)")
-    skeleton = skeleton_from_positions(positions)
-    rotations = fit_posture(skeleton, positions)
+    skeleton = skeleton_for_positions(positions)
+    guess = motion_from_positions(positions, 20.0, skeleton).local_rotations[0]
+    rotations = fit_posture(skeleton, positions, guess)
     root = refit_root_to_labels(skeleton, positions[0], rotations, points_2d_frame0, camera)
     name = source if isinstance(source, (str, os.PathLike)) else "array"
     return FirstFrame(skeleton, root, rotations, source=f"3D positions ({name})")

@@ -9,11 +9,12 @@ from typing import Iterator
 import numpy as np
 
 from ..camera import Camera
-from ..kinematics import (euler_from_matrices, matrices_from_euler, matrices_from_rotvecs,
+from ..kinematics import (matrices_from_euler, matrices_from_rotvecs,
                           rotvecs_from_matrices)
 from ..skeleton import JOINTS, Skeleton, limits_array
+from .angles import euler_within_limits
 from .deviation import FrameData
-from .solve import (COARSE_STEPS, SECOND_PASS_STEPS, FrameFit, Pose, check_mode, fk_pose,
+from .solve import (COARSE_STEPS, FrameFit, Pose, check_mode, fk_pose,
                     frame_fit, solve_posture)
 from .translate import translate_pelvis
 from .weights import DEFAULT_WEIGHTS, Weights
@@ -73,7 +74,7 @@ def predict_pose(prev: Pose, prev2: Pose | None, gain: float, offsets: np.ndarra
 def first_pose(first_root: np.ndarray, first_rotations: np.ndarray, offsets: np.ndarray) -> Pose:
     """Return the Pose of frame 0 from a root (3,) and rotation vectors (17, 3)."""
     local = matrices_from_rotvecs(first_rotations)
-    return fk_pose(Pose(first_root.copy(), euler_from_matrices(local), local), offsets)
+    return fk_pose(Pose(first_root.copy(), euler_within_limits(local), local), offsets)
 
 
 class FrameSolver:
@@ -82,6 +83,7 @@ class FrameSolver:
     def __init__(self, camera: Camera, skeleton: Skeleton, weights: Weights, mode: str):
         self.camera, self.weights, self.mode = camera, weights, check_mode(mode)
         self.offsets = skeleton.offsets
+        self.skeleton = skeleton
         self.history: list[Pose] = []
         self.depths: list[float] = []
 
@@ -105,8 +107,6 @@ class FrameSolver:
         if n_seen < MIN_LABELS:
             return self._keep(pose, data, f"only {n_seen} labels seen; the posture follows the trend")
         terms, tdf, data = self._solve(pose, data, prev, COARSE_STEPS, plus)
-        if plus:
-            terms, tdf, data = self._solve(pose, data, prev, SECOND_PASS_STEPS, plus)
         if not np.all(np.isfinite(pose.positions)) or pose.root[2] <= 0:
             return self._keep(predict_pose(prev, None, 0.0, self.offsets), data,
                               "the solve diverged; the previous posture is kept")

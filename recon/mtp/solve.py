@@ -13,9 +13,11 @@ Modes, one code path:
   starts its search from the previous result, which is only a starting point.
 * ``"mtp"``: the paper: predictors against K-1 in the RCS, leaf deviation for
   shoulders and hips, depth trend after 3 frames (baseline b).
-* ``"mtp+"``: predictors and starting point from a damped constant-velocity trend,
-  grandchildren in every joint's DF, and a second pass (depth re-solved with the
-  new posture, then every joint again with finer steps).
+* ``"mtp+"``: the same per-frame solve, optionally with predictors and starting
+  point from a damped constant-velocity trend (``velocity_gain``) and grandchildren
+  in every joint's DF (``w_lookahead``); both default to 0 because they measured
+  worse on real clips. What "mtp+" adds is the whole-clip refinement after the frame
+  loop (:mod:`recon.reconstruct`, :mod:`recon.mtp.positions`).
 """
 
 from __future__ import annotations
@@ -34,7 +36,6 @@ from .weights import Weights
 
 MODES = ("independent", "mtp", "mtp+")
 COARSE_STEPS = (8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
-SECOND_PASS_STEPS = (1.0, 0.5, 0.25)
 _MOVES = np.array([(a, b, c) for a in (0, -1, 1) for b in (0, -1, 1) for c in (0, -1, 1)],
                   dtype=float)   # (27, 3), the no-move first so that ties keep the current value
 N_JOINTS = len(JOINTS)

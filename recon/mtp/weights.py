@@ -51,7 +51,9 @@ class Weights:
         with the child held at its predicted configuration
     velocity_gain : "mtp+": the predictors aim at X(K-1) + gain * (X(K-1) - X(K-2))
         instead of X(K-1) (0: the paper's K-1, 1: constant velocity)
-    w_refine_prior : "mtp+" final all-DOF refinement: pull towards the per-joint result
+    w_refine_prior : after filtering, the re-solve's pull towards the filtered pose
+    w_smooth : "mtp+" whole-clip refinement: joint accelerations against 1 px of label
+    w_bone : "mtp+" whole-clip refinement: bone lengths and rigid distances
     """
 
     w_orientation: float = 0.2
@@ -61,9 +63,11 @@ class Weights:
     w_z: float = 0.15
     w_leaf: float = 0.5
     w_depth_trend: float = 0.5
-    w_lookahead: float = 0.3
-    velocity_gain: float = 0.7
+    w_lookahead: float = 0.0
+    velocity_gain: float = 0.0
     w_refine_prior: float = 0.1
+    w_smooth: float = 0.3
+    w_bone: float = 10.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from recon.kinematics import euler_from_matrices, matrices_from_rotvecs
+from recon.kinematics import matrices_from_rotvecs
+from recon.mtp.angles import euler_within_limits
 from recon.mtp.filter import (FilterError, continuous_quaternions, default_cutoff,
                               enforce_limits, filter_motion, lowpass)
 from recon.skeleton import JOINT_INDEX, limits_array
@@ -46,7 +47,7 @@ def test_filter_fills_gaps_and_keeps_limits():
     root_bad[20:25] = 99.0
     root_f, rot_f = filter_motion(root_bad, rot, 20.0, 5.0, valid)
     assert np.abs(root_f - root).max() < 0.05
-    euler = euler_from_matrices(matrices_from_rotvecs(rot_f[:, knee]))
+    euler = euler_within_limits(matrices_from_rotvecs(rot_f))[:, knee]
     lim = limits_array()[knee]
     assert np.all(euler >= lim[:, 0] - 1e-6) and np.all(euler <= lim[:, 1] + 1e-6)
 

@@ -1,0 +1,162 @@
+"""Whole-clip refinement of joint positions ("mtp+"), soft constraints over all frames.
+
+Near the image plane 1 px of label noise moves a limb in depth by centimetres, and
+a hard per-frame decision can be wrong (READING.md, "Depth ambiguity, measured").
+Here the constraints act softly and together over the clip: the joint positions
+``X`` (F, 17, 3) of every frame minimise, by damped Gauss-Newton with a sparse
+Jacobian, the sum of squares of
+
+* the 2D residual, label minus projection, px (seen labels only);
+* ``w_bone`` times the error of each bone length and of each distance that the
+  rigid pelvis and chest keep (hips, waist; neck, shoulders), in px at the pelvis
+  depth;
+* ``w_smooth`` times each joint's acceleration (second difference), px;
+* a weak pull to the starting positions, which keeps unseen joints in place.
+
+All residuals are in pixels (metres times focal / pelvis depth), so the weights are
+dimensionless.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix, identity
+from scipy.sparse.linalg import spsolve
+
+from ..camera import Camera
+from ..skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, rest_positions
+
+N_J = len(JOINTS)
+PULL = 0.02
+
+
+def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """Return joint pairs (P, 2) whose distance the skeleton keeps, and the distances (P,)."""
+    pairs = [(PARENTS[j], j) for j in range(1, N_J)]
+    groups = (("pelvis", "waist", "l_hip", "r_hip"), ("chest", "neck", "l_shoulder", "r_shoulder"))
+    for group in groups:
+        idx = [JOINT_INDEX[n] for n in group]
+        pairs += [(a, b) for i, a in enumerate(idx) for b in idx[i + 1:]
+                  if (a, b) not in pairs and (b, a) not in pairs]
+    pairs = np.array(pairs)
+    rest = rest_positions(skeleton)
+    return pairs, np.linalg.norm(rest[pairs[:, 1]] - rest[pairs[:, 0]], axis=1)
+
+
+class _System:
+    """Residuals and sparse Jacobian of the position problem."""
+
+    def __init__(self, start, points, visible, camera, skeleton, w_smooth, w_bone):
+        self.n = start.shape[0]
+        self.f, self.c = camera.focal_px, np.array([camera.cx, camera.cy])
+        self.points, self.visible = points, visible
+        self.pairs, self.lengths = rigid_pairs(skeleton)
+        self.start = start
+        self.scale = self.f / max(float(np.median(start[:, 0, 2])), 0.1)
+        self.w_smooth, self.w_bone = w_smooth * self.scale, w_bone * self.scale
+        self.pull = PULL * self.scale
+
+    def var(self, frame, joint, axis):
+        return (frame * N_J + joint) * 3 + axis
+
+    def build(self, x: np.ndarray):
+        """Return residual vector r and Jacobian J (sparse) at positions x (F, 17, 3)."""
+        rows, cols, vals, res = [], [], [], []
+        offset = 0
+        # 2D reprojection
+        fr, jt = np.nonzero(self.visible)
+        p = x[fr, jt]
+        z = p[:, 2]
+        proj = self.f * p[:, :2] / z[:, None] + self.c
+        r = (proj - self.points[fr, jt]).ravel()
+        m = len(fr)
+        ru = offset + 2 * np.arange(m)
+        rv = ru + 1
+        for rr, axis in ((ru, 0), (rv, 1)):
+            rows += [rr, rr]
+            cols += [self.var(fr, jt, axis), self.var(fr, jt, 2)]
+            vals += [self.f / z, -self.f * p[:, axis] / z ** 2]
+        res.append(r)
+        offset += 2 * m
+        # rigid distances
+        a, b = self.pairs[:, 0], self.pairs[:, 1]
+        d = x[:, b] - x[:, a]                                  # (F, P, 3)
+        length = np.linalg.norm(d, axis=2)
+        unit = d / np.maximum(length[..., None], 1e-9)
+        res.append((self.w_bone * (length - self.lengths)).ravel())
+        npairs = len(a)
+        rr = offset + np.arange(self.n * npairs)
+        frames = np.repeat(np.arange(self.n), npairs)
+        aa, bb = np.tile(a, self.n), np.tile(b, self.n)
+        u = unit.reshape(-1, 3) * self.w_bone
+        for axis in range(3):
+            rows += [rr, rr]
+            cols += [self.var(frames, bb, axis), self.var(frames, aa, axis)]
+            vals += [u[:, axis], -u[:, axis]]
+        offset += self.n * npairs
+        # accelerations
+        if self.n >= 3:
+            acc = (x[2:] - 2 * x[1:-1] + x[:-2]) * self.w_smooth
+            res.append(acc.ravel())
+            k = np.arange(self.n - 2)
+            kk, jj, ax = np.meshgrid(k, np.arange(N_J), np.arange(3), indexing="ij")
+            rr = offset + np.arange(acc.size)
+            kk, jj, ax = kk.ravel(), jj.ravel(), ax.ravel()
+            for shift, coef in ((0, 1.0), (1, -2.0), (2, 1.0)):
+                rows.append(rr)
+                cols.append(self.var(kk + shift, jj, ax))
+                vals.append(np.full(rr.size, coef * self.w_smooth))
+            offset += acc.size
+        # pull to the start
+        res.append(((x - self.start) * self.pull).ravel())
+        rr = offset + np.arange(x.size)
+        rows.append(rr)
+        cols.append(np.arange(x.size))
+        vals.append(np.full(x.size, self.pull))
+        offset += x.size
+        jac = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(offset, x.size)).tocsr()
+        return np.concatenate(res), jac
+
+
+def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
+                     camera: Camera, skeleton: Skeleton, *, w_smooth: float = 1.0,
+                     w_bone: float = 10.0, iterations: int = 8) -> np.ndarray:
+    """Return joint positions (F, 17, 3) refined over the whole clip.
+
+    Parameters
+    ----------
+    start : ndarray (F, 17, 3), starting positions, camera coordinates, metres
+    points : ndarray (F, 17, 2), labels, px; NaN where missing
+    confidence : ndarray (F, 17), 0 where missing
+    camera : Camera, the reconstructor's camera (identity pose)
+    skeleton : Skeleton, its bone lengths and rigid pelvis and chest
+    w_smooth, w_bone : weights of accelerations and rigid distances against 1 px
+    iterations : Gauss-Newton steps
+    """
+    start = np.asarray(start, float)
+    visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
+    system = _System(start, np.nan_to_num(np.asarray(points, float)), visible, camera,
+                     skeleton, w_smooth, w_bone)
+    x = start.copy()
+    damping = 1e-4
+    r, jac = system.build(x)
+    cost = float(r @ r)
+    for _ in range(iterations):
+        normal = (jac.T @ jac).tocsc()
+        grad = jac.T @ r
+        diag = normal.diagonal()
+        for _attempt in range(4):
+            # Marquardt: damping scaled by the diagonal, so every variable is damped alike.
+            lhs = normal + identity(x.size, format="csc").multiply(damping * diag + 1e-9)
+            step = spsolve(lhs.tocsc(), -grad)
+            trial = x + step.reshape(x.shape)
+            trial[..., 2] = np.maximum(trial[..., 2], 0.05)
+            r_trial, jac_trial = system.build(trial)
+            trial_cost = float(r_trial @ r_trial)
+            if trial_cost < cost:
+                x, r, jac, cost = trial, r_trial, jac_trial, trial_cost
+                damping = max(damping * 0.3, 1e-7)
+                break
+            damping *= 10.0
+    return x
