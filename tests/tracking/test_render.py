@@ -11,6 +11,7 @@ from recon.camera import Camera, focal_from_fov, look_at, project_points
 from recon.kinematics import forward_kinematics
 from recon.skeleton import JOINT_INDEX, default_skeleton
 from tracking.render import RenderError, blur_subframes, iter_render_frames
+from tracking.markers import load_markers
 from tracking.render_accuracy import track_accuracy
 from tracking.render_video import RenderCancelled, VideoWriteError, check_video, write_video
 
@@ -193,3 +194,14 @@ def test_motion_blur_sub_frames_follow_the_speed():
     assert blur_subframes(still, 1, 0.5) == 1
     assert blur_subframes(moving, 1, 0.5) == 5
     assert blur_subframes(racing, 1, 0.5) == 9
+
+
+def test_figure_and_room_never_look_like_a_label():
+    camera, world = _camera(40.0), _poses(2, arms_down_deg=50.0)
+    up = camera.camera_from_world[:3, :3] @ [0.0, 1.0, 0.0]
+    grey = np.full((17, 3), 128)
+    frames = list(iter_render_frames(camera.camera_points_from_world(world), camera.focal_px,
+                                     camera.cx, camera.cy, grey, up_camera=up, seed=1))
+    hsv = cv2.cvtColor(frames[-1][0], cv2.COLOR_BGR2HSV)
+    for label in load_markers().labels:
+        assert not label.hsv.contains(hsv).any(), label.name
