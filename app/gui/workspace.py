@@ -16,7 +16,8 @@ from PySide6.QtCore import QObject, Signal
 from recon.camera import Camera
 from recon.tracks import Tracks, read_tracks
 
-from .pipeline import Pipeline, ReviewData, camera_for
+from .pipeline import Pipeline, camera_for
+from .results import ReviewData
 from .project import ProjectModel
 from .video import VideoFrames
 from .views.common import JobRunner

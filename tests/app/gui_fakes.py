@@ -9,7 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.gui.pipeline import Pipeline, Progress, ReviewData
+from app.gui.pipeline import Pipeline, Progress
+from app.gui.results import ReviewData
 from app.gui.posing import Pose, default_pose
 from recon.camera import Camera
 from recon.motion import Motion

@@ -5,7 +5,8 @@ import threading
 import numpy as np
 import pytest
 
-from app.gui.pipeline import Pipeline, ReviewData, pose_from_first_frame
+from app.gui.pipeline import Pipeline, pose_from_first_frame
+from app.gui.results import ReviewData
 from app.gui.posing import Pose, default_pose
 from recon.bvh import read_bvh
 from recon.camera import Camera

@@ -5,7 +5,8 @@ import threading
 import numpy as np
 import pytest
 
-from app.gui.pipeline import Progress, ReviewData, progress_from_callback
+from app.gui.pipeline import Progress, progress_from_callback
+from app.gui.results import ReviewData
 from app.gui.workers import Worker
 
 from .gui_fakes import generated_motion, review_of

@@ -7,7 +7,7 @@ import pyqtgraph as pg
 from PySide6.QtCore import Signal
 from PySide6.QtWidgets import QVBoxLayout, QWidget
 
-from ..pipeline import ReviewData
+from ..results import ReviewData
 
 
 class FramePlots(QWidget):
