@@ -103,7 +103,8 @@ def test_the_command_line_does_not_load_qt_until_the_gui_runs():
     import subprocess
     import sys
     code = ("import sys; from app.cli import build_parser; build_parser().parse_args(['gui']); "
-            "import app.gui.project, app.gui.pipeline, app.gui.posing; "
+            "import app.gui.project, app.gui.pipeline, app.gui.posing, app.gui.results, "
+            "app.gui.events, app.gui.video; "
             "print('PySide6' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
