@@ -105,7 +105,7 @@ def test_the_command_line_does_not_load_qt_until_the_gui_runs():
     code = ("import sys; from app.cli import build_parser; build_parser().parse_args(['gui']); "
             "import app.gui.project, app.gui.pipeline, app.gui.posing, app.gui.results, "
             "app.gui.events, app.gui.video; "
-            "print('PySide6' in sys.modules)")
+            "print(any(m in sys.modules for m in ('PySide6', 'pyqtgraph')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
