@@ -48,6 +48,10 @@ class FrameData:
     root: np.ndarray
     targets: np.ndarray | None
 
+    def __post_init__(self) -> None:
+        # Missing labels as 0: their terms have weight 0, and 0 keeps the sums finite.
+        object.__setattr__(self, "filled", np.nan_to_num(np.asarray(self.labels, float)))
+
     @property
     def px_per_m(self) -> float:
         """Pixels per metre at the pelvis depth."""
@@ -113,6 +117,44 @@ def deviation_terms(points: np.ndarray, joint_positions: np.ndarray, level: Leve
         terms["predictor_z"] = np.abs(rel[..., 2]) * data.px_per_m
     terms["leaf"] = terms["position"]
     return terms
+
+
+def combined_weights(pweights: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+    """Return (orientation, position + leaf, length, predictor_3d, predictor_z) weights (J, 1, P)."""
+    return tuple(w[:, None, :] for w in (
+        pweights["orientation"], pweights["position"] + pweights["leaf"], pweights["length"],
+        pweights["predictor_3d"], pweights["predictor_z"]))
+
+
+def fast_deviation(points: np.ndarray, joint_positions: np.ndarray, level: Level,
+                   data: FrameData, combined: tuple[np.ndarray, ...]) -> np.ndarray:
+    """Return the DF (J, N) of candidate points (J, N, P, 3): the search's inner loop.
+
+    The same sum as :func:`total_deviation` of :func:`deviation_terms`, without the
+    per-term bookkeeping, and skipping terms whose weights are all zero.
+    """
+    w_ori, w_pos, w_len, w_3d, w_z = combined
+    label = data.filled[np.maximum(level.point_joint, 0)][:, None]      # (J, 1, P, 2)
+    z = np.maximum(points[..., 2:3], 1e-6)
+    proj = points[..., :2] * (data.focal_px / z) + np.array([data.cx, data.cy])
+    diff = label - proj
+    total = (np.sqrt((diff ** 2).sum(-1)) * w_pos).sum(-1)
+    if w_ori.any() or w_len.any():
+        own = data.filled[level.joints][:, None, None, :]
+        own_proj = data.project(joint_positions)[:, None, None, :]
+        img = label - own
+        prj = proj - own_proj
+        img_len = np.sqrt((img ** 2).sum(-1))
+        prj_len = np.sqrt((prj ** 2).sum(-1))
+        cross = img[..., 0] * prj[..., 1] - img[..., 1] * prj[..., 0]
+        dot = (img * prj).sum(-1)
+        total = total + (np.abs(np.arctan2(cross, dot)) * img_len * w_ori
+                         + np.abs(img_len - prj_len) * w_len).sum(-1)
+    if data.targets is not None and (w_3d.any() or w_z.any()):
+        rel = points - data.root - data.targets[np.maximum(level.point_joint, 0)][:, None]
+        total = total + data.px_per_m * (np.sqrt((rel ** 2).sum(-1)) * w_3d
+                                         + np.abs(rel[..., 2]) * w_z).sum(-1)
+    return total
 
 
 def total_deviation(terms: dict[str, np.ndarray], weights: dict[str, np.ndarray]) -> np.ndarray:

@@ -28,8 +28,8 @@ import numpy as np
 
 from ..kinematics import matrices_from_euler, rotvecs_from_matrices
 from ..skeleton import JOINTS, PARENTS, Skeleton
-from .deviation import (TERM_NAMES, FrameData, deviation_terms, point_weights,
-                        term_breakdown, total_deviation)
+from .deviation import (TERM_NAMES, FrameData, combined_weights, deviation_terms,
+                        fast_deviation, point_weights, term_breakdown)
 from .topology import LEVELS, ROOT_LEVEL, Level
 from .translate import translate_pelvis
 from .weights import Weights
@@ -157,10 +157,11 @@ def solve_level(level: Level, pose: Pose, data: FrameData, pweights: dict, offse
     joints = level.joints
     rows = np.arange(len(joints))
     xj = pose.positions[joints]
+    combined = combined_weights(pweights)
     for step in steps:
         euler, local = _candidates(level, pose, step, free)
-        terms = deviation_terms(_level_points(level, pose, local, vectors), xj, level, data)
-        best = np.argmin(total_deviation(terms, pweights), axis=1)
+        cost = fast_deviation(_level_points(level, pose, local, vectors), xj, level, data, combined)
+        best = np.argmin(cost, axis=1)
         pose.euler[joints] = euler[rows, best]
         pose.local[joints] = local[rows, best]
     fk_pose(pose, offsets)
