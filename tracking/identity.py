@@ -111,12 +111,14 @@ def directed_bones(joints: tuple[str, ...]) -> np.ndarray:
 
 def assignment_costs(candidates: np.ndarray, candidate_label: np.ndarray,
                      joint_label: np.ndarray, predicted: np.ndarray, bone_length: np.ndarray,
-                     pairs: np.ndarray) -> np.ndarray:
+                     pairs: np.ndarray, bone_reach: np.ndarray | None = None,
+                     anchored: np.ndarray | None = None) -> np.ndarray:
     """Return the cost matrix (J, N) of giving each candidate blob to each joint.
 
     The cost is the distance from the joint's prediction plus ``BONE_WEIGHT`` times the
     mean change (px) of its bone lengths, measured to its neighbours' predictions. A blob
-    of another colour than the joint's costs 1e6 (never chosen within a gate).
+    of another colour than the joint's costs 1e6 (never chosen within a gate), and so does
+    a blob farther from an anchored neighbour than that bone can reach.
 
     Parameters
     ----------
@@ -126,6 +128,10 @@ def assignment_costs(candidates: np.ndarray, candidate_label: np.ndarray,
     predicted : ndarray, shape (J, 2), predicted positions, pixels
     bone_length : ndarray, shape (J, J), last 2D length of each bone (NaN: unknown)
     pairs : ndarray, shape (P, 2), from :func:`directed_bones`
+    bone_reach : ndarray, shape (J, J), the farthest (px) a joint can be from a neighbour
+        (NaN: unknown); None for no such limit
+    anchored : ndarray, shape (J,), bool: joints whose prediction is trusted enough to
+        limit their neighbours' reach (seen in the last frame)
     """
     dist = np.sqrt(((candidates[None, :, :] - predicted[:, None, :]) ** 2).sum(axis=2))
     known_length = bone_length[pairs[:, 0], pairs[:, 1]]
@@ -138,6 +144,13 @@ def assignment_costs(candidates: np.ndarray, candidate_label: np.ndarray,
         share[p[:, 0], np.arange(len(p))] = 1.0
         share /= np.maximum(share.sum(axis=1, keepdims=True), 1.0)
         dist = dist + BONE_WEIGHT * (share @ change)
+        if bone_reach is not None and anchored is not None:
+            reach = bone_reach[p[:, 0], p[:, 1]]
+            limit = np.isfinite(reach) & anchored[p[:, 1]]
+            too_far = lengths[limit] > reach[limit][:, None]
+            rows = np.repeat(p[limit, 0], too_far.shape[1])
+            cols = np.tile(np.arange(too_far.shape[1]), len(too_far))
+            dist[rows[too_far.ravel()], cols[too_far.ravel()]] = 1e6
     dist[joint_label[:, None] != candidate_label[None, :]] = 1e6
     return np.nan_to_num(dist, nan=1e6)
 

@@ -24,7 +24,7 @@ import numpy as np
 from .detect import Blobs, LabelDetector, fit_disc_centre, window_around
 from .flags import TrackFlag
 from .gaps import fill_gaps, reject_spikes
-from .identity import (GATE_PX, assign, assignment_costs, bones, directed_bones,
+from .identity import (BONE_SHARE, GATE_PX, assign, assignment_costs, bones, directed_bones,
                        initial_assignment, predict, update_velocity)
 from .markers import MarkerSet, load_markers
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
@@ -45,6 +45,15 @@ TOO_PARTIAL_SHARE = 0.25
 
 AREA_COST_PX = 4.0
 """Assignment cost (px) per halving of a blob's area below its joint's usual area."""
+
+TRACKED_GATE_PX = 15.0
+"""Margin (px) of the gate of a joint seen in the last frame, beyond its size and speed."""
+
+BONE_REACH_FACTOR = 1.3
+BONE_REACH_PX = 6.0
+"""A blob farther from a joint's tracked neighbour than 1.3 times the longest 2D length
+of their bone so far, plus 6 px and the neighbour's speed (its prediction may be off by
+that much), cannot be that joint."""
 
 PREFETCH_FRAMES = 8
 """Frames decoded ahead in a background thread, so decoding overlaps detection."""
@@ -135,8 +144,13 @@ class FrameTracker:
         self.missing = np.zeros(n, int)
         self.area = np.zeros(n)
         self.bone_length = np.full((n, n), np.nan)
+        self.bone_max = np.full((n, n), np.nan)
+        self.bone_share = np.array([BONE_SHARE.get(markers.joints[c], np.nan)
+                                    for c in self.bones[:, 0]])
+        # Whom a hidden joint moves with: its parent (it carries the joint; a child
+        # swings on its own). See _follow_body.
         self.adjacency = np.zeros((n, n))
-        self.adjacency[self.pairs[:, 0], self.pairs[:, 1]] = 1.0
+        self.adjacency[self.bones[:, 0], self.bones[:, 1]] = 1.0
         self.drift = np.zeros((n, 2))
         self.body_step = np.full((n, 2), np.nan)
         self.started = False
@@ -209,6 +223,43 @@ class FrameTracker:
             blobs.centroids[k] = again[label].centroids[nearest]
             blobs.areas[k] = again[label].areas[nearest]
 
+    def _gates(self) -> np.ndarray:
+        """Return (J,) the largest assignment cost (px) each joint may take a blob at.
+
+        A joint followed in the last frame moves about as fast as it did: its gate is its
+        blob's size, twice its speed and a margin. A missing joint's gate widens with
+        every frame it is missing, and one lost for longer than ``max_gap`` frames may be
+        found anywhere its bones allow.
+        """
+        radius = np.sqrt(np.maximum(self.area, 1.0) / np.pi)
+        speed = np.linalg.norm(np.nan_to_num(self.velocity), axis=1)
+        tracked = np.minimum(GATE_PX, TRACKED_GATE_PX + 2 * radius + 2 * speed)
+        missing = np.minimum(self.missing, self.max_gap)
+        return np.where(self.missing > self.max_gap, 8 * GATE_PX,
+                        np.where(self.missing == 0, tracked, GATE_PX + 10 * missing))
+
+    def _bone_reach(self) -> np.ndarray:
+        """Return (J, J): how far (px) a joint may lie from each neighbour.
+
+        A bone seen in 2D is never longer than in 3D. The 3D lengths are estimated from
+        body proportions (:data:`~tracking.identity.BONE_SHARE`) scaled by the body height
+        that the least foreshortened bone so far implies, or from the bone's own longest
+        2D length if that is longer; room is left for the subject coming nearer and for
+        measuring error. Column k is neighbour k, whose speed widens the bound.
+        """
+        child, parent = self.bones[:, 0], self.bones[:, 1]
+        seen_max = self.bone_max[child, parent]
+        if not np.isfinite(seen_max).any():
+            return np.full_like(self.bone_max, np.nan)
+        # Labels sit on the body surface, so some label pairs span more than their bone:
+        # the upper quartile of the heights the bones imply is a robust estimate.
+        height = np.nanpercentile(seen_max / self.bone_share, 75)
+        reach = np.full_like(self.bone_max, np.nan)
+        longest = np.fmax(self.bone_share * height, seen_max)
+        reach[child, parent] = reach[parent, child] = longest
+        speed = np.linalg.norm(np.nan_to_num(self.velocity), axis=1)
+        return BONE_REACH_FACTOR * reach + BONE_REACH_PX + speed[None, :]
+
     def _half_windows(self) -> np.ndarray:
         """Return (J,) half-sizes (px) of each joint's search window: blob, speed, time lost."""
         radius = np.sqrt(np.maximum(self.area, 1.0) / np.pi)
@@ -225,14 +276,14 @@ class FrameTracker:
             return found
         labels = np.concatenate([np.full(len(b), k) for k, b in enumerate(blobs)])
         costs = assignment_costs(all_blobs.centroids, labels, self.joint_label, predicted,
-                                 self.bone_length, self.pairs)
+                                 self.bone_length, self.pairs, self._bone_reach(),
+                                 self.missing == 0)
         # A fragment of a label (cut by something in front of it) is a worse match than
         # the label itself: a blob far smaller than the joint's usual size costs more.
         typical = np.maximum(self.area, 1.0)[:, None]
         costs += AREA_COST_PX * np.log2(np.maximum(typical / np.maximum(all_blobs.areas, 1.0), 1.0))
         missing = self.missing
-        gates = np.where(missing > self.max_gap, 8 * GATE_PX,
-                         GATE_PX + 10 * np.minimum(missing, self.max_gap))
+        gates = self._gates()
         # Joints seen in the last frame choose first; joints that were missing, with their
         # wider gates, then take from the blobs left, so they never steal a tracked blob.
         free = np.ones(len(all_blobs), bool)
@@ -326,12 +377,19 @@ class FrameTracker:
         return np.nan_to_num(self.velocity) * damping ** self.missing[:, None]
 
     def _follow_body(self, found: FrameDetections, seen: np.ndarray) -> None:
-        """Update each joint's body step (its neighbours' mean motion) and hidden drift."""
-        moved = np.where((seen & (self.missing == 0))[:, None], found.points - self.last, 0.0)
-        counts = self.adjacency @ (seen & (self.missing == 0))
+        """Update each joint's body step and, for hidden joints, their drift.
+
+        The body step of a joint is how its parent moved in this frame; where the parent
+        was not seen in both frames, how the seen joints moved on average (the whole body
+        walking on). With nothing seen, the joint's own velocity, decaying, carries it.
+        """
+        both = seen & (self.missing == 0)
+        moved = np.where(both[:, None], found.points - self.last, 0.0)
+        counts = self.adjacency @ both
+        everyone = moved[both].mean(axis=0) if both.any() else np.full(2, np.nan)
         with np.errstate(invalid="ignore", divide="ignore"):
-            self.body_step = np.where(counts[:, None] > 0, (self.adjacency @ moved)
-                                      / counts[:, None], np.nan)
+            from_parent = (self.adjacency @ moved) / counts[:, None]
+        self.body_step = np.where(counts[:, None] >= 1, from_parent, everyone)
         step = np.where(np.isfinite(self.body_step), self.body_step, self._own_step())
         self.drift = np.where(seen[:, None], 0.0, self.drift + step)
 
@@ -353,6 +411,9 @@ class FrameTracker:
         lengths = np.linalg.norm(found.points[child[both]] - found.points[parent[both]], axis=1)
         self.bone_length[child[both], parent[both]] = lengths
         self.bone_length[parent[both], child[both]] = lengths
+        longest = np.fmax(self.bone_max[child[both], parent[both]], lengths)
+        self.bone_max[child[both], parent[both]] = longest
+        self.bone_max[parent[both], child[both]] = longest
 
 
 def iter_track(video_path: str | os.PathLike, markers: MarkerSet | None = None,
