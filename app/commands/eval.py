@@ -12,6 +12,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from app.commands.synth import add_camera_arguments
 from recon.atomic import write_text_atomic
 from recon.evaluate import (INITS, MODES, EvalConditions, EvaluationError, format_table,
                             iter_evaluate, mean_rows, results_to_json)
@@ -28,13 +29,10 @@ root trajectory error (mm), jitter next to the truth's (m/s^2) and the limb-flip
 Prints a table per clip and the mean over clips; --json writes every number."""
 
 
-def add_camera_arguments(p: argparse.ArgumentParser) -> None:
-    """Add the synthesized-camera and noise options shared by eval and tune."""
+def add_synth_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the options of the synthesized input: rate, synth's camera options, noise."""
     p.add_argument("--fps", type=float, default=20.0, help="resample the clips to this rate (20)")
-    p.add_argument("--distance", type=float, help="camera distance, m (synth's default)")
-    p.add_argument("--azimuth", type=float, help="camera azimuth, degrees (synth's default)")
-    p.add_argument("--elevation", type=float, help="camera elevation, degrees (synth's default)")
-    p.add_argument("--focal-px", type=float, help="true focal length, px (default: 60 deg FOV)")
+    add_camera_arguments(p)
     p.add_argument("--noise-px", type=float, default=1.0, help="label noise, px (1)")
     p.add_argument("--drop-rate", type=float, default=0.0,
                    help="fraction of labels dropped at random (0)")
@@ -78,7 +76,7 @@ def add_parser(subparsers) -> None:
                               description=DESCRIPTION,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     add_clip_arguments(p)
-    add_camera_arguments(p)
+    add_synth_arguments(p)
     focal = p.add_mutually_exclusive_group()
     focal.add_argument("--recon-focal-px", type=float,
                        help="focal length the reconstructor assumes, px")
