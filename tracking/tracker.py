@@ -381,7 +381,8 @@ class FrameTracker:
 
         The body step of a joint is how its parent moved in this frame; where the parent
         was not seen in both frames, how the seen joints moved on average (the whole body
-        walking on). With nothing seen, the joint's own velocity, decaying, carries it.
+        walking on). A joint with no parent (the root, or a label outside the skeleton),
+        or with nothing seen, is carried by its own velocity, decaying.
         """
         both = seen & (self.missing == 0)
         moved = np.where(both[:, None], found.points - self.last, 0.0)
@@ -389,7 +390,10 @@ class FrameTracker:
         everyone = moved[both].mean(axis=0) if both.any() else np.full(2, np.nan)
         with np.errstate(invalid="ignore", divide="ignore"):
             from_parent = (self.adjacency @ moved) / counts[:, None]
-        self.body_step = np.where(counts[:, None] >= 1, from_parent, everyone)
+        # Only a joint hanging from a parent is carried by the body; a root keeps its own.
+        has_parent = self.adjacency.sum(axis=1) > 0
+        self.body_step = np.where(counts[:, None] >= 1, from_parent,
+                                  np.where(has_parent[:, None], everyone, np.nan))
         step = np.where(np.isfinite(self.body_step), self.body_step, self._own_step())
         self.drift = np.where(seen[:, None], 0.0, self.drift + step)
 

@@ -87,7 +87,7 @@ def test_a_distractor_for_one_frame_is_rejected_as_a_spike(tmp_path):
     t = np.arange(n)
     a = np.stack([200 + 4 * t, 240 + 10 * np.sin(t / 4)], axis=1)
     c = np.stack([320 + 0 * t, 100 + 0 * t], axis=1).astype(float)
-    far = np.stack([a[:, 0] + 35, a[:, 1] + 25], axis=1)
+    far = np.stack([a[:, 0] + 20, a[:, 1] + 15], axis=1)  # near enough to be taken
     truth = np.stack([a, far, c], axis=1)  # joint "b" plays the distractor's role here
     visible = np.zeros((n, 3), bool)
     visible[:, [0, 2]] = True
