@@ -145,11 +145,16 @@ class Pipeline:
         return job
 
     # --- first frame -----------------------------------------------------------------
-    def auto_pose(self, tracks: Tracks, camera: Camera, height: float) -> Pose:
-        """Return the first-frame posture solved from the labels (``--auto-init``)."""
+    def auto_pose(self, tracks: Tracks, camera: Camera,
+                  height: float) -> tuple[Pose, tuple[str, ...]]:
+        """Return the first-frame posture solved from the labels (``--auto-init``).
+
+        Also returns the limbs whose front/back choice was uncertain ("l_arm",
+        "r_leg", ...), for the operator to check.
+        """
         from recon.mtp.init import auto_init
         first = auto_init(tracks.points, tracks.confidence, camera, height=height)
-        return pose_from_first_frame(first)
+        return pose_from_first_frame(first), tuple(first.ambiguous_limbs)
 
     def pose_from_3d(self, path: str | os.PathLike, points_2d_frame0: np.ndarray,
                      camera: Camera) -> Pose:

@@ -93,7 +93,7 @@ class FakePipeline(Pipeline):
 
     def auto_pose(self, tracks, camera, height):
         self.calls.append("auto_pose")
-        return default_pose(height).with_angles(JOINTS.index("l_elbow"), [0, -45, 0])
+        return default_pose(height).with_angles(JOINTS.index("l_elbow"), [0, -45, 0]), ("l_arm",)
 
     def write_pose_file(self, path, pose):
         self.calls.append("write_pose_file")

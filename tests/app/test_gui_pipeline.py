@@ -171,3 +171,12 @@ def test_reconstruction_starts_from_the_exact_pose_even_with_measured_bone_direc
         str(tmp_path / "tracks.csv"), poses[0], None, None, tmp_path / "rec.npz",
         tmp_path / "report.json"))
     assert np.linalg.norm(review.positions_camera[0] - truth[0], axis=1).max() < 0.005
+
+
+def test_auto_pose_solves_the_first_frame_from_the_labels():
+    pose = walking_poses(1)[0]
+    labels = np.repeat(CAMERA.project(pose.positions())[None], 5, axis=0)
+    tracks = Tracks(labels, np.ones((5, 17)), 640, 480, 20.0)
+    solved, ambiguous = Pipeline().auto_pose(tracks, CAMERA, 1.75)
+    assert np.linalg.norm(solved.projected(CAMERA) - labels[0], axis=1).mean() < 3.0
+    assert set(ambiguous) <= {"l_arm", "r_arm", "l_leg", "r_leg"}

@@ -165,6 +165,7 @@ def test_pose_place_and_auto_pose_use_the_tracks(qtbot, workspace, model, tmp_pa
     assert np.allclose(model.project.pose.root_position, truth.root_position, rtol=0.01)
     panel.auto_pose()
     assert model.project.pose.euler_deg[JOINT_INDEX["l_elbow"], 1] == pytest.approx(-45)
+    assert "uncertain front/back: l_arm" in panel.status.text()
     assert panel.spins[0].value() == pytest.approx(model.project.pose.euler_deg[0, 0])
 
 

@@ -212,10 +212,16 @@ class PosePanel(QWidget):
     def auto_pose(self) -> None:
         """Solve the first posture from the labels (the reconstructor's auto-init)."""
         height = self.height_spin.value()
-        if self._pose_from_labels("the automatic pose", lambda pose, camera, tracks:
-                                  self.workspace.pipeline.auto_pose(tracks, camera, height)):
-            self.status.setText("Pose solved from the labels; check each limb's front/back "
-                                "in the side view below.")
+        uncertain: list[str] = []
+
+        def solve(pose, camera, tracks):
+            solved, ambiguous = self.workspace.pipeline.auto_pose(tracks, camera, height)
+            uncertain.extend(ambiguous)
+            return solved
+        if self._pose_from_labels("the automatic pose", solve):
+            check = (f"uncertain front/back: {', '.join(uncertain)}; check them" if uncertain
+                     else "check each limb's front/back")
+            self.status.setText(f"Pose solved from the labels; {check} in the side view below.")
 
     def pose_from_3d(self, path: str) -> bool:
         """Take the first frame from 3D joint positions in a JSON file (see the pipeline)."""
