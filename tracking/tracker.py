@@ -140,6 +140,7 @@ class FrameTracker:
         n = len(markers.joints)
         self.last = np.full((n, 2), np.nan)
         self.velocity = np.full((n, 2), np.nan)
+        self.speed = np.zeros(n)  # |velocity|, px per frame (0 where unknown)
         self.suspect = np.zeros(n, bool)
         self.missing = np.zeros(n, int)
         self.area = np.zeros(n)
@@ -232,7 +233,7 @@ class FrameTracker:
         found anywhere its bones allow.
         """
         radius = np.sqrt(np.maximum(self.area, 1.0) / np.pi)
-        speed = np.linalg.norm(np.nan_to_num(self.velocity), axis=1)
+        speed = self.speed
         tracked = np.minimum(GATE_PX, TRACKED_GATE_PX + 2 * radius + 2 * speed)
         missing = np.minimum(self.missing, self.max_gap)
         return np.where(self.missing > self.max_gap, 8 * GATE_PX,
@@ -253,17 +254,18 @@ class FrameTracker:
             return np.full_like(self.bone_max, np.nan)
         # Labels sit on the body surface, so some label pairs span more than their bone:
         # the upper quartile of the heights the bones imply is a robust estimate.
-        height = np.nanpercentile(seen_max / self.bone_share, 75)
+        implied = np.sort((seen_max / self.bone_share)[np.isfinite(seen_max)])
+        height = implied[(3 * (len(implied) - 1)) // 4]
         reach = np.full_like(self.bone_max, np.nan)
         longest = np.fmax(self.bone_share * height, seen_max)
         reach[child, parent] = reach[parent, child] = longest
-        speed = np.linalg.norm(np.nan_to_num(self.velocity), axis=1)
+        speed = self.speed
         return BONE_REACH_FACTOR * reach + BONE_REACH_PX + speed[None, :]
 
     def _half_windows(self) -> np.ndarray:
         """Return (J,) half-sizes (px) of each joint's search window: blob, speed, time lost."""
         radius = np.sqrt(np.maximum(self.area, 1.0) / np.pi)
-        speed = np.linalg.norm(np.nan_to_num(self.velocity), axis=1)
+        speed = self.speed
         return 2.5 * radius + 12 + 1.5 * speed + 6 * np.minimum(self.missing, self.max_gap)
 
     def _assign(self, blobs: list[Blobs], predicted: np.ndarray) -> FrameDetections:
@@ -403,6 +405,7 @@ class FrameTracker:
             self._follow_body(found, seen)
             self.velocity, self.suspect = update_velocity(
                 self.velocity, self.suspect, self.last, found.points, self.missing)
+            self.speed = np.hypot(*np.nan_to_num(self.velocity).T)
         self.last[seen] = found.points[seen]
         self.missing[seen] = 0
         self.missing[~seen] += 1
