@@ -11,7 +11,9 @@ Each video ``NAME.mp4`` needs ``NAME_truth.json`` beside it (``monocap render
 Prints per clip: the share of visible label-frames detected; label error on visible
 labels (mean, max, px; "whole": the mean on labels seen whole), identity swaps (events),
 the share of occluded label-frames filled within 3 px (all, and those in gaps of at most
-10 frames), and false detections. Targets: mean <= 0.5 px, zero swaps, >= 95 % filled.
+10 frames), how many occluded label-frames show part of their label ("part") or lie in
+longer gaps ("long"), and false detections. Targets: mean <= 0.5 px, zero swaps,
+>= 95 % filled.
 """
 
 from __future__ import annotations
@@ -100,13 +102,15 @@ def render_extra(out_dir: Path) -> list[Path]:
 def print_table(rows: list[tuple[str, dict]]) -> None:
     """Print one line per clip."""
     print(f"{'clip':<34} {'frames':>6} {'detect%':>7} {'mean px':>7} {'whole':>6} {'max px':>7} "
-          f"{'swaps':>5} {'occl':>5} {'fill3%':>6} {'short':>5} {'sfill%':>6} {'false':>5}")
+          f"{'swaps':>5} {'occl':>5} {'fill3%':>6} {'short':>5} {'sfill%':>6} {'part':>5} "
+          f"{'long':>5} {'false':>5}")
     for name, r in rows:
         print(f"{name:<34} {r['frames']:>6} {100 * r['detected_share']:>7.2f} "
               f"{r['mean_error_px']:>7.3f} {r['mean_error_whole_px']:>6.3f} "
               f"{r['max_error_px']:>7.2f} {r['swap_events']:>5} "
               f"{r['occluded_label_frames']:>5} {100 * r['filled_within_tol_share']:>6.1f} "
               f"{r['short_gap_label_frames']:>5} {100 * r['short_gap_filled_share']:>6.1f} "
+              f"{r['partly_seen_label_frames']:>5} {r['long_gap_label_frames']:>5} "
               f"{r['false_detections']:>5}")
 
 

@@ -42,6 +42,9 @@ class TrackAccuracy:
     filled_within_tol_share : float, share of those with a position within 3 px
     short_gap_label_frames, short_gap_filled_share : int, float: the same, counting
         only occlusions of at most ``max_gap`` frames (the ones a tracker may fill)
+    partly_seen_label_frames : int, occluded label-frames of which some part (under
+        half) shows: a detection there is pulled off the centre
+    long_gap_label_frames : int, occluded label-frames wholly hidden in longer gaps
     false_detections : int, label-frames reported (confidence > 0) where none of the
         label was seen and the position is more than 3 px off, plus detections more
         than 10 px from every joint's truth (a partly seen label, under half, pulls a
@@ -58,6 +61,8 @@ class TrackAccuracy:
     filled_within_tol_share: float
     short_gap_label_frames: int
     short_gap_filled_share: float
+    partly_seen_label_frames: int
+    long_gap_label_frames: int
     false_detections: int
 
     def as_dict(self) -> dict:
@@ -153,6 +158,8 @@ def track_accuracy(points: np.ndarray, confidence: np.ndarray, true_points: np.n
         filled_within_tol_share=_share((good_fill & hidden).sum(), hidden.sum()),
         short_gap_label_frames=int(short.sum()),
         short_gap_filled_share=_share((good_fill & short).sum(), short.sum()),
+        partly_seen_label_frames=int((hidden & (seen > 0)).sum()),
+        long_gap_label_frames=int((hidden & (seen == 0) & ~short).sum()),
         false_detections=int((wrong_fill | stray).sum()),
     )
 

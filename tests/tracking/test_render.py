@@ -185,6 +185,7 @@ def test_accuracy_of_gap_fills_and_false_detections():
     assert result.filled_within_tol_share == pytest.approx(4 / 17)
     assert result.short_gap_filled_share == pytest.approx(4 / 7)
     assert result.false_detections == 3 and result.swap_events == 0
+    assert result.long_gap_label_frames == 10 and result.partly_seen_label_frames == 0
 
 
 def test_motion_blur_sub_frames_follow_the_speed():
