@@ -23,6 +23,10 @@ from .markers import MarkerSet
 MIN_AREA_PX = 3
 """Smallest blob (pixels, after the opening) that counts as a label; noise is smaller."""
 
+BLEND_SHARE = 0.5
+"""A piece of a contour of several colours, smaller than this share of its largest label and
+lying between two labels whose hues enclose its own, is their blended edge."""
+
 FRINGE_SHARE = 0.15
 """In a contour of several colours, a colour covering less than this share of the largest
 is the blended edge between two labels, not a label."""
@@ -224,7 +228,8 @@ class LabelDetector:
         # labels whose hues enclose its own, is such a fringe, not a label.
         largest = max((m[3] for m in measured), default=0.0)
         for label, x, y, area, outline, touching in measured:
-            if area >= FRINGE_SHARE * largest and not self._is_blend(label, touching):
+            small = area < BLEND_SHARE * largest
+            if area >= FRINGE_SHARE * largest and not (small and self._is_blend(label, touching)):
                 yield label, x, y, area, outline + (x0, y0)
 
     def _is_blend(self, label: int, touching: set[int]) -> bool:
@@ -261,7 +266,9 @@ class LabelDetector:
             if area < self.min_area:
                 continue
             ring = cv2.dilate(region, _KERNEL)
-            touching = {int(v) - 1 for v in np.unique(ids[(ring > 0) & (filled > 0)]) if v}
+            # Touching in the label image: the opening may have cut the thin link to a
+            # neighbouring label, which then sits in another contour.
+            touching = {int(v) - 1 for v in np.unique(ids[cv2.dilate(ring, _KERNEL) > 0]) if v}
             grown = cv2.bitwise_and(ring, rim_ok)
             yield (label, *_weighted_centroid(weights, grown), float(area),
                    piece.reshape(-1, 2), touching)
