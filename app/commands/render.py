@@ -34,7 +34,7 @@ Render a video of a mocap clip: a shaded figure wearing the colour labels of a m
 set, in a textured room, with changing light, motion blur, sensor noise and mp4v
 compression. The camera options mean what they mean in `monocap synth`. Beside the
 video it can write the true tracks (every joint's projection; confidence 1 where its
-label is visible, 0 where the body hides it) and the truth JSON in synth's format
+label is visible, 0 where the body, a nearer label or the image edge hides it) and the truth JSON in synth's format
 (its `points_2d_clean` holds every joint's projection, hidden ones too), plus
 `label_visible` (frames x 17, 1 where at least half the label is seen),
 `label_visible_fraction` (frames x 17, the share of each label seen) and the render
@@ -47,9 +47,11 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser("render", help="render a colour-label video from mocap (BVH)",
                               description=DESCRIPTION,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("motion", type=Path, help="mocap BVH file")
-    p.add_argument("-o", "--output", type=Path, required=True, help="video to write (.mp4)")
-    p.add_argument("--markers", type=Path, help="marker set TOML (default: the shipped set)")
+    p.add_argument("motion", type=Path, metavar="MOTION.bvh", help="mocap clip")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="VIDEO.mp4",
+                   help="video to write")
+    p.add_argument("--markers", type=Path, metavar="MARKERS.toml",
+                   help="marker set (default: the shipped set)")
     p.add_argument("--fps", type=float, default=20.0, help="frame rate of the video (20)")
     p.add_argument("--distance", type=float, help="camera distance, m (synth's default)")
     p.add_argument("--azimuth", type=float, default=0.0,
@@ -59,9 +61,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seeds noise and lighting (0)")
     p.add_argument("--noise", type=float, default=2.0,
                    help="sensor noise, 8-bit steps at mid-grey (2)")
-    p.add_argument("--truth-out", type=Path, help="truth JSON to write")
-    p.add_argument("--tracks-out", type=Path, help="true tracks CSV to write")
-    p.add_argument("--joint-map", type=Path, help="TOML joint map for an unknown skeleton")
+    p.add_argument("--truth-out", type=Path, metavar="TRUTH.json", help="truth to write")
+    p.add_argument("--tracks-out", type=Path, metavar="TRUE_TRACKS.csv",
+                   help="true tracks to write")
+    p.add_argument("--joint-map", type=Path, metavar="MAP.toml",
+                   help="joint map for a skeleton not recognised automatically")
     p.add_argument("--start", type=float, default=0.0,
                    help="seconds into the clip (after any T-pose) to start at (0); with "
                         "--start or --duration the camera is placed for the part rendered")
