@@ -181,3 +181,21 @@ def test_gap_fill_follows_the_curve_and_confidence_falls_with_length():
     assert np.isnan(filled[55:]).all() and (confidence[55:] == 0).all()
     assert 1 > confidence[11, 0] > confidence[35, 0] > 0
     assert confidence[11, 0] == gap_confidence(3)
+
+
+def test_a_blob_beyond_a_bones_reach_costs_too_much():
+    from tracking.identity import assignment_costs, directed_bones
+
+    joints = ("l_shoulder", "l_elbow")
+    pairs = directed_bones(joints)
+    predicted = np.array([[100.0, 100.0], [100.0, 130.0]])
+    lengths = np.full((2, 2), np.nan)
+    lengths[0, 1] = lengths[1, 0] = 30.0
+    reach = np.full((2, 2), np.nan)
+    reach[0, 1] = reach[1, 0] = 40.0
+    blobs = np.array([[100.0, 128.0], [100.0, 150.0]])  # the second is 50 px from the shoulder
+    costs = assignment_costs(blobs, np.array([0, 0]), np.array([1, 0]), predicted, lengths,
+                             pairs, reach, anchored=np.array([True, False]))
+    assert costs[1, 0] < 5 and costs[1, 1] == 1e6
+    free = assignment_costs(blobs, np.array([0, 0]), np.array([1, 0]), predicted, lengths, pairs)
+    assert free[1, 1] < 1e6  # without the limit the far blob is merely dearer
