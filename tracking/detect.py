@@ -276,18 +276,11 @@ class LabelDetector:
 
 def _weighted_centroid(weights: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
     """Return the (x, y) centroid (patch pixels) of ``weights`` (uint8) inside ``mask``."""
-    w = cv2.bitwise_and(weights, weights, mask=mask)
-    columns = w.sum(axis=0, dtype=np.float64)
-    total = columns.sum()
-    if total <= 0:
+    m = cv2.moments(cv2.bitwise_and(weights, weights, mask=mask))
+    if m["m00"] <= 0:
         ys, xs = np.nonzero(mask)
         return float(xs.mean()), float(ys.mean())
-    rows = w.sum(axis=1, dtype=np.float64)
-    return (float(columns @ _RAMP[:len(columns)] / total),
-            float(rows @ _RAMP[:len(rows)] / total))
-
-
-_RAMP = np.arange(4096, dtype=np.float64)  # pixel indices, for centroid sums
+    return m["m10"] / m["m00"], m["m01"] / m["m00"]
 
 
 def window_around(center: np.ndarray, half: float, size: tuple[int, int]) -> tuple[int, int, int, int]:
