@@ -143,7 +143,6 @@ def _curve_through(frames: np.ndarray, track: np.ndarray, before: int, after: in
     context = np.concatenate([frames[max(0, i - CONTEXT_FRAMES + 1):i + 1],
                               frames[i + 1:i + 1 + CONTEXT_FRAMES]])
     if len(context) < 4:
-        t = np.array([before, after], float)
         w = (span - before) / (after - before)
         return track[before] * (1 - w[:, None]) + track[after] * w[:, None]
     return CubicSpline(context.astype(float), track[context], axis=0)(span.astype(float))

@@ -4,11 +4,12 @@
 done (for a progress bar, and to be cancelled); :func:`finish_tracks` then rejects spikes
 and fills short gaps over the whole clip; :func:`track_video` does both.
 
-Per frame: every joint is predicted at constant velocity; each colour is searched in a
-window around its joints' predictions (merged where they overlap), and over the whole
-frame when a joint has just been lost and every few frames while it stays lost; blobs go
-to joints by one-to-one assignment on prediction and bone-length costs
-(:mod:`tracking.identity`). Joint order and names are those of the marker set.
+Per frame: every joint is predicted (:mod:`tracking.motion_state`); the labels are
+searched in one window around all predictions, and over the whole frame when a joint has
+been missing a few frames and every few frames while it stays lost; blobs go to joints by
+one-to-one assignment on prediction, bone-length and blob-size costs
+(:mod:`tracking.identity`); a partly hidden label is placed by the circle through its
+visible edge. Joint order and names are those of the marker set.
 Positions are pixels, x right, y down, origin at the top-left pixel's centre.
 """
 
@@ -24,8 +25,8 @@ import numpy as np
 from .detect import Blobs, LabelDetector, fit_disc_centre, window_around
 from .flags import TrackFlag
 from .gaps import fill_gaps, reject_spikes
-from .identity import (BONE_SHARE, GATE_PX, assign, assignment_costs, bones, directed_bones,
-                       initial_assignment, predict, update_velocity)
+from .identity import assign, assignment_costs, directed_bones, initial_assignment
+from .motion_state import JointMotion
 from .markers import MarkerSet, load_markers
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
 
@@ -45,15 +46,6 @@ TOO_PARTIAL_SHARE = 0.25
 
 AREA_COST_PX = 4.0
 """Assignment cost (px) per halving of a blob's area below its joint's usual area."""
-
-TRACKED_GATE_PX = 15.0
-"""Margin (px) of the gate of a joint seen in the last frame, beyond its size and speed."""
-
-BONE_REACH_FACTOR = 1.3
-BONE_REACH_PX = 6.0
-"""A blob farther from a joint's tracked neighbour than 1.3 times the longest 2D length
-of their bone so far, plus 6 px and the neighbour's speed (its prediction may be off by
-that much), cannot be that joint."""
 
 PREFETCH_FRAMES = 8
 """Frames decoded ahead in a background thread, so decoding overlaps detection."""
@@ -135,40 +127,23 @@ class FrameTracker:
         self.joint_label = markers.joint_label_index
         self.label_joints = [np.flatnonzero(self.joint_label == k)
                              for k in range(len(markers.labels))]
-        self.bones = bones(markers.joints)
         self.pairs = directed_bones(markers.joints)
-        n = len(markers.joints)
-        self.last = np.full((n, 2), np.nan)
-        self.velocity = np.full((n, 2), np.nan)
-        self.speed = np.zeros(n)  # |velocity|, px per frame (0 where unknown)
-        self.suspect = np.zeros(n, bool)
-        self.missing = np.zeros(n, int)
-        self.area = np.zeros(n)
-        self.bone_length = np.full((n, n), np.nan)
-        self.bone_max = np.full((n, n), np.nan)
-        self.bone_share = np.array([BONE_SHARE.get(markers.joints[c], np.nan)
-                                    for c in self.bones[:, 0]])
-        # Whom a hidden joint moves with: its parent (it carries the joint; a child
-        # swings on its own). See _follow_body.
-        self.adjacency = np.zeros((n, n))
-        self.adjacency[self.bones[:, 0], self.bones[:, 1]] = 1.0
-        self.drift = np.zeros((n, 2))
-        self.body_step = np.full((n, 2), np.nan)
-        self.started = False
+        self.motion = JointMotion(markers.joints, max_gap)
 
     def step(self, frame: np.ndarray, index: int = 0) -> FrameDetections:
         """Return the detections in ``frame`` (H, W, 3) uint8 BGR, and advance the state."""
-        if not self.started:
+        motion = self.motion
+        if not motion.started:
             return self._first(frame, index)
-        predicted = self._predict()
+        predicted = motion.predict()
         found = self._assign(self._window_blobs(frame, predicted), predicted)
         lost = ~np.isfinite(found.points[:, 0])
-        if np.any(lost & (self.missing % FALLBACK_EVERY == FALLBACK_AFTER - 1)):
+        if np.any(lost & (motion.missing % FALLBACK_EVERY == FALLBACK_AFTER - 1)):
             again = self._assign(self.detector.detect(frame)[0], predicted)
             again.flags[lost & np.isfinite(again.points[:, 0])] |= np.uint8(TrackFlag.REACQUIRED)
             found = again
         self._flag_merges(predicted, found)
-        self._update(found)
+        motion.update(found.points, found.flags, found.areas)
         return found
 
     # -- first frame -------------------------------------------------------------------
@@ -183,8 +158,7 @@ class FrameTracker:
                 areas[j] = b.areas[np.argmin(np.linalg.norm(b.centroids - points[j], axis=1))]
         flags = np.full(len(points), TrackFlag.DETECTED | TrackFlag.REACQUIRED, np.uint8)
         found = FrameDetections(points, flags, areas, np.full_like(points, np.nan))
-        self.started = True
-        self._update(found)
+        self.motion.update(found.points, found.flags, found.areas)
         return found
 
     def _check_all_found(self, blobs: list[Blobs], index: int) -> None:
@@ -204,7 +178,7 @@ class FrameTracker:
     def _window_blobs(self, frame: np.ndarray, predicted: np.ndarray) -> list[Blobs]:
         """Return per label the blobs in one search window around all predicted joints."""
         size = (frame.shape[1], frame.shape[0])
-        half = self._half_windows()
+        half = self.motion.half_windows()
         low = np.clip(np.floor(predicted - half[:, None]), 0, None).min(axis=0)
         high = np.ceil(predicted + half[:, None]).max(axis=0) + 1
         rect = (int(low[0]), int(low[1]), int(min(high[0], size[0])), int(min(high[1], size[1])))
@@ -224,50 +198,6 @@ class FrameTracker:
             blobs.centroids[k] = again[label].centroids[nearest]
             blobs.areas[k] = again[label].areas[nearest]
 
-    def _gates(self) -> np.ndarray:
-        """Return (J,) the largest assignment cost (px) each joint may take a blob at.
-
-        A joint followed in the last frame moves about as fast as it did: its gate is its
-        blob's size, twice its speed and a margin. A missing joint's gate widens with
-        every frame it is missing, and one lost for longer than ``max_gap`` frames may be
-        found anywhere its bones allow.
-        """
-        radius = np.sqrt(np.maximum(self.area, 1.0) / np.pi)
-        speed = self.speed
-        tracked = np.minimum(GATE_PX, TRACKED_GATE_PX + 2 * radius + 2 * speed)
-        missing = np.minimum(self.missing, self.max_gap)
-        return np.where(self.missing > self.max_gap, 8 * GATE_PX,
-                        np.where(self.missing == 0, tracked, GATE_PX + 10 * missing))
-
-    def _bone_reach(self) -> np.ndarray:
-        """Return (J, J): how far (px) a joint may lie from each neighbour.
-
-        A bone seen in 2D is never longer than in 3D. The 3D lengths are estimated from
-        body proportions (:data:`~tracking.identity.BONE_SHARE`) scaled by the body height
-        that the least foreshortened bone so far implies, or from the bone's own longest
-        2D length if that is longer; room is left for the subject coming nearer and for
-        measuring error. Column k is neighbour k, whose speed widens the bound.
-        """
-        child, parent = self.bones[:, 0], self.bones[:, 1]
-        seen_max = self.bone_max[child, parent]
-        if not np.isfinite(seen_max).any():
-            return np.full_like(self.bone_max, np.nan)
-        # Labels sit on the body surface, so some label pairs span more than their bone:
-        # the upper quartile of the heights the bones imply is a robust estimate.
-        implied = np.sort((seen_max / self.bone_share)[np.isfinite(seen_max)])
-        height = implied[(3 * (len(implied) - 1)) // 4]
-        reach = np.full_like(self.bone_max, np.nan)
-        longest = np.fmax(self.bone_share * height, seen_max)
-        reach[child, parent] = reach[parent, child] = longest
-        speed = self.speed
-        return BONE_REACH_FACTOR * reach + BONE_REACH_PX + speed[None, :]
-
-    def _half_windows(self) -> np.ndarray:
-        """Return (J,) half-sizes (px) of each joint's search window: blob, speed, time lost."""
-        radius = np.sqrt(np.maximum(self.area, 1.0) / np.pi)
-        speed = self.speed
-        return 2.5 * radius + 12 + 1.5 * speed + 6 * np.minimum(self.missing, self.max_gap)
-
     def _assign(self, blobs: list[Blobs], predicted: np.ndarray) -> FrameDetections:
         """Return the detections: every label's blobs given one-to-one to its joints."""
         n = len(predicted)
@@ -277,15 +207,16 @@ class FrameTracker:
         if not len(all_blobs):
             return found
         labels = np.concatenate([np.full(len(b), k) for k, b in enumerate(blobs)])
+        motion = self.motion
         costs = assignment_costs(all_blobs.centroids, labels, self.joint_label, predicted,
-                                 self.bone_length, self.pairs, self._bone_reach(),
-                                 self.missing == 0)
+                                 motion.bone_length, self.pairs, motion.bone_reach(),
+                                 motion.missing == 0)
         # A fragment of a label (cut by something in front of it) is a worse match than
         # the label itself: a blob far smaller than the joint's usual size costs more.
-        typical = np.maximum(self.area, 1.0)[:, None]
+        typical = np.maximum(motion.area, 1.0)[:, None]
         costs += AREA_COST_PX * np.log2(np.maximum(typical / np.maximum(all_blobs.areas, 1.0), 1.0))
-        missing = self.missing
-        gates = self._gates()
+        missing = motion.missing
+        gates = motion.gates()
         # Joints seen in the last frame choose first; joints that were missing, with their
         # wider gates, then take from the blobs left, so they never steal a tracked blob.
         free = np.ones(len(all_blobs), bool)
@@ -305,8 +236,8 @@ class FrameTracker:
         found.flags[joints] = TrackFlag.DETECTED
         # Most labels show whole, alone: only partial ones, or ones with a same-coloured
         # fragment left over nearby, need a closer look.
-        radius = np.sqrt(np.maximum(self.area[joints], 1.0) / np.pi)
-        partial = all_blobs.areas[cols] < PARTIAL_SHARE * self.area[joints]
+        radius = motion.radius[joints]
+        partial = all_blobs.areas[cols] < PARTIAL_SHARE * motion.area[joints]
         spare = free & np.isin(labels, labels[cols])
         if spare.any():
             gaps = np.linalg.norm(all_blobs.centroids[cols, None] - all_blobs.centroids[None, spare],
@@ -319,7 +250,7 @@ class FrameTracker:
     def _place(self, j: int, col: int, blobs: Blobs, labels: np.ndarray, free: np.ndarray,
                predicted: np.ndarray, found: FrameDetections) -> None:
         """Put joint ``j`` on blob ``col``, with the fragments of it that lie beside it."""
-        usual = float(self.area[j])
+        usual = float(self.motion.area[j])
         radius = np.sqrt(max(usual, 1.0) / np.pi)
         x, y = blobs.centroids[col]
         parts = [int(col)]
@@ -345,82 +276,20 @@ class FrameTracker:
 
     def _flag_merges(self, predicted: np.ndarray, found: FrameDetections) -> None:
         """Flag joints whose blob swallowed that of another joint of the same colour."""
+        motion = self.motion
         for ids in self.label_joints:
             for j in ids:
-                if np.isfinite(found.points[j, 0]) or self.missing[j] > 2:
+                if np.isfinite(found.points[j, 0]) or motion.missing[j] > 2:
                     continue
                 for k in ids:
                     if k == j or not np.isfinite(found.points[k, 0]):
                         continue
-                    radius = np.sqrt(max(self.area[k], 1.0) / np.pi)
-                    near = np.linalg.norm(predicted[j] - found.points[k]) < 2.5 * radius + 3
-                    if near and found.areas[k] > 1.3 * self.area[k]:
+                    near = (np.linalg.norm(predicted[j] - found.points[k])
+                            < 2.5 * motion.radius[k] + 3)
+                    if near and found.areas[k] > 1.3 * motion.area[k]:
                         found.merged_points[[j, k]] = found.points[k]
                         found.flags[[j, k]] = TrackFlag.MERGED
                         found.points[[j, k]] = np.nan
-
-    # -- state -------------------------------------------------------------------------
-    def _predict(self) -> np.ndarray:
-        """Return (J, 2): where each joint should be in the next frame.
-
-        A joint seen in the last frame moves on at its own velocity. A hidden joint is
-        carried by the body: it moves as its seen neighbours moved since it was lost (a
-        walker's hidden shoulder keeps walking), or, with no neighbour in sight, at its own
-        velocity, decaying.
-        """
-        predicted = predict(self.last, self.velocity, self.missing)
-        hidden = self.missing > 0
-        step = np.where(np.isfinite(self.body_step), self.body_step, self._own_step())
-        predicted[hidden] = (self.last + self.drift + step)[hidden]
-        return predicted
-
-    def _own_step(self, damping: float = 0.7) -> np.ndarray:
-        # The k-th frame after the last sighting (k = frames missing so far) moves v * d^k.
-        return np.nan_to_num(self.velocity) * damping ** self.missing[:, None]
-
-    def _follow_body(self, found: FrameDetections, seen: np.ndarray) -> None:
-        """Update each joint's body step and, for hidden joints, their drift.
-
-        The body step of a joint is how its parent moved in this frame; where the parent
-        was not seen in both frames, how the seen joints moved on average (the whole body
-        walking on). A joint with no parent (the root, or a label outside the skeleton),
-        or with nothing seen, is carried by its own velocity, decaying.
-        """
-        both = seen & (self.missing == 0)
-        moved = np.where(both[:, None], found.points - self.last, 0.0)
-        counts = self.adjacency @ both
-        everyone = moved[both].mean(axis=0) if both.any() else np.full(2, np.nan)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            from_parent = (self.adjacency @ moved) / counts[:, None]
-        # Only a joint hanging from a parent is carried by the body; a root keeps its own.
-        has_parent = self.adjacency.sum(axis=1) > 0
-        self.body_step = np.where(counts[:, None] >= 1, from_parent,
-                                  np.where(has_parent[:, None], everyone, np.nan))
-        step = np.where(np.isfinite(self.body_step), self.body_step, self._own_step())
-        self.drift = np.where(seen[:, None], 0.0, self.drift + step)
-
-    def _update(self, found: FrameDetections) -> None:
-        seen = np.isfinite(found.points[:, 0])
-        if self.started:
-            self._follow_body(found, seen)
-            self.velocity, self.suspect = update_velocity(
-                self.velocity, self.suspect, self.last, found.points, self.missing)
-            self.speed = np.hypot(*np.nan_to_num(self.velocity).T)
-        self.last[seen] = found.points[seen]
-        self.missing[seen] = 0
-        self.missing[~seen] += 1
-        grow = seen & ~(found.flags & (TrackFlag.MERGED | TrackFlag.PARTIAL)).astype(bool)
-        self.area[grow] = np.where(self.area[grow] > 0,
-                                   0.8 * self.area[grow] + 0.2 * found.areas[grow],
-                                   found.areas[grow])
-        child, parent = self.bones[:, 0], self.bones[:, 1]
-        both = seen[child] & seen[parent]
-        lengths = np.linalg.norm(found.points[child[both]] - found.points[parent[both]], axis=1)
-        self.bone_length[child[both], parent[both]] = lengths
-        self.bone_length[parent[both], child[both]] = lengths
-        longest = np.fmax(self.bone_max[child[both], parent[both]], lengths)
-        self.bone_max[child[both], parent[both]] = longest
-        self.bone_max[parent[both], child[both]] = longest
 
 
 def iter_track(video_path: str | os.PathLike, markers: MarkerSet | None = None,

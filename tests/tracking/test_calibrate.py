@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from tracking.calibrate import CalibrationError, calibrate_markers, read_points
-from tracking.markers import HsvRange, load_markers
+from tracking.markers import load_markers
 from tracking.synthetic import draw_discs, figure_positions, textured_background, write_disc_video
 from tracking.tracker import track_video
 
