@@ -5,10 +5,10 @@ import threading
 import numpy as np
 import pytest
 
-from recon.skeleton import JOINTS, PARENTS
+from recon.skeleton import JOINTS, PARENTS, default_skeleton
 from tracking.flags import TrackFlag
 from tracking.gaps import fill_gaps, gap_confidence, reject_spikes
-from tracking.identity import PARENT_OF, assign, initial_assignment, predict, update_velocity
+from tracking.identity import BONE_SHARE, PARENT_OF, assign, initial_assignment, predict, update_velocity
 from tracking.markers import HsvRange, Label, MarkerSet, load_markers
 from tracking.synthetic import figure_positions, write_disc_video
 from tracking.tracker import TrackingError, track_video
@@ -26,6 +26,13 @@ def pair_markers():
 
 def test_parent_table_matches_recon():
     assert {JOINTS[j]: JOINTS[p] for j, p in enumerate(PARENTS) if p >= 0} == PARENT_OF
+
+
+def test_bone_shares_match_recons_default_skeleton():
+    lengths = np.linalg.norm(np.asarray(default_skeleton(1.0).offsets), axis=1)
+    for j, name in enumerate(JOINTS):
+        if name in BONE_SHARE:
+            assert BONE_SHARE[name] == pytest.approx(lengths[j], abs=1e-3)
 
 
 def test_figure_is_tracked_to_a_fraction_of_a_pixel(tmp_path):
