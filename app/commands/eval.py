@@ -138,7 +138,8 @@ def run(args: argparse.Namespace) -> int:
             bar.set_postfix_str(f"{result.clip} {result.mode}/{result.init}")
             bar.update()
             if len(results) % per_clip == 0:
-                tqdm.write(format_table(f"\n{result.clip}", results[-per_clip:]), file=sys.stdout)
+                title = f"\n{result.clip} ({result.metrics['frames']:.0f} frames)"
+                tqdm.write(format_table(title, results[-per_clip:]), file=sys.stdout)
     finally:
         cancel.set()
         bar.close()
