@@ -81,8 +81,8 @@ def fit_disc_centre(outline: np.ndarray, radius: float, prior: np.ndarray,
 
     A label partly hidden (by the body or by another label) keeps a piece of its round
     edge: those boundary pixels lie ``radius`` from the true centre, the edge of what hides
-    it lies closer. Centres within ``radius`` of the visible part are tried on a 1 px grid,
-    then on a quarter-pixel grid around the best; the one with the most boundary pixels on
+    it lies closer. Centres within ``radius`` of the visible part are tried on a 1 or 2 px
+    grid (small or large labels), then on a grid four times finer around the best; the one with the most boundary pixels on
     the circle (and none far outside it) wins, ties going to the one nearest ``prior``
     (the prediction). The winner is refined by least squares on its circle's pixels.
 
@@ -95,28 +95,33 @@ def fit_disc_centre(outline: np.ndarray, radius: float, prior: np.ndarray,
     points = np.asarray(outline, float)
     if len(points) > 48:  # a few dozen edge pixels place a circle as well as all of them
         points = points[np.linspace(0, len(points) - 1, 48).astype(int)]
+    px, py = points[:, 0], points[:, 1]
     middle = points.mean(axis=0)
 
     def best_of(grid: np.ndarray) -> np.ndarray:
-        dist = np.sqrt(((points[None, :, :] - grid[:, None, :]) ** 2).sum(axis=2))
+        dx, dy = px[None, :] - grid[:, :1], py[None, :] - grid[:, 1:]
+        dist = np.sqrt(dx * dx + dy * dy)
         outside = (dist > radius + tolerance).sum(axis=1)
         on_circle = (np.abs(dist - radius) <= tolerance).sum(axis=1)
-        prior_distance = np.sqrt(((grid - prior) ** 2).sum(axis=1))
+        prior_distance = np.hypot(grid[:, 0] - prior[0], grid[:, 1] - prior[1])
         return grid[np.argmax(on_circle - 3 * outside - 0.01 * prior_distance)]
 
-    coarse = np.arange(-np.ceil(radius), np.ceil(radius) + 0.5, 1.0)
+    step = 1.0  # coarse, then fine around the best
+    coarse = np.arange(-np.ceil(radius), np.ceil(radius) + 0.5, step)
     centre = best_of(middle + np.stack(np.meshgrid(coarse, coarse), axis=-1).reshape(-1, 2))
-    fine = np.arange(-1.0, 1.01, 0.25)
+    fine = np.arange(-step, step + 0.01, 0.25 * step)
     centre = best_of(centre + np.stack(np.meshgrid(fine, fine), axis=-1).reshape(-1, 2))
     inliers = points[np.abs(np.linalg.norm(points - centre, axis=1) - radius) <= tolerance]
-    for _ in range(3):  # Gauss-Newton on the fixed-radius circle
+    for _ in range(2):  # Gauss-Newton on the fixed-radius circle
         if len(inliers) < 3:
             break
         offsets = inliers - centre
-        lengths = np.maximum(np.linalg.norm(offsets, axis=1), 1e-6)
+        lengths = np.maximum(np.hypot(offsets[:, 0], offsets[:, 1]), 1e-6)
         jacobian = -offsets / lengths[:, None]
-        step, *_ = np.linalg.lstsq(jacobian, -(lengths - radius), rcond=None)
-        centre = centre + step
+        normal = jacobian.T @ jacobian
+        if abs(np.linalg.det(normal)) < 1e-9:  # the visible edge is too short to steer
+            break
+        centre = centre + np.linalg.solve(normal, -jacobian.T @ (lengths - radius))
     return centre
 
 
