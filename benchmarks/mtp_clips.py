@@ -22,7 +22,7 @@ sys.path.insert(0, str(ROOT))
 
 from recon import metrics  # noqa: E402
 from recon.bvh import read_bvh  # noqa: E402
-from recon.camera import Camera, look_at, transform_points  # noqa: E402
+from recon.camera import Camera, look_at  # noqa: E402
 from recon.mtp.init import auto_init, first_frame_from_3d  # noqa: E402
 from recon.reconstruct import reconstruct  # noqa: E402
 from recon.retarget import retarget  # noqa: E402

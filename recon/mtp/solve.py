@@ -27,11 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kinematics import matrices_from_euler, rotvecs_from_matrices
-from ..skeleton import JOINTS, PARENTS, Skeleton
+from ..skeleton import JOINTS, PARENTS
 from .deviation import (TERM_NAMES, FrameData, combined_weights, deviation_terms,
                         fast_deviation, point_weights, term_breakdown)
 from .topology import LEVELS, ROOT_LEVEL, Level
-from .translate import translate_pelvis
 from .weights import Weights
 
 MODES = ("independent", "mtp", "mtp+")

@@ -17,6 +17,12 @@ from .topology import BONES
 
 PELVIS = JOINT_INDEX["pelvis"]
 TREND_FRAMES = 3
+TREND_GAIN = 0.5
+"""The trend extrapolates half the average step: the full step (gain 1) feeds its own
+errors back and was measured to let the depth run away on long walks."""
+MAX_DEPTH_STEP = 0.06
+"""Largest relative depth change per frame (a guard, not in the paper): with a wrong
+K-1 posture, Eqs. 8-9 and the trend feed each other and the depth can run away."""
 
 
 def depth_trend(depth_history: list[float]) -> float | None:
@@ -24,7 +30,7 @@ def depth_trend(depth_history: list[float]) -> float | None:
     if len(depth_history) <= TREND_FRAMES:
         return None
     recent = np.asarray(depth_history[-(TREND_FRAMES + 1):])
-    return float(recent[-1] + np.diff(recent).mean())
+    return float(recent[-1] + TREND_GAIN * np.diff(recent).mean())
 
 
 def _ray(data: FrameData, root_prev: np.ndarray) -> np.ndarray:
@@ -66,8 +72,9 @@ def translate_pelvis(data: FrameData, posture: np.ndarray, root_prev: np.ndarray
     img = data.labels[bones[:, 1]] - data.labels[bones[:, 0]]
     s_img = float(np.hypot(img[:, 0], img[:, 1]).sum())
     z, cost = z_prev, 0.0
-    for span, n in ((0.25, 41), (0.015, 31), (0.001, 21)):
+    for span, n in ((MAX_DEPTH_STEP, 41), (0.004, 21), (0.0004, 21)):
         cand = z * (1.0 + np.linspace(-span, span, n))
+        cand = np.clip(cand, z_prev * (1 - MAX_DEPTH_STEP), z_prev * (1 + MAX_DEPTH_STEP))
         pts = cand[:, None, None] * ray + posture
         cost_all = np.abs(s_img - _segment_sum(pts, data, bones))
         if trend is not None:

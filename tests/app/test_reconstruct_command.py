@@ -4,7 +4,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from app import cli
 from app.commands import reconstruct as command

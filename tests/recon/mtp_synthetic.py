@@ -8,7 +8,7 @@ import numpy as np
 
 from recon.camera import CAMERA_FROM_UPRIGHT, Camera
 from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
-from recon.skeleton import DOF_AXES, JOINT_INDEX, JOINTS, default_skeleton, limits_array
+from recon.skeleton import DOF_AXES, JOINTS, default_skeleton, limits_array
 
 # A relaxed standing posture: arms down and a little forward, knees and elbows slightly bent.
 BASE_EULER = {

@@ -10,7 +10,7 @@ from recon.mtp.deviation import FrameData, deviation_terms
 from recon.mtp.sequence import InputError, iter_reconstruct
 from recon.mtp.solve import ModeError
 from recon.mtp.topology import LEVELS, ROOT_LEVEL
-from recon.mtp.translate import depth_trend, translate_pelvis
+from recon.mtp.translate import TREND_GAIN, depth_trend, translate_pelvis
 from recon.mtp.weights import (DEFAULT_WEIGHTS, Weights, WeightsError, load_weights,
                                save_weights)
 from recon.skeleton import JOINT_INDEX
@@ -75,7 +75,7 @@ def test_translation_finds_depth_and_trend():
     root, df = translate_pelvis(data, posture, clip.root[0] * [1, 1, 1.1], [], 0.0, False)
     assert np.allclose(root, clip.root[1], atol=2e-3) and df < 1.0
     assert depth_trend([1.0, 1.1, 1.2]) is None
-    assert depth_trend([1.0, 1.1, 1.2, 1.3]) == pytest.approx(1.4)
+    assert depth_trend([1.0, 1.1, 1.2, 1.3]) == pytest.approx(1.3 + 0.1 * TREND_GAIN)
 
 
 @pytest.mark.parametrize("mode", ["independent", "mtp", "mtp+"])
