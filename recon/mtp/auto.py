@@ -94,7 +94,8 @@ def _solve(pose: Pose, data_args, skeleton, weights, steps=WIDE_STEPS, rounds: i
     terms = None
     for _ in range(rounds):
         data = frame_data(camera, pts, conf, pose.root.copy(), None)
-        root, _ = translate_pelvis(data, pose.positions - pose.root, pose.root, [], 0.0, False)
+        root, _ = translate_pelvis(data, pose.positions - pose.root, pose.root, [], 0.0, False,
+                                   max_step=0.4)
         pose.root = root
         data = frame_data(camera, pts, conf, root, None)
         terms = solve_posture(pose, data, weights, skeleton.offsets, steps, True)

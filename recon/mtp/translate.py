@@ -50,7 +50,7 @@ def _segment_sum(points: np.ndarray, data: FrameData, bones: np.ndarray) -> np.n
 
 def translate_pelvis(data: FrameData, posture: np.ndarray, root_prev: np.ndarray,
                      depth_history: list[float], w_depth_trend: float,
-                     use_trend: bool) -> tuple[np.ndarray, float]:
+                     use_trend: bool, max_step: float = MAX_DEPTH_STEP) -> tuple[np.ndarray, float]:
     """Return the pelvis position (3,) and its translation DF (px).
 
     Parameters
@@ -60,6 +60,7 @@ def translate_pelvis(data: FrameData, posture: np.ndarray, root_prev: np.ndarray
         rotations, camera axes, metres
     root_prev : ndarray (3,), pelvis position at K-1
     depth_history : pelvis depths of the frames done so far, metres
+    max_step : largest relative change from ``root_prev``'s depth (auto-init: wider)
     """
     ray = _ray(data, root_prev)
     seen = data.visible[BONES].all(axis=1)
@@ -72,9 +73,9 @@ def translate_pelvis(data: FrameData, posture: np.ndarray, root_prev: np.ndarray
     img = data.labels[bones[:, 1]] - data.labels[bones[:, 0]]
     s_img = float(np.hypot(img[:, 0], img[:, 1]).sum())
     z, cost = z_prev, 0.0
-    for span, n in ((MAX_DEPTH_STEP, 41), (0.004, 21), (0.0004, 21)):
+    for span, n in ((max_step, 41), (max_step / 15, 21), (max_step / 150, 21)):
         cand = z * (1.0 + np.linspace(-span, span, n))
-        cand = np.clip(cand, z_prev * (1 - MAX_DEPTH_STEP), z_prev * (1 + MAX_DEPTH_STEP))
+        cand = np.clip(cand, z_prev * (1 - max_step), z_prev * (1 + max_step))
         pts = cand[:, None, None] * ray + posture
         cost_all = np.abs(s_img - _segment_sum(pts, data, bones))
         if trend is not None:

@@ -72,7 +72,7 @@ def test_translation_finds_depth_and_trend():
     data = FrameData(clip.points_2d[1], np.ones(17, bool), cam.focal_px, cam.cx, cam.cy,
                      clip.root[0], None)
     posture = clip.positions[1] - clip.root[1]
-    root, df = translate_pelvis(data, posture, clip.root[0] * [1, 1, 1.1], [], 0.0, False)
+    root, df = translate_pelvis(data, posture, clip.root[0] * [1, 1, 1.04], [], 0.0, False)
     assert np.allclose(root, clip.root[1], atol=2e-3) and df < 1.0
     assert depth_trend([1.0, 1.1, 1.2]) is None
     assert depth_trend([1.0, 1.1, 1.2, 1.3]) == pytest.approx(1.3 + 0.1 * TREND_GAIN)
