@@ -47,8 +47,10 @@ TOO_PARTIAL_SHARE = 0.25
 AREA_COST_PX = 4.0
 """Assignment cost (px) per halving of a blob's area below its joint's usual area."""
 
-PREFETCH_FRAMES = 8
-"""Frames decoded ahead in a background thread, so decoding overlaps detection."""
+PREFETCH_FRAMES = 0
+"""Frames decoded ahead in a background thread (0: none). Measured on the sample videos:
+no gain, since detection takes three to four times as long as decoding and holds the GIL
+for most of it; :func:`tracking.video.iter_frames` keeps the option."""
 
 MERGED_CONFIDENCE = 0.3
 """Confidence of a merged blob's centroid, used only where no gap fill replaces it."""
