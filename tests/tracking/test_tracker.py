@@ -1,6 +1,8 @@
 """The tracker on synthetic videos with known answers, and its identity and gap pieces."""
 
+import json
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -206,3 +208,24 @@ def test_a_blob_beyond_a_bones_reach_costs_too_much():
     assert costs[1, 0] < 5 and costs[1, 1] == 1e6
     free = assignment_costs(blobs, np.array([0, 0]), np.array([1, 0]), predicted, lengths, pairs)
     assert free[1, 1] < 1e6  # without the limit the far blob is merely dearer
+
+
+SAMPLES = Path(__file__).resolve().parents[2] / "sample_videos"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("clip", ["kick", "walk", "squat", "stretch"])
+def test_sample_videos_track_to_half_a_pixel_without_swaps(clip):
+    from recon.camera import Camera, project_points
+    from tracking.render_accuracy import track_accuracy
+
+    truth = json.loads((SAMPLES / f"{clip}_truth.json").read_text())
+    camera = Camera.from_dict(truth["camera"])
+    true_points = project_points(np.array(truth["positions_camera"]), camera.focal_px,
+                                 camera.cx, camera.cy)
+    result = track_video(SAMPLES / f"{clip}.mp4")
+    order = [result.joints.index(name) for name in JOINTS]
+    accuracy = track_accuracy(result.points[:, order], result.confidence[:, order],
+                              true_points, np.array(truth["label_visible_fraction"]))
+    assert accuracy.mean_error_px <= 0.5
+    assert accuracy.swap_events == 0
