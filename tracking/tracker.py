@@ -52,6 +52,9 @@ PREFETCH_FRAMES = 0
 no gain, since detection takes three to four times as long as decoding and holds the GIL
 for most of it; :func:`tracking.video.iter_frames` keeps the option."""
 
+PARTIAL_SPIKE_PX = 4.0
+"""Spike threshold (px, plus half the local speed) for partly hidden labels."""
+
 MERGED_CONFIDENCE = 0.3
 """Confidence of a merged blob's centroid, used only where no gap fill replaces it."""
 
@@ -327,7 +330,11 @@ def finish_tracks(detections: list[FrameDetections], info: VideoInfo,
     flags = np.stack([d.flags for d in detections]).astype(np.uint8)
     merged = np.stack([d.merged_points for d in detections])
     detected = np.isfinite(points[..., 0])
-    spikes = reject_spikes(points, detected)
+    # A partly hidden label, placed by the circle through a short piece of edge, must
+    # agree more closely with the frames around it than a whole one.
+    partial = (flags & np.uint8(TrackFlag.PARTIAL)) > 0
+    spikes = reject_spikes(points, detected) | (reject_spikes(points, detected, PARTIAL_SPIKE_PX)
+                                                & partial)
     flags[spikes] = (flags[spikes] & ~np.uint8(TrackFlag.DETECTED)) | np.uint8(TrackFlag.SPIKE)
     valid = detected & ~spikes
     filled, confidence = fill_gaps(points, valid, max_gap)
