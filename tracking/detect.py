@@ -1,14 +1,17 @@
 """Finding colour-label blobs in a frame: HSV threshold, 3x3 opening, components, centroids.
 
-Detection runs in a search window around each predicted position (a few thousand pixels),
-and over the whole frame only when a label has no prediction (see ../shared/TRACKING.md:
-the window design is the fastest accurate one measured). HSV units and the red wrap are
-those of :mod:`tracking.markers`.
+:meth:`LabelDetector.detect` looks at one rectangle (the tracker passes the window round
+its predictions, or nothing for the whole frame; ../shared/TRACKING.md found the window
+design the fastest accurate one). HSV units and the red wrap are those of
+:mod:`tracking.markers`.
 
 Centroids are sub-pixel and saturation-weighted: every pixel of a blob, grown by one pixel
-so that the soft edge a lossy codec leaves counts too, weighs by its saturation above the
-label's own threshold. Compressed chroma is stored at half resolution, and this cuts the
-error of a plain binary centroid by about a third.
+so that the soft edge a lossy codec leaves counts too, weighs by its saturation above half
+the lowest label threshold. Compressed chroma is stored at half resolution, and this cuts
+the error of a plain binary centroid by about a third. Where labels of different colours
+touch, each colour's pieces are measured apart, and the blend of two colours' edges
+(which can take a third label's hue) is not taken for a label. :func:`fit_disc_centre`
+places a partly hidden label from the visible part of its edge.
 """
 
 from __future__ import annotations

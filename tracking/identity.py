@@ -3,10 +3,13 @@
 Where several joints wear one colour, a blob's identity comes from three things
 (../shared/TRACKING.md: motion alone swaps labels on approach-and-retreat):
 
-* a constant-velocity prediction of every joint (:func:`predict`);
+* a constant-velocity prediction of every joint (:func:`predict`, :func:`update_velocity`;
+  the tracker's :mod:`tracking.motion_state` carries hidden joints with the body);
 * bone plausibility: a joint stays near its skeleton neighbours, at about the 2D bone
-  length of the last frames (:data:`PARENT_OF`, :func:`assignment_costs`);
-* one-to-one assignment per colour with ``scipy.optimize.linear_sum_assignment``.
+  length of the last frames, and never beyond what the bone can reach
+  (:data:`PARENT_OF`, :data:`BONE_SHARE`, :func:`assignment_costs`);
+* one-to-one assignment with ``scipy.optimize.linear_sum_assignment`` (:func:`assign`),
+  blobs of another colour being barred.
 
 In the first frame there is no prediction; :func:`initial_assignment` picks the
 permutation per colour that makes the skeleton most compact (bones short relative to their
