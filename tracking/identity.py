@@ -46,7 +46,8 @@ BONE_SHARE: dict[str, float] = {
 """Rest length of the bone ending at each joint, as a share of body height (recon's skeleton)."""
 
 GATE_PX = 60.0
-"""Assignments costing more than this (pixels, prediction plus bone terms) are refused."""
+"""Default gate of :func:`assign` (pixels of cost: prediction plus bone terms); the tracker
+sets each joint's own (:meth:`tracking.motion_state.JointMotion.gates`)."""
 
 ACCELERATION_PX = 20.0
 """A change of velocity beyond this (px/frame, in one frame) waits for a second frame."""
