@@ -16,6 +16,7 @@ places a partly hidden label from the visible part of its edge.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -109,11 +110,8 @@ def fit_disc_centre(outline: np.ndarray, radius: float, prior: np.ndarray,
         prior_distance = np.hypot(grid[:, 0] - prior[0], grid[:, 1] - prior[1])
         return grid[np.argmax(on_circle - 3 * outside - 0.01 * prior_distance)]
 
-    step = 1.0  # coarse, then fine around the best
-    coarse = np.arange(-np.ceil(radius), np.ceil(radius) + 0.5, step)
-    centre = best_of(middle + np.stack(np.meshgrid(coarse, coarse), axis=-1).reshape(-1, 2))
-    fine = np.arange(-step, step + 0.01, 0.25 * step)
-    centre = best_of(centre + np.stack(np.meshgrid(fine, fine), axis=-1).reshape(-1, 2))
+    centre = best_of(middle + _grid(int(np.ceil(radius)), 1.0))  # coarse, then fine
+    centre = best_of(centre + _grid(4, 0.25))
     inliers = points[np.abs(np.linalg.norm(points - centre, axis=1) - radius) <= tolerance]
     for _ in range(2):  # Gauss-Newton on the fixed-radius circle
         if len(inliers) < 3:
@@ -126,6 +124,15 @@ def fit_disc_centre(outline: np.ndarray, radius: float, prior: np.ndarray,
             break
         centre = centre + np.linalg.solve(normal, -jacobian.T @ (lengths - radius))
     return centre
+
+
+@functools.lru_cache(maxsize=64)
+def _grid(half_steps: int, step: float) -> np.ndarray:
+    """Return the (K, 2) offsets of a square grid of ``2 * half_steps + 1`` points a side."""
+    ticks = np.arange(-half_steps, half_steps + 1) * step
+    grid = np.stack(np.meshgrid(ticks, ticks), axis=-1).reshape(-1, 2)
+    grid.setflags(write=False)
+    return grid
 
 
 class LabelDetector:

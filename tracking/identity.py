@@ -78,7 +78,7 @@ def predict(last: np.ndarray, velocity: np.ndarray, frames_missing: np.ndarray,
     steps = frames_missing + 1
     # Sum of the damped velocity over the frames since the last sighting.
     gain = np.where(steps > 1, (1 - damping ** steps) / (1 - damping), 1.0)
-    return last + np.nan_to_num(velocity) * gain[:, None]
+    return last + np.where(np.isnan(velocity), 0.0, velocity) * gain[:, None]
 
 
 def update_velocity(velocity: np.ndarray, suspect: np.ndarray, last: np.ndarray,
@@ -100,7 +100,8 @@ def update_velocity(velocity: np.ndarray, suspect: np.ndarray, last: np.ndarray,
     """
     seen = np.isfinite(current[:, 0])
     new = (current - last) / (frames_missing[:, None] + 1)
-    change = np.linalg.norm(np.nan_to_num(new - velocity, nan=0.0), axis=1)
+    difference = new - velocity
+    change = np.hypot(*np.where(np.isnan(difference), 0.0, difference).T)
     jump = seen & (frames_missing == 0) & np.isfinite(velocity[:, 0]) & (change > max_change)
     take = seen & (~jump | suspect)
     velocity = np.where(take[:, None], new, velocity)
@@ -156,7 +157,7 @@ def assignment_costs(candidates: np.ndarray, candidate_label: np.ndarray,
             cols = np.tile(np.arange(too_far.shape[1]), len(too_far))
             dist[rows[too_far.ravel()], cols[too_far.ravel()]] = 1e6
     dist[joint_label[:, None] != candidate_label[None, :]] = 1e6
-    return np.nan_to_num(dist, nan=1e6)
+    return np.where(np.isnan(dist), 1e6, dist)
 
 
 def assign(costs: np.ndarray, gate: float | np.ndarray = GATE_PX) -> list[tuple[int, int]]:

@@ -124,7 +124,7 @@ class JointMotion:
             self._follow_body(points, seen)
             self.velocity, self.suspect = update_velocity(
                 self.velocity, self.suspect, self.last, points, self.missing)
-            self.speed = np.hypot(*np.nan_to_num(self.velocity).T)
+            self.speed = np.hypot(*self._known_velocity().T)
         self.started = True
         self.last[seen] = points[seen]
         self.missing[seen] = 0
@@ -143,9 +143,12 @@ class JointMotion:
         longest = np.fmax(self.bone_max[c, p], lengths)
         self.bone_max[c, p] = self.bone_max[p, c] = longest
 
+    def _known_velocity(self) -> np.ndarray:
+        return np.where(np.isnan(self.velocity), 0.0, self.velocity)
+
     def _own_step(self) -> np.ndarray:
         # The k-th frame after the last sighting (k = frames missing so far) moves v * d^k.
-        return np.nan_to_num(self.velocity) * HIDDEN_DAMPING ** self.missing[:, None]
+        return self._known_velocity() * HIDDEN_DAMPING ** self.missing[:, None]
 
     def _follow_body(self, points: np.ndarray, seen: np.ndarray) -> None:
         """Update each joint's body step and, for hidden joints, their drift.
