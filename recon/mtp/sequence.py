@@ -15,11 +15,14 @@ from ..skeleton import JOINTS, Skeleton, limits_array
 from .angles import euler_within_limits
 from .deviation import FrameData
 from .solve import (COARSE_STEPS, FrameFit, Pose, check_mode, fk_pose,
-                    frame_fit, solve_posture)
+                    frame_fit, residuals, solve_posture)
 from .translate import translate_pelvis
 from .weights import DEFAULT_WEIGHTS, Weights
 
 MIN_LABELS = 4
+RESEED_PX = 8.0
+RESEED_DEPTH_STEP = 0.3
+RESEED_STEPS = (32.0, 16.0, 8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
 _LIMITS = limits_array()
 
 
@@ -107,6 +110,8 @@ class FrameSolver:
         if n_seen < MIN_LABELS:
             return self._keep(pose, data, f"only {n_seen} labels seen; the posture follows the trend")
         terms, tdf, data = self._solve(pose, data, prev, COARSE_STEPS, plus)
+        if plus:
+            pose, terms, tdf, data = self._reseed_if_lost(pose, terms, tdf, data, prev)
         if not np.all(np.isfinite(pose.positions)) or pose.root[2] <= 0:
             return self._keep(predict_pose(prev, None, 0.0, self.offsets), data,
                               "the solve diverged; the previous posture is kept")
@@ -121,6 +126,30 @@ class FrameSolver:
         data = dataclasses.replace(data, root=root)
         terms = solve_posture(pose, data, self.weights, self.offsets, steps, plus)
         return terms, tdf, data
+
+    def _reseed_if_lost(self, pose: Pose, terms: dict, tdf: float, data: FrameData,
+                        prev: Pose) -> tuple:
+        """Return the better of the solve and a wide search without predictors ("mtp+").
+
+        When a label ends up far from its projection, the predictors are holding the
+        posture on a wrong branch; the wide search finds the labels again.
+        """
+        worst = np.nanmax(np.where(data.visible, residuals(pose.positions, data), np.nan))
+        if not worst > RESEED_PX:
+            return pose, terms, tdf, data
+        wide = pose.copy()
+        free = dataclasses.replace(data, targets=None)
+        for steps in (RESEED_STEPS, RESEED_STEPS[3:]):
+            # The depth is searched again too: a wrong depth alone can lose the labels.
+            wide.root, wide_tdf = translate_pelvis(free, wide.positions - wide.root, wide.root,
+                                                   [], 0.0, False, max_step=RESEED_DEPTH_STEP)
+            free = dataclasses.replace(free, root=wide.root.copy())
+            solve_posture(wide, free, self.weights, self.offsets, steps, False)
+        if np.nansum(residuals(wide.positions, data)) < 0.7 * np.nansum(residuals(pose.positions, data)):
+            data = dataclasses.replace(data, root=wide.root.copy())
+            terms = solve_posture(wide.copy(), data, self.weights, self.offsets, (), False)
+            return wide, terms, wide_tdf, data
+        return pose, terms, tdf, data
 
     def _keep(self, pose: Pose, data: FrameData, message: str) -> FrameFit:
         terms = solve_posture(pose.copy(), data, self.weights, self.offsets, (), False)
