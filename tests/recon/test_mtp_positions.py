@@ -1,0 +1,45 @@
+"""The "mtp+" additions: whole-clip position refinement and re-seeding a lost frame."""
+
+import numpy as np
+
+from recon.mtp.positions import refine_positions, rigid_pairs
+from recon.mtp.sequence import iter_reconstruct
+
+from .mtp_synthetic import make_clip
+
+
+def test_refinement_removes_noise_and_keeps_bones():
+    clip = make_clip(40, seed=31, noise_px=1.0)
+    rng = np.random.default_rng(31)
+    start = clip.positions + rng.normal(scale=0.02, size=clip.positions.shape)
+    out = refine_positions(start, clip.points_2d, clip.confidence, clip.camera, clip.skeleton,
+                           w_smooth=0.3)
+    err = lambda p: np.linalg.norm(p - clip.positions, axis=-1).mean()
+    assert err(out) < 0.75 * err(start)
+    pairs, lengths = rigid_pairs(clip.skeleton)
+    got = np.linalg.norm(out[:, pairs[:, 1]] - out[:, pairs[:, 0]], axis=-1)
+    assert np.abs(got - lengths).max() < 0.01
+    res = np.linalg.norm(clip.camera.project(out) - clip.clean_2d, axis=-1)
+    assert res.mean() < 1.0
+
+
+def test_refinement_ignores_missing_labels():
+    clip = make_clip(20, seed=32)
+    pts, conf = clip.points_2d.copy(), clip.confidence.copy()
+    pts[5:9, 7], conf[5:9, 7] = np.nan, 0.0
+    out = refine_positions(clip.positions, pts, conf, clip.camera, clip.skeleton, w_smooth=0.3)
+    assert np.all(np.isfinite(out))
+    err = np.linalg.norm(out - clip.positions, axis=-1)
+    assert err.mean() < 0.01 and err[5:9, 7].max() < 0.08
+
+
+def test_mtp_plus_reseeds_a_frame_that_lost_its_labels():
+    clip = make_clip(4, seed=33, amplitude_deg=5)
+    wrong_root = clip.root[0] * [1.0, 1.0, 1.3]   # a first frame 30 % too far away
+    res = {}
+    for mode in ("mtp", "mtp+"):
+        fits = [f for _, f in iter_reconstruct(
+            clip.points_2d, clip.confidence, camera=clip.camera, skeleton=clip.skeleton,
+            first_root=wrong_root, first_rotations=clip.rotations[0], mode=mode)]
+        res[mode] = np.nanmean(fits[1].residual_px)
+    assert res["mtp+"] < 0.5 * res["mtp"]
