@@ -35,7 +35,11 @@ FRINGE_SHARE = 0.15
 """In a contour of several colours, a colour covering less than this share of the largest
 is the blended edge between two labels, not a label."""
 
+PATCH_MARGIN = 3
+"""Pixels kept round each contour's bounding box, to see the labels beside it."""
+
 _KERNEL = np.ones((3, 3), np.uint8)
+_NEAR_KERNEL = np.ones((2 * PATCH_MARGIN + 1, 2 * PATCH_MARGIN + 1), np.uint8)
 
 
 @dataclass(frozen=True)
@@ -205,8 +209,8 @@ class LabelDetector:
                 continue
             at_border = ((inner[0] and bx == 0) or (inner[1] and by == 0)
                          or (inner[2] and bx + bw >= rw) or (inner[3] and by + bh >= rh))
-            sx0, sy0 = max(bx - 1, 0), max(by - 1, 0)
-            sx1, sy1 = min(bx + bw + 1, rw), min(by + bh + 1, rh)
+            sx0, sy0 = max(bx - PATCH_MARGIN, 0), max(by - PATCH_MARGIN, 0)
+            sx1, sy1 = min(bx + bw + PATCH_MARGIN, rw), min(by + bh + PATCH_MARGIN, rh)
             patch = (contour, sx0, sy0, hsv[sy0:sy1, sx0:sx1], ids[sy0:sy1, sx0:sx1],
                      weights[sy0:sy1, sx0:sx1])
             for label, cx, cy, area, outline in self._measure(patch):
@@ -281,9 +285,11 @@ class LabelDetector:
             if area < self.min_area:
                 continue
             ring = cv2.dilate(region, _KERNEL)
-            # Touching in the label image: the opening may have cut the thin link to a
-            # neighbouring label, which then sits in another contour.
-            touching = {int(v) - 1 for v in np.unique(ids[cv2.dilate(ring, _KERNEL) > 0]) if v}
+            # Neighbours within a few pixels in the label image: the opening may have cut
+            # the link to a neighbouring label (then in another contour), and a blend's
+            # hue passes through unlabelled shades on its way.
+            near = cv2.dilate(region, _NEAR_KERNEL) > 0
+            touching = {int(v) - 1 for v in np.unique(ids[near]) if v}
             grown = cv2.bitwise_and(ring, rim_ok)
             yield (label, *_weighted_centroid(weights, grown), float(area),
                    piece.reshape(-1, 2), touching)

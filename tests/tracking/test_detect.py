@@ -92,3 +92,16 @@ def test_label_image_marks_each_label_and_nothing_else():
     for k, (x, y) in enumerate(centres):
         assert ids[int(y), int(x)] == k + 1
     assert (ids[300:] == 0).all()  # the textured background holds no label colour
+
+
+def test_the_blend_between_two_labels_is_not_a_third_label():
+    # Blue and magenta labels side by side, their meeting edge blended to violet (as a
+    # codec's shared chroma leaves it); a real violet label touches the magenta one.
+    frame = textured_background()
+    colours = {name: MARKERS.label(name).display_bgr for name in ("blue", "violet", "magenta")}
+    cv2.circle(frame, (300, 200), 8, colours["blue"], -1, cv2.LINE_AA)
+    cv2.circle(frame, (317, 200), 8, colours["magenta"], -1, cv2.LINE_AA)
+    cv2.rectangle(frame, (307, 196), (309, 204), colours["violet"], -1)
+    cv2.circle(frame, (334, 200), 8, colours["violet"], -1, cv2.LINE_AA)
+    violet = DETECTOR.detect(frame)[0][label_index("violet")]
+    assert len(violet) == 1 and nearest_error(violet, np.array([334.0, 200.0])) < 1.0
