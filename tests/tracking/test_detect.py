@@ -101,7 +101,7 @@ def test_the_blend_between_two_labels_is_not_a_third_label():
     colours = {name: MARKERS.label(name).display_bgr for name in ("blue", "violet", "magenta")}
     cv2.circle(frame, (300, 200), 8, colours["blue"], -1, cv2.LINE_AA)
     cv2.circle(frame, (317, 200), 8, colours["magenta"], -1, cv2.LINE_AA)
-    cv2.rectangle(frame, (307, 196), (309, 204), colours["violet"], -1)
+    cv2.rectangle(frame, (306, 195), (310, 205), colours["violet"], -1)
     cv2.circle(frame, (334, 200), 8, colours["violet"], -1, cv2.LINE_AA)
     violet = DETECTOR.detect(frame)[0][label_index("violet")]
     assert len(violet) == 1 and nearest_error(violet, np.array([334.0, 200.0])) < 1.0
