@@ -17,7 +17,7 @@ from scipy.interpolate import CubicSpline
 SPIKE_PX = 12.0
 """A detection this far (plus half the local speed) from its neighbours' curve is a spike."""
 
-CONTEXT_FRAMES = 4
+CONTEXT_FRAMES = 3
 """Valid frames used on each side of a gap to fit the curve through it."""
 
 
