@@ -25,7 +25,7 @@ import numpy as np
 from .detect import Blobs, LabelDetector, fit_disc_centre, window_around
 from .flags import TrackFlag
 from .gaps import fill_gaps, reject_spikes
-from .identity import assign, assignment_costs, directed_bones, initial_assignment
+from .identity import assign, assignment_costs, bones, directed_bones, initial_assignment
 from .motion_state import JointMotion
 from .markers import MarkerSet, load_markers
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
@@ -337,7 +337,10 @@ def finish_tracks(detections: list[FrameDetections], info: VideoInfo,
                                                 & partial)
     flags[spikes] = (flags[spikes] & ~np.uint8(TrackFlag.DETECTED)) | np.uint8(TrackFlag.SPIKE)
     valid = detected & ~spikes
-    filled, confidence = fill_gaps(points, valid, max_gap)
+    parents = np.full(len(joints), -1)
+    pairs = bones(tuple(joints))
+    parents[pairs[:, 0]] = pairs[:, 1]
+    filled, confidence = fill_gaps(points, valid, max_gap, parents)
     gap = ~valid & (confidence > 0)
     flags[gap] |= np.uint8(TrackFlag.FILLED)
     # A merge that lasts too long to fill keeps the merged centroid, at low confidence.

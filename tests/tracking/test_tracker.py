@@ -192,6 +192,26 @@ def test_gap_fill_follows_the_curve_and_confidence_falls_with_length():
     assert confidence[11, 0] == gap_confidence(3)
 
 
+def test_a_hidden_joint_is_carried_by_its_tracked_parent():
+    # The parent walks on a curve; the child swings round it. A spline of the child's own
+    # track misses the parent's turn, the parent's position plus its offset does not.
+    t = np.arange(60.0)
+    parent = np.stack([100 + 4 * t + 15 * np.sin(t / 2), 200 + 10 * np.cos(t / 3)], axis=1)
+    child = parent + np.stack([30 * np.cos(t / 10), 30 * np.sin(t / 10)], axis=1)
+    points = np.stack([parent, child], axis=1)
+    valid = np.ones((60, 2), bool)
+    valid[20:28, 1] = False
+    own, _ = fill_gaps(points, valid, max_gap=10)
+    carried, confidence = fill_gaps(points, valid, max_gap=10, parents=np.array([-1, 0]))
+    carried_error = np.linalg.norm(carried[20:28, 1] - child[20:28], axis=1).max()
+    own_error = np.linalg.norm(own[20:28, 1] - child[20:28], axis=1).max()
+    assert carried_error < 1.0 < own_error
+    assert np.array_equal(confidence, fill_gaps(points, valid, max_gap=10)[1])
+    valid[24, 0] = False  # a parent missing inside the gap cannot carry its child
+    fallback, _ = fill_gaps(points, valid, max_gap=10, parents=np.array([-1, 0]))
+    assert np.allclose(fallback[20:28, 1], own[20:28, 1])
+
+
 def test_a_blob_beyond_a_bones_reach_costs_too_much():
     from tracking.identity import assignment_costs, directed_bones
 
