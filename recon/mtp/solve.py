@@ -16,8 +16,10 @@ Modes, one code path:
 * ``"mtp+"``: the same per-frame solve, optionally with predictors and starting
   point from a damped constant-velocity trend (``velocity_gain``) and grandchildren
   in every joint's DF (``w_lookahead``); both default to 0 because they measured
-  worse on real clips. What "mtp+" adds is the whole-clip refinement after the frame
-  loop (:mod:`recon.reconstruct`, :mod:`recon.mtp.positions`).
+  worse on real clips. What "mtp+" adds: a frame whose labels are lost is re-seeded
+  by a wide search of depth and posture (:mod:`recon.mtp.sequence`), and the whole
+  clip is refined after the frame loop (:mod:`recon.reconstruct`,
+  :mod:`recon.mtp.positions`).
 """
 
 from __future__ import annotations

@@ -66,7 +66,7 @@ class Weights:
     w_lookahead: float = 0.0
     velocity_gain: float = 0.0
     w_refine_prior: float = 0.1
-    w_smooth: float = 0.3
+    w_smooth: float = 1.0
     w_bone: float = 10.0
 
     def __post_init__(self) -> None:
