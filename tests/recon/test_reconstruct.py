@@ -27,9 +27,12 @@ def test_reconstruct_filters_and_reports(scene):
     calls = []
     rec = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+",
                       filter_passes=1, progress=lambda k, n: calls.append((k, n)))
-    raw = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+",
+    raw = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp",
                       filter_passes=0)
+    filtered = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp",
+                           filter_passes=1)
     jerk = lambda p: np.abs(np.diff(p, 2, axis=0)).mean()
+    assert jerk(filtered.positions_camera) < jerk(raw.positions_camera)
     assert jerk(rec.positions_camera) < jerk(raw.positions_camera)
     assert mpjpe_mm(rec.positions_camera, clip.positions) < 90
     assert calls[-1] == (79, 80)
