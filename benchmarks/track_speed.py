@@ -1,6 +1,6 @@
 """Tracking throughput next to decode-only throughput, measured in the same run.
 
-    python benchmarks/track_speed.py [VIDEO ...] [--repeats N]
+    python benchmarks/track_speed.py [VIDEO ...] [--repeats N] [--threads N]
 
 Without arguments it uses sample_videos/*.mp4, or, while there are none, a synthetic
 640x480 video (17 labels of the default set on a moving stick figure, 300 frames, mp4v).
@@ -65,7 +65,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("videos", nargs="*", type=Path)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=None,
+                        help="cv2.setNumThreads(N) for decode and tracking alike (default: "
+                             "OpenCV's own choice; 1 for single-core figures)")
     args = parser.parse_args()
+    if args.threads is not None:
+        cv2.setNumThreads(args.threads)
     with tempfile.TemporaryDirectory() as tmp:
         videos = args.videos or sorted(p for p in (ROOT / "sample_videos").glob("*.mp4")
                                        if not p.name.startswith("."))  # skip partial writes
@@ -85,6 +90,7 @@ def main() -> int:
             print(f"{path.name:20s} {frames:6d} {decode:11.0f} {track:10.0f} {track / decode:6.2f}"
                   f" {decode_cpu:14.2f} {track_cpu:13.2f}")
         print(f"mean ratio track/decode: {np.mean(ratios):.2f} (target >= 0.50); "
+              f"OpenCV threads {cv2.getNumThreads()}; "
               f"load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     return 0
 

@@ -243,7 +243,9 @@ class FrameTracker:
         # fragment left over nearby, need a closer look.
         radius = motion.radius[joints]
         partial = all_blobs.areas[cols] < PARTIAL_SHARE * motion.area[joints]
-        spare = free & np.isin(labels, labels[cols])
+        taken_label = np.zeros(len(blobs), bool)
+        taken_label[labels[cols]] = True
+        spare = free & taken_label[labels]
         if spare.any():
             gaps = np.linalg.norm(all_blobs.centroids[cols, None] - all_blobs.centroids[None, spare],
                                   axis=2)
