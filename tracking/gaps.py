@@ -109,8 +109,10 @@ def fill_gaps(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
     position plus a spline of its offset from the parent: the parent carries it with the
     body (a walker's hidden elbow walks on), and the offset alone changes smoothly. On
     the sample videos and the extra renders this put 75 % of short-gap frames within
-    3 px, against 62 % for a spline of the position on the same frames. Other gaps get
-    the spline of the position.
+    3 px, against 62 % for a spline of the position on the same frames. Where the parent
+    is hidden too, the grandparent carries it (measured better than the position spline;
+    the whole chain of ancestors, or the child, measured worse). Other gaps get the
+    spline of the position.
 
     Parameters
     ----------
@@ -129,25 +131,35 @@ def fill_gaps(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
     filled = np.where(valid[..., None], points, np.nan)
     confidence = valid.astype(float)
     for j in range(valid.shape[1]):
-        parent = -1 if parents is None else int(parents[j])
+        carriers = _carriers(parents, j)
         frames = np.flatnonzero(valid[:, j])
         for before, after in zip(frames[:-1], frames[1:]):
             gap = after - before - 1
             if 0 < gap <= max_gap:
                 span = np.arange(before + 1, after)
-                filled[span, j] = _fill_one(points, valid, j, parent, frames, before, after,
+                filled[span, j] = _fill_one(points, valid, j, carriers, frames, before, after,
                                             span)
                 confidence[span, j] = gap_confidence(gap)
     return filled, confidence
 
 
-def _fill_one(points: np.ndarray, valid: np.ndarray, j: int, parent: int, frames: np.ndarray,
-              before: int, after: int, span: np.ndarray) -> np.ndarray:
-    """Return (len(span), 2): joint ``j`` over one gap, carried by its parent if it can be."""
-    if parent >= 0 and valid[before:after + 1, parent].all():
-        both = np.flatnonzero(valid[:, j] & valid[:, parent])
-        offset = points[:, j] - points[:, parent]
-        return points[span, parent] + _curve_through(both, offset, before, after, span)
+def _carriers(parents: np.ndarray | None, j: int) -> list[int]:
+    """Return who may carry joint ``j`` through a gap: its parent, then its grandparent."""
+    if parents is None or parents[j] < 0:
+        return []
+    parent = int(parents[j])
+    return [parent] if parents[parent] < 0 else [parent, int(parents[parent])]
+
+
+def _fill_one(points: np.ndarray, valid: np.ndarray, j: int, carriers: list[int],
+              frames: np.ndarray, before: int, after: int, span: np.ndarray) -> np.ndarray:
+    """Return (len(span), 2): joint ``j`` over one gap, carried by the first of ``carriers``
+    tracked through it, or else a spline of its own track."""
+    for carrier in carriers:
+        if valid[before:after + 1, carrier].all():
+            both = np.flatnonzero(valid[:, j] & valid[:, carrier])
+            offset = points[:, j] - points[:, carrier]
+            return points[span, carrier] + _curve_through(both, offset, before, after, span)
     return _curve_through(frames, points[:, j], before, after, span)
 
 

@@ -212,6 +212,21 @@ def test_a_hidden_joint_is_carried_by_its_tracked_parent():
     assert np.allclose(fallback[20:28, 1], own[20:28, 1])
 
 
+def test_the_grandparent_carries_a_joint_whose_parent_is_hidden_too():
+    t = np.arange(60.0)
+    root = np.stack([100 + 4 * t + 15 * np.sin(t / 2), 200 + 10 * np.cos(t / 3)], axis=1)
+    middle = root + np.stack([20 + 0 * t, 5 * np.sin(t / 9)], axis=1)
+    tip = middle + np.stack([30 * np.cos(t / 10), 30 * np.sin(t / 10)], axis=1)
+    points = np.stack([root, middle, tip], axis=1)
+    valid = np.ones((60, 3), bool)
+    valid[20:28, 1:] = False
+    filled, _ = fill_gaps(points, valid, max_gap=10, parents=np.array([-1, 0, 1]))
+    own, _ = fill_gaps(points, valid, max_gap=10)
+    carried_error = np.linalg.norm(filled[20:28, 2] - tip[20:28], axis=1).max()
+    own_error = np.linalg.norm(own[20:28, 2] - tip[20:28], axis=1).max()
+    assert carried_error < 1.0 < own_error
+
+
 def test_a_blob_beyond_a_bones_reach_costs_too_much():
     from tracking.identity import assignment_costs, directed_bones
 
