@@ -169,7 +169,7 @@ def _lookahead_score(pose: Pose, limb: str, points, confidence, camera, skeleton
 
 
 def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
-                      height: float = 1.75, seed: int = 0) -> FirstFrame:
+                      height: float = 1.75, seed: int = 0, skeleton=None) -> FirstFrame:
     """Return the automatically solved FirstFrame (see the module docstring).
 
     Parameters
@@ -179,6 +179,8 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
     confidence : ndarray (F, 17)
     camera : Camera, the reconstructor's camera
     height : float, body height in metres
+    skeleton : Skeleton or None, the subject's bone lengths if known (else the default
+        proportions at ``height``)
     """
     points = np.asarray(points_2d, float)
     conf = np.asarray(confidence, float)
@@ -190,7 +192,7 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
         missing = [n for n, s in zip(JOINTS, seen) if not s]
         raise FirstFrameError(f"auto-init needs the pelvis and at least 8 labels in frame 0; "
                               f"missing: {missing}. Give --first-frame or --first-frame-3d")
-    skeleton = default_skeleton(height)
+    skeleton = default_skeleton(height) if skeleton is None else skeleton
     weights = DEFAULT_WEIGHTS
     labels = np.where(seen[:, None], points[0], np.nan)
     data_args = (camera, points[0], conf[0])

@@ -309,7 +309,11 @@ def first_frame_from_3d(source, points_2d_frame0: np.ndarray, camera: Camera) ->
 
 
 def auto_init(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
-              height: float = 1.75) -> FirstFrame:
-    """Return a FirstFrame solved from the labels alone (see :mod:`recon.mtp.auto`)."""
+              height: float = 1.75, skeleton: Skeleton | None = None) -> FirstFrame:
+    """Return a FirstFrame solved from the labels alone (see :mod:`recon.mtp.auto`).
+
+    ``skeleton`` gives the subject's bone lengths when they are known; without it the
+    default proportions at ``height`` are used (measured: the main error of auto-init).
+    """
     from .auto import solve_first_frame
-    return solve_first_frame(points_2d, confidence, camera, height)
+    return solve_first_frame(points_2d, confidence, camera, height, skeleton=skeleton)
