@@ -22,8 +22,10 @@ the GUI saves it), --first-frame-3d FILE (JSON {"joints": [...17 names...], "pos
 for a person --height metres tall).
 
 Modes: "independent" (each frame on its own, no predictors), "mtp" (the paper),
-"mtp+" (ours: trend predictors, look-ahead terms, a second pass; the default because it
-measures better, see the README).
+"mtp+" (ours: the paper's per-frame solve, lost frames re-seeded by a wide search, then
+the whole clip refined at once with labels, bone lengths and smoothness as soft
+constraints; the default because it measured better in monocap eval: lower MPJPE,
+PA-MPJPE, 2D residual and jitter; see the README).
 """
 
 MODES = ("independent", "mtp", "mtp+")
