@@ -7,9 +7,11 @@ up to 20 % off, as in the eval). Every trial reconstructs all cases with the tru
 first frame and scores them; the same cases serve every trial, so trials differ
 only by their weights.
 
-Score (lower is better), millimetres: mean MPJPE over the cases plus
-:data:`FLIP_PENALTY_MM` times the mean limb-flip rate, because a flip is the
-failure users notice even when it costs little MPJPE.
+Score (lower is better), millimetres: mean MPJPE over the cases, plus
+:data:`FLIP_PENALTY_MM` times the mean limb-flip rate (a flip is the failure
+users notice even when it costs little MPJPE), plus :data:`JITTER_PENALTY_MM`
+times the mean excess of ``|jitter / truth's jitter - 1|`` over the 20 % the
+issue allows (without it the search buys MPJPE with shaking).
 
 Search, derivative-free, in log-weight space (a weight of 0.1 and 10 are equally
 far from 1; ``velocity_gain`` is a fraction and is searched linearly):
@@ -37,6 +39,10 @@ from .evaluate import EvalConditions, Scene, recon_camera, run_once, scene_from_
 
 FLIP_PENALTY_MM = 200.0
 """Score added per unit of flip rate: 1 % of frames flipped costs 2 mm."""
+
+JITTER_PENALTY_MM = 100.0
+JITTER_TOLERANCE = 0.2
+"""Jitter within 20 % of the truth's is free; each further 10 % costs 10 mm."""
 
 PAPER_PARAMETERS: tuple[str, ...] = (
     "w_orientation", "w_length", "w_3d", "w_z", "w_leaf", "w_depth_trend", "w_refine_prior")
@@ -76,7 +82,7 @@ class Trial:
     phase : str, "start", "random" or "coordinate"
     weights : Weights
     score : float, mm (see the module docstring)
-    mpjpe_mm, flip_rate : float, means over the cases
+    mpjpe_mm, flip_rate, jitter_ratio : float, means over the cases
     best_score : float, the best score up to and including this trial
     """
 
@@ -86,6 +92,7 @@ class Trial:
     score: float
     mpjpe_mm: float
     flip_rate: float
+    jitter_ratio: float
     best_score: float
 
 
@@ -148,18 +155,17 @@ def make_cases(clips: Sequence[str | Path], *, cases_per_clip: int = 1, window: 
 
 
 def score_weights(cases: Sequence[Case], weights, mode: str,
-                  cancel: threading.Event | None = None) -> tuple[float, float, float]:
-    """Return ``(score, mean MPJPE mm, mean flip rate)`` of ``weights`` over the cases."""
-    mpjpes, flips = [], []
-    for case in cases:
-        result = run_once(case.scene, mode, "true", case.conditions, weights=weights,
-                          first_frame=case.first_frame, cancel=cancel)
-        mpjpes.append(result.metrics["mpjpe_mm"])
-        flips.append(result.metrics["flip_rate"])
-    mpjpe = float(np.mean(mpjpes)) if mpjpes else float("nan")
-    flip = float(np.mean(flips)) if flips else float("nan")
-    score = mpjpe + FLIP_PENALTY_MM * flip
-    return (score if math.isfinite(score) else float("inf")), mpjpe, flip
+                  cancel: threading.Event | None = None) -> tuple[float, float, float, float]:
+    """Return ``(score, mean MPJPE mm, mean flip rate, mean jitter ratio)`` over the cases."""
+    runs = [run_once(case.scene, mode, "true", case.conditions, weights=weights,
+                     first_frame=case.first_frame, cancel=cancel).metrics for case in cases]
+    if not runs:
+        return float("inf"), float("nan"), float("nan"), float("nan")
+    mpjpe, flip, ratio = (float(np.mean([m[k] for m in runs]))
+                          for k in ("mpjpe_mm", "flip_rate", "jitter_ratio"))
+    excess = np.mean([max(0.0, abs(m["jitter_ratio"] - 1.0) - JITTER_TOLERANCE) for m in runs])
+    score = mpjpe + FLIP_PENALTY_MM * flip + JITTER_PENALTY_MM * float(excess)
+    return (score if math.isfinite(score) else float("inf")), mpjpe, flip, ratio
 
 
 def _encode(weights, names: Sequence[str]) -> np.ndarray:
@@ -246,11 +252,11 @@ def iter_tune(cases: Sequence[Case], start, *, mode: str = "mtp+", trials: int =
 
     def attempt(index: int, phase: str, x: np.ndarray) -> tuple[Trial, bool]:
         weights = start if phase == "start" else _decode(x, start, names)
-        score, mpjpe, flip = score_weights(cases, weights, mode, cancel)
+        score, mpjpe, flip, jitter = score_weights(cases, weights, mode, cancel)
         improved = score < best["score"]
         if improved:
             best.update(x=_encode(weights, names), score=score)
-        return Trial(index, phase, weights, score, mpjpe, flip, best["score"]), improved
+        return Trial(index, phase, weights, score, mpjpe, flip, jitter, best["score"]), improved
 
     yield attempt(0, "start", best["x"])[0]
     n_random = trials // 2

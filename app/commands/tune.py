@@ -13,14 +13,15 @@ from tqdm import tqdm
 
 from app.commands.eval import add_clip_arguments, load_weights_arg, resolve_clips
 from recon.evaluate import MODES
-from recon.tune import (FLIP_PENALTY_MM, best_trial, iter_tune, make_cases, parameters_for,
-                        write_tuned_weights)
+from recon.tune import (FLIP_PENALTY_MM, JITTER_PENALTY_MM, best_trial, iter_tune, make_cases,
+                        parameters_for, write_tuned_weights)
 
 DESCRIPTION = f"""\
 Synthesizes random windows of the clips under random cameras (azimuth, elevation,
 distance, focal length), label noise and a reconstructor focal up to 20 % off, then
 searches the weights of the deviation functions to minimise the mean MPJPE plus
-{FLIP_PENALTY_MM:g} mm per unit of limb-flip rate: random search around the best
+{FLIP_PENALTY_MM:g} mm per unit of limb-flip rate, plus {JITTER_PENALTY_MM:g} mm per unit of jitter
+ratio beyond 20 % off the truth's: random search around the best
 point, then coordinate refinement, in log-weight space. Writes the best weights as
 a TOML whose comment block records the command, clips and scores."""
 
@@ -52,6 +53,11 @@ def _start_weights(path: Path | None):
     return DEFAULT_WEIGHTS
 
 
+def _scores(trial) -> str:
+    return (f"score {trial.score:.2f} mm (MPJPE {trial.mpjpe_mm:.2f} mm, flips "
+            f"{trial.flip_rate:.2%}, jitter {trial.jitter_ratio:.2f} x truth)")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the search and write the best weights."""
     if args.trials < 0:
@@ -73,9 +79,7 @@ def run(args: argparse.Namespace) -> int:
         cancel.set()
     best, first = best_trial(trials), trials[0]
     command = shlex.join(["monocap"] + sys.argv[1:])
-    scores = (f"start: score {first.score:.2f} mm (MPJPE {first.mpjpe_mm:.2f} mm, flips "
-              f"{first.flip_rate:.2%}); best: trial {best.index}, score {best.score:.2f} mm "
-              f"(MPJPE {best.mpjpe_mm:.2f} mm, flips {best.flip_rate:.2%})")
+    scores = f"start: {_scores(first)}; best: trial {best.index}, {_scores(best)}"
     clip_names = ", ".join(Path(c).stem for c in clips)
     comments = [
         "Monocap DF weights found by `monocap tune` (see recon/tune.py).",

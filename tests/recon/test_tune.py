@@ -73,6 +73,25 @@ def test_search_lowers_the_score_towards_the_known_optimum(stand_in):
     assert best.weights.w_position == start.w_position
 
 
+def test_score_charges_jitter_beyond_twenty_percent_of_the_truths(stand_in, monkeypatch):
+    cases = make_cases(["a.bvh"], cases_per_clip=1, window=12, seed=0)
+    calm = Weights().replace(**OPTIMUM)
+    score, mpjpe, flip, ratio = tune.score_weights(cases, calm, "mtp+")
+    assert abs(ratio - 1.0) < tune.JITTER_TOLERANCE
+    assert score == pytest.approx(mpjpe + tune.FLIP_PENALTY_MM * flip)
+    real = evaluate._reconstruct
+
+    def shaking(tracks, **kwargs):
+        rec = real(tracks, **kwargs)
+        wobble = 0.02 * (-1.0) ** np.arange(tracks.n_frames)[:, None, None]
+        return SimpleNamespace(positions_camera=rec.positions_camera + wobble, fits=rec.fits)
+
+    monkeypatch.setattr(evaluate, "_reconstruct", shaking)
+    score, mpjpe, flip, ratio = tune.score_weights(cases, calm, "mtp+")
+    expected = mpjpe + tune.FLIP_PENALTY_MM * flip + tune.JITTER_PENALTY_MM * (ratio - 1.2)
+    assert ratio > 2.0 and score == pytest.approx(expected)
+
+
 def test_the_paper_mode_leaves_the_mtp_plus_knobs_alone(stand_in):
     cases = make_cases(["a.bvh"], cases_per_clip=1, window=8, seed=0)
     trials = list(iter_tune(cases, Weights(), mode="mtp", trials=6, seed=0))
