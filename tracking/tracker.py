@@ -55,6 +55,11 @@ for most of it; :func:`tracking.video.iter_frames` keeps the option."""
 PARTIAL_SPIKE_PX = 4.0
 """Spike threshold (px, plus half the local speed) for partly hidden labels."""
 
+TORSO = ("pelvis", "waist", "chest", "neck", "head", "l_shoulder", "r_shoulder", "l_hip",
+         "r_hip")
+"""Joints that move nearly as one rigid body: a hidden one is filled from the others
+(:func:`tracking.gaps.fill_gaps`)."""
+
 MERGED_CONFIDENCE = 0.3
 """Confidence of a merged blob's centroid, used only where no gap fill replaces it."""
 
@@ -342,7 +347,8 @@ def finish_tracks(detections: list[FrameDetections], info: VideoInfo,
     parents = np.full(len(joints), -1)
     pairs = bones(tuple(joints))
     parents[pairs[:, 0]] = pairs[:, 1]
-    filled, confidence = fill_gaps(points, valid, max_gap, parents)
+    rigid = np.isin(np.array(joints), TORSO)
+    filled, confidence = fill_gaps(points, valid, max_gap, parents, rigid)
     gap = ~valid & (confidence > 0)
     flags[gap] |= np.uint8(TrackFlag.FILLED)
     # A merge that lasts too long to fill keeps the merged centroid, at low confidence.

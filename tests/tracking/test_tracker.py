@@ -227,6 +227,29 @@ def test_the_grandparent_carries_a_joint_whose_parent_is_hidden_too():
     assert carried_error < 1.0 < own_error
 
 
+def test_a_hidden_torso_joint_moves_with_the_rest_of_the_torso():
+    # Four points of a rigid body that turns and shifts quickly; one is hidden for 8 frames.
+    t = np.arange(60.0)
+    angle = 0.15 * t + 0.4 * np.sin(t / 3)
+    shift = np.stack([200 + 5 * t + 20 * np.sin(t / 2), 240 + 15 * np.cos(t / 3)], axis=1)
+    body = np.array([[0.0, 0.0], [40.0, 0.0], [0.0, 60.0], [40.0, 60.0]])
+    turn = np.stack([np.stack([np.cos(angle), -np.sin(angle)], -1),
+                     np.stack([np.sin(angle), np.cos(angle)], -1)], axis=1)  # (F, 2, 2)
+    points = np.einsum("fij,kj->fki", turn, body) + shift[:, None]
+    valid = np.ones((60, 4), bool)
+    valid[20:28, 3] = False
+    rigid = np.ones(4, bool)
+    moved, confidence = fill_gaps(points, valid, max_gap=10, rigid=rigid)
+    own, own_confidence = fill_gaps(points, valid, max_gap=10)
+    moved_error = np.linalg.norm(moved[20:28, 3] - points[20:28, 3], axis=1).max()
+    own_error = np.linalg.norm(own[20:28, 3] - points[20:28, 3], axis=1).max()
+    assert moved_error < 0.5 < 3 < own_error
+    assert np.array_equal(confidence, own_confidence)
+    valid[24, :2] = False  # one donor left: not enough to carry it
+    alone, _ = fill_gaps(points, valid, max_gap=10, rigid=rigid)
+    assert np.allclose(alone[20:28, 3], own[20:28, 3])
+
+
 def test_a_blob_beyond_a_bones_reach_costs_too_much():
     from tracking.identity import assignment_costs, directed_bones
 
