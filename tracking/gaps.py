@@ -20,6 +20,9 @@ SPIKE_PX = 12.0
 RIGID_DONORS = 2
 """Tracked joints of a rigid group needed to carry a hidden member through a gap."""
 
+RIGID_SPREAD_PX = 10.0
+"""... and how far (px, root mean square) from their centre they must lie at the gap ends."""
+
 CONTEXT_FRAMES = 3
 """Valid frames used on each side of a gap to fit the curve through it."""
 
@@ -187,6 +190,10 @@ def _rigid_fill(points: np.ndarray, valid: np.ndarray, j: int, rigid: np.ndarray
               if k != j and valid[before:after + 1, k].all()]
     if len(donors) < RIGID_DONORS:
         return None
+    ends = points[[before, after]][:, donors]
+    spread = np.sqrt(((ends - ends.mean(axis=1, keepdims=True)) ** 2).sum(axis=2).mean(axis=1))
+    if spread.min() < RIGID_SPREAD_PX:
+        return None  # donors nearly on one spot give no turn or scale to trust
     during = points[span][:, donors]
     start = _moved_like(points[before, donors], during, points[before, j])
     end = _moved_like(points[after, donors], during, points[after, j])

@@ -250,6 +250,17 @@ def test_a_hidden_torso_joint_moves_with_the_rest_of_the_torso():
     assert np.allclose(alone[20:28, 3], own[20:28, 3])
 
 
+def test_torso_donors_on_one_spot_do_not_carry_a_hidden_joint():
+    t = np.arange(40.0)
+    centre = np.stack([100 + 3 * t, 200 + 10 * np.sin(t / 4)], axis=1)
+    points = np.stack([centre, centre + [2.0, 0.0], centre + [0.0, 50.0]], axis=1)
+    valid = np.ones((40, 3), bool)
+    valid[15:20, 2] = False
+    moved, _ = fill_gaps(points, valid, max_gap=10, rigid=np.ones(3, bool))
+    own, _ = fill_gaps(points, valid, max_gap=10)
+    assert np.allclose(moved, own, equal_nan=True)
+
+
 def test_a_blob_beyond_a_bones_reach_costs_too_much():
     from tracking.identity import assignment_costs, directed_bones
 
