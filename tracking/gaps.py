@@ -6,7 +6,12 @@ after the last frame has been detected.
 
 Filling (../shared/TRACKING.md: a cubic spline fills gaps of up to 5 frames to under
 0.3 px, 10 frames to about 2 px, 20 frames to 16 px) stops at ``max_gap`` frames, and the
-confidence of a filled frame falls with the length of its gap.
+confidence of a filled frame falls with the length of its gap. A hidden joint is moved
+with what is still tracked where it can be: a torso joint with the rest of the torso (a
+rigid-body fill), a limb joint with its parent or grandparent (the spline then runs
+through its offset from them); only a joint with nothing tracked beside it gets the
+spline of its own track. ``benchmarks/track_fill_confidence.py`` checks that the
+confidence given matches the share of fills within 3 px.
 """
 
 from __future__ import annotations
