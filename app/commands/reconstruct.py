@@ -44,6 +44,15 @@ def add_parser(subparsers) -> None:
     p.add_argument("tracks", type=Path, metavar="TRACKS.csv", help="the 2D tracks")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.bvh",
                    help="the BVH file to write")
+    add_first_frame_arguments(p)
+    add_solver_arguments(p)
+    p.add_argument("--report", type=Path, metavar="REPORT.json",
+                   help="write per-frame, per-joint DF terms and residuals")
+    p.set_defaults(run=run)
+
+
+def add_first_frame_arguments(p) -> None:
+    """Add the three mutually exclusive ways of giving the first frame."""
     first = p.add_mutually_exclusive_group()
     first.add_argument("--first-frame", type=Path, metavar="POSE.json",
                        help="pose file of frame 0 (schema: recon/mtp/init.py)")
@@ -51,6 +60,10 @@ def add_parser(subparsers) -> None:
                        help="3D joint positions of frame 0, camera coordinates, metres")
     first.add_argument("--auto-init", action="store_true",
                        help="solve frame 0 from the labels (uses --height)")
+
+
+def add_solver_arguments(p) -> None:
+    """Add the options of the solve and of the BVH (shared with ``monocap run``)."""
     p.add_argument("--height", type=float, default=1.75, help="body height for --auto-init, m")
     p.add_argument("--focal-px", type=float, help="focal length, px (default: 60 degree FOV)")
     p.add_argument("--weights", type=Path, metavar="W.toml", help="DF weights (default: shipped)")
@@ -64,11 +77,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--bvh-names", default=None, metavar="PRESET",
                    help="joint names in the BVH (see monocap synth --help; default: the "
                         "writer's default preset)")
-    p.add_argument("--report", type=Path, metavar="REPORT.json",
-                   help="write per-frame, per-joint DF terms and residuals")
     p.add_argument("--positions-out", type=Path, metavar="POS.csv",
                    help="write 3D joint positions per frame (camera coordinates, metres)")
-    p.set_defaults(run=run)
 
 
 def first_frame_from_args(args: argparse.Namespace, tracks, camera):

@@ -15,8 +15,8 @@ it. The 2D tracks are kept beside the BVH (OUT.tracks.csv, or --tracks-out) so t
 reconstruction can be re-run or posed in the GUI without tracking again; a report of the
 fit goes to OUT.report.json.
 
-The first frame is solved from the labels (--auto-init, for a person --height metres
-tall) unless a pose file (--first-frame, as the GUI saves it) or 3D positions
+The first frame is solved from the labels (--auto-init, the default here, for a person
+--height metres tall) unless a pose file (--first-frame, as the GUI saves it) or 3D positions
 (--first-frame-3d) are given."""
 
 
@@ -36,22 +36,8 @@ def add_parser(subparsers) -> None:
                    help="marker set (default: the shipped set)")
     p.add_argument("--max-gap", type=int, default=10, metavar="N",
                    help="fill tracking gaps of up to N frames (10)")
-    first = p.add_mutually_exclusive_group()
-    first.add_argument("--first-frame", type=Path, metavar="POSE.json",
-                       help="pose file of frame 0 (the default is --auto-init)")
-    first.add_argument("--first-frame-3d", type=Path, metavar="FILE",
-                       help="3D joint positions of frame 0, camera coordinates, metres")
-    p.add_argument("--height", type=float, default=1.75, help="body height for auto-init, m")
-    p.add_argument("--focal-px", type=float, help="focal length, px (default: 60 degree FOV)")
-    p.add_argument("--weights", type=Path, metavar="W.toml", help="DF weights")
-    p.add_argument("--mode", choices=reconstruct.MODES, default=reconstruct.DEFAULT_MODE,
-                   help=f"solver mode (default {reconstruct.DEFAULT_MODE})")
-    p.add_argument("--filter-passes", type=int, default=1, help="filter rounds (1)")
-    p.add_argument("--cutoff-hz", type=float, help="low-pass cut-off, Hz")
-    p.add_argument("--units", choices=("cm", "m"), default="cm", help="BVH length unit")
-    p.add_argument("--bvh-names", default=None, metavar="PRESET", help="BVH joint names preset")
-    p.add_argument("--positions-out", type=Path, metavar="POS.csv",
-                   help="also write 3D joint positions per frame")
+    reconstruct.add_first_frame_arguments(p)
+    reconstruct.add_solver_arguments(p)
     p.set_defaults(run=run)
 
 
@@ -67,14 +53,11 @@ def run(args: argparse.Namespace) -> int:
     tracks_path = args.tracks_out or _beside(args.output, ".tracks.csv")
     track.run(argparse.Namespace(video=args.video, output=tracks_path, markers=args.markers,
                                  max_gap=args.max_gap))
-    recon_args = argparse.Namespace(
-        tracks=tracks_path, output=args.output, first_frame=args.first_frame,
-        first_frame_3d=args.first_frame_3d,
-        auto_init=args.first_frame is None and args.first_frame_3d is None,
-        height=args.height, focal_px=args.focal_px, weights=args.weights, mode=args.mode,
-        filter_passes=args.filter_passes, cutoff_hz=args.cutoff_hz, units=args.units,
-        bvh_names=args.bvh_names, report=args.report or _beside(args.output, ".report.json"),
-        positions_out=args.positions_out)
+    recon_args = argparse.Namespace(**vars(args))
+    recon_args.tracks = tracks_path
+    recon_args.report = args.report or _beside(args.output, ".report.json")
+    # Without an operator, the first frame is solved from the labels unless one is given.
+    recon_args.auto_init = args.first_frame is None and args.first_frame_3d is None
     status = reconstruct.run(recon_args)
     print(f"monocap run: {args.video} -> {args.output} (tracks: {tracks_path})", file=sys.stderr)
     return status
