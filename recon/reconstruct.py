@@ -22,6 +22,7 @@ from .camera import CAMERA_FROM_UPRIGHT, Camera
 from .kinematics import matrices_from_rotvecs, rotvecs_from_matrices
 from .motion import Motion
 from .fit import motion_from_positions
+from .mtp.branches import choose_branches
 from .mtp.filter import default_cutoff, filter_motion
 from .mtp.positions import refine_positions
 from .mtp.init import FirstFrame
@@ -122,6 +123,9 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
                  weights: Weights) -> list[FrameFit]:
     """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`)."""
     start = np.array([f.positions for f in fits])
+    # The per-frame solve keeps a wrong front/back branch once taken; choose every
+    # limb's branches over the whole clip first (joint limits + smoothness).
+    start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     refined = refine_positions(start, tracks.points, tracks.confidence, camera,
                                first_frame.skeleton, w_smooth=weights.w_smooth,
                                w_bone=weights.w_bone)

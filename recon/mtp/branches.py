@@ -1,0 +1,167 @@
+"""Front/back branch choice of every limb over the whole clip ("mtp+"), by Viterbi.
+
+A limb joint (knee, ankle, elbow, wrist) lies on the ray through its label and on
+the sphere of its bone length around its parent: two points, in front of and
+behind the parent (READING.md, "Depth ambiguity, measured"). The labels fit both;
+the frame-by-frame solve keeps the branch closest to the previous frame, so one
+wrong choice near the image plane persists. Here each limb (upper + lower bone)
+has four states per frame (two branches of each bone), and the path through the
+clip minimises
+
+* joint limits as soft penalties: the knee bends only backwards, the hip extends
+  at most ~25 degrees, the elbow bends only to the front side of the upper arm;
+* first-order smoothness: squared displacement of the two joints between frames.
+
+Near the image plane the branches meet and switching is cheap; away from it the
+limits decide. The result is a starting point for :mod:`recon.mtp.positions`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..camera import Camera
+from ..skeleton import JOINT_INDEX as JI, Skeleton, rest_positions
+
+# (root of the limb, middle joint, end joint, kind)
+LIMBS = (("l_hip", "l_knee", "l_ankle", "leg"), ("r_hip", "r_knee", "r_ankle", "leg"),
+         ("l_shoulder", "l_elbow", "l_wrist", "arm"),
+         ("r_shoulder", "r_elbow", "r_wrist", "arm"))
+STEP_M = 0.1            # displacement per frame that costs as much as one unit of limit penalty
+LIMIT_SCALE = 0.1       # a limit exceeded by this (sine of the angle) costs one unit
+HIP_EXTENSION_SIN = np.sin(np.radians(30.0))
+SHOULDER_EXTENSION_SIN = np.sin(np.radians(45.0))  # upper arm behind the frontal plane
+HINGE_TOLERANCE_SIN = np.sin(np.radians(10.0))
+PULL_M = 0.3            # distance from the per-frame solve that costs one unit
+PULL = {"leg": 0.0, "arm": 1.0}
+FIXED = 1e6             # the cost of leaving the given first frame's branch
+ARM_WEIGHT = 0.5        # the elbow's cue is weaker: the upper arm twists +-90 degrees
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
+def ray_sphere(rays: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
+    """Return the two points (..., 2, 3) where unit rays (..., 3) from the origin cut a sphere.
+
+    The near point first. Where the ray misses the sphere both are the point of the
+    ray closest to the centre, pulled onto the sphere.
+    """
+    along = np.sum(rays * centre, axis=-1)
+    disc = along ** 2 - np.sum(centre ** 2, axis=-1) + radius ** 2
+    root = np.sqrt(np.maximum(disc, 0.0))
+    t = np.stack([along - root, along + root], axis=-1)
+    pts = t[..., None] * rays[..., None, :]
+    off = pts - centre[..., None, :]
+    return centre[..., None, :] + radius * _unit(off)
+
+
+def body_axes(x: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the subject's left, up and forward unit vectors (F, 3) from positions (F, 17, 3)."""
+    if kind == "leg":
+        left = x[:, JI["l_hip"]] - x[:, JI["r_hip"]]
+        up = x[:, JI["chest"]] - x[:, JI["pelvis"]]     # the waist leans with the lumbar curve
+    else:
+        left = x[:, JI["l_shoulder"]] - x[:, JI["r_shoulder"]]
+        up = x[:, JI["neck"]] - x[:, JI["chest"]]
+    left = _unit(left)
+    up = _unit(up - np.sum(up * left, axis=-1, keepdims=True) * left)
+    return left, up, np.cross(left, up)
+
+
+def limit_penalty(root: np.ndarray, mid: np.ndarray, end: np.ndarray, axes, kind: str,
+                  side: float) -> np.ndarray:
+    """Return the joint-limit penalty (...,) of limb positions, 0 inside the limits.
+
+    ``axes`` are (left, up, forward), each broadcastable to the positions;
+    ``side`` is +1 for the left limb, -1 for the right one.
+    """
+    left, up, forward = axes
+    u = _unit(mid - root)
+    v = _unit(end - mid)
+    if kind == "leg":
+        # the knee's front: perpendicular to the thigh, turned with it in the sagittal plane
+        front = np.cross(u, left)
+        hinge = np.maximum(np.sum(v * front, axis=-1) - HINGE_TOLERANCE_SIN, 0.0)
+        extension = np.maximum(-np.sum(u * forward, axis=-1) - HIP_EXTENSION_SIN, 0.0)
+        return (hinge ** 2 + extension ** 2) / LIMIT_SCALE ** 2
+    bend = v - np.sum(v * u, axis=-1, keepdims=True) * u
+    front = forward - np.sum(forward * u, axis=-1, keepdims=True) * u
+    wrong = np.maximum(-np.sum(bend * front, axis=-1) - HINGE_TOLERANCE_SIN, 0.0)
+    backwards = np.maximum(-np.sum(u * forward, axis=-1) - SHOULDER_EXTENSION_SIN, 0.0)
+    return (ARM_WEIGHT * wrong ** 2 + backwards ** 2) / LIMIT_SCALE ** 2
+
+
+def viterbi(unary: np.ndarray, transition: np.ndarray) -> np.ndarray:
+    """Return the state path (F,) minimising unary (F, S) plus transition (F-1, S, S) costs."""
+    n, s = unary.shape
+    cost = unary[0].copy()
+    back = np.zeros((n, s), dtype=int)
+    for k in range(1, n):
+        total = cost[:, None] + transition[k - 1]
+        back[k] = np.argmin(total, axis=0)
+        cost = total[back[k], np.arange(s)] + unary[k]
+    path = np.empty(n, dtype=int)
+    path[-1] = int(np.argmin(cost))
+    for k in range(n - 1, 0, -1):
+        path[k - 1] = back[k, path[k]]
+    return path
+
+
+def _rays(points: np.ndarray, camera: Camera) -> np.ndarray:
+    d = np.concatenate([(points - [camera.cx, camera.cy]) / camera.focal_px,
+                        np.ones(points.shape[:-1] + (1,))], axis=-1)
+    return _unit(d)
+
+
+def choose_branches(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
+                    camera: Camera, skeleton: Skeleton) -> np.ndarray:
+    """Return positions (F, 17, 3): ``start`` with each limb put on its best branch path.
+
+    Parameters
+    ----------
+    start : ndarray (F, 17, 3), camera coordinates, metres (the torso is kept)
+    points : ndarray (F, 17, 2), labels, px; NaN where missing
+    confidence : ndarray (F, 17), 0 where missing
+    camera : Camera, the reconstructor's camera (identity pose)
+    skeleton : Skeleton, the bone lengths
+    """
+    x = np.array(start, dtype=float)
+    if x.shape[0] < 2:
+        return x
+    rest = rest_positions(skeleton)
+    seen = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
+    rays = _rays(np.nan_to_num(np.asarray(points, float)), camera)
+    for root_name, mid_name, end_name, kind in LIMBS:
+        r, m, e = JI[root_name], JI[mid_name], JI[end_name]
+        len_upper = float(np.linalg.norm(rest[m] - rest[r]))
+        len_lower = float(np.linalg.norm(rest[e] - rest[m]))
+        mids = ray_sphere(rays[:, m], x[:, r], len_upper)                  # (F, 2, 3)
+        mids = np.where(seen[:, m, None, None], mids, x[:, None, m])
+        ends = ray_sphere(rays[:, e, None], mids, len_lower)               # (F, 2, 2, 3)
+        ends = np.where(seen[:, e, None, None, None], ends,
+                        mids[:, :, None] + (x[:, e] - x[:, m])[:, None, None])
+        mid_s = np.repeat(mids, 2, axis=1)                                 # (F, 4, 3)
+        end_s = ends.reshape(len(x), 4, 3)
+        axes = tuple(a[:, None] for a in body_axes(x, kind))
+        side = 1.0 if root_name.startswith("l_") else -1.0
+        unary = limit_penalty(x[:, None, r], mid_s, end_s, axes, kind, side)
+        # where the limits say nothing, the per-frame solve's branch is kept
+        unary += PULL[kind] * (np.sum((mid_s - x[:, None, m]) ** 2, axis=-1)
+                  + np.sum((end_s - x[:, None, e]) ** 2, axis=-1)) / PULL_M ** 2
+        # frame 0 is given (the first frame): keep its branches
+        first = (np.sum((mid_s[0] - x[0, m]) ** 2, axis=-1)
+                 + np.sum((end_s[0] - x[0, e]) ** 2, axis=-1))
+        unary[0] += np.where(np.arange(4) == np.argmin(first), 0.0, FIXED)
+        step = (np.sum((mid_s[1:, None] - mid_s[:-1, :, None]) ** 2, axis=-1)
+                + np.sum((end_s[1:, None] - end_s[:-1, :, None]) ** 2, axis=-1))
+        path = viterbi(unary, step / STEP_M ** 2)
+        # Only a change of branch moves a joint: where the path agrees with the
+        # per-frame solve, its positions (better than a noisy ray-sphere point) stay.
+        near = np.argmin(np.sum((mid_s - x[:, None, m]) ** 2, axis=-1)
+                         + np.sum((end_s - x[:, None, e]) ** 2, axis=-1), axis=1)
+        moved = np.nonzero(path != near)[0]
+        x[moved, m] = mid_s[moved, path[moved]]
+        x[moved, e] = end_s[moved, path[moved]]
+    return x

@@ -1,0 +1,81 @@
+"""The "mtp+" whole-clip branch choice (recon.mtp.branches)."""
+
+import numpy as np
+
+from recon.camera import CAMERA_FROM_UPRIGHT, Camera
+from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
+from recon.mtp.branches import body_axes, choose_branches, limit_penalty, ray_sphere, viterbi
+from recon.skeleton import JOINT_INDEX as JI, JOINTS, default_skeleton
+
+from .mtp_synthetic import BASE_EULER
+
+
+def _high_knees(n_frames: int = 60, fps: float = 20.0):
+    """Return (camera, skeleton, positions): a left thigh raised and lowered, seen from the front.
+
+    The hip flexes from 5 to 75 degrees and the knee bends with it, so the thigh
+    swings along the depth and comes near the image plane when lowered, where the
+    branches meet and a per-frame choice can take the wrong one.
+    """
+    t = np.arange(n_frames) / fps
+    euler = np.zeros((n_frames, len(JOINTS), 3))
+    for name, value in BASE_EULER.items():
+        euler[:, JI[name]] = value
+    swing = np.sin(2 * np.pi * 0.8 * t)
+    euler[:, JI["l_hip"], 0] = -40.0 + 35.0 * swing              # negative: thigh forward
+    euler[:, JI["l_knee"], 0] = 10.0 + 40.0 * (1.0 - swing)
+    local = matrices_from_euler(euler)
+    local[:, 0] = CAMERA_FROM_UPRIGHT
+    skeleton = default_skeleton(1.75)
+    root = np.tile([0.0, 0.0, 3.0], (n_frames, 1))
+    positions = forward_kinematics(skeleton, root, rotvecs_from_matrices(local))
+    return Camera.default(focal_px=554.3), skeleton, positions
+
+
+def _other_branch(positions, camera, frames):
+    """Return positions with the left knee and ankle moved to their other ray-sphere points."""
+    wrong = positions.copy()
+    for parent, child in (("l_hip", "l_knee"), ("l_knee", "l_ankle")):
+        p, c = JI[parent], JI[child]
+        ray = wrong[frames, c] / np.linalg.norm(wrong[frames, c], axis=-1, keepdims=True)
+        length = np.linalg.norm(positions[0, c] - positions[0, p])
+        both = ray_sphere(ray, wrong[frames, p], length)
+        far = np.linalg.norm(both - wrong[frames, c][:, None], axis=-1).argmax(axis=1)
+        moved = both[np.arange(len(frames)), far]
+        if child == "l_knee":
+            # the ankle keeps its offset from the knee, then is put on its own wrong branch
+            wrong[frames, JI["l_ankle"]] += moved - wrong[frames, c]
+        wrong[frames, c] = moved
+    return wrong
+
+
+def test_true_motion_is_within_the_limits():
+    camera, skeleton, truth = _high_knees()
+    axes = body_axes(truth, "leg")
+    pen = limit_penalty(truth[:, JI["l_hip"]], truth[:, JI["l_knee"]], truth[:, JI["l_ankle"]],
+                        axes, "leg", 1.0)
+    assert pen.max() < 1e-6
+
+
+def test_a_persisting_wrong_branch_is_put_back():
+    camera, skeleton, truth = _high_knees()
+    frames = np.arange(8, 40)
+    start = _other_branch(truth, camera, frames)
+    knee = JI["l_knee"]
+    depth_sign = lambda x: np.sign(x[:, knee, 2] - x[:, JI["l_hip"], 2])
+    clear = np.abs(truth[:, knee, 2] - truth[:, JI["l_hip"], 2]) > 0.05
+    assert (depth_sign(start) != depth_sign(truth))[clear].sum() >= 10   # the wrong start flips
+    out = choose_branches(start, camera.project(truth), np.ones(truth.shape[:2]), camera,
+                          skeleton)
+    assert not (depth_sign(out) != depth_sign(truth))[clear].any()
+    err = lambda x: np.linalg.norm(x - truth, axis=-1).mean()
+    assert err(out) < 0.1 * err(start)
+
+
+def test_viterbi_finds_the_cheapest_path():
+    rng = np.random.default_rng(41)
+    unary = rng.random((5, 3))
+    trans = rng.random((4, 3, 3))
+    best = min(((unary[np.arange(5), p].sum() + trans[np.arange(4), p[:-1], p[1:]].sum(), tuple(p))
+                for p in np.array(np.meshgrid(*[range(3)] * 5, indexing="ij")).reshape(5, -1).T))
+    assert tuple(viterbi(unary, trans)) == best[1]
