@@ -37,6 +37,7 @@ __all__ = ["Reconstruction", "ReconstructionCancelled", "reconstruct", "iter_rec
            "world_from_camera", "motion_in_world"]
 
 MAX_TILT_DEG = 35.0
+W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.mtp.positions)
 
 
 class ReconstructionCancelled(Exception):
@@ -128,7 +129,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     refined = refine_positions(start, tracks.points, tracks.confidence, camera,
                                first_frame.skeleton, w_smooth=weights.w_smooth,
-                               w_bone=weights.w_bone)
+                               w_bone=weights.w_bone, w_lean=W_LEAN)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)

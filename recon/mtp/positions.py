@@ -11,6 +11,10 @@ Jacobian, the sum of squares of
   rigid pelvis and chest keep (hips, waist; neck, shoulders), in px at the pelvis
   depth;
 * ``w_smooth`` times each joint's acceleration (second difference), px;
+* ``w_lean`` times the depth of the neck from the pelvis minus its median over the
+  clip (from the starting positions), px: the labels hardly see the trunk lean
+  towards or away from the camera, and a per-frame solve lets it wander far
+  more than people lean;
 * a weak pull to the starting positions, which keeps unseen joints in place.
 
 All residuals are in pixels (metres times focal / pelvis depth), so the weights are
@@ -28,6 +32,7 @@ from ..skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, rest_positions
 
 N_J = len(JOINTS)
 PULL = 0.02
+NECK = JOINT_INDEX["neck"]
 
 
 def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
@@ -46,7 +51,7 @@ def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
 class _System:
     """Residuals and sparse Jacobian of the position problem."""
 
-    def __init__(self, start, points, visible, camera, skeleton, w_smooth, w_bone):
+    def __init__(self, start, points, visible, camera, skeleton, w_smooth, w_bone, w_lean=0.0):
         self.n = start.shape[0]
         self.f, self.c = camera.focal_px, np.array([camera.cx, camera.cy])
         self.points, self.visible = points, visible
@@ -55,6 +60,8 @@ class _System:
         self.scale = self.f / max(float(np.median(start[:, 0, 2])), 0.1)
         self.w_smooth, self.w_bone = w_smooth * self.scale, w_bone * self.scale
         self.pull = PULL * self.scale
+        self.w_lean = w_lean * self.scale
+        self.lean = float(np.median(start[:, NECK, 2] - start[:, 0, 2]))
 
     def var(self, frame, joint, axis):
         return (frame * N_J + joint) * 3 + axis
@@ -107,6 +114,15 @@ class _System:
                 cols.append(self.var(kk + shift, jj, ax))
                 vals.append(np.full(rr.size, coef * self.w_smooth))
             offset += acc.size
+        # trunk lean in depth
+        if self.w_lean > 0:
+            res.append(self.w_lean * (x[:, NECK, 2] - x[:, 0, 2] - self.lean))
+            rr = offset + np.arange(self.n)
+            k = np.arange(self.n)
+            rows += [rr, rr]
+            cols += [self.var(k, NECK, 2), self.var(k, 0, 2)]
+            vals += [np.full(self.n, self.w_lean), np.full(self.n, -self.w_lean)]
+            offset += self.n
         # pull to the start
         res.append(((x - self.start) * self.pull).ravel())
         rr = offset + np.arange(x.size)
@@ -121,7 +137,8 @@ class _System:
 
 def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
                      camera: Camera, skeleton: Skeleton, *, w_smooth: float = 1.0,
-                     w_bone: float = 10.0, iterations: int = 8) -> np.ndarray:
+                     w_bone: float = 10.0, w_lean: float = 0.0,
+                     iterations: int = 8) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -132,12 +149,13 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     camera : Camera, the reconstructor's camera (identity pose)
     skeleton : Skeleton, its bone lengths and rigid pelvis and chest
     w_smooth, w_bone : weights of accelerations and rigid distances against 1 px
+    w_lean : weight of the neck's depth from the pelvis against its clip median
     iterations : Gauss-Newton steps
     """
     start = np.asarray(start, float)
     visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
     system = _System(start, np.nan_to_num(np.asarray(points, float)), visible, camera,
-                     skeleton, w_smooth, w_bone)
+                     skeleton, w_smooth, w_bone, w_lean)
     x = start.copy()
     damping = 1e-4
     r, jac = system.build(x)

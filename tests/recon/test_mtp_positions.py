@@ -4,6 +4,7 @@ import numpy as np
 
 from recon.mtp.positions import refine_positions, rigid_pairs
 from recon.mtp.sequence import iter_reconstruct
+from recon.skeleton import JOINTS
 
 from .mtp_synthetic import make_clip
 
@@ -43,3 +44,27 @@ def test_mtp_plus_reseeds_a_frame_that_lost_its_labels():
             first_root=wrong_root, first_rotations=clip.rotations[0], mode=mode)]
         res[mode] = np.nanmean(fits[1].residual_px)
     assert res["mtp+"] < 0.5 * res["mtp"]
+
+
+def test_lean_prior_holds_the_trunk_that_the_labels_hardly_see():
+    clip = make_clip(40, seed=34, noise_px=1.0, amplitude_deg=1)   # a nearly constant lean
+    rng = np.random.default_rng(34)
+    start = clip.positions.copy()
+    # the trunk above the waist wandering in depth along the rays of its labels, as a
+    # per-frame solve lets it: the labels cannot tell
+    # (two whole periods: its median is 0)
+    wobble = 0.12 * np.sin(np.linspace(0, 4 * np.pi, 40, endpoint=False) + rng.uniform(0, 6))
+    upper = [j for j, name in enumerate(JOINTS)
+             if name in ("chest", "neck", "head") or "shoulder" in name or "elbow" in name
+             or "wrist" in name]
+    z = start[:, upper, 2]
+    start[:, upper] *= ((z + wobble[:, None]) / z)[..., None]
+    neck = JOINTS.index("neck")
+    lean = lambda x: x[:, neck, 2] - x[:, 0, 2]
+    err = lambda x: np.abs(lean(x) - lean(clip.positions)).mean()
+    plain = refine_positions(start, clip.points_2d, clip.confidence, clip.camera, clip.skeleton)
+    held = refine_positions(start, clip.points_2d, clip.confidence, clip.camera, clip.skeleton,
+                            w_lean=3.0)
+    assert err(held) < 0.75 * err(plain) and err(held) < 0.3 * err(start)
+    res = np.linalg.norm(clip.camera.project(held) - clip.clean_2d, axis=-1)
+    assert res.mean() < 1.5
