@@ -59,12 +59,16 @@ class ReviewData:
         path = Path(path)
         tmp = path.with_name(f".{path.name}.part.npz")
         m = self.motion
-        np.savez_compressed(tmp, offsets=m.skeleton.offsets, root_positions=m.root_positions,
-                            local_rotations=m.local_rotations, fps=m.fps,
-                            positions_camera=self.positions_camera,
-                            residual_px=self.residual_px, deviation=self.deviation, ok=self.ok,
-                            flagged=self.flagged)
-        os.replace(tmp, path)
+        try:
+            np.savez_compressed(tmp, offsets=m.skeleton.offsets,
+                                root_positions=m.root_positions,
+                                local_rotations=m.local_rotations, fps=m.fps,
+                                positions_camera=self.positions_camera,
+                                residual_px=self.residual_px, deviation=self.deviation,
+                                ok=self.ok, flagged=self.flagged)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)   # gone already when the replace succeeded
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ReviewData":

@@ -51,6 +51,13 @@ def test_save_and_load_round_trip(tmp_path):
     markers = load_markers()
     save_markers(tmp_path / "m.toml", markers)
     assert load_markers(tmp_path / "m.toml") == markers
+    # the usual file mode for the user's umask, not mkstemp's private 0600
+    import os
+    import stat
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE((tmp_path / "m.toml").stat().st_mode) == 0o666 & ~mask
+    assert [p.name for p in tmp_path.iterdir()] == ["m.toml"]
 
 
 def test_shared_label_lists_its_joints():
