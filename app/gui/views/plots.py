@@ -28,6 +28,9 @@ class FramePlots(QWidget):
         self.deviation_plot.setLabel("left", "DF (sum)", units="px")
         self.deviation_plot.setLabel("bottom", "frame")
         self.deviation_plot.setXLink(self.residual_plot)
+        for plot in (self.residual_plot, self.deviation_plot):
+            # frames are whole numbers: "frame (x0.001)" on an empty plot helps nobody
+            plot.getAxis("bottom").enableAutoSIPrefix(False)
         self.mean_curve = self.residual_plot.plot(pen=pg.mkPen(80, 170, 255, width=2), name="mean")
         self.max_curve = self.residual_plot.plot(pen=pg.mkPen(255, 140, 60), name="max")
         self.deviation_curve = self.deviation_plot.plot(pen=pg.mkPen(120, 220, 120, width=2))
@@ -52,6 +55,8 @@ class FramePlots(QWidget):
             for curve in (self.mean_curve, self.max_curve, self.deviation_curve, self.failed,
                           self.flagged):
                 curve.setData([], [])
+            for plot in (self.residual_plot, self.deviation_plot):
+                plot.setRange(xRange=(0, 100), yRange=(0, 10), padding=0)
             return
         frames = np.arange(review.motion.n_frames)
         with np.errstate(all="ignore"):
@@ -68,6 +73,8 @@ class FramePlots(QWidget):
         self.failed.setData(bad, np.zeros(len(bad)))
         jumps = np.flatnonzero(review.flagged)
         self.flagged.setData(jumps, np.nan_to_num(peak[jumps]))
+        for plot in (self.residual_plot, self.deviation_plot):
+            plot.enableAutoRange()
 
     def set_frame_index(self, index: int) -> None:
         """Move the cursors to ``index`` (no echo)."""

@@ -63,8 +63,9 @@ class TrackPanel(QWidget):
 
     def _refresh(self) -> None:
         tracks = self.workspace.tracks
-        self.table.setVisible(tracks is not None)
         if tracks is None:
+            # the empty table keeps the layout in place and shows what will be reported
+            self.table.clearContents()
             self.summary.setText("No tracks yet.")
             return
         per_joint = np.stack([tracks.confidence >= 1,
