@@ -5,6 +5,8 @@ Usage::
     python benchmarks/track_accuracy.py                 # the sample videos
     python benchmarks/track_accuracy.py --extra         # and renders of other motions (to /tmp)
     python benchmarks/track_accuracy.py VIDEO.mp4 ...   # videos with TRUTH beside them
+    python benchmarks/track_accuracy.py --breakdown     # and where the occluded labels went
+    python benchmarks/track_accuracy.py --fills proposed  # gaps filled by tracking.fills
 
 Each video ``NAME.mp4`` needs ``NAME_truth.json`` beside it (``monocap render
 --truth-out``), which holds every joint's position and whether its label was visible.
@@ -14,6 +16,14 @@ the share of occluded label-frames filled within 3 px (all, and those in gaps of
 10 frames), how many occluded label-frames show part of their label ("part") or lie in
 longer gaps ("long"), and false detections. Targets: mean <= 0.5 px, zero swaps,
 >= 95 % filled.
+
+``--breakdown`` adds, per clip, where the occluded label-frames lie (runs of hidden frames
+of at most 10 frames with the label seen on both sides, longer runs, runs reaching the
+clip's start or end; labels wholly hidden or partly seen) and how each ended (within 3 px,
+reported farther off, left empty), the misses per joint, and the frames per run length.
+``--fills proposed`` fills the gaps with :func:`tracking.fills.fill_tracks` instead of
+:func:`tracking.gaps.fill_gaps` (what ``finish_tracks`` calls now), to measure it before
+the tracker adopts it.
 """
 
 from __future__ import annotations
@@ -23,14 +33,18 @@ import json
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 
 from recon.camera import Camera, project_points
 from recon.skeleton import JOINTS
+from tracking import tracker
+from tracking.fills import fill_tracks
 from tracking.markers import load_markers
-from tracking.render_accuracy import track_accuracy
+from tracking.render_accuracy import FILL_TOLERANCE_PX, VISIBLE_FRACTION, track_accuracy
 from tracking.tracker import track_video
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,17 +68,85 @@ def truth_of(video: Path) -> tuple[np.ndarray, np.ndarray]:
     return points, np.array(data["label_visible_fraction"], dtype=float)
 
 
-def evaluate(video: Path) -> dict:
-    """Return the accuracy figures of tracking ``video`` against its truth."""
+def tracked(video: Path, fills: str = "shipped", max_gap: int = 10) -> tracker.TrackResult:
+    """Return the tracks of ``video``, its gaps filled the ``fills`` way ("shipped": as
+    ``finish_tracks`` does; "proposed": by :func:`tracking.fills.fill_tracks`)."""
+    if fills == "shipped":
+        return track_video(video, load_markers(), max_gap)
+    with mock.patch.object(tracker, "fill_gaps", fill_tracks):
+        return track_video(video, load_markers(), max_gap)
+
+
+def canonical(result: tracker.TrackResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return points (F, 17, 2), confidence and flags (F, 17) in the order of JOINTS."""
+    order = [result.joints.index(name) for name in JOINTS]
+    return result.points[:, order], result.confidence[:, order], result.flags[:, order]
+
+
+def evaluate(video: Path, fills: str = "shipped") -> tuple[dict, tracker.TrackResult]:
+    """Return the accuracy figures of tracking ``video`` against its truth, and the tracks."""
     true_points, visible = truth_of(video)
-    markers = load_markers()
     start = time.perf_counter()
-    result = track_video(video, markers)
+    result = tracked(video, fills)
     seconds = time.perf_counter() - start
-    order = [markers.joints.index(name) for name in JOINTS]
-    accuracy = track_accuracy(result.points[:, order], result.confidence[:, order],
-                              true_points, visible)
-    return accuracy.as_dict() | {"frames": result.n_frames, "seconds": seconds}
+    points, confidence, _ = canonical(result)
+    accuracy = track_accuracy(points, confidence, true_points, visible)
+    return accuracy.as_dict() | {"frames": result.n_frames, "seconds": seconds}, result
+
+
+def _hidden_runs(hidden: np.ndarray) -> list[tuple[int, int, int]]:
+    """Return (joint, first, stop) of every run of hidden frames of a (F, J) mask."""
+    runs = []
+    for j in range(hidden.shape[1]):
+        edges = np.diff(np.concatenate([[0], hidden[:, j].astype(int), [0]]))
+        runs += [(j, int(a), int(b)) for a, b in zip(np.flatnonzero(edges == 1),
+                                                     np.flatnonzero(edges == -1))]
+    return runs
+
+
+def occlusion_breakdown(points: np.ndarray, confidence: np.ndarray, true_points: np.ndarray,
+                        seen: np.ndarray, max_gap: int = 10, size: tuple[int, int] = (640, 480)
+                        ) -> dict:
+    """Return where the occluded label-frames of a clip lie and how each was reported.
+
+    Returns a dict: ``outcomes`` Counter of ((run kind, "whole" or "part"), outcome) with
+    run kind "short" (at most ``max_gap`` frames, seen on both sides), "long" or "end"
+    (reaching the clip's first or last frame) and outcome "good" (within 3 px), "wrong"
+    (reported farther off; "wrong det" at confidence 1) or "empty"; ``misses`` Counter of
+    joint names; ``lengths`` Counter of (run kind, run length) -> frames.
+    """
+    inside = ((true_points >= 0) & (true_points <= np.array(size) - 1)).all(axis=2)
+    hidden = (seen < VISIBLE_FRACTION) & inside
+    error = np.linalg.norm(points - true_points, axis=2)
+    reported = (confidence > 0) & np.isfinite(error)
+    out = {"outcomes": Counter(), "misses": Counter(), "lengths": Counter()}
+    for j, first, stop in _hidden_runs(hidden):
+        kind = ("end" if first == 0 or stop == len(hidden) else
+                "short" if stop - first <= max_gap else "long")
+        out["lengths"][(kind, stop - first)] += stop - first
+        for f in range(first, stop):
+            cover = "part" if seen[f, j] > 0 else "whole"
+            outcome = ("good" if reported[f, j] and error[f, j] <= FILL_TOLERANCE_PX else
+                       "empty" if not reported[f, j] else
+                       "wrong det" if confidence[f, j] >= 1 else "wrong")
+            out["outcomes"][((kind, cover), outcome)] += 1
+            if outcome != "good":
+                out["misses"][JOINTS[j]] += 1
+    return out
+
+
+def print_breakdown(name: str, breakdown: dict) -> None:
+    """Print one clip's breakdown (see :func:`occlusion_breakdown`)."""
+    outcomes = breakdown["outcomes"]
+    print(f"{name}: occluded label-frames by run (kind, label cover) -> outcome")
+    for where in sorted({w for w, _ in outcomes}):
+        counts = {o: n for (w, o), n in outcomes.items() if w == where}
+        print(f"  {where[0]:>5} {where[1]:<5} {sum(counts.values()):>4}: "
+              + ", ".join(f"{o} {n}" for o, n in sorted(counts.items())))
+    print("  misses by joint: " + ", ".join(f"{j} {n}" for j, n in
+                                            breakdown["misses"].most_common()))
+    print("  frames per run length: " + ", ".join(
+        f"{kind} {length}: {n}" for (kind, length), n in sorted(breakdown["lengths"].items())))
 
 
 def _render(clip: str, video: Path, start: float, duration: float, azimuth: float) -> None:
@@ -119,19 +201,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("videos", nargs="*", type=Path, help="rendered videos (default: samples)")
     parser.add_argument("--extra", action="store_true",
                         help="also render other motions to /tmp/monocap_track_accuracy and track them")
+    parser.add_argument("--fills", choices=("shipped", "proposed"), default="shipped",
+                        help="fill gaps as finish_tracks does now, or by tracking.fills")
+    parser.add_argument("--breakdown", action="store_true",
+                        help="print where the occluded label-frames lie and how they ended")
     args = parser.parse_args(argv)
     videos = args.videos or sorted(SAMPLES.glob("*.mp4"))
     if args.extra:
         out_dir = Path("/tmp/monocap_track_accuracy")
         out_dir.mkdir(exist_ok=True)
         videos += render_extra(out_dir)
-    rows = []
+    rows, total = [], Counter()
     for video in videos:
         try:
-            rows.append((video.name, evaluate(video)))
+            figures, result = evaluate(video, args.fills)
         except (ValueError, OSError) as exc:
             print(f"{video.name}: not tracked: {exc}", file=sys.stderr)
+            continue
+        rows.append((video.name, figures))
+        occluded = figures["occluded_label_frames"]
+        total["occluded"] += occluded
+        total["good"] += round(np.nan_to_num(figures["filled_within_tol_share"]) * occluded)
+        if args.breakdown:
+            points, confidence, _ = canonical(result)
+            print_breakdown(video.name, occlusion_breakdown(points, confidence,
+                                                            *truth_of(video)))
     print_table(rows)
+    print(f"all clips: {total['good']} of {total['occluded']} occluded label-frames within "
+          f"3 px ({100 * total['good'] / max(total['occluded'], 1):.1f} %), fills "
+          f"{args.fills}")
     return 0
 
 

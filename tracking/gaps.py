@@ -189,16 +189,31 @@ def _rigid_fill(points: np.ndarray, valid: np.ndarray, j: int, rigid: np.ndarray
                 before: int, after: int, span: np.ndarray) -> np.ndarray | None:
     """Return (len(span), 2): joint ``j`` moved with the tracked rest of its rigid group
     over one gap; None when ``j`` is not in the group or too few others are tracked."""
+    donors = rigid_donors(points, valid, j, rigid, before, after, [before, after])
+    return rigid_blend(points, j, donors, before, after, span) if donors else None
+
+
+def rigid_donors(points: np.ndarray, valid: np.ndarray, j: int, rigid: np.ndarray | None,
+                 start: int, stop: int, ends: list[int]) -> list[int]:
+    """Return the joints of ``j``'s rigid group tracked over frames start..stop that can
+    carry it: at least :data:`RIGID_DONORS`, spread apart at the frames ``ends``; else []."""
     if rigid is None or not rigid[j]:
-        return None
+        return []
     donors = [k for k in np.flatnonzero(rigid)
-              if k != j and valid[before:after + 1, k].all()]
+              if k != j and valid[start:stop + 1, k].all()]
     if len(donors) < RIGID_DONORS:
-        return None
-    ends = points[[before, after]][:, donors]
-    spread = np.sqrt(((ends - ends.mean(axis=1, keepdims=True)) ** 2).sum(axis=2).mean(axis=1))
-    if spread.min() < RIGID_SPREAD_PX:
-        return None  # donors nearly on one spot give no turn or scale to trust
+        return []
+    at_ends = points[ends][:, donors]
+    spread = np.sqrt(((at_ends - at_ends.mean(axis=1, keepdims=True)) ** 2)
+                     .sum(axis=2).mean(axis=1))
+    # Donors nearly on one spot give no turn or scale to trust.
+    return donors if spread.min() >= RIGID_SPREAD_PX else []
+
+
+def rigid_blend(points: np.ndarray, j: int, donors: list[int], before: int, after: int,
+                span: np.ndarray) -> np.ndarray:
+    """Return (len(span), 2): joint ``j`` carried by ``donors`` from each end of a gap,
+    the two carries blended linearly over it."""
     during = points[span][:, donors]
     start = _moved_like(points[before, donors], during, points[before, j])
     end = _moved_like(points[after, donors], during, points[after, j])

@@ -1,0 +1,108 @@
+"""Gap fills by the skeleton: long gaps and clip ends carried by a tracked parent or torso."""
+
+import numpy as np
+import pytest
+
+from tracking.fills import FILL_CONFIDENCE, MIN_CONFIDENCE, fill_confidence, fill_tracks
+from tracking.gaps import fill_gaps
+
+
+def arm(n_frames=80, seed=0):
+    """Return (F, 2, 2): a parent walking on a curve and a child turning slowly round it."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_frames, dtype=float)
+    parent = np.stack([100 + 4 * t + 15 * np.sin(t / 6), 200 + 10 * np.cos(t / 5)], axis=1)
+    child = parent + np.stack([40 * np.cos(t / 40), 40 * np.sin(t / 40)], axis=1)
+    return np.stack([parent, child], axis=1) + rng.normal(0, 0.1, (n_frames, 2, 2))
+
+
+def rigid_body(n_frames=80):
+    """Return (F, 4, 2): four points of a body that shifts and turns."""
+    t = np.arange(n_frames, dtype=float)
+    angle = 0.02 * t + 0.1 * np.sin(t / 9)
+    shift = np.stack([200 + 3 * t, 240 + 15 * np.sin(t / 7)], axis=1)
+    body = np.array([[0.0, 0.0], [40.0, 0.0], [0.0, 60.0], [40.0, 60.0]])
+    turn = np.stack([np.stack([np.cos(angle), -np.sin(angle)], -1),
+                     np.stack([np.sin(angle), np.cos(angle)], -1)], axis=1)
+    return np.einsum("fij,kj->fki", turn, body) + shift[:, None]
+
+
+PARENTS = np.array([-1, 0])
+
+
+def test_short_gaps_are_filled_as_fill_gaps_fills_them():
+    points = arm()
+    valid = np.ones((80, 2), bool)
+    valid[20:24, 1] = valid[50:58, 1] = valid[40:43, 0] = False
+    filled, confidence = fill_tracks(points, valid, 10, PARENTS)
+    reference, _ = fill_gaps(points, valid, 10, PARENTS)
+    kept = confidence > 0
+    assert np.allclose(filled[kept], reference[kept])
+    assert kept[20:24, 1].all() and kept[40:43, 0].all()
+
+
+def test_a_long_gap_is_carried_by_the_tracked_parent_and_left_empty_without_one():
+    points = arm()
+    valid = np.ones((80, 2), bool)
+    valid[20:45, 1] = False
+    filled, confidence = fill_tracks(points, valid, 10, PARENTS)
+    kept = confidence[20:45, 1] > 0
+    assert kept[:3].all() and kept[-3:].all()
+    error = np.linalg.norm(filled[20:45, 1] - points[20:45, 1], axis=1)
+    assert error[kept].max() < 3
+    assert np.isnan(fill_gaps(points, valid, 10, PARENTS)[0][20:45, 1]).all()
+    valid[30, 0] = False  # a parent lost inside the gap cannot carry its child
+    filled, confidence = fill_tracks(points, valid, 10, PARENTS)
+    assert (confidence[20:45, 1] == 0).all() and np.isnan(filled[20:45, 1]).all()
+
+
+def test_the_clip_end_is_carried_for_end_gap_frames_and_no_further():
+    points = arm()
+    valid = np.ones((80, 2), bool)
+    valid[60:, 1] = valid[:5, 1] = False
+    filled, confidence = fill_tracks(points, valid, 10, PARENTS, end_gap=8)
+    assert (confidence[60:68, 1] >= MIN_CONFIDENCE).all() and (confidence[68:, 1] == 0).all()
+    assert (confidence[:5, 1] > 0).all()
+    assert np.linalg.norm(filled[60:63, 1] - points[60:63, 1], axis=1).max() < 3
+    alone = fill_tracks(points, valid, 10, None, end_gap=8)[1]
+    assert (alone[60:, 1] == 0).all() and (alone[:5, 1] == 0).all()
+    none = fill_tracks(points, valid, 10, PARENTS, end_gap=0)[1]
+    assert (none[60:, 1] == 0).all()
+
+
+def test_a_torso_joint_hidden_long_moves_with_the_rest_of_the_torso():
+    points = rigid_body()
+    valid = np.ones((80, 4), bool)
+    valid[20:40, 3] = False
+    filled, confidence = fill_tracks(points, valid, 10, rigid=np.ones(4, bool))
+    kept = confidence[20:40, 3] > 0
+    assert kept.any()
+    error = np.linalg.norm(filled[20:40, 3] - points[20:40, 3], axis=1)
+    assert error[kept].max() < 1
+    assert np.isnan(fill_tracks(points, valid, 10)[0][20:40, 3]).all()
+
+
+@pytest.mark.parametrize("method", sorted(FILL_CONFIDENCE))
+def test_confidence_falls_with_distance_from_the_nearest_sighting(method):
+    scores = fill_confidence(method, np.arange(1, 30))
+    assert (np.diff(scores) < 0).all() and 0 < scores[0] < 1
+
+
+def test_a_fill_gets_the_confidence_of_its_method_and_distance_and_low_ones_are_dropped():
+    points = arm()
+    valid = np.ones((80, 2), bool)
+    valid[20:45, 1] = False  # 25 frames: carried_long
+    _, confidence = fill_tracks(points, valid, 10, PARENTS)
+    distance = np.minimum(np.arange(20, 45) - 19, 45 - np.arange(20, 45))
+    expected = fill_confidence("carried_long", distance)
+    expected[expected < MIN_CONFIDENCE] = 0
+    assert np.allclose(confidence[20:45, 1], expected)
+    assert (confidence[20:45, 1] == 0).any()  # the middle of the gap is too far to trust
+
+
+def test_long_gap_at_most_max_gap_fills_nothing_longer():
+    points = arm()
+    valid = np.ones((80, 2), bool)
+    valid[20:45, 1] = False
+    _, confidence = fill_tracks(points, valid, 10, PARENTS, long_gap=10)
+    assert (confidence[20:45, 1] == 0).all()
