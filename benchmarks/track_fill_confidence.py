@@ -1,22 +1,23 @@
 """How often a gap fill lands within 3 px of the truth, per confidence it was given.
 
-    python benchmarks/track_fill_confidence.py            # the sample videos
-    python benchmarks/track_fill_confidence.py --extra    # and the extra renders
+    python benchmarks/track_fill_confidence.py                    # the sample videos
+    python benchmarks/track_fill_confidence.py --extra            # and the extra renders
+    python benchmarks/track_fill_confidence.py --fills proposed   # fills of tracking.fills
+    python benchmarks/track_fill_confidence.py VIDEO.mp4 ...      # other rendered videos
     python benchmarks/track_fill_confidence.py --max-gap 15
 
-A fill's confidence (``tracking.gaps.gap_confidence``, falling with the gap's length) is
-honest when about that share of the fills given it lie within 3 px of the truth: the
-reconstructor weights labels by confidence, so a fill that claims more than it delivers
-does harm. Prints one line per confidence (one per gap length): fills, the share within
-3 px and 6 px, and the median error. The videos and truths are those of
-``benchmarks/track_accuracy.py`` (its ``--extra`` renders are reused when present).
+A fill's confidence is honest when about that share of the fills given it lie within 3 px
+of the truth: the reconstructor weights labels by confidence, so a fill that claims more
+than it delivers does harm. Prints one line per band of confidence (0.1 wide): fills, the
+mean confidence claimed, the share within 3 px and 6 px, and the median error; then the
+same over all fills. The videos and truths are those of ``benchmarks/track_accuracy.py``
+(its ``--extra`` renders are reused when present); ``--fills`` is as there.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -25,48 +26,59 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from recon.skeleton import JOINTS  # noqa: E402
-from track_accuracy import SAMPLES, render_extra, truth_of  # noqa: E402
+from track_accuracy import SAMPLES, canonical, render_extra, tracked, truth_of  # noqa: E402
 from tracking.flags import TrackFlag  # noqa: E402
-from tracking.markers import load_markers  # noqa: E402
-from tracking.tracker import track_video  # noqa: E402
 
 
-def fill_errors(video: Path, max_gap: int) -> dict[float, list[float]]:
-    """Return, per confidence given, the errors (px) of the filled label-frames of a video."""
+def fill_errors(video: Path, max_gap: int, fills: str = "shipped") -> np.ndarray:
+    """Return (N, 2): confidence given and error (px) of every filled label-frame."""
     true_points, _ = truth_of(video)
-    markers = load_markers()
-    result = track_video(video, markers, max_gap)
-    order = [markers.joints.index(name) for name in JOINTS]
-    points, confidence = result.points[:, order], result.confidence[:, order]
-    filled = (result.flags[:, order] & np.uint8(TrackFlag.FILLED)) > 0
+    points, confidence, flags = canonical(tracked(video, fills, max_gap))
+    filled = (flags & np.uint8(TrackFlag.FILLED)) > 0
     errors = np.linalg.norm(points - true_points, axis=2)
-    out: dict[float, list[float]] = defaultdict(list)
-    for f, j in zip(*np.nonzero(filled)):
-        out[round(float(confidence[f, j]), 3)].append(float(errors[f, j]))
-    return out
+    return np.stack([confidence[filled], errors[filled]], axis=1)
+
+
+def print_bands(rows: np.ndarray) -> None:
+    """Print the share within 3 px per band of confidence, and over all fills."""
+    print(f"{'confidence':>10} {'fills':>6} {'claimed':>7} {'within 3 px':>11} "
+          f"{'within 6 px':>11} {'median px':>9}")
+    bands = np.minimum(np.floor(rows[:, 0] * 10), 9)
+    for band in sorted(set(bands), reverse=True):
+        _print_row(f"{band / 10:.1f}-{(band + 1) / 10:.1f}", rows[bands == band])
+    _print_row("all", rows)
+
+
+def _print_row(name: str, rows: np.ndarray) -> None:
+    conf, error = rows[:, 0], rows[:, 1]
+    print(f"{name:>10} {len(rows):>6} {conf.mean():>7.2f} {np.mean(error <= 3):>11.2f} "
+          f"{np.mean(error <= 6):>11.2f} {np.median(error):>9.1f}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("videos", nargs="*", type=Path, help="rendered videos (default: samples)")
     parser.add_argument("--extra", action="store_true", help="also the extra renders")
     parser.add_argument("--max-gap", type=int, default=10)
+    parser.add_argument("--fills", choices=("shipped", "proposed"), default="shipped",
+                        help="fill gaps as finish_tracks does now, or by tracking.fills")
     args = parser.parse_args(argv)
-    videos = sorted(SAMPLES.glob("*.mp4"))
+    videos = args.videos or sorted(SAMPLES.glob("*.mp4"))
     if args.extra:
         out_dir = Path("/tmp/monocap_track_accuracy")
         out_dir.mkdir(exist_ok=True)
         videos += render_extra(out_dir)
-    errors: dict[float, list[float]] = defaultdict(list)
+    rows = [np.zeros((0, 2))]
     for video in videos:
-        for conf, values in fill_errors(video, args.max_gap).items():
-            errors[conf] += values
-    print(f"{'confidence':>10} {'fills':>6} {'within 3 px':>11} {'within 6 px':>11} "
-          f"{'median px':>9}")
-    for conf in sorted(errors, reverse=True):
-        e = np.array(errors[conf])
-        print(f"{conf:>10.3f} {len(e):>6} {np.mean(e <= 3):>11.2f} {np.mean(e <= 6):>11.2f} "
-              f"{np.median(e):>9.1f}")
+        try:
+            rows.append(fill_errors(video, args.max_gap, args.fills))
+        except (ValueError, OSError) as exc:
+            print(f"{video.name}: not tracked: {exc}", file=sys.stderr)
+    rows = np.concatenate(rows)
+    if not len(rows):
+        print("no filled label-frames")
+        return 0
+    print_bands(rows)
     return 0
 
 
