@@ -1,17 +1,19 @@
 """Finding colour-label blobs in a frame: HSV threshold, 3x3 opening, components, centroids.
 
-:meth:`LabelDetector.detect` looks at one rectangle (the tracker passes the window round
-its predictions, or nothing for the whole frame; ../shared/TRACKING.md found the window
-design the fastest accurate one). HSV units and the red wrap are those of
-:mod:`tracking.markers`.
+:meth:`LabelDetector.detect_all` looks for blobs that reach into a few rectangles (the
+tracker passes a window round each predicted joint, or nothing for the whole frame;
+../shared/TRACKING.md found the window design the fastest accurate one) and measures each
+blob whole, wherever it extends. HSV units and the red wrap are those of
+:mod:`tracking.markers`; the pixel loops are the numba kernels of :mod:`tracking.blob_kernels`.
 
-Centroids are sub-pixel and saturation-weighted: every pixel of a blob, grown by one pixel
-so that the soft edge a lossy codec leaves counts too, weighs by its saturation above half
-the lowest label threshold. Compressed chroma is stored at half resolution, and this cuts
-the error of a plain binary centroid by about a third. Where labels of different colours
-touch, each colour's pieces are measured apart, and the blend of two colours' edges
-(which can take a third label's hue) is not taken for a label. :func:`fit_disc_centre`
-places a partly hidden label from the visible part of its edge.
+A pixel belongs to a label when its hue is in the label's range and its S and V within the
+label's bounds. Centroids are sub-pixel and saturation-weighted: every pixel of a blob
+(holes filled), grown by one pixel so that the soft edge a lossy codec leaves counts too,
+weighs by its saturation above half the lowest label threshold. Compressed chroma is stored
+at half resolution, and this cuts the error of a plain binary centroid by about a third.
+Where labels of different colours touch, each colour's pieces are measured apart, and the
+blend of two colours' edges (which can take a third label's hue) is not taken for a label.
+:func:`fit_disc_centre` places a partly hidden label from the visible part of its edge.
 """
 
 from __future__ import annotations
@@ -22,21 +24,22 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from . import blob_kernels as kernels
 from .markers import MarkerSet
 
 MIN_AREA_PX = 3
 """Smallest blob (pixels, after the opening) that counts as a label; noise is smaller."""
 
 BLEND_SHARE = 0.5
-"""A piece of a contour of several colours, smaller than this share of its largest label and
+"""A piece of a blob of several colours, smaller than this share of its largest label and
 lying between two labels whose hues enclose its own, is their blended edge."""
 
 FRINGE_SHARE = 0.15
-"""In a contour of several colours, a colour covering less than this share of the largest
+"""In a blob of several colours, a colour covering less than this share of the largest
 is the blended edge between two labels, not a label."""
 
 PATCH_MARGIN = 3
-"""Pixels kept round each contour's bounding box, to see the labels beside it."""
+"""Pixels kept round a blob of several colours, to see the labels beside it."""
 
 _KERNEL = np.ones((3, 3), np.uint8)
 _NEAR_KERNEL = np.ones((2 * PATCH_MARGIN + 1, 2 * PATCH_MARGIN + 1), np.uint8)
@@ -44,33 +47,64 @@ _NEAR_KERNEL = np.ones((2 * PATCH_MARGIN + 1, 2 * PATCH_MARGIN + 1), np.uint8)
 
 @dataclass(frozen=True)
 class Blobs:
-    """Blobs of one label found in one frame.
+    """Label blobs found in one frame.
 
     Attributes
     ----------
     centroids : ndarray, shape (N, 2), pixels, x right, y down (full-frame coordinates)
-    areas : ndarray, shape (N,), pixels inside the thresholded blob
-    outlines : tuple of N (points (M_i, 2), (dx, dy)): the boundary pixels of each blob,
-        to be shifted by (dx, dy) into full-frame pixels (see :meth:`outline`); kept apart
-        because only partly hidden labels need them
+    areas : ndarray, shape (N,), pixels inside the blob (holes filled)
+    labels : ndarray, shape (N,), int, the label index of each blob
+    boxes : ndarray, shape (N, 5), int: x0, y0, width, height of each blob's filled mask
+        and its offset in ``masks``; only partly hidden labels need the masks (for
+        their outline, :meth:`outline`)
+    masks : ndarray, shape (M,), uint8, the masks (255 inside), each row-major
     """
 
     centroids: np.ndarray
     areas: np.ndarray
-    outlines: tuple = ()
+    labels: np.ndarray
+    boxes: np.ndarray
+    masks: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.areas)
+        if (self.centroids.shape != (n, 2) or self.labels.shape != (n,)
+                or self.boxes.shape != (n, 5)):
+            raise ValueError(f"inconsistent blob arrays: centroids {self.centroids.shape}, "
+                             f"areas {self.areas.shape}, labels {self.labels.shape}, "
+                             f"boxes {self.boxes.shape}")
 
     def __len__(self) -> int:
         return len(self.areas)
 
+    def mask(self, k: int) -> tuple[np.ndarray, tuple[int, int]]:
+        """Return blob ``k``'s filled mask (h, w) uint8 and its top-left pixel (x0, y0)."""
+        x0, y0, w, h, offset = (int(v) for v in self.boxes[k])
+        return self.masks[offset:offset + w * h].reshape(h, w), (x0, y0)
+
     def outline(self, k: int) -> np.ndarray:
-        """Return the boundary pixels (M, 2) of blob ``k``, full-frame pixels."""
-        points, offset = self.outlines[k]
-        return points + offset
+        """Return the boundary pixels (M, 2) of blob ``k``, full-frame pixels, in contour order."""
+        mask, origin = self.mask(k)
+        contours, _ = cv2.findContours(np.ascontiguousarray(mask), cv2.RETR_EXTERNAL,
+                                       cv2.CHAIN_APPROX_NONE)
+        if not contours:
+            return np.zeros((0, 2), int)
+        return np.concatenate([c.reshape(-1, 2) for c in contours]) + origin
+
+    def of_label(self, label: int) -> Blobs:
+        """Return the blobs of one label."""
+        return self.subset(np.flatnonzero(self.labels == label))
+
+    def subset(self, rows: np.ndarray) -> Blobs:
+        """Return the blobs ``rows`` (indices), in that order."""
+        return Blobs(self.centroids[rows], self.areas[rows], self.labels[rows],
+                     self.boxes[rows], self.masks)
 
     @staticmethod
     def empty() -> Blobs:
         """Return a Blobs holding none."""
-        return Blobs(np.zeros((0, 2)), np.zeros(0), ())
+        return Blobs(np.zeros((0, 2)), np.zeros(0), np.zeros(0, int), np.zeros((0, 5), int),
+                     np.zeros(0, np.uint8))
 
     @staticmethod
     def concatenate(parts: list[Blobs]) -> Blobs:
@@ -78,9 +112,18 @@ class Blobs:
         parts = [p for p in parts if len(p)]
         if not parts:
             return Blobs.empty()
+        if len(parts) == 1:
+            return parts[0]
+        boxes, offset = [], 0
+        for p in parts:
+            shifted = p.boxes.copy()
+            shifted[:, 4] += offset
+            boxes.append(shifted)
+            offset += len(p.masks)
         return Blobs(np.concatenate([p.centroids for p in parts]),
                      np.concatenate([p.areas for p in parts]),
-                     tuple(o for p in parts for o in p.outlines))
+                     np.concatenate([p.labels for p in parts]), np.concatenate(boxes),
+                     np.concatenate([p.masks for p in parts]))
 
 
 def fit_disc_centre(outline: np.ndarray, radius: float, prior: np.ndarray,
@@ -142,10 +185,9 @@ def _grid(half_steps: int, step: float) -> np.ndarray:
 class LabelDetector:
     """Thresholds and blob extraction for all labels of one marker set at once.
 
-    One S/V ``inRange`` (the loosest S and V bounds of all labels) and a hue lookup table
-    give a label image; a 3x3 opening removes noise; each contour of the opened mask is
-    then measured on its own small patch, per label where differently coloured labels
-    touch, with the label's own S and V bounds.
+    Holds frame-sized scratch arrays between calls (so it serves one thread). A blob of
+    one colour is measured by the kernel; one where differently coloured labels touch is
+    measured per label here, on a small patch.
     """
 
     def __init__(self, markers: MarkerSet, min_area: int = MIN_AREA_PX):
@@ -157,99 +199,116 @@ class LabelDetector:
         self._lut = np.zeros(256, np.uint8)
         for k, hsv in reversed(list(enumerate(ranges))):  # the first label wins an overlap
             self._lut[:180][hsv.hue_mask()] = k + 1
-        self._sv_low = np.array([0, min(r.s_low for r in ranges), min(r.v_low for r in ranges)],
-                                np.uint8)
-        self._sv_high = np.array([255, max(r.s_high for r in ranges),
-                                  max(r.v_high for r in ranges)], np.uint8)
-        self._own_bounds = [None if (r.s_low, r.v_low, r.s_high, r.v_high) ==
-                            (self._sv_low[1], self._sv_low[2], self._sv_high[1], self._sv_high[2])
-                            else (np.array([0, r.s_low, r.v_low], np.uint8),
-                                  np.array([255, r.s_high, r.v_high], np.uint8))
-                            for r in ranges]
+        loosest = [min(r.s_low for r in ranges), 255, min(r.v_low for r in ranges), 255]
+        self._bounds = np.array([loosest] + [[r.s_low, r.s_high, r.v_low, r.v_high]
+                                             for r in ranges], np.int64)
+        self._s_table, self._h_table = kernels.hsv_division_tables()
         # Saturation below half the lowest threshold is background: it weighs nothing.
         self._rim_floor = min(r.s_low for r in ranges) // 2
         self._hue_centres = [((r.h_low + ((r.h_high - r.h_low) % 180) / 2) % 180)
                              for r in ranges]
+        self._scratch_shape = None
+        self._capacity = 256
+
+    def hsv(self, bgr: np.ndarray) -> np.ndarray:
+        """Return the (H, W, 3) uint8 OpenCV HSV of a BGR image (what ``cv2.cvtColor`` gives)."""
+        return kernels.bgr_to_hsv(np.ascontiguousarray(bgr), self._s_table, self._h_table)
 
     def label_image(self, hsv: np.ndarray) -> np.ndarray:
-        """Return (H, W) uint8: 1 + the label index whose range holds each pixel, 0 for none."""
-        ids = cv2.LUT(cv2.extractChannel(hsv, 0), self._lut)
-        return cv2.bitwise_and(ids, cv2.inRange(hsv, self._sv_low, self._sv_high))
+        """Return (H, W) uint8: 1 + the label index whose range holds each HSV pixel, 0 for none."""
+        ids = self._lut[hsv[..., 0]]
+        s, v = hsv[..., 1].astype(int), hsv[..., 2].astype(int)
+        b = self._bounds[ids]
+        inside = (s >= b[..., 0]) & (s <= b[..., 1]) & (v >= b[..., 2]) & (v <= b[..., 3])
+        return np.where(inside, ids, 0).astype(np.uint8)
 
     def detect(self, frame: np.ndarray,
-               rect: tuple[int, int, int, int] | None = None) -> tuple[list[Blobs], list[np.ndarray]]:
-        """Return, per label, the blobs inside ``rect`` and which of them touch its border.
+               rects: tuple[int, int, int, int] | np.ndarray | None = None) -> list[Blobs]:
+        """Return per label the blobs that reach into ``rects`` (see :meth:`detect_all`)."""
+        found = self.detect_all(frame, rects)
+        return [found.of_label(k) for k in range(len(self.markers.labels))]
+
+    def detect_all(self, frame: np.ndarray,
+                   rects: tuple[int, int, int, int] | np.ndarray | None = None) -> Blobs:
+        """Return the blobs of all labels that reach into ``rects``, each measured whole.
 
         Parameters
         ----------
         frame : ndarray, shape (H, W, 3), uint8 BGR
-        rect : (x0, y0, x1, y1) pixels, x1/y1 exclusive; None for the whole frame
-
-        Returns
-        -------
-        blobs : list of Blobs, one per label, full-frame coordinates
-        at_border : list of ndarray (N,) bool, one per label: the blob touches a side of
-            ``rect`` that is not the image border, so its centroid may be biased
+        rects : (x0, y0, x1, y1) pixels, x1/y1 exclusive, or an array (R, 4) of them;
+            None for the whole frame. A blob is found when a 2x2 block of it lies inside.
         """
+        frame = np.ascontiguousarray(frame)
         height, width = frame.shape[:2]
-        x0, y0, x1, y1 = rect if rect is not None else (0, 0, width, height)
-        hsv = cv2.cvtColor(frame[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
-        ids = self.label_image(hsv)
-        opened = cv2.morphologyEx(cv2.compare(ids, 0, cv2.CMP_GT), cv2.MORPH_OPEN, _KERNEL)
-        contours, _ = cv2.findContours(opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        weights = cv2.subtract(cv2.extractChannel(hsv, 1), self._rim_floor)
-        found: list[list[tuple[float, float, float, bool]]] = [[] for _ in self.markers.labels]
-        inner = (x0 > 0, y0 > 0, x1 < width, y1 < height)
-        rw, rh = x1 - x0, y1 - y0
-        for contour in contours:
-            if len(contour) < 4:  # a speck of a pixel or two: noise, not a label
-                continue
-            bx, by, bw, bh = cv2.boundingRect(contour)
-            if bw * bh < self.min_area:
-                continue
-            at_border = ((inner[0] and bx == 0) or (inner[1] and by == 0)
-                         or (inner[2] and bx + bw >= rw) or (inner[3] and by + bh >= rh))
-            sx0, sy0 = max(bx - PATCH_MARGIN, 0), max(by - PATCH_MARGIN, 0)
-            sx1, sy1 = min(bx + bw + PATCH_MARGIN, rw), min(by + bh + PATCH_MARGIN, rh)
-            patch = (contour, sx0, sy0, hsv[sy0:sy1, sx0:sx1], ids[sy0:sy1, sx0:sx1],
-                     weights[sy0:sy1, sx0:sx1])
-            for label, cx, cy, area, outline in self._measure(patch):
-                found[label].append((cx + sx0 + x0, cy + sy0 + y0, area, at_border,
-                                     (outline, (x0, y0))))
-        blobs = [Blobs(np.array([b[:2] for b in f], float).reshape(-1, 2),
-                       np.array([b[2] for b in f], float), tuple(b[4] for b in f))
-                 for f in found]
-        return blobs, [np.array([b[3] for b in f], bool) for f in found]
+        if rects is None:
+            rects = np.array([[0, 0, width, height]], np.int64)
+        rects = np.asarray(rects, np.int64).reshape(-1, 4)
+        rects = np.clip(rects, 0, [width, height, width, height])
+        labels, stats, boxes, masks = self._run_kernel(frame, rects)
+        mixed = labels < 0
+        if not mixed.any():
+            return Blobs(stats[:, :2], stats[:, 2], labels, boxes, masks)
+        whole = np.flatnonzero(~mixed)
+        plain = Blobs(stats[whole, :2], stats[whole, 2], labels[whole], boxes[whole], masks)
+        return Blobs.concatenate([plain] + [self._measure_mixed(frame, masks, boxes[k])
+                                            for k in np.flatnonzero(mixed)])
 
-    def _measure(self, patch: tuple):
-        """Yield (label, x, y, area, outline (M, 2)) in patch pixels per label in one contour.
+    def _run_kernel(self, frame: np.ndarray, rects: np.ndarray):
+        """Return (labels (N,), stats (N, 3), boxes (N, 5), masks) from :func:`find_blobs`."""
+        self._ensure_scratch(frame.shape[:2])
+        while True:
+            labels = np.empty(self._capacity, np.int64)
+            stats = np.empty((self._capacity, 3))
+            boxes = np.empty((self._capacity, 5), np.int64)
+            masks = np.empty(self._capacity * 512, np.uint8)
+            self._stamp += 1
+            n, used, status = kernels.find_blobs(
+                frame, rects, self._lut, self._bounds, self._s_table, self._h_table,
+                self._rim_floor, self.min_area, self._label_scratch, self._stamp_scratch,
+                self._owner, self._stamp, self._queue, labels, stats, boxes, masks)
+            if status == kernels.STATUS_OK:
+                return labels[:n], stats[:n], boxes[:n], masks[:used]
+            self._capacity *= 4  # a frame full of colour: room for more blobs next time
 
-        ``patch`` is (contour, x0, y0, hsv, ids, weights): the contour in window pixels,
-        the patch's corner in the window, and the window's arrays cut to the patch.
+    def _ensure_scratch(self, shape: tuple[int, int]) -> None:
+        if self._scratch_shape != shape or self._stamp > 2 ** 31 - 8:
+            self._label_scratch = np.zeros(shape, np.uint8)
+            self._stamp_scratch = np.zeros(shape, np.int32)
+            self._owner = np.zeros(shape, np.int32)
+            self._queue = np.empty(shape[0] * shape[1], np.int64)
+            self._scratch_shape = shape
+            self._stamp = 0
+
+    def _measure_mixed(self, frame: np.ndarray, masks: np.ndarray, box: np.ndarray) -> Blobs:
+        """Return the labels of one blob of several colours, each colour's pieces apart.
+
+        Where two colours meet, the blend of their edges can take a third hue: a piece
+        far smaller than the largest label of the blob, or one lying between two labels
+        whose hues enclose its own, is such a fringe, not a label.
         """
-        contour, x0, y0, hsv, ids, weights = patch
+        x0, y0, w, h, offset = (int(v) for v in box)
+        height, width = frame.shape[:2]
+        sx0, sy0 = max(x0 - PATCH_MARGIN, 0), max(y0 - PATCH_MARGIN, 0)
+        sx1, sy1 = min(x0 + w + PATCH_MARGIN, width), min(y0 + h + PATCH_MARGIN, height)
+        hsv = self.hsv(frame[sy0:sy1, sx0:sx1])
+        ids = self.label_image(hsv)
+        weights = cv2.subtract(np.ascontiguousarray(hsv[..., 1]), self._rim_floor)
         filled = np.zeros(ids.shape, np.uint8)
-        cv2.drawContours(filled, [contour], -1, 255, -1, offset=(-x0, -y0))
-        low, high = cv2.minMaxLoc(ids, filled)[:2]
-        if low == high and self._own_bounds[int(low) - 1] is None:
-            area = cv2.countNonZero(filled)
-            if area >= self.min_area:
-                # Grow the blob by one pixel so that the soft rim a codec leaves counts
-                # too, by its saturation.
-                grown = cv2.dilate(filled, _KERNEL)
-                yield (int(low) - 1, *_weighted_centroid(weights, grown), float(area),
-                       contour.reshape(-1, 2))
-            return
-        measured = [m for value in range(int(low), int(high) + 1)
-                    for m in self._measure_label(hsv, ids, weights, filled, value)]
-        # Where two colours meet, the blend of their edges can take a third hue: a piece
-        # far smaller than the largest label of the contour, or one lying between two
-        # labels whose hues enclose its own, is such a fringe, not a label.
+        filled[y0 - sy0:y0 - sy0 + h, x0 - sx0:x0 - sx0 + w] = masks[offset:offset + w * h].reshape(h, w)
+        measured = [m for value in np.unique(ids[filled > 0]) if value
+                    for m in self._measure_label(ids, weights, filled, int(value))]
         largest = max((m[3] for m in measured), default=0.0)
-        for label, x, y, area, outline, touching in measured:
-            small = area < BLEND_SHARE * largest
-            if area >= FRINGE_SHARE * largest and not (small and self._is_blend(label, touching)):
-                yield label, x, y, area, outline + (x0, y0)
+        kept = [m for m in measured if m[3] >= FRINGE_SHARE * largest
+                and not (m[3] < BLEND_SHARE * largest and self._is_blend(m[0], m[5]))]
+        if not kept:
+            return Blobs.empty()
+        pieces = [m[4] for m in kept]
+        offsets = np.cumsum([0] + [p.size for p in pieces])
+        boxes = np.array([[sx0, sy0, p.shape[1], p.shape[0], o] for p, o in zip(pieces, offsets)],
+                         np.int64)
+        return Blobs(np.array([[m[1] + sx0, m[2] + sy0] for m in kept], float),
+                     np.array([m[3] for m in kept], float), np.array([m[0] for m in kept]),
+                     boxes, np.concatenate([p.ravel() for p in pieces]))
 
     def _is_blend(self, label: int, touching: set[int]) -> bool:
         """True when ``label``'s hue lies between the hues of two labels it touches."""
@@ -265,16 +324,13 @@ class LabelDetector:
                     return True
         return False
 
-    def _measure_label(self, hsv: np.ndarray, ids: np.ndarray, weights: np.ndarray,
-                       filled: np.ndarray, value: int):
-        """Yield (label, x, y, area, outline, touching labels) for each piece of label
-        ``value - 1`` in a contour of several colours (patch pixels)."""
+    def _measure_label(self, ids: np.ndarray, weights: np.ndarray, filled: np.ndarray,
+                       value: int):
+        """Yield (label, x, y, area, region mask, touching labels) for each piece of label
+        ``value - 1`` in a blob of several colours (patch pixels)."""
         label = value - 1
         own = cv2.compare(ids, value, cv2.CMP_EQ)
         mask = cv2.bitwise_and(own, filled)
-        bounds = self._own_bounds[label]
-        if bounds is not None:
-            mask = cv2.bitwise_and(mask, cv2.inRange(hsv, *bounds))
         # The rim grows into background only, never into a touching label of another colour.
         rim_ok = cv2.bitwise_or(own, cv2.compare(ids, 0, cv2.CMP_EQ))
         pieces, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -286,13 +342,12 @@ class LabelDetector:
                 continue
             ring = cv2.dilate(region, _KERNEL)
             # Neighbours within a few pixels in the label image: the opening may have cut
-            # the link to a neighbouring label (then in another contour), and a blend's
+            # the link to a neighbouring label (then in another blob), and a blend's
             # hue passes through unlabelled shades on its way.
             near = cv2.dilate(region, _NEAR_KERNEL) > 0
             touching = {int(v) - 1 for v in np.unique(ids[near]) if v}
             grown = cv2.bitwise_and(ring, rim_ok)
-            yield (label, *_weighted_centroid(weights, grown), float(area),
-                   piece.reshape(-1, 2), touching)
+            yield (label, *_weighted_centroid(weights, grown), float(area), region, touching)
 
 
 def _weighted_centroid(weights: np.ndarray, mask: np.ndarray) -> tuple[float, float]:

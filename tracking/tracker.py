@@ -22,7 +22,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .detect import Blobs, LabelDetector, fit_disc_centre, window_around
+from .detect import Blobs, LabelDetector, fit_disc_centre
 from .flags import TrackFlag
 from .gaps import fill_gaps, reject_spikes
 from .identity import assign, assignment_costs, bones, directed_bones, initial_assignment
@@ -149,7 +149,7 @@ class FrameTracker:
         found = self._assign(self._window_blobs(frame, predicted), predicted)
         lost = ~np.isfinite(found.points[:, 0])
         if np.any(lost & (motion.missing % FALLBACK_EVERY == FALLBACK_AFTER - 1)):
-            again = self._assign(self.detector.detect(frame)[0], predicted)
+            again = self._assign(self.detector.detect_all(frame), predicted)
             again.flags[lost & np.isfinite(again.points[:, 0])] |= np.uint8(TrackFlag.REACQUIRED)
             found = again
         self._flag_merges(predicted, found)
@@ -158,7 +158,7 @@ class FrameTracker:
 
     # -- first frame -------------------------------------------------------------------
     def _first(self, frame: np.ndarray, index: int) -> FrameDetections:
-        blobs = self.detector.detect(frame)[0]
+        blobs = self.detector.detect(frame)
         self._check_all_found(blobs, index)
         ordered = [b.centroids[np.argsort(-b.areas, kind="stable")] for b in blobs]
         points = initial_assignment(self.markers.joints, self.joint_label, ordered)
@@ -185,38 +185,22 @@ class FrameTracker:
                 "recalibrate the colours with `monocap calibrate`")
 
     # -- search and assignment ---------------------------------------------------------
-    def _window_blobs(self, frame: np.ndarray, predicted: np.ndarray) -> list[Blobs]:
-        """Return per label the blobs in one search window around all predicted joints."""
-        size = (frame.shape[1], frame.shape[0])
-        half = self.motion.half_windows()
-        low = np.clip(np.floor(predicted - half[:, None]), 0, None).min(axis=0)
-        high = np.ceil(predicted + half[:, None]).max(axis=0) + 1
-        rect = (int(low[0]), int(low[1]), int(min(high[0], size[0])), int(min(high[1], size[1])))
-        blobs, at_border = self.detector.detect(frame, rect)
-        for label, flags in enumerate(at_border):
-            for k in np.flatnonzero(flags):
-                self._remeasure(frame, label, blobs[label], k, size)
-        return blobs
+    def _window_blobs(self, frame: np.ndarray, predicted: np.ndarray) -> Blobs:
+        """Return the blobs that reach into a window around any predicted joint."""
+        half = self.motion.half_windows()[:, None]
+        rects = np.concatenate([predicted - half, predicted + half + 1], axis=1)
+        rects = rects[np.isfinite(rects).all(axis=1)]
+        return self.detector.detect_all(frame, np.floor(rects))
 
-    def _remeasure(self, frame: np.ndarray, label: int, blobs: Blobs, k: int,
-                   size: tuple[int, int]) -> None:
-        """Measure blob ``k`` again in a window centred on it (part lay outside the search)."""
-        half = 3 * np.sqrt(blobs.areas[k]) + 4
-        again = self.detector.detect(frame, window_around(blobs.centroids[k], half, size))[0]
-        if len(again[label]):
-            nearest = np.argmin(np.linalg.norm(again[label].centroids - blobs.centroids[k], axis=1))
-            blobs.centroids[k] = again[label].centroids[nearest]
-            blobs.areas[k] = again[label].areas[nearest]
-
-    def _assign(self, blobs: list[Blobs], predicted: np.ndarray) -> FrameDetections:
+    def _assign(self, blobs: Blobs, predicted: np.ndarray) -> FrameDetections:
         """Return the detections: every label's blobs given one-to-one to its joints."""
         n = len(predicted)
         found = FrameDetections(np.full((n, 2), np.nan), np.zeros(n, np.uint8), np.zeros(n),
                                 np.full((n, 2), np.nan))
-        all_blobs = Blobs.concatenate(blobs)
+        all_blobs = blobs
         if not len(all_blobs):
             return found
-        labels = np.concatenate([np.full(len(b), k) for k, b in enumerate(blobs)])
+        labels = all_blobs.labels
         motion = self.motion
         costs = assignment_costs(all_blobs.centroids, labels, self.joint_label, predicted,
                                  motion.bone_length, self.pairs, motion.bone_reach(),
@@ -248,7 +232,7 @@ class FrameTracker:
         # fragment left over nearby, need a closer look.
         radius = motion.radius[joints]
         partial = all_blobs.areas[cols] < PARTIAL_SHARE * motion.area[joints]
-        taken_label = np.zeros(len(blobs), bool)
+        taken_label = np.zeros(len(self.markers.labels), bool)
         taken_label[labels[cols]] = True
         spare = free & taken_label[labels]
         if spare.any():

@@ -29,7 +29,7 @@ def test_centroids_are_sub_pixel_after_compression(tmp_path):
     write_disc_video(tmp_path / "d.mp4", track, colours, radius=5, seed=0)
     errors = []
     for f, frame in iter_frames(tmp_path / "d.mp4"):
-        blobs, _ = DETECTOR.detect(frame)
+        blobs = DETECTOR.detect(frame)
         for k in range(n_labels):
             assert len(blobs[k]) == 1  # no false blobs from the textured background
             errors.append(nearest_error(blobs[k], track[f, k]))
@@ -39,17 +39,25 @@ def test_centroids_are_sub_pixel_after_compression(tmp_path):
 def test_window_finds_the_same_centroid_as_the_whole_frame():
     frame = draw_discs(textured_background(), np.array([[200.3, 150.6]]),
                        np.array([MARKERS.label("blue").display_bgr]), radius=6)
-    whole, _ = DETECTOR.detect(frame)
-    window, at_border = DETECTOR.detect(frame, window_around(np.array([203.0, 148.0]), 20, (640, 480)))
+    whole = DETECTOR.detect(frame)
+    window = DETECTOR.detect(frame, window_around(np.array([203.0, 148.0]), 20, (640, 480)))
     k = label_index("blue")
-    assert np.allclose(whole[k].centroids, window[k].centroids) and not at_border[k].any()
+    assert len(window[k]) == 1 and np.allclose(whole[k].centroids, window[k].centroids)
 
 
-def test_a_blob_cut_by_the_window_is_marked():
+def test_a_blob_cut_by_the_window_is_measured_whole():
     frame = draw_discs(textured_background(), np.array([[200.0, 150.0]]),
                        np.array([MARKERS.label("blue").display_bgr]), radius=6)
-    _, at_border = DETECTOR.detect(frame, (203, 130, 260, 170))
-    assert at_border[label_index("blue")].tolist() == [True]
+    whole = DETECTOR.detect(frame)[label_index("blue")]
+    cut = DETECTOR.detect(frame, (203, 130, 260, 170))[label_index("blue")]
+    assert np.allclose(cut.centroids, whole.centroids) and np.allclose(cut.areas, whole.areas)
+
+
+def test_windows_far_from_a_blob_do_not_find_it():
+    frame = draw_discs(textured_background(), np.array([[200.0, 150.0]]),
+                       np.array([MARKERS.label("blue").display_bgr]), radius=6)
+    rects = np.array([[300, 300, 360, 360], [10, 10, 150, 150]])
+    assert len(DETECTOR.detect_all(frame, rects)) == 0
 
 
 def test_red_is_found_on_both_sides_of_hue_zero():
@@ -57,7 +65,7 @@ def test_red_is_found_on_both_sides_of_hue_zero():
     colours = [cv2.cvtColor(np.uint8([[[h, 220, 220]]]), cv2.COLOR_HSV2BGR)[0, 0] for h in hues]
     centres = np.array([[100.0, 100.0], [300.0, 300.0]])
     frame = draw_discs(textured_background(), centres, np.array(colours), radius=6)
-    red = DETECTOR.detect(frame)[0][label_index("red")]
+    red = DETECTOR.detect(frame)[label_index("red")]
     assert len(red) == 2
     assert max(nearest_error(red, c) for c in centres) < 0.3
 
@@ -66,7 +74,7 @@ def test_touching_labels_of_two_colours_are_measured_apart():
     centres = np.array([[300.0, 200.0], [311.0, 200.0]])  # radius 6: they overlap by 1 px
     colours = np.array([MARKERS.label("green").display_bgr, MARKERS.label("magenta").display_bgr])
     frame = draw_discs(textured_background(), centres, colours, radius=6)
-    blobs, _ = DETECTOR.detect(frame)
+    blobs = DETECTOR.detect(frame)
     assert nearest_error(blobs[label_index("green")], centres[0]) < 0.8
     assert nearest_error(blobs[label_index("magenta")], centres[1]) < 0.8
 
@@ -75,9 +83,9 @@ def test_a_half_hidden_label_is_placed_by_its_visible_edge():
     centre = np.array([300.4, 200.7])
     frame = draw_discs(textured_background(), centre[None],
                        np.array([MARKERS.label("cyan").display_bgr]), radius=7)
-    full = DETECTOR.detect(frame)[0][label_index("cyan")]
+    full = DETECTOR.detect(frame)[label_index("cyan")]
     frame[:, 302:] = 90  # something grey in front hides the right part of the label
-    part = DETECTOR.detect(frame)[0][label_index("cyan")]
+    part = DETECTOR.detect(frame)[label_index("cyan")]
     assert nearest_error(part, centre) > 1.5  # the visible part's centroid is off ...
     radius = np.sqrt(full.areas[0] / np.pi) - 0.5
     fitted = fit_disc_centre(part.outline(0), radius, prior=centre + [1.5, -1.0])
@@ -103,5 +111,5 @@ def test_the_blend_between_two_labels_is_not_a_third_label():
     cv2.circle(frame, (317, 200), 8, colours["magenta"], -1, cv2.LINE_AA)
     cv2.rectangle(frame, (306, 195), (310, 205), colours["violet"], -1)
     cv2.circle(frame, (334, 200), 8, colours["violet"], -1, cv2.LINE_AA)
-    violet = DETECTOR.detect(frame)[0][label_index("violet")]
+    violet = DETECTOR.detect(frame)[label_index("violet")]
     assert len(violet) == 1 and nearest_error(violet, np.array([334.0, 200.0])) < 1.0

@@ -1,0 +1,374 @@
+"""Numba kernels of label detection: OpenCV's 8-bit HSV per pixel, and blobs grown from seeds.
+
+:func:`find_blobs` does in one pass what ``cvtColor``, a hue lookup table, ``inRange``, a
+3x3 opening, ``findContours`` and ``moments`` did on a whole search window, but only where
+labels are: it tests every third pixel of every third row of the search rectangles
+(after a 3x3 opening a blob holds a 3x3 square, hence such a pixel), grows each hit to its
+8-connected component of label pixels over the whole frame (a blob cut by a window edge is
+measured whole), opens it, and measures each opened piece. Pixels are tested once per call,
+remembered in frame-sized scratch arrays stamped with the call's number, so no array is
+cleared per frame.
+
+HSV is computed exactly as OpenCV's 8-bit ``COLOR_BGR2HSV`` (hue 0-179, fixed-point
+division tables with 12 fractional bits; conventions in :mod:`tracking.markers`), so the
+thresholds mean what they mean elsewhere.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+HSV_SHIFT = 12
+"""Fractional bits of OpenCV's fixed-point HSV division tables."""
+
+STATUS_OK = 0
+STATUS_FULL = 1
+""":func:`find_blobs` ran out of room in its output arrays; call again with bigger ones."""
+
+SEED_STEP = 3
+"""Seeds are tested on a grid of this step: after a 3x3 opening every blob holds a 3x3
+square of label pixels, and every 3x3 square holds exactly one point of a 3-pixel grid."""
+
+_NEIGHBOURS_Y = np.array([-1, -1, -1, 0, 0, 1, 1, 1], np.int64)
+_NEIGHBOURS_X = np.array([-1, 0, 1, -1, 1, -1, 0, 1], np.int64)
+
+
+def hsv_division_tables() -> tuple[np.ndarray, np.ndarray]:
+    """Return OpenCV's (256,) int32 tables ``round(255 * 4096 / v)`` and ``round(30 * 4096 / d)``
+    (S and H of 8-bit BGR2HSV with hue 0-179; entry 0 is 0)."""
+    i = np.arange(256, dtype=float)
+    with np.errstate(divide="ignore"):
+        s_table = np.where(i > 0, np.rint((255 << HSV_SHIFT) / i), 0)
+        h_table = np.where(i > 0, np.rint((180 << HSV_SHIFT) / (6 * i)), 0)
+    return s_table.astype(np.int32), h_table.astype(np.int32)
+
+
+@njit(cache=True, nogil=True)
+def bgr_to_hsv(image: np.ndarray, s_table: np.ndarray, h_table: np.ndarray) -> np.ndarray:
+    """Return the (H, W, 3) uint8 HSV of a BGR image, bit for bit as OpenCV's 8-bit BGR2HSV."""
+    out = np.empty_like(image)
+    for y in range(image.shape[0]):
+        for x in range(image.shape[1]):
+            h, s, v = _hsv(image, y, x, s_table, h_table)
+            out[y, x, 0], out[y, x, 1], out[y, x, 2] = h, s, v
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _hsv(frame, y, x, s_table, h_table):
+    b, g, r = np.int64(frame[y, x, 0]), np.int64(frame[y, x, 1]), np.int64(frame[y, x, 2])
+    v = max(b, g, r)
+    diff = v - min(b, g, r)
+    s = (diff * s_table[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
+    if v == r:
+        h = g - b
+    elif v == g:
+        h = b - r + 2 * diff
+    else:
+        h = r - g + 4 * diff
+    h = (h * h_table[diff] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
+    if h < 0:
+        h += 180
+    return h, s, v
+
+
+@njit(cache=True, nogil=True)
+def _label_of(frame, y, x, lut, bounds, s_table, h_table):
+    """Return 1 + the label index of pixel (y, x), 0 for none (bounds row k: S low/high, V low/high)."""
+    h, s, v = _hsv(frame, y, x, s_table, h_table)
+    if s < bounds[0, 0]:  # row 0: the loosest S of all labels, a quick refusal
+        return 0
+    k = np.intp(lut[h])
+    if k == 0:
+        return 0
+    # Non-short-circuit tests: numba 0.68 compiles a chain of `or` on a computed row, or
+    # an early return before the inlined HSV, some 30 times slower (measured).
+    inside = ((s >= bounds[k, 0]) & (s <= bounds[k, 1]) & (v >= bounds[k, 2])
+              & (v <= bounds[k, 3]))
+    return k if inside else 0
+
+
+@njit(cache=True, nogil=True)
+def label_pixels(frame, lut, bounds, s_table, h_table) -> np.ndarray:
+    """Return (H, W) uint8: 1 + the label index of each pixel of ``frame``, 0 for none."""
+    out = np.zeros(frame.shape[:2], np.uint8)
+    for y in range(frame.shape[0]):
+        for x in range(frame.shape[1]):
+            out[y, x] = _label_of(frame, y, x, lut, bounds, s_table, h_table)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
+               scratch_label, scratch_stamp, owner, stamp, queue,
+               out_label, out_stats, out_box, masks):
+    """Find the opened label blobs that reach into ``rects``; return (count, masks used, status).
+
+    Parameters
+    ----------
+    frame : ndarray (H, W, 3) uint8 BGR
+    rects : ndarray (R, 4) int64, (x0, y0, x1, y1) pixels, x1/y1 exclusive, clipped
+    lut : ndarray (256,) uint8, 1 + label index per OpenCV hue, 0 for none
+    bounds : ndarray (L + 1, 4) int64, per 1 + label index its S low, S high, V low, V high;
+        row 0 the loosest S low and V low
+    s_table, h_table : from :func:`hsv_division_tables`
+    rim_floor : saturation below which a rim pixel weighs nothing
+    min_area : smallest blob, pixels
+    scratch_label, scratch_stamp, owner : ndarray (H, W) uint8, int32, int32: label of
+        each pixel tested, the call that tested it, the call that put it in a component
+    stamp : int, this call's number (> every earlier call's)
+    queue : ndarray (H * W,) int64, room for the pixels of one component
+    out_label : ndarray (N,) int64, label index of each blob found, -1 where it holds
+        several labels (the caller measures those)
+    out_stats : ndarray (N, 3) float64, x, y (saturation-weighted centroid, pixels) and area
+    out_box : ndarray (N, 5) int64, x0, y0, width, height of the blob's filled mask and its
+        offset in ``masks``
+    masks : ndarray (M,) uint8, the filled masks (255 inside, 0 outside), row-major
+    """
+    height, width = frame.shape[0], frame.shape[1]
+    count, used = 0, 0
+    for r in range(rects.shape[0]):
+        x0, y0, x1, y1 = rects[r, 0], rects[r, 1], rects[r, 2], rects[r, 3]
+        for y in range(y0 + (-y0) % SEED_STEP, y1, SEED_STEP):
+            for x in range(x0 + (-x0) % SEED_STEP, x1, SEED_STEP):
+                if owner[y, x] == stamp:
+                    continue
+                # The label tests are written out where they are used: numba does not
+                # inline a helper taking these arrays, and the call costs ~30x the test.
+                if scratch_stamp[y, x] != stamp:
+                    scratch_label[y, x] = _label_of(frame, y, x, lut, bounds, s_table, h_table)
+                    scratch_stamp[y, x] = stamp
+                if not scratch_label[y, x]:
+                    continue
+                n = _grow(frame, y, x, lut, bounds, s_table, h_table, scratch_label,
+                          scratch_stamp, owner, stamp, queue)
+                count, used, full = _measure_component(
+                    frame, queue, n, scratch_label, s_table, rim_floor, min_area,
+                    out_label, out_stats, out_box, masks, count, used)
+                if full:
+                    return count, used, STATUS_FULL
+    return count, used, STATUS_OK
+
+
+@njit(cache=True, nogil=True)
+def _grow(frame, y, x, lut, bounds, s_table, h_table, scratch_label, scratch_stamp, owner,
+          stamp, queue):
+    """Put the 8-connected label pixels joined to (y, x) in ``queue`` (y * W + x); return how many."""
+    height, width = frame.shape[0], frame.shape[1]
+    queue[0] = y * width + x
+    owner[y, x] = stamp
+    head, n = 0, 1
+    while head < n:
+        py, px = divmod(queue[head], width)
+        head += 1
+        for d in range(8):
+            ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
+            if ny < 0 or nx < 0 or ny >= height or nx >= width or owner[ny, nx] == stamp:
+                continue
+            if scratch_stamp[ny, nx] != stamp:
+                scratch_label[ny, nx] = _label_of(frame, ny, nx, lut, bounds, s_table, h_table)
+                scratch_stamp[ny, nx] = stamp
+            if scratch_label[ny, nx]:
+                owner[ny, nx] = stamp
+                queue[n] = ny * width + nx
+                n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _measure_component(frame, queue, n, scratch_label, s_table, rim_floor, min_area,
+                       out_label, out_stats, out_box, masks, count, used):
+    """Open one component of label pixels and measure each piece that survives.
+
+    Returns (count, used, full): the blobs and mask bytes written so far, and whether the
+    output ran out of room.
+    """
+    height, width = frame.shape[0], frame.shape[1]
+    bx0, by0, bx1, by1 = width, height, -1, -1
+    for i in range(n):
+        py, px = divmod(queue[i], width)
+        bx0, bx1, by0, by1 = min(bx0, px), max(bx1, px), min(by0, py), max(by1, py)
+    if (bx1 - bx0 + 1) < 3 or (by1 - by0 + 1) < 3:
+        return count, used, False  # nothing this thin survives the opening
+    # Local arrays with a 2-pixel margin: the opening, the pieces, the hole fill and the
+    # grown rim all stay inside.
+    ox, oy = bx0 - 2, by0 - 2
+    lw, lh = bx1 - bx0 + 5, by1 - by0 + 5
+    inside = np.zeros((lh, lw), np.uint8)
+    for i in range(n):
+        py, px = divmod(queue[i], width)
+        inside[py - oy, px - ox] = 1
+    opened = _opening(inside, ox, oy, width, height)
+    piece = np.zeros((lh, lw), np.int32)
+    local_queue = np.empty(lh * lw, np.int64)
+    pieces = 0
+    for ly in range(lh):
+        for lx in range(lw):
+            if not opened[ly, lx] or piece[ly, lx]:
+                continue
+            pieces += 1
+            m = _piece(opened, piece, pieces, ly, lx, local_queue)
+            if count >= out_label.shape[0]:
+                return count, used, True
+            ok, used = _measure_piece(frame, piece, pieces, local_queue, m, ox, oy,
+                                      scratch_label, s_table, rim_floor, min_area,
+                                      out_label, out_stats, out_box, masks, count, used)
+            if used < 0:
+                return count, 0, True
+            if ok:
+                count += 1
+    return count, used, False
+
+
+@njit(cache=True, nogil=True)
+def _opening(inside, ox, oy, width, height):
+    """Return the 3x3 opening of ``inside`` (pixels beyond the image count as set for the
+    erosion, as OpenCV's default border does)."""
+    lh, lw = inside.shape
+    opened = np.zeros((lh, lw), np.uint8)
+    for ly in range(1, lh - 1):
+        for lx in range(1, lw - 1):
+            if not inside[ly, lx]:
+                continue
+            core = True
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    fy, fx = ly + dy + oy, lx + dx + ox
+                    within = 0 <= fy < height and 0 <= fx < width
+                    if within and not inside[ly + dy, lx + dx]:
+                        core = False
+            if core:
+                for dy in range(-1, 2):
+                    for dx in range(-1, 2):
+                        fy, fx = ly + dy + oy, lx + dx + ox
+                        if 0 <= fy < height and 0 <= fx < width:
+                            opened[ly + dy, lx + dx] = 1
+    return opened
+
+
+@njit(cache=True, nogil=True)
+def _piece(opened, piece, number, ly, lx, local_queue):
+    """Mark the 8-connected piece of ``opened`` holding (ly, lx) with ``number``; return its size."""
+    lh, lw = opened.shape
+    local_queue[0] = ly * lw + lx
+    piece[ly, lx] = number
+    head, n = 0, 1
+    while head < n:
+        py, px = divmod(local_queue[head], lw)
+        head += 1
+        for d in range(8):
+            ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
+            if 0 <= ny < lh and 0 <= nx < lw and opened[ny, nx] and not piece[ny, nx]:
+                piece[ny, nx] = number
+                local_queue[n] = ny * lw + nx
+                n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _measure_piece(frame, piece, number, local_queue, m, ox, oy, scratch_label, s_table,
+                   rim_floor, min_area, out_label, out_stats, out_box, masks, count, used):
+    """Measure one opened piece into row ``count`` of the outputs; return (kept, mask bytes used).
+
+    The piece's holes are filled (a highlight inside a label is still the label), its area
+    counted, and its centroid weighted by saturation above ``rim_floor`` over the filled
+    piece grown by one pixel, so that the soft edge a codec leaves counts too.
+    """
+    height, width = frame.shape[0], frame.shape[1]
+    lh, lw = piece.shape
+    px0, py0, px1, py1 = lw, lh, -1, -1
+    label = -2
+    for i in range(m):
+        py, px = divmod(local_queue[i], lw)
+        px0, px1, py0, py1 = min(px0, px), max(px1, px), min(py0, py), max(py1, py)
+        value = np.int64(scratch_label[py + oy, px + ox]) - 1
+        label = value if label == -2 or label == value else -1
+    filled = _filled(piece, number, px0, py0, px1, py1)
+    fh, fw = filled.shape
+    area = 0
+    for i in range(fh):
+        for j in range(fw):
+            area += filled[i, j]
+    if area < min_area:
+        return False, used
+    if used + fh * fw > masks.shape[0]:
+        return False, -1
+    grown = _dilated(filled)
+    sum_w, sum_x, sum_y, plain_n, plain_x, plain_y = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for gy in range(fh + 2):
+        fy = gy - 1 + py0 + oy
+        for gx in range(fw + 2):
+            fx = gx - 1 + px0 + ox
+            if not grown[gy, gx] or fy < 0 or fx < 0 or fy >= height or fx >= width:
+                continue
+            b, g, r = np.int64(frame[fy, fx, 0]), np.int64(frame[fy, fx, 1]), np.int64(frame[fy, fx, 2])
+            v = max(b, g, r)
+            saturation = ((v - min(b, g, r)) * s_table[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
+            w = max(saturation - rim_floor, 0)
+            sum_w += w
+            sum_x += w * fx
+            sum_y += w * fy
+            plain_n += 1.0
+            plain_x += fx
+            plain_y += fy
+    if sum_w > 0:
+        cx, cy = sum_x / sum_w, sum_y / sum_w
+    else:
+        cx, cy = plain_x / plain_n, plain_y / plain_n
+    out_label[count] = label
+    out_stats[count, 0], out_stats[count, 1], out_stats[count, 2] = cx, cy, area
+    out_box[count, 0], out_box[count, 1] = px0 + ox, py0 + oy
+    out_box[count, 2], out_box[count, 3], out_box[count, 4] = fw, fh, used
+    for i in range(fh):
+        for j in range(fw):
+            masks[used + i * fw + j] = 255 * filled[i, j]
+    return True, used + fh * fw
+
+
+@njit(cache=True, nogil=True)
+def _dilated(mask):
+    """Return the (h + 2, w + 2) 3x3 dilation of a (h, w) 0/1 mask, one pixel larger a side."""
+    fh, fw = mask.shape
+    out = np.zeros((fh + 2, fw + 2), np.uint8)
+    for i in range(fh):
+        for j in range(fw):
+            if mask[i, j]:
+                for dy in range(3):
+                    for dx in range(3):
+                        out[i + dy, j + dx] = 1
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _filled(piece, number, px0, py0, px1, py1):
+    """Return the (h, w) uint8 mask (0/1) of piece ``number`` in its box, holes filled.
+
+    Background is whatever a 4-connected walk from outside the box reaches without
+    crossing the piece (the complement of 8-connected foreground); the rest is the piece.
+    """
+    fh, fw = py1 - py0 + 1, px1 - px0 + 1
+    outside = np.zeros((fh + 2, fw + 2), np.uint8)  # 1-pixel frame: the walk starts there
+    walk = np.empty((fh + 2) * (fw + 2), np.int64)
+    walk[0] = 0
+    outside[0, 0] = 1
+    head, n = 0, 1
+    while head < n:
+        wy, wx = divmod(walk[head], fw + 2)
+        head += 1
+        for d in range(4):
+            ny = wy + (-1 if d == 0 else 1 if d == 1 else 0)
+            nx = wx + (-1 if d == 2 else 1 if d == 3 else 0)
+            if ny < 0 or nx < 0 or ny >= fh + 2 or nx >= fw + 2 or outside[ny, nx]:
+                continue
+            inner = 1 <= ny <= fh and 1 <= nx <= fw
+            if inner and piece[py0 + ny - 1, px0 + nx - 1] == number:
+                continue
+            outside[ny, nx] = 1
+            walk[n] = ny * (fw + 2) + nx
+            n += 1
+    filled = np.empty((fh, fw), np.uint8)
+    for i in range(fh):
+        for j in range(fw):
+            filled[i, j] = 1 - outside[i + 1, j + 1]
+    return filled
