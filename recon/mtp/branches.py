@@ -18,7 +18,10 @@ limits decide. The result is a starting point for :mod:`recon.mtp.positions`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from ..camera import Camera
 from ..skeleton import JOINT_INDEX as JI, Skeleton, rest_positions
@@ -28,6 +31,10 @@ LIMBS = (("l_hip", "l_knee", "l_ankle", "leg"), ("r_hip", "r_knee", "r_ankle", "
          ("l_shoulder", "l_elbow", "l_wrist", "arm"),
          ("r_shoulder", "r_elbow", "r_wrist", "arm"))
 STEP_M = 0.1            # displacement per frame that costs as much as one unit of limit penalty
+W_STEP = 1.0            # weight of that first-order cost; it prefers a limb that bounces back
+                        # at the image plane to one that crosses it (flip_diagnosis.py)
+ACCEL_M = 0.1           # second difference per frame that costs one unit ...
+W_ACCEL = 0.0           # ... times this; measured noisier than the first-order cost alone
 LIMIT_SCALE = 0.1       # a limit exceeded by this (sine of the angle) costs one unit
 HIP_EXTENSION_SIN = np.sin(np.radians(30.0))
 SHOULDER_EXTENSION_SIN = np.sin(np.radians(45.0))  # upper arm behind the frontal plane
@@ -109,10 +116,133 @@ def viterbi(unary: np.ndarray, transition: np.ndarray) -> np.ndarray:
     return path
 
 
+def viterbi2(unary: np.ndarray, step: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """Return the state path (F,) minimising unary, pairwise and triple-wise costs.
+
+    Parameters
+    ----------
+    unary : ndarray (F, S)
+    step : ndarray (F-1, S, S), cost of (state k, state k+1)
+    accel : ndarray (F-2, S, S, S), cost of (state k, k+1, k+2)
+
+    The chain is run over pairs of consecutive states, S**2 of them.
+    """
+    n, s = unary.shape
+    if n < 3:
+        return viterbi(unary, step)
+    cost = unary[0][:, None] + step[0] + unary[1][None, :]            # (i=s0, j=s1)
+    back = np.zeros((n, s, s), dtype=int)
+    for k in range(2, n):
+        total = cost[:, :, None] + accel[k - 2]                          # (h, i, j)
+        back[k] = np.argmin(total, axis=0)
+        best = np.take_along_axis(total, back[k][None], axis=0)[0]
+        cost = best + step[k - 1] + unary[k][None, :]
+    path = np.empty(n, dtype=int)
+    path[-2], path[-1] = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    for k in range(n - 1, 1, -1):
+        path[k - 2] = back[k, path[k - 1], path[k]]
+    return path
+
+
 def _rays(points: np.ndarray, camera: Camera) -> np.ndarray:
     d = np.concatenate([(points - [camera.cx, camera.cy]) / camera.focal_px,
                         np.ones(points.shape[:-1] + (1,))], axis=-1)
     return _unit(d)
+
+
+@dataclass(frozen=True)
+class LimbProblem:
+    """One limb's branch problem over the clip: four candidate states per frame and their costs.
+
+    State ``2 * i + j``: the middle joint on ray-sphere point ``i`` (0 near the
+    camera, 1 far) and the end joint on its point ``j`` around that middle.
+
+    Attributes
+    ----------
+    joints : (root, middle, end) joint indices
+    mids, ends : ndarray (F, 4, 3), the middle and end joint of each state, metres
+    limits : ndarray (F, 4), joint-limit penalty of each state
+    pull : ndarray (F, 4), cost of the distance to the starting positions
+    step : ndarray (F-1, 4, 4), first-order smoothness cost of each transition
+    accel : ndarray (F-2, 4, 4, 4), second-order smoothness cost of each three states
+    near : ndarray (F,), the state closest to the starting positions
+    """
+
+    joints: tuple[int, int, int]
+    mids: np.ndarray = field(repr=False)
+    ends: np.ndarray = field(repr=False)
+    limits: np.ndarray = field(repr=False)
+    pull: np.ndarray = field(repr=False)
+    step: np.ndarray = field(repr=False)
+    accel: np.ndarray = field(repr=False)
+    near: np.ndarray = field(repr=False)
+
+    def unary(self) -> np.ndarray:
+        """Return the per-frame cost (F, 4), frame 0 held to the given first frame's state."""
+        unary = self.limits + self.pull
+        unary[0] += np.where(np.arange(4) == self.near[0], 0.0, FIXED)
+        return unary
+
+
+def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton,
+                 limb: tuple[str, str, str, str]) -> LimbProblem:
+    """Return the branch problem of one limb of :data:`LIMBS` around positions x (F, 17, 3)."""
+    root_name, mid_name, end_name, kind = limb
+    rest = rest_positions(skeleton)
+    r, m, e = JI[root_name], JI[mid_name], JI[end_name]
+    len_upper = float(np.linalg.norm(rest[m] - rest[r]))
+    len_lower = float(np.linalg.norm(rest[e] - rest[m]))
+    mids = ray_sphere(rays[:, m], x[:, r], len_upper)                  # (F, 2, 3)
+    mids = np.where(seen[:, m, None, None], mids, x[:, None, m])
+    ends = ray_sphere(rays[:, e, None], mids, len_lower)               # (F, 2, 2, 3)
+    ends = np.where(seen[:, e, None, None, None], ends,
+                    mids[:, :, None] + (x[:, e] - x[:, m])[:, None, None])
+    mid_s = np.repeat(mids, 2, axis=1)                                 # (F, 4, 3)
+    end_s = ends.reshape(len(x), 4, 3)
+    axes = tuple(a[:, None] for a in body_axes(x, kind))
+    side = 1.0 if root_name.startswith("l_") else -1.0
+    limits = limit_penalty(x[:, None, r], mid_s, end_s, axes, kind, side)
+    dist = (np.sum((mid_s - x[:, None, m]) ** 2, axis=-1)
+            + np.sum((end_s - x[:, None, e]) ** 2, axis=-1))
+    # where the limits say nothing, the per-frame solve's branch is kept
+    pull = PULL[kind] * dist / PULL_M ** 2
+    step = (np.sum((mid_s[1:, None] - mid_s[:-1, :, None]) ** 2, axis=-1)
+            + np.sum((end_s[1:, None] - end_s[:-1, :, None]) ** 2, axis=-1)) / STEP_M ** 2
+    accel = W_ACCEL * (_accelerations(mid_s) + _accelerations(end_s)) / ACCEL_M ** 2
+    return LimbProblem((r, m, e), mid_s, end_s, limits, pull, W_STEP * step, accel,
+                       np.argmin(dist, axis=1))
+
+
+def _accelerations(x: np.ndarray) -> np.ndarray:
+    """Return squared second differences (F-2, S, S, S) of candidate positions x (F, S, 3)."""
+    a = x[:-2, :, None, None] - 2.0 * x[1:-1, None, :, None] + x[2:, None, None, :]
+    return np.sum(a ** 2, axis=-1)
+
+
+def limb_rays(points: np.ndarray, confidence: np.ndarray,
+              camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Return unit rays (F, 17, 3) through the labels and which labels are seen (F, 17)."""
+    seen = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
+    return _rays(np.nan_to_num(np.asarray(points, float)), camera), seen
+
+
+LABEL_SMOOTHING = 0.0   # std of a Gaussian over frames applied to the labels, frames
+
+
+def seen_labels(points: np.ndarray, confidence: np.ndarray) -> np.ndarray:
+    """Return which labels (F, 17) are seen: confidence above 0 and finite."""
+    return (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
+
+
+def _smoothed(points: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """Return labels (F, 17, 2) averaged over neighbouring frames where seen (NaN elsewhere)."""
+    if LABEL_SMOOTHING <= 0:
+        return points
+    weight = seen.astype(float)[..., None]
+    values = np.where(weight > 0, np.nan_to_num(np.asarray(points, float)), 0.0)
+    num = gaussian_filter1d(values, LABEL_SMOOTHING, axis=0, mode="nearest")
+    den = gaussian_filter1d(weight, LABEL_SMOOTHING, axis=0, mode="nearest")
+    return np.where(seen[..., None], num / np.maximum(den, 1e-9), np.nan)
 
 
 def choose_branches(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
@@ -130,38 +260,15 @@ def choose_branches(start: np.ndarray, points: np.ndarray, confidence: np.ndarra
     x = np.array(start, dtype=float)
     if x.shape[0] < 2:
         return x
-    rest = rest_positions(skeleton)
-    seen = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
-    rays = _rays(np.nan_to_num(np.asarray(points, float)), camera)
-    for root_name, mid_name, end_name, kind in LIMBS:
-        r, m, e = JI[root_name], JI[mid_name], JI[end_name]
-        len_upper = float(np.linalg.norm(rest[m] - rest[r]))
-        len_lower = float(np.linalg.norm(rest[e] - rest[m]))
-        mids = ray_sphere(rays[:, m], x[:, r], len_upper)                  # (F, 2, 3)
-        mids = np.where(seen[:, m, None, None], mids, x[:, None, m])
-        ends = ray_sphere(rays[:, e, None], mids, len_lower)               # (F, 2, 2, 3)
-        ends = np.where(seen[:, e, None, None, None], ends,
-                        mids[:, :, None] + (x[:, e] - x[:, m])[:, None, None])
-        mid_s = np.repeat(mids, 2, axis=1)                                 # (F, 4, 3)
-        end_s = ends.reshape(len(x), 4, 3)
-        axes = tuple(a[:, None] for a in body_axes(x, kind))
-        side = 1.0 if root_name.startswith("l_") else -1.0
-        unary = limit_penalty(x[:, None, r], mid_s, end_s, axes, kind, side)
-        # where the limits say nothing, the per-frame solve's branch is kept
-        unary += PULL[kind] * (np.sum((mid_s - x[:, None, m]) ** 2, axis=-1)
-                  + np.sum((end_s - x[:, None, e]) ** 2, axis=-1)) / PULL_M ** 2
-        # frame 0 is given (the first frame): keep its branches
-        first = (np.sum((mid_s[0] - x[0, m]) ** 2, axis=-1)
-                 + np.sum((end_s[0] - x[0, e]) ** 2, axis=-1))
-        unary[0] += np.where(np.arange(4) == np.argmin(first), 0.0, FIXED)
-        step = (np.sum((mid_s[1:, None] - mid_s[:-1, :, None]) ** 2, axis=-1)
-                + np.sum((end_s[1:, None] - end_s[:-1, :, None]) ** 2, axis=-1))
-        path = viterbi(unary, step / STEP_M ** 2)
+    rays, seen = limb_rays(_smoothed(points, seen_labels(points, confidence)), confidence, camera)
+    for limb in LIMBS:
+        problem = limb_problem(x, rays, seen, skeleton, limb)
+        path = (viterbi2(problem.unary(), problem.step, problem.accel) if W_ACCEL > 0
+                else viterbi(problem.unary(), problem.step))
+        _, m, e = problem.joints
         # Only a change of branch moves a joint: where the path agrees with the
         # per-frame solve, its positions (better than a noisy ray-sphere point) stay.
-        near = np.argmin(np.sum((mid_s - x[:, None, m]) ** 2, axis=-1)
-                         + np.sum((end_s - x[:, None, e]) ** 2, axis=-1), axis=1)
-        moved = np.nonzero(path != near)[0]
-        x[moved, m] = mid_s[moved, path[moved]]
-        x[moved, e] = end_s[moved, path[moved]]
+        moved = np.nonzero(path != problem.near)[0]
+        x[moved, m] = problem.mids[moved, path[moved]]
+        x[moved, e] = problem.ends[moved, path[moved]]
     return x

@@ -4,7 +4,8 @@ import numpy as np
 
 from recon.camera import CAMERA_FROM_UPRIGHT, Camera
 from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
-from recon.mtp.branches import body_axes, choose_branches, limit_penalty, ray_sphere, viterbi
+from recon.mtp.branches import (body_axes, choose_branches, limit_penalty, ray_sphere, viterbi,
+                                 viterbi2)
 from recon.skeleton import JOINT_INDEX as JI, JOINTS, default_skeleton
 
 from .mtp_synthetic import BASE_EULER
@@ -79,3 +80,17 @@ def test_viterbi_finds_the_cheapest_path():
     best = min(((unary[np.arange(5), p].sum() + trans[np.arange(4), p[:-1], p[1:]].sum(), tuple(p))
                 for p in np.array(np.meshgrid(*[range(3)] * 5, indexing="ij")).reshape(5, -1).T))
     assert tuple(viterbi(unary, trans)) == best[1]
+
+
+def test_second_order_viterbi_finds_the_cheapest_path():
+    rng = np.random.default_rng(43)
+    n, s = 6, 3
+    unary, step, accel = rng.random((n, s)), rng.random((n - 1, s, s)), rng.random((n - 2, s, s, s))
+
+    def cost(p):
+        return (sum(unary[k, p[k]] for k in range(n)) + sum(step[k, p[k], p[k + 1]] for k in range(n - 1))
+                + sum(accel[k, p[k], p[k + 1], p[k + 2]] for k in range(n - 2)))
+
+    paths = np.array(np.meshgrid(*[range(s)] * n, indexing="ij")).reshape(n, -1).T
+    best = min(paths, key=cost)
+    assert tuple(viterbi2(unary, step, accel)) == tuple(best)
