@@ -26,6 +26,7 @@ from recon.motion import Motion
 from recon.skeleton import JOINTS
 from recon.tracks import Tracks, read_tracks, write_tracks
 
+from ..commands.reconstruct import DEFAULT_MODE
 from .posing import Pose, pose_from_rotvecs
 from .results import review_from_reconstruction
 
@@ -203,9 +204,8 @@ class Pipeline:
             tracks = read_tracks(tracks_path)
             first = FirstFrame(pose.skeleton, pose.root_position, pose.rotvecs(),
                                source="pose set in the GUI")
-            kwargs = {"first_frame": first, "focal_px": focal_px}
-            if mode:
-                kwargs["mode"] = mode
+            # "default" is the CLI's default, so that both give the same motion
+            kwargs = {"first_frame": first, "focal_px": focal_px, "mode": mode or DEFAULT_MODE}
             kwargs.update({k: v for k, v in options.items() if v is not None})
             try:
                 rec = yield from progress_from_callback(reconstruct, cancel, tracks.n_frames,

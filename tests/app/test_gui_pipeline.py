@@ -1,5 +1,6 @@
 """The GUI's adapter against the real recon: pose file, reconstruction job, BVH export."""
 
+import json
 import threading
 
 import numpy as np
@@ -69,7 +70,8 @@ def test_reconstruction_job_recovers_a_known_motion_and_exports_it(tmp_path):
     write_tracks(tmp_path / "tracks.csv", tracks)
     pipeline = Pipeline()
     pipeline.write_pose_file(tmp_path / "pose.json", poses[0])
-    job = pipeline.reconstruct_job(str(tmp_path / "tracks.csv"), poses[0], None, None,
+    # The paper's mode keeps frame 0 as posed; mtp+ refines it with the rest of the clip.
+    job = pipeline.reconstruct_job(str(tmp_path / "tracks.csv"), poses[0], None, "mtp",
                                    tmp_path / "rec.npz", tmp_path / "report.json",
                                    filter_passes=1, cutoff_hz=None)
     review, steps = run_job(job)
@@ -168,7 +170,7 @@ def test_reconstruction_starts_from_the_exact_pose_even_with_measured_bone_direc
     write_tracks(tmp_path / "tracks.csv",
                  Tracks(CAMERA.project(truth), np.ones((6, 17)), 640, 480, 20.0))
     review, _ = run_job(Pipeline().reconstruct_job(
-        str(tmp_path / "tracks.csv"), poses[0], None, None, tmp_path / "rec.npz",
+        str(tmp_path / "tracks.csv"), poses[0], None, "mtp", tmp_path / "rec.npz",
         tmp_path / "report.json"))
     assert np.linalg.norm(review.positions_camera[0] - truth[0], axis=1).max() < 0.005
 
@@ -180,3 +182,17 @@ def test_auto_pose_solves_the_first_frame_from_the_labels():
     solved, ambiguous = Pipeline().auto_pose(tracks, CAMERA, 1.75)
     assert np.linalg.norm(solved.projected(CAMERA) - labels[0], axis=1).mean() < 3.0
     assert set(ambiguous) <= {"l_arm", "r_arm", "l_leg", "r_leg"}
+
+
+def test_default_mode_is_the_command_lines(tmp_path):
+    from app.commands.reconstruct import DEFAULT_MODE
+    poses = walking_poses(6)
+    truth = np.array([p.positions() for p in poses])
+    write_tracks(tmp_path / "tracks.csv",
+                 Tracks(CAMERA.project(truth), np.ones((6, 17)), 640, 480, 20.0))
+    review, _ = run_job(Pipeline().reconstruct_job(
+        str(tmp_path / "tracks.csv"), poses[0], None, None, tmp_path / "rec.npz",
+        tmp_path / "report.json"))
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["mode"] == DEFAULT_MODE == "mtp+"
+    assert np.nanmean(np.linalg.norm(review.positions_camera - truth, axis=2)) < 0.03

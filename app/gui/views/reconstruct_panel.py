@@ -7,12 +7,13 @@ import os
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QLabel, QSpinBox,
                                QVBoxLayout, QWidget)
 
+from ...commands.reconstruct import DEFAULT_MODE
 from ..workspace import Workspace
 from .common import TaskControls
 from .plots import FramePlots
 
 MODES = ("mtp+", "mtp", "independent")
-_MODE_TEXT = {"": "default", "mtp+": "mtp+ (ours)", "mtp": "mtp (the paper)",
+_MODE_TEXT = {"": f"default ({DEFAULT_MODE})", "mtp+": "mtp+ (ours)", "mtp": "mtp (the paper)",
               "independent": "independent frames (baseline)"}
 
 
