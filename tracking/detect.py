@@ -18,14 +18,15 @@ blend of two colours' edges (which can take a third label's hue) is not taken fo
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from . import blob_kernels as kernels
+from .disc_fit import fit_disc_centre  # noqa: F401  (part of this module's interface)
 from .markers import MarkerSet
+from .mixed_kernels import measure_pieces
 
 MIN_AREA_PX = 3
 """Smallest blob (pixels, after the opening) that counts as a label; noise is smaller."""
@@ -41,8 +42,6 @@ is the blended edge between two labels, not a label."""
 PATCH_MARGIN = 3
 """Pixels kept round a blob of several colours, to see the labels beside it."""
 
-_KERNEL = np.ones((3, 3), np.uint8)
-_NEAR_KERNEL = np.ones((2 * PATCH_MARGIN + 1, 2 * PATCH_MARGIN + 1), np.uint8)
 
 
 @dataclass(frozen=True)
@@ -124,62 +123,6 @@ class Blobs:
                      np.concatenate([p.areas for p in parts]),
                      np.concatenate([p.labels for p in parts]), np.concatenate(boxes),
                      np.concatenate([p.masks for p in parts]))
-
-
-def fit_disc_centre(outline: np.ndarray, radius: float, prior: np.ndarray,
-                    tolerance: float = 0.75) -> np.ndarray:
-    """Return the centre (2,) of a disc of known ``radius`` of which ``outline`` is what shows.
-
-    A label partly hidden (by the body or by another label) keeps a piece of its round
-    edge: those boundary pixels lie ``radius`` from the true centre, the edge of what hides
-    it lies closer. Centres within ``radius`` of the visible part are tried on a 1 or 2 px
-    grid (small or large labels), then on a grid four times finer around the best; the one with the most boundary pixels on
-    the circle (and none far outside it) wins, ties going to the one nearest ``prior``
-    (the prediction). The winner is refined by least squares on its circle's pixels.
-
-    Parameters
-    ----------
-    outline : ndarray, shape (M, 2), boundary pixel centres, pixels
-    radius : float, the disc's radius measured at boundary pixel centres, pixels
-    prior : ndarray, shape (2,), where the centre is expected, pixels
-    """
-    points = np.asarray(outline, float)
-    if len(points) > 48:  # a few dozen edge pixels place a circle as well as all of them
-        points = points[np.linspace(0, len(points) - 1, 48).astype(int)]
-    px, py = points[:, 0], points[:, 1]
-    middle = points.mean(axis=0)
-
-    def best_of(grid: np.ndarray) -> np.ndarray:
-        dx, dy = px[None, :] - grid[:, :1], py[None, :] - grid[:, 1:]
-        dist = np.sqrt(dx * dx + dy * dy)
-        outside = (dist > radius + tolerance).sum(axis=1)
-        on_circle = (np.abs(dist - radius) <= tolerance).sum(axis=1)
-        prior_distance = np.hypot(grid[:, 0] - prior[0], grid[:, 1] - prior[1])
-        return grid[np.argmax(on_circle - 3 * outside - 0.01 * prior_distance)]
-
-    centre = best_of(middle + _grid(int(np.ceil(radius)), 1.0))  # coarse, then fine
-    centre = best_of(centre + _grid(4, 0.25))
-    inliers = points[np.abs(np.linalg.norm(points - centre, axis=1) - radius) <= tolerance]
-    for _ in range(2):  # Gauss-Newton on the fixed-radius circle
-        if len(inliers) < 3:
-            break
-        offsets = inliers - centre
-        lengths = np.maximum(np.hypot(offsets[:, 0], offsets[:, 1]), 1e-6)
-        jacobian = -offsets / lengths[:, None]
-        normal = jacobian.T @ jacobian
-        if abs(np.linalg.det(normal)) < 1e-9:  # the visible edge is too short to steer
-            break
-        centre = centre + np.linalg.solve(normal, -jacobian.T @ (lengths - radius))
-    return centre
-
-
-@functools.lru_cache(maxsize=64)
-def _grid(half_steps: int, step: float) -> np.ndarray:
-    """Return the (K, 2) offsets of a square grid of ``2 * half_steps + 1`` points a side."""
-    ticks = np.arange(-half_steps, half_steps + 1) * step
-    grid = np.stack(np.meshgrid(ticks, ticks), axis=-1).reshape(-1, 2)
-    grid.setflags(write=False)
-    return grid
 
 
 class LabelDetector:
@@ -287,28 +230,20 @@ class LabelDetector:
         whose hues enclose its own, is such a fringe, not a label.
         """
         x0, y0, w, h, offset = (int(v) for v in box)
-        height, width = frame.shape[:2]
-        sx0, sy0 = max(x0 - PATCH_MARGIN, 0), max(y0 - PATCH_MARGIN, 0)
-        sx1, sy1 = min(x0 + w + PATCH_MARGIN, width), min(y0 + h + PATCH_MARGIN, height)
-        hsv = self.hsv(frame[sy0:sy1, sx0:sx1])
-        ids = self.label_image(hsv)
-        weights = cv2.subtract(np.ascontiguousarray(hsv[..., 1]), self._rim_floor)
-        filled = np.zeros(ids.shape, np.uint8)
-        filled[y0 - sy0:y0 - sy0 + h, x0 - sx0:x0 - sx0 + w] = masks[offset:offset + w * h].reshape(h, w)
-        measured = [m for value in np.unique(ids[filled > 0]) if value
-                    for m in self._measure_label(ids, weights, filled, int(value))]
-        largest = max((m[3] for m in measured), default=0.0)
-        kept = [m for m in measured if m[3] >= FRINGE_SHARE * largest
-                and not (m[3] < BLEND_SHARE * largest and self._is_blend(m[0], m[5]))]
+        filled = masks[offset:offset + w * h].reshape(h, w)
+        labels, stats, touching, regions, origin = measure_pieces(
+            frame, box[:4], filled, PATCH_MARGIN, self._lut, self._bounds, self._s_table,
+            self._h_table, self._rim_floor, self.min_area)
+        largest = stats[:, 2].max(initial=0.0)
+        kept = [k for k in range(len(labels)) if stats[k, 2] >= FRINGE_SHARE * largest
+                and not (stats[k, 2] < BLEND_SHARE * largest
+                         and self._is_blend(int(labels[k]), set(np.flatnonzero(touching[k]))))]
         if not kept:
             return Blobs.empty()
-        pieces = [m[4] for m in kept]
-        offsets = np.cumsum([0] + [p.size for p in pieces])
-        boxes = np.array([[sx0, sy0, p.shape[1], p.shape[0], o] for p, o in zip(pieces, offsets)],
+        ph, pw = regions.shape[1:]
+        boxes = np.array([[origin[0], origin[1], pw, ph, i * ph * pw] for i in range(len(kept))],
                          np.int64)
-        return Blobs(np.array([[m[1] + sx0, m[2] + sy0] for m in kept], float),
-                     np.array([m[3] for m in kept], float), np.array([m[0] for m in kept]),
-                     boxes, np.concatenate([p.ravel() for p in pieces]))
+        return Blobs(stats[kept, :2], stats[kept, 2], labels[kept], boxes, regions[kept].ravel())
 
     def _is_blend(self, label: int, touching: set[int]) -> bool:
         """True when ``label``'s hue lies between the hues of two labels it touches."""
@@ -323,40 +258,6 @@ class LabelDetector:
                 if 0 < (hue - ha) % 180 < span:
                     return True
         return False
-
-    def _measure_label(self, ids: np.ndarray, weights: np.ndarray, filled: np.ndarray,
-                       value: int):
-        """Yield (label, x, y, area, region mask, touching labels) for each piece of label
-        ``value - 1`` in a blob of several colours (patch pixels)."""
-        label = value - 1
-        own = cv2.compare(ids, value, cv2.CMP_EQ)
-        mask = cv2.bitwise_and(own, filled)
-        # The rim grows into background only, never into a touching label of another colour.
-        rim_ok = cv2.bitwise_or(own, cv2.compare(ids, 0, cv2.CMP_EQ))
-        pieces, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        for piece in pieces:
-            region = cv2.drawContours(np.zeros_like(mask), [piece], -1, 255, -1)
-            region = cv2.bitwise_and(region, mask)
-            area = cv2.countNonZero(region)
-            if area < self.min_area:
-                continue
-            ring = cv2.dilate(region, _KERNEL)
-            # Neighbours within a few pixels in the label image: the opening may have cut
-            # the link to a neighbouring label (then in another blob), and a blend's
-            # hue passes through unlabelled shades on its way.
-            near = cv2.dilate(region, _NEAR_KERNEL) > 0
-            touching = {int(v) - 1 for v in np.unique(ids[near]) if v}
-            grown = cv2.bitwise_and(ring, rim_ok)
-            yield (label, *_weighted_centroid(weights, grown), float(area), region, touching)
-
-
-def _weighted_centroid(weights: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
-    """Return the (x, y) centroid (patch pixels) of ``weights`` (uint8) inside ``mask``."""
-    m = cv2.moments(cv2.bitwise_and(weights, weights, mask=mask))
-    if m["m00"] <= 0:
-        ys, xs = np.nonzero(mask)
-        return float(xs.mean()), float(ys.mean())
-    return m["m10"] / m["m00"], m["m01"] / m["m00"]
 
 
 def window_around(center: np.ndarray, half: float, size: tuple[int, int]) -> tuple[int, int, int, int]:

@@ -25,7 +25,8 @@ import numpy as np
 from .detect import Blobs, LabelDetector, fit_disc_centre
 from .flags import TrackFlag
 from .gaps import fill_gaps, reject_spikes
-from .identity import assign, assignment_costs, bones, directed_bones, initial_assignment
+from .identity import BONE_WEIGHT, assign, bones, directed_bones, initial_assignment
+from .identity_kernels import cost_matrix, unambiguous_choice
 from .motion_state import JointMotion
 from .markers import MarkerSet, load_markers
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
@@ -197,51 +198,63 @@ class FrameTracker:
         n = len(predicted)
         found = FrameDetections(np.full((n, 2), np.nan), np.zeros(n, np.uint8), np.zeros(n),
                                 np.full((n, 2), np.nan))
-        all_blobs = blobs
-        if not len(all_blobs):
+        if not len(blobs):
             return found
-        labels = all_blobs.labels
         motion = self.motion
-        costs = assignment_costs(all_blobs.centroids, labels, self.joint_label, predicted,
-                                 motion.bone_length, self.pairs, motion.bone_reach(),
-                                 motion.missing == 0)
         # A fragment of a label (cut by something in front of it) is a worse match than
         # the label itself: a blob far smaller than the joint's usual size costs more.
-        typical = np.maximum(motion.area, 1.0)[:, None]
-        costs += AREA_COST_PX * np.log2(np.maximum(typical / np.maximum(all_blobs.areas, 1.0), 1.0))
-        missing = motion.missing
-        gates = motion.gates()
-        # Joints seen in the last frame choose first; joints that were missing, with their
-        # wider gates, then take from the blobs left, so they never steal a tracked blob.
-        free = np.ones(len(all_blobs), bool)
-        chosen = {}
-        for rows in (np.flatnonzero(missing == 0), np.flatnonzero(missing > 0)):
-            columns = np.flatnonzero(free)
-            if not rows.size or not columns.size:
-                continue
-            for r, c in assign(costs[np.ix_(rows, columns)], gates[rows]):
-                chosen[rows[r]] = columns[c]
-                free[columns[c]] = False
-        if not chosen:
+        costs = cost_matrix(blobs.centroids, blobs.areas, blobs.labels, self.joint_label,
+                            predicted, motion.bone_length, self.pairs, motion.bone_reach(),
+                            motion.missing == 0, np.maximum(motion.area, 1.0), BONE_WEIGHT,
+                            AREA_COST_PX)
+        joints, cols, free = self._choose(costs, motion.gates())
+        if not joints.size:
             return found
-        joints, cols = np.array(list(chosen.keys())), np.array(list(chosen.values()))
-        found.points[joints] = all_blobs.centroids[cols]
-        found.areas[joints] = all_blobs.areas[cols]
+        found.points[joints] = blobs.centroids[cols]
+        found.areas[joints] = blobs.areas[cols]
         found.flags[joints] = TrackFlag.DETECTED
         # Most labels show whole, alone: only partial ones, or ones with a same-coloured
         # fragment left over nearby, need a closer look.
-        radius = motion.radius[joints]
-        partial = all_blobs.areas[cols] < PARTIAL_SHARE * motion.area[joints]
+        labels = blobs.labels
+        partial = blobs.areas[cols] < PARTIAL_SHARE * motion.area[joints]
         taken_label = np.zeros(len(self.markers.labels), bool)
         taken_label[labels[cols]] = True
         spare = free & taken_label[labels]
         if spare.any():
-            gaps = np.linalg.norm(all_blobs.centroids[cols, None] - all_blobs.centroids[None, spare],
+            gaps = np.linalg.norm(blobs.centroids[cols, None] - blobs.centroids[None, spare],
                                   axis=2)
-            partial |= (gaps < 2 * radius[:, None]).any(axis=1)
+            partial |= (gaps < 2 * motion.radius[joints][:, None]).any(axis=1)
         for j, col in zip(joints[partial], cols[partial]):
-            self._place(j, col, all_blobs, labels, free, predicted, found)
+            self._place(j, col, blobs, labels, free, predicted, found)
         return found
+
+    def _choose(self, costs: np.ndarray, gates: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the joints given a blob, their blobs (columns) and which blobs are left.
+
+        Joints seen in the last frame choose first; joints that were missing, with their
+        wider gates, then take from the blobs left, so they never steal a tracked blob.
+        Where no two joints want the same blob, each takes its cheapest; otherwise
+        ``linear_sum_assignment`` decides (:func:`tracking.identity.assign`).
+        """
+        missing = self.motion.missing
+        free = np.ones(costs.shape[1], bool)
+        joints, cols = [], []
+        for rows in (np.flatnonzero(missing == 0), np.flatnonzero(missing > 0)):
+            if not rows.size or not free.any():
+                continue
+            chosen, unique = unambiguous_choice(costs, gates, rows, free)
+            if unique:
+                pairs = [(r, c) for r, c in zip(rows, chosen) if c >= 0]
+            else:
+                columns = np.flatnonzero(free)
+                pairs = [(rows[r], columns[c])
+                         for r, c in assign(costs[np.ix_(rows, columns)], gates[rows])]
+            for r, c in pairs:
+                joints.append(r)
+                cols.append(c)
+                free[c] = False
+        return np.array(joints, int), np.array(cols, int), free
 
     def _place(self, j: int, col: int, blobs: Blobs, labels: np.ndarray, free: np.ndarray,
                predicted: np.ndarray, found: FrameDetections) -> None:

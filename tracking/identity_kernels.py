@@ -1,0 +1,86 @@
+"""Numba kernels of blob-to-joint assignment: the cost matrix, and the unambiguous case.
+
+:func:`cost_matrix` gives the costs of :func:`tracking.identity.assignment_costs` (the
+numpy reference, which documents them) plus the tracker's blob-size term, in one pass over
+the few same-coloured (joint, blob) pairs. :func:`unambiguous_choice` solves the common
+case without the Hungarian algorithm: when every joint's cheapest blob within its gate is
+a different blob, giving each joint that blob is the least-cost one-to-one assignment
+(every joint is at its own minimum), which is what ``linear_sum_assignment`` would find.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+BARRED = 1e6
+"""Cost of a pair that may never be chosen within a gate (another colour, beyond reach)."""
+
+
+@njit(cache=True, nogil=True)
+def cost_matrix(centroids, areas, blob_label, joint_label, predicted, bone_length, pairs,
+                bone_reach, anchored, typical_area, bone_weight, area_cost_px):
+    """Return the (J, N) costs of giving each blob to each joint, pixels of cost.
+
+    Parameters
+    ----------
+    centroids : ndarray (N, 2), areas : ndarray (N,), blob_label : ndarray (N,) int
+    joint_label : ndarray (J,) int, predicted : ndarray (J, 2) pixels
+    bone_length, bone_reach : ndarray (J, J), pixels, NaN where unknown / unbounded
+    pairs : ndarray (P, 2) int, (joint, neighbour), every bone from both ends
+    anchored : ndarray (J,) bool, joints whose prediction limits their neighbours' reach
+    typical_area : ndarray (J,), each joint's usual blob area, pixels (>= 1)
+    bone_weight : weight of the mean bone-length change
+    area_cost_px : cost per halving of a blob's area below the joint's usual area
+    """
+    n_joints, n_blobs = predicted.shape[0], centroids.shape[0]
+    costs = np.empty((n_joints, n_blobs))
+    for j in range(n_joints):
+        for n in range(n_blobs):
+            cx, cy = centroids[n, 0], centroids[n, 1]
+            dx, dy = cx - predicted[j, 0], cy - predicted[j, 1]
+            cost = np.sqrt(dx * dx + dy * dy)
+            change, known, too_far = 0.0, 0, False
+            for p in range(pairs.shape[0]):
+                nb = pairs[p, 1]
+                if pairs[p, 0] != j or not np.isfinite(bone_length[j, nb]):
+                    continue
+                ex, ey = cx - predicted[nb, 0], cy - predicted[nb, 1]
+                length = np.sqrt(ex * ex + ey * ey)
+                change += abs(length - bone_length[j, nb])
+                known += 1
+                too_far |= anchored[nb] & (length > bone_reach[j, nb])  # False for NaN
+            if known:
+                cost += bone_weight * change / known
+            if too_far or joint_label[j] != blob_label[n] or np.isnan(cost):
+                cost = BARRED
+            shrink = typical_area[j] / max(areas[n], 1.0)
+            costs[j, n] = cost + area_cost_px * np.log2(max(shrink, 1.0))
+    return costs
+
+
+@njit(cache=True, nogil=True)
+def unambiguous_choice(costs, gates, rows, free):
+    """Return each row's cheapest free column within its gate (-1: none) and whether no two
+    rows chose the same column (then it is the least-cost one-to-one assignment).
+
+    Parameters
+    ----------
+    costs : ndarray (J, N), gates : ndarray (J,)
+    rows : ndarray (R,) int, the rows (joints) that choose now
+    free : ndarray (N,) bool, the columns (blobs) still to be had
+    """
+    chosen = np.full(rows.shape[0], -1, np.int64)
+    taken = np.zeros(costs.shape[1], np.bool_)
+    unique = True
+    for i in range(rows.shape[0]):
+        j = rows[i]
+        best, best_cost = -1, np.inf
+        for n in range(costs.shape[1]):
+            if free[n] and costs[j, n] <= gates[j] and costs[j, n] < best_cost:
+                best, best_cost = n, costs[j, n]
+        if best >= 0:
+            unique &= not taken[best]
+            taken[best] = True
+        chosen[i] = best
+    return chosen, unique

@@ -1,0 +1,143 @@
+"""Numba kernel for a blob of several colours: each colour's pieces measured apart.
+
+Where labels of different colours touch, :func:`tracking.blob_kernels.find_blobs` returns
+one blob holding both. :func:`measure_pieces` splits it: on a patch round the blob (a margin
+of a few pixels, to see the labels beside it) every 8-connected piece of one label inside
+the blob is measured with a saturation-weighted centroid over the piece grown by one pixel,
+the growth going into background only, never into a touching label of another colour. It
+also reports which labels lie within the margin of each piece, so that the caller can tell
+the blended edge between two labels (which can take a third label's hue) from a label.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .blob_kernels import HSV_SHIFT, _label_of
+
+_NEIGHBOURS_Y = np.array([-1, -1, -1, 0, 0, 1, 1, 1], np.int64)
+_NEIGHBOURS_X = np.array([-1, 0, 1, -1, 1, -1, 0, 1], np.int64)
+
+
+@njit(cache=True, nogil=True)
+def measure_pieces(frame, box, filled, margin, lut, bounds, s_table, h_table, rim_floor,
+                   min_area):
+    """Return the pieces of each label inside one blob of several colours.
+
+    Parameters
+    ----------
+    frame : ndarray (H, W, 3) uint8 BGR
+    box : ndarray (4,) int64, x0, y0, width, height of the blob's mask
+    filled : ndarray (height, width) uint8, the blob's filled mask (non-zero inside)
+    margin : pixels round the blob in which neighbouring labels are seen
+    lut, bounds, s_table, h_table, rim_floor, min_area : as for
+        :func:`tracking.blob_kernels.find_blobs`
+
+    Returns
+    -------
+    labels : ndarray (P,) int64, label index of each piece
+    stats : ndarray (P, 3), x, y (full-frame pixels) and area of each piece
+    touching : ndarray (P, L) bool, the labels within ``margin`` of each piece
+    regions : ndarray (P, ph, pw) uint8, each piece's pixels (255) on the patch
+    origin : ndarray (2,) int64, the patch's top-left pixel (x, y)
+    """
+    height, width = frame.shape[0], frame.shape[1]
+    x0, y0, w, h = box[0], box[1], box[2], box[3]
+    sx0, sy0 = max(x0 - margin, 0), max(y0 - margin, 0)
+    sx1, sy1 = min(x0 + w + margin, width), min(y0 + h + margin, height)
+    ph, pw = sy1 - sy0, sx1 - sx0
+    ids = np.zeros((ph, pw), np.int64)
+    weights = np.zeros((ph, pw))
+    inside = np.zeros((ph, pw), np.bool_)
+    for i in range(ph):
+        for j in range(pw):
+            fy, fx = sy0 + i, sx0 + j
+            ids[i, j] = _label_of(frame, fy, fx, lut, bounds, s_table, h_table)
+            b, g, r = np.int64(frame[fy, fx, 0]), np.int64(frame[fy, fx, 1]), np.int64(frame[fy, fx, 2])
+            v = max(b, g, r)
+            saturation = ((v - min(b, g, r)) * s_table[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
+            weights[i, j] = max(saturation - rim_floor, 0)
+            by, bx = fy - y0, fx - x0
+            inside[i, j] = 0 <= by < h and 0 <= bx < w and filled[by, bx] != 0
+    n_labels = bounds.shape[0] - 1
+    piece = np.zeros((ph, pw), np.int64)
+    queue = np.empty(ph * pw, np.int64)
+    starts = []
+    sizes = []
+    for i in range(ph):
+        for j in range(pw):
+            if inside[i, j] and ids[i, j] and not piece[i, j]:
+                sizes.append(_flood(ids, inside, piece, len(starts) + 1, i, j, queue))
+                starts.append(i * pw + j)
+    n_pieces = len(starts)
+    labels = np.empty(n_pieces, np.int64)
+    stats = np.empty((n_pieces, 3))
+    touching = np.zeros((n_pieces, n_labels), np.bool_)
+    regions = np.zeros((n_pieces, ph, pw), np.uint8)
+    kept = 0
+    for k in range(n_pieces):
+        if sizes[k] < min_area:
+            continue
+        number = k + 1
+        own = ids[starts[k] // pw, starts[k] % pw]
+        sum_w, sum_x, sum_y, plain_n, plain_x, plain_y = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for i in range(ph):
+            for j in range(pw):
+                if piece[i, j] == number:
+                    regions[kept, i, j] = 255
+                near, ring = _near_piece(piece, number, i, j, margin)
+                if near and ids[i, j]:
+                    touching[kept, ids[i, j] - 1] = True
+                # The rim grows into background only, never into another colour.
+                if ring and (ids[i, j] == own or ids[i, j] == 0):
+                    sum_w += weights[i, j]
+                    sum_x += weights[i, j] * (sx0 + j)
+                    sum_y += weights[i, j] * (sy0 + i)
+                    plain_n += 1.0
+                    plain_x += sx0 + j
+                    plain_y += sy0 + i
+        labels[kept] = own - 1
+        if sum_w > 0:
+            stats[kept, 0], stats[kept, 1] = sum_x / sum_w, sum_y / sum_w
+        else:
+            stats[kept, 0], stats[kept, 1] = plain_x / plain_n, plain_y / plain_n
+        stats[kept, 2] = sizes[k]
+        kept += 1
+    origin = np.array([sx0, sy0], np.int64)
+    return labels[:kept], stats[:kept], touching[:kept], regions[:kept], origin
+
+
+@njit(cache=True, nogil=True)
+def _flood(ids, inside, piece, number, i, j, queue):
+    """Mark the 8-connected pixels of label ``ids[i, j]`` inside the blob; return how many."""
+    ph, pw = ids.shape
+    value = ids[i, j]
+    queue[0] = i * pw + j
+    piece[i, j] = number
+    head, n = 0, 1
+    while head < n:
+        py, px = queue[head] // pw, queue[head] % pw
+        head += 1
+        for d in range(8):
+            ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
+            if (0 <= ny < ph and 0 <= nx < pw and inside[ny, nx] and ids[ny, nx] == value
+                    and not piece[ny, nx]):
+                piece[ny, nx] = number
+                queue[n] = ny * pw + nx
+                n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _near_piece(piece, number, i, j, margin):
+    """Return whether piece ``number`` lies within ``margin`` (a square) and within 1 px of (i, j)."""
+    ph, pw = piece.shape
+    near, ring = False, False
+    for y in range(max(i - margin, 0), min(i + margin + 1, ph)):
+        for x in range(max(j - margin, 0), min(j + margin + 1, pw)):
+            if piece[y, x] == number:
+                near = True
+                if abs(y - i) <= 1 and abs(x - j) <= 1:
+                    return True, True
+    return near, ring
