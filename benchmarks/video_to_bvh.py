@@ -1,0 +1,124 @@
+"""The whole product on the sample videos: video -> ``monocap run`` -> 3D, against the truth.
+
+    python benchmarks/video_to_bvh.py [VIDEO.mp4 ...] [--inits auto,true] [--keep DIR]
+
+For each video (default: every ``sample_videos/*.mp4``) with ``NAME_truth.json`` beside
+it, runs the README's main command, ``monocap run VIDEO -o OUT.bvh``, as a user would
+(real colour tracking of the rendered video, then reconstruction), once with the first
+frame solved from the labels (``auto``: the command's default) and once from the true
+3D positions of frame 0 (``true``: ``--first-frame-3d``, the operator's ideal pose).
+The 3D positions (``--positions-out``) are scored against the truth with the metrics of
+``monocap eval``: 2D residual against the noise-free projections, MPJPE, PA-MPJPE, root
+error, jitter and flip rate. Unlike ``monocap eval``, the 2D input here is what our
+tracker made of the video, gaps and all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from recon.camera import Camera
+from recon.metrics import summarize
+from recon.skeleton import JOINTS
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "sample_videos"
+COLUMNS = (("residual_2d_mean_px", "2D mean", 1), ("residual_2d_max_px", "2D max", 1),
+           ("mpjpe_mm", "MPJPE", 1), ("pa_mpjpe_mm", "PA", 1), ("root_error_mm", "root", 1),
+           ("jitter_m_s2", "jitter", 2), ("jitter_truth_m_s2", "truth", 2),
+           ("flip_rate", "flips %", 100))
+
+
+def read_positions_csv(path: Path, n_frames: int) -> np.ndarray:
+    """Return positions (F, 17, 3), metres, from ``--positions-out`` CSV."""
+    out = np.full((n_frames, len(JOINTS), 3), np.nan)
+    index = {name: j for j, name in enumerate(JOINTS)}
+    for line in path.read_text().splitlines():
+        if line.startswith("#") or line.startswith("frame,"):
+            continue
+        f, name, x, y, z = line.split(",")
+        out[int(f), index[name]] = float(x), float(y), float(z)
+    return out
+
+
+def camera_of(truth: dict) -> Camera:
+    """Return the render camera of a truth file (identity pose: positions are in its frame)."""
+    c = truth["camera"]
+    return Camera(focal_px=c["focal_px"], width=c["width"], height=c["height"],
+                  cx=c["cx"], cy=c["cy"])
+
+
+def run_one(video: Path, truth: dict, init: str, workdir: Path) -> tuple[dict, float]:
+    """Run ``monocap run`` on ``video``; return its metrics and the wall time (s)."""
+    stem = f"{video.stem}_{init}"
+    out, pos = workdir / f"{stem}.bvh", workdir / f"{stem}_positions.csv"
+    cmd = [sys.executable, "-m", "app.cli", "run", str(video), "-o", str(out),
+           "--positions-out", str(pos)]
+    if init == "true":
+        first = workdir / f"{video.stem}_first3d.json"
+        first.write_text(json.dumps({"joints": truth["joints"],
+                                     "positions": truth["positions_camera"][0]}))
+        cmd += ["--first-frame-3d", str(first)]
+    start = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    seconds = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
+    truth_pos = np.asarray(truth["positions_camera"], dtype=float)
+    pred = read_positions_csv(pos, truth_pos.shape[0])
+    metrics = summarize(pred, truth_pos, truth["fps"], points_pred=camera_of(truth).project(pred),
+                        points_ref=np.asarray(truth["points_2d_clean"], dtype=float))
+    return metrics, seconds
+
+
+def print_table(rows: list[tuple[str, str, dict, float]]) -> None:
+    """Print one row per (video, init) and a mean row per init."""
+    head = f"{'video':<10} {'init':<5}" + "".join(f"{title:>9}" for _, title, _ in COLUMNS)
+    print(head + f"{'time s':>9}")
+    for init in sorted({r[1] for r in rows}):
+        mine = [r for r in rows if r[1] == init]
+        for name, _, m, sec in mine:
+            print(f"{name:<10} {init:<5}" + "".join(f"{m[k] * s:9.1f}" if s != 2 else
+                                                    f"{m[k]:9.2f}" for k, _, s in COLUMNS)
+                  + f"{sec:9.1f}")
+        mean = {k: float(np.mean([r[2][k] for r in mine])) for k, _, _ in COLUMNS}
+        print(f"{'mean':<10} {init:<5}" + "".join(f"{mean[k] * s:9.1f}" if s != 2 else
+                                                  f"{mean[k]:9.2f}" for k, _, s in COLUMNS))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("videos", nargs="*", type=Path, help="videos (default: sample_videos)")
+    parser.add_argument("--inits", default="auto,true", help="auto, true or both (auto,true)")
+    parser.add_argument("--keep", type=Path, help="keep the BVH, tracks and reports here")
+    args = parser.parse_args(argv)
+    videos = args.videos or sorted(SAMPLES.glob("*.mp4"))
+    inits = [i for i in args.inits.split(",") if i]
+    if not set(inits) <= {"auto", "true"}:
+        parser.error(f"--inits: choose from auto, true; got {args.inits}")
+    workdir = args.keep or Path(tempfile.mkdtemp(prefix="monocap_video_"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for video in videos:
+        truth_path = video.with_name(video.stem + "_truth.json")
+        if not truth_path.exists():
+            parser.error(f"{video}: no {truth_path.name} beside it (monocap render --truth-out)")
+        truth = json.loads(truth_path.read_text())
+        for init in inits:
+            metrics, seconds = run_one(video, truth, init, workdir)
+            rows.append((video.stem, init, metrics, seconds))
+    print_table(rows)
+    print(f"outputs in {workdir}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
