@@ -50,12 +50,21 @@ from tracking.tracker import track_video
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_videos"
 MOCAP = ROOT.parent / "shared" / "mocap"
-# Other motions, rendered to /tmp with --extra: (clip, seconds to start at, duration, azimuth).
-EXTRA = (("cmu_cgspeed_max/14_14_jumping_jacks.bvh", 0.0, 4.0, 15.0),
-         ("cmu_cgspeed_max/14_14_jog_in_place.bvh", 0.0, 3.5, -30.0),
-         ("cmu_cgspeed_mb/01_01_forward_jumps_turn_around.bvh", 1.0, 8.0, 0.0),
-         ("meta_fair1/fair1_zombie_walk.bvh", 2.0, 8.0, 30.0),
-         ("cmu_cgspeed_mb/02_01_walk.bvh", 0.0, 2.8, 60.0))
+# Other motions, rendered to /tmp with --extra: (video name, clip, seconds to start at,
+# duration, azimuth). The later six see motions of the samples from other sides (and
+# other stretches of them): gap fills were tuned on the first nine clips and checked there.
+EXTRA = (("14_14_jumping_jacks", "cmu_cgspeed_max/14_14_jumping_jacks.bvh", 0.0, 4.0, 15.0),
+         ("14_14_jog_in_place", "cmu_cgspeed_max/14_14_jog_in_place.bvh", 0.0, 3.5, -30.0),
+         ("01_01_forward_jumps_turn_around", "cmu_cgspeed_mb/01_01_forward_jumps_turn_around.bvh",
+          1.0, 8.0, 0.0),
+         ("fair1_zombie_walk", "meta_fair1/fair1_zombie_walk.bvh", 2.0, 8.0, 30.0),
+         ("02_01_walk", "cmu_cgspeed_mb/02_01_walk.bvh", 0.0, 2.8, 60.0),
+         ("kick_az-50", "cmu_cgspeed_daz/10_01_soccer_kick.bvh", 0.5, 6.0, -50.0),
+         ("jumps_az40", "cmu_cgspeed_mb/01_01_forward_jumps_turn_around.bvh", 3.0, 6.0, 40.0),
+         ("start_walk_az-35", "cmu_cgspeed_max/131_01_start_walk_stop.bvh", 0.5, 7.0, -35.0),
+         ("stretch_az40", "cmu_cgspeed_max/14_14_arm_stretches.bvh", 3.0, 7.0, 40.0),
+         ("jacks_az-50", "cmu_cgspeed_max/14_14_jumping_jacks.bvh", 0.5, 4.0, -50.0),
+         ("zombie_az-20", "meta_fair1/fair1_zombie_walk.bvh", 11.0, 7.0, -20.0))
 
 
 def truth_of(video: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -170,8 +179,8 @@ def render_extra(out_dir: Path) -> list[Path]:
     frame that shows every label whole, since the tracker needs them all to start.
     """
     videos = []
-    for clip, start, duration, azimuth in EXTRA:
-        video = out_dir / (Path(clip).stem + ".mp4")
+    for name, clip, start, duration, azimuth in EXTRA:
+        video = out_dir / (name + ".mp4")
         if not video.exists():
             _render(clip, video, start, duration, azimuth)
             skip = _first_whole_frame(video)

@@ -1,30 +1,37 @@
 """Filling hidden labels with what the rest of the body shows, at confidences that hold.
 
 :func:`fill_tracks` takes the arguments of :func:`tracking.gaps.fill_gaps` and returns the
-same two arrays, but fills more and says more precisely how far to trust each frame:
+same two arrays, but fills longer gaps where something tracked carries the joint, and
+gives each filled frame the confidence measured for fills like it:
 
 - **Short gaps** (up to ``max_gap`` frames) are filled as :func:`~tracking.gaps.fill_gaps`
-  does: a torso joint moves with the rest of the torso (rigid-body fill), a limb joint
-  with its parent or grandparent tracked through the gap, any other with the spline of
-  its own track.
+  fills them: a torso joint moves with the rest of the torso (rigid-body fill), a limb
+  joint with its parent or grandparent tracked through the gap, any other joint follows
+  the spline of its own track.
 - **Longer gaps** (up to ``long_gap`` frames) are filled only where something tracked
   carries the joint: the torso, or the parent, whose offset to the joint is interpolated
   linearly between the gap ends (a cubic through a few frames each side swings wide over
-  twenty frames; a line does not). A joint with nothing tracked beside it stays empty.
-- **Gaps at the clip's start or end** (up to ``end_gap`` frames from the nearest sighting)
-  are filled by the same carriers, holding the joint's place on them (its offset from the
-  parent, or its place in the torso) as it was at the last sighting.
+  twenty frames; a line does not).
+- **Gaps at the clip's start or end** stay empty: holding a joint's offset from its
+  parent past the last sighting put 14 % of 81 such fills within 3 px, and its own
+  constant velocity did no better after a frame or two.
 
-Each filled frame gets the confidence :func:`fill_confidence` gives its method at its
-distance (frames) from the nearest frame where the joint was seen. The tables were
-measured on the sample videos and the extra renders of ``benchmarks/track_accuracy.py``
-(``benchmarks/track_fill_confidence.py --fills proposed`` checks them): a confidence is
-the share of such fills that lay within 3 px of the truth. Frames whose confidence would
-fall below :data:`MIN_CONFIDENCE` stay empty: a fill more often wrong than right is worse
-for the reconstructor than a gap. Arrays follow :mod:`tracking.gaps`.
+A fill interpolates a *carried track* (the joint's offset from what carries it, or its
+own position) between the sightings around the gap. It goes wrong when that track
+strays from the interpolated path, which it does the more, the faster it moved at the
+gap's ends and the farther the frame lies from them: :func:`fill_confidence` turns this
+*drift* (speed at the ends times the distance to the nearest sighting, px) into the
+share of such fills found within 3 px of the truth, per method. A frame whose
+confidence falls below :data:`MIN_CONFIDENCE` stays empty: a fill more often wrong than
+right does the reconstructor more harm than a gap. ``benchmarks/track_fill_confidence.py
+--fit`` measures the table and ``--fills proposed`` checks it. Arrays follow
+:mod:`tracking.gaps`.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
 
 import numpy as np
 
@@ -33,34 +40,59 @@ from .gaps import _carriers, _curve_through, rigid_blend, rigid_donors
 LONG_GAP = 30
 """The longest gap (frames) filled by a tracked carrier."""
 
-END_GAP = 10
-"""How many frames past its last sighting (or before its first) a carried joint is filled."""
-
 MIN_CONFIDENCE = 0.25
 """A fill whose measured chance of lying within 3 px is lower than this is left out."""
 
 FILL_CONFIDENCE = {
-    "rigid": (0.90, 0.93),
-    "carried": (0.75, 0.75),
-    "own": (0.85, 0.68),
-    "rigid_long": (0.55, 0.85),
-    "carried_long": (0.42, 0.90),
-    "carried_end": (0.40, 0.95),
+    "rigid": (0.90, 30.0),
+    "carried": (0.70, 20.0),
+    "own": (0.95, 15.0),
+    "rigid_long": (0.90, 6.0),
+    "carried_long": (0.80, 3.0),
 }
-"""Per fill method: (confidence one frame from a sighting, factor per further frame)."""
+"""Per fill method: (confidence of a fill with no drift, drift (px) that halves it),
+fitted (least squares on hit or miss) to the fills of 15 renders by
+``benchmarks/track_fill_confidence.py --fit``."""
+
+UNKNOWN_SPEED_PX = 2.0
+"""Speed (px per frame) assumed for a carried track whose speed at the gap ends is unknown."""
 
 
-def fill_confidence(method: str, distance: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class GapFill:
+    """The fill of one joint over one gap.
+
+    Attributes
+    ----------
+    joint : int, the joint's column
+    frames : ndarray, shape (K,), int: the frames filled
+    positions : ndarray, shape (K, 2), pixels
+    method : str, a key of :data:`FILL_CONFIDENCE`
+    drift_px : ndarray, shape (K,): how far the carried track might have strayed
+    """
+
+    joint: int
+    frames: np.ndarray
+    positions: np.ndarray
+    method: str
+    drift_px: np.ndarray
+
+    @property
+    def confidence(self) -> np.ndarray:
+        """Return (K,): the measured chance of each frame lying within 3 px."""
+        return fill_confidence(self.method, self.drift_px)
+
+
+def fill_confidence(method: str, drift_px: np.ndarray) -> np.ndarray:
     """Return the confidence of fills by ``method`` (a key of :data:`FILL_CONFIDENCE`)
-    ``distance`` (int array) frames from the nearest frame where the joint was seen."""
-    first, factor = FILL_CONFIDENCE[method]
-    return first * factor ** (np.asarray(distance, float) - 1)
+    whose carried track might have drifted ``drift_px`` (px) from the fill."""
+    first, halving = FILL_CONFIDENCE[method]
+    return first * 0.5 ** (np.asarray(drift_px, float) / halving)
 
 
 def fill_tracks(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
                 parents: np.ndarray | None = None, rigid: np.ndarray | None = None, *,
-                long_gap: int = LONG_GAP, end_gap: int = END_GAP
-                ) -> tuple[np.ndarray, np.ndarray]:
+                long_gap: int = LONG_GAP) -> tuple[np.ndarray, np.ndarray]:
     """Return positions filled over gaps and their confidence (see the module docstring).
 
     Parameters
@@ -71,8 +103,7 @@ def fill_tracks(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
     parents : ndarray, shape (J,), int: each joint's parent (-1: none); None: no parents
     rigid : ndarray, shape (J,), bool: the joints that move together (None: none)
     long_gap : the longest gap (frames) filled by a tracked carrier (at most ``max_gap``:
-        none)
-    end_gap : frames filled by a carrier beyond the first or last sighting (0: none)
+        no longer gap is filled)
 
     Returns
     -------
@@ -82,95 +113,93 @@ def fill_tracks(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
     """
     filled = np.where(valid[..., None], points, np.nan)
     confidence = valid.astype(float)
-    context = _Context(points, valid, parents, rigid)
-    for j in range(valid.shape[1]):
-        for before, after in _gaps(valid[:, j]):
-            fill = context.fill(j, before, after, max_gap, max(long_gap, max_gap), end_gap)
-            if fill is None:
-                continue
-            span, values, method = fill
-            distance = np.minimum(span - before if before >= 0 else np.inf,
-                                  after - span if after < len(valid) else np.inf)
-            score = fill_confidence(method, distance)
-            keep = score >= MIN_CONFIDENCE
-            filled[span[keep], j] = values[keep]
-            confidence[span[keep], j] = score[keep]
+    for fill in iter_fills(points, valid, max_gap, parents, rigid, long_gap=long_gap):
+        score = fill.confidence
+        keep = score >= MIN_CONFIDENCE
+        filled[fill.frames[keep], fill.joint] = fill.positions[keep]
+        confidence[fill.frames[keep], fill.joint] = score[keep]
     return filled, confidence
 
 
-def _gaps(seen: np.ndarray) -> list[tuple[int, int]]:
-    """Return (before, after) of each run of unseen frames: the seen frames around it
-    (-1 before the first frame, F after the last); none if the joint is never seen."""
-    frames = np.flatnonzero(seen)
-    if not frames.size:
-        return []
-    bounds = np.concatenate([[-1], frames, [len(seen)]])
-    return [(int(b), int(a)) for b, a in zip(bounds[:-1], bounds[1:]) if a - b > 1]
+def iter_fills(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
+               parents: np.ndarray | None = None, rigid: np.ndarray | None = None, *,
+               long_gap: int = LONG_GAP) -> Iterator[GapFill]:
+    """Yield a :class:`GapFill` for every gap :func:`fill_tracks` fills (before its
+    confidence floor); the arguments are those of :func:`fill_tracks`."""
+    body = _Body(points, valid, parents, rigid)
+    for j in range(valid.shape[1]):
+        frames = np.flatnonzero(valid[:, j])
+        for before, after in zip(frames[:-1], frames[1:]):
+            gap = after - before - 1
+            if gap == 0 or gap > max(max_gap, long_gap):
+                continue
+            span = np.arange(before + 1, after)
+            fill = (body.short(j, before, after, span) if gap <= max_gap
+                    else body.long(j, before, after, span))
+            if fill is not None:
+                positions, method, track = fill
+                yield GapFill(j, span, positions, method, _drift(track, span, before, after))
 
 
-class _Context:
-    """The tracks and the skeleton, with one method per kind of fill."""
+def _drift(track: np.ndarray, span: np.ndarray, before: int, after: int) -> np.ndarray:
+    """Return (len(span),) px: how far the carried ``track`` (F, 2), NaN where unknown,
+    might stray over each frame of a gap, at the speed it had at the gap's ends."""
+    speeds = [np.linalg.norm(track[f] - track[g]) for f, g in ((before, before - 1),
+                                                               (after, after + 1))
+              if 0 <= g < len(track)]
+    speeds = [v for v in speeds if np.isfinite(v)]
+    speed = float(np.mean(speeds)) if speeds else UNKNOWN_SPEED_PX
+    return np.minimum(span - before, after - span) * speed
 
-    def __init__(self, points, valid, parents, rigid):
+
+class _Body:
+    """The tracks and the skeleton, with one method per kind of fill.
+
+    Each returns (positions (len(span), 2), method, carried track (F, 2)) or None; the
+    carried track is what the fill interpolates, NaN where it is not known.
+    """
+
+    def __init__(self, points: np.ndarray, valid: np.ndarray, parents: np.ndarray | None,
+                 rigid: np.ndarray | None):
         self.points, self.valid = points, valid
-        self.parents = parents
-        self.rigid = rigid
+        self.parents, self.rigid = parents, rigid
 
-    def fill(self, j: int, before: int, after: int, max_gap: int, long_gap: int,
-             end_gap: int) -> tuple[np.ndarray, np.ndarray, str] | None:
-        """Return (span, positions (len(span), 2), method) for one gap, or None."""
-        n_frames = len(self.valid)
-        if before < 0 or after >= n_frames:
-            return self._end(j, before, after, end_gap)
-        gap = after - before - 1
-        span = np.arange(before + 1, after)
-        if gap <= max_gap:
-            return self._short(j, before, after, span)
-        if gap <= long_gap:
-            return self._long(j, before, after, span)
-        return None
-
-    def _tracked(self, k: int, start: int, stop: int) -> bool:
-        return k >= 0 and bool(self.valid[start:stop + 1, k].all())
-
-    def _donors(self, j: int, start: int, stop: int, ends: list[int]) -> list[int]:
-        return rigid_donors(self.points, self.valid, j, self.rigid, start, stop, ends)
-
-    def _short(self, j, before, after, span):
-        donors = self._donors(j, before, after, [before, after])
+    def short(self, j: int, before: int, after: int, span: np.ndarray):
+        donors = rigid_donors(self.points, self.valid, j, self.rigid, before, after,
+                              [before, after])
         if donors:
-            return span, rigid_blend(self.points, j, donors, before, after, span), "rigid"
+            return (rigid_blend(self.points, j, donors, before, after, span), "rigid",
+                    self._relative(j, donors))
         p = self.points
         for carrier in _carriers(self.parents, j):
             if self._tracked(carrier, before, after):
                 both = np.flatnonzero(self.valid[:, j] & self.valid[:, carrier])
                 offset = _curve_through(both, p[:, j] - p[:, carrier], before, after, span)
-                return span, p[span, carrier] + offset, "carried"
+                return p[span, carrier] + offset, "carried", self._relative(j, [carrier])
         own = _curve_through(np.flatnonzero(self.valid[:, j]), p[:, j], before, after, span)
-        return span, own, "own"
+        return own, "own", self._relative(j, [])
 
-    def _long(self, j, before, after, span):
-        donors = self._donors(j, before, after, [before, after])
+    def long(self, j: int, before: int, after: int, span: np.ndarray):
+        donors = rigid_donors(self.points, self.valid, j, self.rigid, before, after,
+                              [before, after])
         if donors:
-            return span, rigid_blend(self.points, j, donors, before, after, span), "rigid_long"
+            return (rigid_blend(self.points, j, donors, before, after, span), "rigid_long",
+                    self._relative(j, donors))
         parent = -1 if self.parents is None else int(self.parents[j])
         if not self._tracked(parent, before, after):
             return None
         p = self.points
         w = ((span - before) / (after - before))[:, None]
         offset = (p[before, j] - p[before, parent]) * (1 - w) + (p[after, j] - p[after, parent]) * w
-        return span, p[span, parent] + offset, "carried_long"
+        return p[span, parent] + offset, "carried_long", self._relative(j, [parent])
 
-    def _end(self, j, before, after, end_gap):
-        n_frames = len(self.valid)
-        if end_gap <= 0 or (before < 0 and after >= n_frames):
-            return None
-        seen = after if before < 0 else before
-        span = (np.arange(max(0, after - end_gap), after) if before < 0
-                else np.arange(before + 1, min(n_frames, before + 1 + end_gap)))
-        first, last = int(span.min()), int(span.max())
-        p = self.points
-        parent = -1 if self.parents is None else int(self.parents[j])
-        if not self._tracked(parent, min(first, seen), max(last, seen)):
-            return None
-        return span, p[span, parent] + (p[seen, j] - p[seen, parent]), "carried_end"
+    def _tracked(self, k: int, start: int, stop: int) -> bool:
+        return k >= 0 and bool(self.valid[start:stop + 1, k].all())
+
+    def _relative(self, j: int, carriers: list[int]) -> np.ndarray:
+        """Return (F, 2): joint ``j`` less the mean of ``carriers`` (none: itself), NaN
+        where any of them is not valid."""
+        p, valid = self.points, self.valid
+        known = valid[:, j] & valid[:, carriers].all(axis=1)
+        track = p[:, j] - p[:, carriers].mean(axis=1) if carriers else p[:, j]
+        return np.where(known[:, None], track, np.nan)

@@ -1,9 +1,10 @@
-"""Gap fills by the skeleton: long gaps and clip ends carried by a tracked parent or torso."""
+"""Gap fills by the skeleton: long gaps carried by a tracked parent or torso, confidence by drift."""
 
 import numpy as np
 import pytest
 
-from tracking.fills import FILL_CONFIDENCE, MIN_CONFIDENCE, fill_confidence, fill_tracks
+from tracking.fills import (FILL_CONFIDENCE, MIN_CONFIDENCE, fill_confidence, fill_tracks,
+                            iter_fills)
 from tracking.gaps import fill_gaps
 
 
@@ -56,18 +57,13 @@ def test_a_long_gap_is_carried_by_the_tracked_parent_and_left_empty_without_one(
     assert (confidence[20:45, 1] == 0).all() and np.isnan(filled[20:45, 1]).all()
 
 
-def test_the_clip_end_is_carried_for_end_gap_frames_and_no_further():
+def test_gaps_at_the_clip_ends_stay_empty():
     points = arm()
     valid = np.ones((80, 2), bool)
     valid[60:, 1] = valid[:5, 1] = False
-    filled, confidence = fill_tracks(points, valid, 10, PARENTS, end_gap=8)
-    assert (confidence[60:68, 1] >= MIN_CONFIDENCE).all() and (confidence[68:, 1] == 0).all()
-    assert (confidence[:5, 1] > 0).all()
-    assert np.linalg.norm(filled[60:63, 1] - points[60:63, 1], axis=1).max() < 3
-    alone = fill_tracks(points, valid, 10, None, end_gap=8)[1]
-    assert (alone[60:, 1] == 0).all() and (alone[:5, 1] == 0).all()
-    none = fill_tracks(points, valid, 10, PARENTS, end_gap=0)[1]
-    assert (none[60:, 1] == 0).all()
+    filled, confidence = fill_tracks(points, valid, 10, PARENTS)
+    assert (confidence[60:, 1] == 0).all() and (confidence[:5, 1] == 0).all()
+    assert np.isnan(filled[60:, 1]).all()
 
 
 def test_a_torso_joint_hidden_long_moves_with_the_rest_of_the_torso():
@@ -83,21 +79,48 @@ def test_a_torso_joint_hidden_long_moves_with_the_rest_of_the_torso():
 
 
 @pytest.mark.parametrize("method", sorted(FILL_CONFIDENCE))
-def test_confidence_falls_with_distance_from_the_nearest_sighting(method):
-    scores = fill_confidence(method, np.arange(1, 30))
+def test_confidence_falls_with_drift(method):
+    scores = fill_confidence(method, np.arange(0, 30))
     assert (np.diff(scores) < 0).all() and 0 < scores[0] < 1
 
 
-def test_a_fill_gets_the_confidence_of_its_method_and_distance_and_low_ones_are_dropped():
-    points = arm()
+def offset_walker(speed_px, n_frames=80):
+    """Return (F, 2, 2): a parent on a curve, a child whose offset grows ``speed_px`` a frame."""
+    t = np.arange(n_frames, dtype=float)
+    parent = np.stack([100 + 2 * t + 15 * np.sin(t / 6), 200 + 10 * np.cos(t / 5)], axis=1)
+    child = parent + np.stack([40 + speed_px * t, 0 * t], axis=1)
+    return np.stack([parent, child], axis=1)
+
+
+def test_a_fill_gets_the_confidence_of_its_method_and_drift_and_low_ones_are_dropped():
     valid = np.ones((80, 2), bool)
-    valid[20:45, 1] = False  # 25 frames: carried_long
-    _, confidence = fill_tracks(points, valid, 10, PARENTS)
+    valid[20:45, 1] = False  # 25 frames: carried by the parent over a long gap
+    filled, confidence = fill_tracks(offset_walker(0.5), valid, 10, PARENTS)
     distance = np.minimum(np.arange(20, 45) - 19, 45 - np.arange(20, 45))
-    expected = fill_confidence("carried_long", distance)
+    expected = fill_confidence("carried_long", 0.5 * distance)
     expected[expected < MIN_CONFIDENCE] = 0
     assert np.allclose(confidence[20:45, 1], expected)
     assert (confidence[20:45, 1] == 0).any()  # the middle of the gap is too far to trust
+    kept = confidence[20:45, 1] > 0
+    truth = offset_walker(0.5)[20:45, 1]
+    assert np.abs(filled[20:45, 1][kept] - truth[kept]).max() < 1e-6  # a line, followed
+
+
+def test_a_faster_carried_track_gets_lower_confidence():
+    valid = np.ones((80, 2), bool)
+    valid[30:36, 1] = False
+    slow = fill_tracks(offset_walker(0.2), valid, 10, PARENTS)[1][30:36, 1]
+    fast = fill_tracks(offset_walker(2.0), valid, 10, PARENTS)[1][30:36, 1]
+    assert (slow > 0).all() and (fast < slow).all()
+
+
+def test_every_fill_is_reported_with_its_frames_method_and_drift():
+    valid = np.ones((80, 2), bool)
+    valid[30:36, 1] = valid[50:70, 1] = False
+    fills = list(iter_fills(offset_walker(1.0), valid, 10, PARENTS))
+    assert [(f.joint, f.frames[0], f.frames[-1], f.method) for f in fills] == [
+        (1, 30, 35, "carried"), (1, 50, 69, "carried_long")]
+    assert np.allclose(fills[0].drift_px, [1, 2, 3, 3, 2, 1])
 
 
 def test_long_gap_at_most_max_gap_fills_nothing_longer():
