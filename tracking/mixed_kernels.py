@@ -76,21 +76,21 @@ def measure_pieces(frame, box, filled, margin, lut, bounds, s_table, h_table, ri
     touching = np.zeros((n_pieces, n_labels), np.bool_)
     regions = np.zeros((n_pieces, ph, pw), np.uint8)
     kept = 0
+    near = np.empty((ph, pw), np.bool_)
+    ring = np.empty((ph, pw), np.bool_)
     for k in range(n_pieces):
         if sizes[k] < min_area:
             continue
         number = k + 1
         own = ids[starts[k] // pw, starts[k] % pw]
+        _mark_round(piece, number, margin, near, ring, regions[kept])
         sum_w, sum_x, sum_y, plain_n, plain_x, plain_y = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for i in range(ph):
             for j in range(pw):
-                if piece[i, j] == number:
-                    regions[kept, i, j] = 255
-                near, ring = _near_piece(piece, number, i, j, margin)
-                if near and ids[i, j]:
+                if near[i, j] and ids[i, j]:
                     touching[kept, ids[i, j] - 1] = True
                 # The rim grows into background only, never into another colour.
-                if ring and (ids[i, j] == own or ids[i, j] == 0):
+                if ring[i, j] and (ids[i, j] == own or ids[i, j] == 0):
                     sum_w += weights[i, j]
                     sum_x += weights[i, j] * (sx0 + j)
                     sum_y += weights[i, j] * (sy0 + i)
@@ -130,14 +130,16 @@ def _flood(ids, inside, piece, number, i, j, queue):
 
 
 @njit(cache=True, nogil=True)
-def _near_piece(piece, number, i, j, margin):
-    """Return whether piece ``number`` lies within ``margin`` (a square) and within 1 px of (i, j)."""
+def _mark_round(piece, number, margin, near, ring, region):
+    """Mark the pixels of piece ``number`` (``region``, 255), those within one pixel of it
+    (``ring``) and those within ``margin`` (``near``, a square neighbourhood)."""
     ph, pw = piece.shape
-    near, ring = False, False
-    for y in range(max(i - margin, 0), min(i + margin + 1, ph)):
-        for x in range(max(j - margin, 0), min(j + margin + 1, pw)):
-            if piece[y, x] == number:
-                near = True
-                if abs(y - i) <= 1 and abs(x - j) <= 1:
-                    return True, True
-    return near, ring
+    near[:] = False
+    ring[:] = False
+    for i in range(ph):
+        for j in range(pw):
+            if piece[i, j] != number:
+                continue
+            region[i, j] = 255
+            near[max(i - margin, 0):i + margin + 1, max(j - margin, 0):j + margin + 1] = True
+            ring[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2] = True

@@ -12,7 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from .flags import TrackFlag
-from .identity import BONE_SHARE, GATE_PX, bones, predict, update_velocity
+from .identity import ACCELERATION_PX, BONE_SHARE, GATE_PX, bones
+from .motion_kernels import (bone_reach_matrix, follow_body, predict_positions,
+                             record_sightings, update_velocity_in_place, windows_and_gates)
 
 TRACKED_GATE_PX = 15.0
 """Margin (px) of the gate of a joint seen in the last frame, beyond its size and speed."""
@@ -64,16 +66,18 @@ class JointMotion:
         it was lost (a walker's hidden shoulder keeps walking), or, with nothing to carry
         it, at its own velocity, decaying.
         """
-        predicted = predict(self.last, self.velocity, self.missing, HIDDEN_DAMPING)
-        hidden = self.missing > 0
-        step = np.where(np.isfinite(self.body_step), self.body_step, self._own_step())
-        predicted[hidden] = (self.last + self.drift + step)[hidden]
-        return predicted
+        return predict_positions(self.last, self.velocity, self.missing, self.drift,
+                                 self.body_step, HIDDEN_DAMPING)
 
     def half_windows(self) -> np.ndarray:
         """Return (J,) half-sizes (px) of each joint's search window: blob, speed, time lost."""
-        return (2.5 * self.radius + 12 + 1.5 * self.speed
-                + 6 * np.minimum(self.missing, self.max_gap))
+        return self.windows_and_gates()[0]
+
+    def windows_and_gates(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return (J,) search-window half-sizes and (J,) gates (see :meth:`half_windows`,
+        :meth:`gates`), computed together."""
+        return windows_and_gates(self.area, self.speed, self.missing, self.max_gap, GATE_PX,
+                                 TRACKED_GATE_PX)
 
     def gates(self) -> np.ndarray:
         """Return (J,) the largest assignment cost (px) each joint may take a blob at.
@@ -83,10 +87,7 @@ class JointMotion:
         every frame it is missing, and one lost for longer than ``max_gap`` frames may be
         found anywhere its bones allow.
         """
-        tracked = np.minimum(GATE_PX, TRACKED_GATE_PX + 2 * self.radius + 2 * self.speed)
-        missing = np.minimum(self.missing, self.max_gap)
-        return np.where(self.missing > self.max_gap, 8 * GATE_PX,
-                        np.where(self.missing == 0, tracked, GATE_PX + 10 * missing))
+        return self.windows_and_gates()[1]
 
     def bone_reach(self) -> np.ndarray:
         """Return (J, J): how far (px) a joint may lie from each neighbour (NaN: no bound).
@@ -97,17 +98,8 @@ class JointMotion:
         longer; room is left for the subject coming nearer and for measuring error.
         Column k is neighbour k, whose speed widens the bound.
         """
-        child, parent = self.bones[:, 0], self.bones[:, 1]
-        seen_max = self.bone_max[child, parent]
-        if not np.isfinite(seen_max).any():
-            return np.full_like(self.bone_max, np.nan)
-        # Labels sit on the body surface, so some label pairs span more than their bone:
-        # the upper quartile of the heights the bones imply is a robust estimate.
-        implied = np.sort((seen_max / self.bone_share)[np.isfinite(seen_max)])
-        height = implied[(3 * (len(implied) - 1)) // 4]
-        reach = np.full_like(self.bone_max, np.nan)
-        reach[child, parent] = reach[parent, child] = np.fmax(self.bone_share * height, seen_max)
-        return BONE_REACH_FACTOR * reach + BONE_REACH_PX + self.speed[None, :]
+        return bone_reach_matrix(self.bones, self.bone_share, self.bone_max, self.speed,
+                                 BONE_REACH_FACTOR, BONE_REACH_PX)
 
     def update(self, points: np.ndarray, flags: np.ndarray, areas: np.ndarray) -> None:
         """Advance the state by one frame's detections.
@@ -121,51 +113,15 @@ class JointMotion:
         """
         seen = np.isfinite(points[:, 0])
         if self.started:
-            self._follow_body(points, seen)
-            self.velocity, self.suspect = update_velocity(
-                self.velocity, self.suspect, self.last, points, self.missing)
+            follow_body(points, seen, self.last, self.missing, self.velocity, self.carrier,
+                        self.drift, self.body_step, HIDDEN_DAMPING)
+            update_velocity_in_place(self.velocity, self.suspect, self.last, points,
+                                     self.missing, ACCELERATION_PX)
             self.speed = np.hypot(*self._known_velocity().T)
         self.started = True
-        self.last[seen] = points[seen]
-        self.missing[seen] = 0
-        self.missing[~seen] += 1
-        whole = seen & ~(flags & (TrackFlag.MERGED | TrackFlag.PARTIAL)).astype(bool)
-        self.area[whole] = np.where(self.area[whole] > 0,
-                                    0.8 * self.area[whole] + 0.2 * areas[whole], areas[whole])
-        self._measure_bones(points, seen)
-
-    def _measure_bones(self, points: np.ndarray, seen: np.ndarray) -> None:
-        child, parent = self.bones[:, 0], self.bones[:, 1]
-        both = seen[child] & seen[parent]
-        c, p = child[both], parent[both]
-        lengths = np.linalg.norm(points[c] - points[p], axis=1)
-        self.bone_length[c, p] = self.bone_length[p, c] = lengths
-        longest = np.fmax(self.bone_max[c, p], lengths)
-        self.bone_max[c, p] = self.bone_max[p, c] = longest
+        whole = seen & ((flags & np.uint8(TrackFlag.MERGED | TrackFlag.PARTIAL)) == 0)
+        record_sightings(points, seen, whole, areas, self.last, self.missing, self.area,
+                         self.bones, self.bone_length, self.bone_max)
 
     def _known_velocity(self) -> np.ndarray:
         return np.where(np.isnan(self.velocity), 0.0, self.velocity)
-
-    def _own_step(self) -> np.ndarray:
-        # The k-th frame after the last sighting (k = frames missing so far) moves v * d^k.
-        return self._known_velocity() * HIDDEN_DAMPING ** self.missing[:, None]
-
-    def _follow_body(self, points: np.ndarray, seen: np.ndarray) -> None:
-        """Update each joint's body step and, for hidden joints, their drift.
-
-        The body step of a joint is how its parent moved in this frame; where the parent
-        was not seen in both frames, how the seen joints moved on average (the whole body
-        walking on). A joint with no parent (the root, or a label outside the skeleton),
-        or with nothing seen, is carried by its own velocity, decaying.
-        """
-        both = seen & (self.missing == 0)
-        moved = np.where(both[:, None], points - self.last, 0.0)
-        counts = self.carrier @ both
-        everyone = moved[both].mean(axis=0) if both.any() else np.full(2, np.nan)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            from_parent = (self.carrier @ moved) / counts[:, None]
-        has_parent = self.carrier.sum(axis=1) > 0
-        self.body_step = np.where(counts[:, None] >= 1, from_parent,
-                                  np.where(has_parent[:, None], everyone, np.nan))
-        step = np.where(np.isfinite(self.body_step), self.body_step, self._own_step())
-        self.drift = np.where(seen[:, None], 0.0, self.drift + step)

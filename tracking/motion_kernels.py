@@ -1,0 +1,165 @@
+"""Numba kernels of :class:`tracking.motion_state.JointMotion`: the per-frame arithmetic.
+
+Each kernel is a loop over the 17 joints (or their 16 bones) doing what the method of the
+same purpose documents; one compiled call replaces a few dozen numpy calls on arrays of 17
+elements, whose per-call overhead was most of the tracker's time after detection.
+Arrays are (J, ...) in the marker set's joint order; pixels, x right, y down; velocities in
+pixels per frame; NaN where unknown.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def predict_positions(last, velocity, missing, drift, body_step, damping):
+    """Return (J, 2): a seen joint moves on at its damped velocity (summed over the frames
+    since it was seen, :func:`tracking.identity.predict`); a hidden one by its carried drift
+    and this frame's body step (or its own decaying velocity, where it has none)."""
+    n = last.shape[0]
+    predicted = np.empty((n, 2))
+    for j in range(n):
+        steps = missing[j] + 1
+        gain = (1 - damping ** steps) / (1 - damping) if steps > 1 else 1.0
+        decay = damping ** missing[j]
+        for a in range(2):
+            v = 0.0 if np.isnan(velocity[j, a]) else velocity[j, a]
+            if missing[j] == 0:
+                predicted[j, a] = last[j, a] + v * gain
+            else:
+                step = body_step[j, a] if np.isfinite(body_step[j, a]) else v * decay
+                predicted[j, a] = last[j, a] + drift[j, a] + step
+    return predicted
+
+
+@njit(cache=True, nogil=True)
+def windows_and_gates(area, speed, missing, max_gap, gate_px, tracked_gate_px):
+    """Return (J,) search-window half-sizes and (J,) assignment gates, pixels (see
+    :meth:`~tracking.motion_state.JointMotion.half_windows` and ``gates``)."""
+    n = area.shape[0]
+    half = np.empty(n)
+    gates = np.empty(n)
+    for j in range(n):
+        radius = np.sqrt(max(area[j], 1.0) / np.pi)
+        lost = min(missing[j], max_gap)
+        half[j] = 2.5 * radius + 12 + 1.5 * speed[j] + 6 * lost
+        if missing[j] > max_gap:
+            gates[j] = 8 * gate_px
+        elif missing[j] == 0:
+            gates[j] = min(gate_px, tracked_gate_px + 2 * radius + 2 * speed[j])
+        else:
+            gates[j] = gate_px + 10 * lost
+    return half, gates
+
+
+@njit(cache=True, nogil=True)
+def bone_reach_matrix(bones, bone_share, bone_max, speed, factor, margin_px):
+    """Return (J, J): the farthest (px) each joint may lie from each neighbour (NaN: no bound).
+
+    The body height is the upper quartile of the heights the bones' longest 2D lengths
+    imply (``bone_max / bone_share``); a bone reaches the larger of its share of that
+    height and its own longest length, times ``factor``, plus ``margin_px`` and the
+    neighbour's (column's) speed.
+    """
+    n = bone_max.shape[0]
+    reach = np.full((n, n), np.nan)
+    implied = np.empty(bones.shape[0])
+    seen = 0
+    for b in range(bones.shape[0]):
+        longest = bone_max[bones[b, 0], bones[b, 1]]
+        if np.isfinite(longest):
+            implied[seen] = longest / bone_share[b]
+            seen += 1
+    if seen == 0:
+        return reach
+    height = np.sort(implied[:seen])[(3 * (seen - 1)) // 4]
+    for b in range(bones.shape[0]):
+        c, p = bones[b, 0], bones[b, 1]
+        length = np.fmax(bone_share[b] * height, bone_max[c, p])
+        reach[c, p] = factor * length + margin_px + speed[p]
+        reach[p, c] = factor * length + margin_px + speed[c]
+    return reach
+
+
+@njit(cache=True, nogil=True)
+def follow_body(points, seen, last, missing, velocity, carrier, drift, body_step, damping):
+    """Update, in place, each joint's body step and the drift of hidden joints.
+
+    The body step of a joint is how its parent (``carrier`` row: whom it moves with) moved
+    in this frame; where the parent was not seen in both frames, how the seen joints moved
+    on average (the whole body walking on). A joint with no parent (the root, or a label
+    outside the skeleton), or with nothing seen, is carried by its own velocity, decaying
+    by ``damping`` per frame missing. A hidden joint's drift adds up its steps.
+    """
+    n = points.shape[0]
+    both = seen & (missing == 0)
+    everyone = np.zeros(2)
+    n_both = 0
+    for j in range(n):
+        if both[j]:
+            everyone += points[j] - last[j]
+            n_both += 1
+    everyone = everyone / n_both if n_both else np.full(2, np.nan)
+    for j in range(n):
+        count, has_parent = 0.0, False
+        moved = np.zeros(2)
+        for k in range(n):
+            if carrier[j, k] != 0:
+                has_parent = True
+                if both[k]:
+                    count += carrier[j, k]
+                    moved += carrier[j, k] * (points[k] - last[k])
+        decay = damping ** missing[j]
+        for a in range(2):
+            if count >= 1:
+                body_step[j, a] = moved[a] / count
+            else:
+                body_step[j, a] = everyone[a] if has_parent else np.nan
+            if seen[j]:
+                drift[j, a] = 0.0
+            else:
+                v = 0.0 if np.isnan(velocity[j, a]) else velocity[j, a]
+                step = body_step[j, a] if np.isfinite(body_step[j, a]) else v * decay
+                drift[j, a] += step
+
+
+@njit(cache=True, nogil=True)
+def update_velocity_in_place(velocity, suspect, last, current, missing, max_change):
+    """Update ``velocity`` and ``suspect`` in place as :func:`tracking.identity.update_velocity`
+    returns them: a jump beyond ``max_change`` px/frame waits for a second frame."""
+    for j in range(velocity.shape[0]):
+        if not np.isfinite(current[j, 0]):
+            continue
+        nx = (current[j, 0] - last[j, 0]) / (missing[j] + 1)
+        ny = (current[j, 1] - last[j, 1]) / (missing[j] + 1)
+        dx, dy = nx - velocity[j, 0], ny - velocity[j, 1]
+        change = np.hypot(0.0 if np.isnan(dx) else dx, 0.0 if np.isnan(dy) else dy)
+        jump = missing[j] == 0 and np.isfinite(velocity[j, 0]) and change > max_change
+        if not jump or suspect[j]:
+            velocity[j, 0], velocity[j, 1] = nx, ny
+        suspect[j] = jump and not suspect[j]
+
+
+@njit(cache=True, nogil=True)
+def record_sightings(points, seen, whole, areas, last, missing, area, bones, bone_length,
+                     bone_max):
+    """Update, in place, last positions, frames missing, usual areas (of labels seen whole)
+    and the latest and longest 2D length of every bone seen at both ends."""
+    for j in range(points.shape[0]):
+        if seen[j]:
+            last[j, 0], last[j, 1] = points[j, 0], points[j, 1]
+            missing[j] = 0
+        else:
+            missing[j] += 1
+        if whole[j]:
+            area[j] = 0.8 * area[j] + 0.2 * areas[j] if area[j] > 0 else areas[j]
+    for b in range(bones.shape[0]):
+        c, p = bones[b, 0], bones[b, 1]
+        if seen[c] and seen[p]:
+            length = np.sqrt((points[c, 0] - points[p, 0]) ** 2
+                             + (points[c, 1] - points[p, 1]) ** 2)
+            bone_length[c, p] = bone_length[p, c] = length
+            longest = np.fmax(bone_max[c, p], length)
+            bone_max[c, p] = bone_max[p, c] = longest
