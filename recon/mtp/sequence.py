@@ -1,10 +1,18 @@
-"""The frame loop of the MTP reconstructor: a Qt-free generator over frames."""
+"""The frame loop of the MTP reconstructor: a Qt-free generator over frames.
+
+Two engines run the same frame loop: ``"numpy"`` (:mod:`recon.mtp.solve`,
+:mod:`recon.mtp.translate`: the readable reference, batched numpy) and ``"compiled"``
+(:mod:`recon.mtp.compiled`: the same arithmetic in numba kernels, the default, about
+20 times faster). They agree to rounding; see :mod:`recon.mtp.compiled_solve`.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import threading
-from typing import Iterator
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -12,11 +20,10 @@ from ..camera import Camera
 from ..kinematics import (matrices_from_euler, matrices_from_rotvecs,
                           rotvecs_from_matrices)
 from ..skeleton import JOINTS, Skeleton, limits_array
+from . import compiled, solve, translate
 from .angles import euler_within_limits
 from .deviation import FrameData
-from .solve import (COARSE_STEPS, FrameFit, Pose, check_mode, fk_pose,
-                    frame_fit, residuals, solve_posture)
-from .translate import translate_pelvis
+from .solve import COARSE_STEPS, FrameFit, Pose, check_mode, fk_pose
 from .weights import DEFAULT_WEIGHTS, Weights
 
 MIN_LABELS = 4
@@ -28,6 +35,40 @@ _LIMITS = limits_array()
 
 class InputError(ValueError):
     """Reconstructor inputs of the wrong shape or meaning."""
+
+
+@dataclass(frozen=True)
+class Engine:
+    """The per-frame operations the frame loop uses (the numpy or the compiled ones)."""
+
+    fk_pose: Callable
+    solve_posture: Callable
+    translate_pelvis: Callable
+    residuals: Callable
+    frame_fit: Callable
+    first_pose: Callable
+
+
+def first_pose(first_root: np.ndarray, first_rotations: np.ndarray, offsets: np.ndarray) -> Pose:
+    """Return the Pose of frame 0 from a root (3,) and rotation vectors (17, 3)."""
+    local = matrices_from_rotvecs(first_rotations)
+    return fk_pose(Pose(first_root.copy(), euler_within_limits(local), local), offsets)
+
+
+ENGINES = {
+    "compiled": Engine(compiled.fk_pose, compiled.solve_posture, compiled.translate_pelvis,
+                       compiled.residuals, compiled.frame_fit, compiled.first_pose),
+    "numpy": Engine(fk_pose, solve.solve_posture, translate.translate_pelvis, solve.residuals,
+                    solve.frame_fit, first_pose),
+}
+"""The engines by name; "compiled" is the default, "numpy" the readable reference."""
+
+
+def check_engine(engine: str) -> Engine:
+    """Return the Engine called ``engine``; raise InputError naming the choices."""
+    if engine not in ENGINES:
+        raise InputError(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}")
+    return ENGINES[engine]
 
 
 def check_inputs(points_2d: np.ndarray, confidence: np.ndarray, first_root: np.ndarray,
@@ -61,7 +102,8 @@ def _relative_rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return rotvecs_from_matrices(np.swapaxes(a, -1, -2) @ b)
 
 
-def predict_pose(prev: Pose, prev2: Pose | None, gain: float, offsets: np.ndarray) -> Pose:
+def predict_pose(prev: Pose, prev2: Pose | None, gain: float, offsets: np.ndarray,
+                 fk: Callable = fk_pose) -> Pose:
     """Return the starting pose of frame K: K-1, plus ``gain`` times the last step."""
     pose = prev.copy()
     if prev2 is not None and gain > 0:
@@ -71,20 +113,16 @@ def predict_pose(prev: Pose, prev2: Pose | None, gain: float, offsets: np.ndarra
         pose.local = matrices_from_euler(pose.euler)
         step = _relative_rotvec(prev2.local[0], prev.local[0]) * gain
         pose.local[0] = prev.local[0] @ matrices_from_rotvecs(step)
-    return fk_pose(pose, offsets)
-
-
-def first_pose(first_root: np.ndarray, first_rotations: np.ndarray, offsets: np.ndarray) -> Pose:
-    """Return the Pose of frame 0 from a root (3,) and rotation vectors (17, 3)."""
-    local = matrices_from_rotvecs(first_rotations)
-    return fk_pose(Pose(first_root.copy(), euler_within_limits(local), local), offsets)
+    return fk(pose, offsets)
 
 
 class FrameSolver:
     """Solves frame after frame, keeping the history the predictors need."""
 
-    def __init__(self, camera: Camera, skeleton: Skeleton, weights: Weights, mode: str):
+    def __init__(self, camera: Camera, skeleton: Skeleton, weights: Weights, mode: str,
+                 engine: str = "compiled"):
         self.camera, self.weights, self.mode = camera, weights, check_mode(mode)
+        self.ops = check_engine(engine)
         self.offsets = skeleton.offsets
         self.skeleton = skeleton
         self.history: list[Pose] = []
@@ -94,8 +132,8 @@ class FrameSolver:
         """Take ``pose`` as frame 0 and return its fit (evaluated, not solved)."""
         self.history, self.depths = [pose], [float(pose.root[2])]
         data = frame_data(self.camera, points, confidence, pose.root, None)
-        terms = solve_posture(pose.copy(), data, self.weights, self.offsets, (), False)
-        return frame_fit(pose, data, terms, 0.0)
+        terms = self.ops.solve_posture(pose.copy(), data, self.weights, self.offsets, (), False)
+        return self.ops.frame_fit(pose, data, terms, 0.0)
 
     def step(self, points: np.ndarray, confidence: np.ndarray) -> FrameFit:
         """Solve the next frame from its labels (17, 2) and confidences (17,)."""
@@ -103,7 +141,7 @@ class FrameSolver:
         prev = self.history[-1]
         prev2 = self.history[-2] if len(self.history) > 1 else None
         pose = predict_pose(prev, prev2, self.weights.velocity_gain if plus else 0.0,
-                            self.offsets)
+                            self.offsets, self.ops.fk_pose)
         targets = None if self.mode == "independent" else pose.positions - pose.root
         data = frame_data(self.camera, points, confidence, pose.root.copy(), targets)
         n_seen = int(data.visible.sum())
@@ -113,18 +151,18 @@ class FrameSolver:
         if plus:
             pose, terms, tdf, data = self._reseed_if_lost(pose, terms, tdf, data, prev)
         if not np.all(np.isfinite(pose.positions)) or pose.root[2] <= 0:
-            return self._keep(predict_pose(prev, None, 0.0, self.offsets), data,
+            return self._keep(predict_pose(prev, None, 0.0, self.offsets, self.ops.fk_pose), data,
                               "the solve diverged; the previous posture is kept")
         return self._accept(pose, data, terms, tdf)
 
     def _solve(self, pose: Pose, data: FrameData, prev: Pose, steps: tuple[float, ...],
                plus: bool) -> tuple[dict, float, FrameData]:
         posture = pose.positions - pose.root
-        root, tdf = translate_pelvis(data, posture, prev.root, self.depths,
-                                     self.weights.w_depth_trend, self.mode != "independent")
+        root, tdf = self.ops.translate_pelvis(data, posture, prev.root, self.depths,
+                                              self.weights.w_depth_trend, self.mode != "independent")
         pose.root = root
         data = dataclasses.replace(data, root=root)
-        terms = solve_posture(pose, data, self.weights, self.offsets, steps, plus)
+        terms = self.ops.solve_posture(pose, data, self.weights, self.offsets, steps, plus)
         return terms, tdf, data
 
     def _reseed_if_lost(self, pose: Pose, terms: dict, tdf: float, data: FrameData,
@@ -134,38 +172,41 @@ class FrameSolver:
         When a label ends up far from its projection, the predictors are holding the
         posture on a wrong branch; the wide search finds the labels again.
         """
-        worst = np.nanmax(np.where(data.visible, residuals(pose.positions, data), np.nan))
+        ops = self.ops
+        worst = np.nanmax(np.where(data.visible, ops.residuals(pose.positions, data), np.nan))
         if not worst > RESEED_PX:
             return pose, terms, tdf, data
         wide = pose.copy()
         free = dataclasses.replace(data, targets=None)
         for steps in (RESEED_STEPS, RESEED_STEPS[3:]):
             # The depth is searched again too: a wrong depth alone can lose the labels.
-            wide.root, wide_tdf = translate_pelvis(free, wide.positions - wide.root, wide.root,
-                                                   [], 0.0, False, max_step=RESEED_DEPTH_STEP)
+            wide.root, wide_tdf = ops.translate_pelvis(free, wide.positions - wide.root, wide.root,
+                                                       [], 0.0, False, max_step=RESEED_DEPTH_STEP)
             free = dataclasses.replace(free, root=wide.root.copy())
-            solve_posture(wide, free, self.weights, self.offsets, steps, False)
-        if np.nansum(residuals(wide.positions, data)) < 0.7 * np.nansum(residuals(pose.positions, data)):
+            ops.solve_posture(wide, free, self.weights, self.offsets, steps, False)
+        if (np.nansum(ops.residuals(wide.positions, data))
+                < 0.7 * np.nansum(ops.residuals(pose.positions, data))):
             data = dataclasses.replace(data, root=wide.root.copy())
-            terms = solve_posture(wide.copy(), data, self.weights, self.offsets, (), False)
+            terms = ops.solve_posture(wide.copy(), data, self.weights, self.offsets, (), False)
             return wide, terms, wide_tdf, data
         return pose, terms, tdf, data
 
     def _keep(self, pose: Pose, data: FrameData, message: str) -> FrameFit:
-        terms = solve_posture(pose.copy(), data, self.weights, self.offsets, (), False)
+        terms = self.ops.solve_posture(pose.copy(), data, self.weights, self.offsets, (), False)
         return self._accept(pose, data, terms, 0.0, message)
 
     def _accept(self, pose: Pose, data: FrameData, terms: dict, tdf: float,
                 message: str = "") -> FrameFit:
         self.history = self.history[-1:] + [pose]
         self.depths.append(float(pose.root[2]))
-        return frame_fit(pose, data, terms, tdf, message)
+        return self.ops.frame_fit(pose, data, terms, tdf, message)
 
 
 def iter_reconstruct(points_2d: np.ndarray, confidence: np.ndarray, *, camera: Camera,
                      skeleton: Skeleton, first_root: np.ndarray, first_rotations: np.ndarray,
                      weights: Weights | None = None, mode: str = "mtp",
-                     cancel: threading.Event | None = None) -> Iterator[tuple[int, FrameFit]]:
+                     cancel: threading.Event | None = None,
+                     engine: str = "compiled") -> Iterator[tuple[int, FrameFit]]:
     """Yield ``(frame_index, FrameFit)`` for every frame, solving them in order.
 
     Parameters
@@ -181,10 +222,11 @@ def iter_reconstruct(points_2d: np.ndarray, confidence: np.ndarray, *, camera: C
     weights : Weights, default :data:`recon.mtp.weights.DEFAULT_WEIGHTS`
     mode : "independent", "mtp" (the paper) or "mtp+"
     cancel : threading.Event; when set, the generator stops before the next frame
+    engine : "compiled" (numba kernels) or "numpy" (the reference); they agree to rounding
     """
     pts, conf, root, rot = check_inputs(points_2d, confidence, first_root, first_rotations)
-    solver = FrameSolver(camera, skeleton, weights or DEFAULT_WEIGHTS, mode)
-    yield 0, solver.start(first_pose(root, rot, skeleton.offsets), pts[0], conf[0])
+    solver = FrameSolver(camera, skeleton, weights or DEFAULT_WEIGHTS, mode, engine)
+    yield 0, solver.start(solver.ops.first_pose(root, rot, skeleton.offsets), pts[0], conf[0])
     for k in range(1, pts.shape[0]):
         if cancel is not None and cancel.is_set():
             return
@@ -194,20 +236,27 @@ def iter_reconstruct(points_2d: np.ndarray, confidence: np.ndarray, *, camera: C
 REFINE_STEPS = (1.0, 0.5, 0.25)
 
 
+@lru_cache(maxsize=32)
+def refine_weights(weights: Weights) -> Weights:
+    """Return the re-solve's weights: the 3D predictor pulls (``w_refine_prior``), no depth term."""
+    return weights.replace(w_3d=weights.w_refine_prior, w_z=0.0)
+
+
 def refine_frame(camera: Camera, skeleton: Skeleton, weights: Weights, root: np.ndarray,
                  rotations: np.ndarray, points: np.ndarray, confidence: np.ndarray,
-                 steps: tuple[float, ...] = REFINE_STEPS) -> FrameFit:
+                 steps: tuple[float, ...] = REFINE_STEPS, engine: str = "compiled") -> FrameFit:
     """Return a short re-solve of a filtered frame against its labels.
 
     The predictors pull towards the filtered pose itself (weight ``w_refine_prior``),
     so the re-solve only corrects what the filter moved off the labels.
     """
-    pose = first_pose(np.asarray(root, float), np.asarray(rotations, float), skeleton.offsets)
+    ops = check_engine(engine)
+    pose = ops.first_pose(np.asarray(root, float), np.asarray(rotations, float), skeleton.offsets)
     targets = pose.positions - pose.root
-    pull = weights.replace(w_3d=weights.w_refine_prior, w_z=0.0)
+    pull = refine_weights(weights)
     data = frame_data(camera, points, confidence, pose.root.copy(), targets)
     if int(data.visible.sum()) < MIN_LABELS:
-        terms = solve_posture(pose.copy(), data, pull, skeleton.offsets, (), False)
-        return frame_fit(pose, data, terms, 0.0, "too few labels to re-solve")
-    terms = solve_posture(pose, data, pull, skeleton.offsets, steps, False)
-    return frame_fit(pose, data, terms, 0.0)
+        terms = ops.solve_posture(pose.copy(), data, pull, skeleton.offsets, (), False)
+        return ops.frame_fit(pose, data, terms, 0.0, "too few labels to re-solve")
+    terms = ops.solve_posture(pose, data, pull, skeleton.offsets, steps, False)
+    return ops.frame_fit(pose, data, terms, 0.0)

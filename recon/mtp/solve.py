@@ -37,6 +37,11 @@ from .weights import Weights
 
 MODES = ("independent", "mtp", "mtp+")
 COARSE_STEPS = (8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
+TIE_TOLERANCE = 1e-9
+"""Candidates whose DF is within this fraction of the best tie; the first (the no-move
+when it is among them) wins. Some ties are exact in theory but not in rounding: at a
+gimbal lock (a shoulder at its x limit of 90 degrees) z and y turn about the same axis,
+so two candidates are one posture, and only rounding would choose between them."""
 _MOVES = np.array([(a, b, c) for a in (0, -1, 1) for b in (0, -1, 1) for c in (0, -1, 1)],
                   dtype=float)   # (27, 3), the no-move first so that ties keep the current value
 N_JOINTS = len(JOINTS)
@@ -150,6 +155,15 @@ def _level_points(level: Level, pose: Pose, local: np.ndarray, vectors: np.ndarr
     return pose.positions[joints][:, None, None, :] + np.einsum("jnab,jpb->jnpa", glob, vectors)
 
 
+def first_minimum(cost: np.ndarray) -> np.ndarray:
+    """Return per row of ``cost`` (J, N) the first index within TIE_TOLERANCE of the row's minimum.
+
+    A row with a NaN keeps index 0 (the no-move).
+    """
+    low = cost.min(axis=1, keepdims=True)
+    return np.argmax(cost <= low + TIE_TOLERANCE * np.abs(low), axis=1)
+
+
 def solve_level(level: Level, pose: Pose, data: FrameData, pweights: dict, offsets: np.ndarray,
                 steps: tuple[float, ...]) -> dict[str, np.ndarray]:
     """Solve the level's joints in place in ``pose``; return their DF terms, each (J,)."""
@@ -162,7 +176,7 @@ def solve_level(level: Level, pose: Pose, data: FrameData, pweights: dict, offse
     for step in steps:
         euler, local = _candidates(level, pose, step, free)
         cost = fast_deviation(_level_points(level, pose, local, vectors), xj, level, data, combined)
-        best = np.argmin(cost, axis=1)
+        best = first_minimum(cost)
         pose.euler[joints] = euler[rows, best]
         pose.local[joints] = local[rows, best]
     fk_pose(pose, offsets)

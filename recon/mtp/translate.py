@@ -33,6 +33,11 @@ def depth_trend(depth_history: list[float]) -> float | None:
     return float(recent[-1] + TREND_GAIN * np.diff(recent).mean())
 
 
+def depth_search_rounds(max_step: float) -> tuple[tuple[float, int], ...]:
+    """Return the (relative span, candidates) of each round of the depth search, coarse to fine."""
+    return ((max_step, 41), (max_step / 15, 21), (max_step / 150, 21))
+
+
 def _ray(data: FrameData, root_prev: np.ndarray) -> np.ndarray:
     """Return the direction (3,) with z = 1 on which the pelvis lies."""
     if data.visible[PELVIS]:
@@ -73,7 +78,7 @@ def translate_pelvis(data: FrameData, posture: np.ndarray, root_prev: np.ndarray
     img = data.labels[bones[:, 1]] - data.labels[bones[:, 0]]
     s_img = float(np.hypot(img[:, 0], img[:, 1]).sum())
     z, cost = z_prev, 0.0
-    for span, n in ((max_step, 41), (max_step / 15, 21), (max_step / 150, 21)):
+    for span, n in depth_search_rounds(max_step):
         cand = z * (1.0 + np.linspace(-span, span, n))
         cand = np.clip(cand, z_prev * (1 - max_step), z_prev * (1 + max_step))
         pts = cand[:, None, None] * ray + posture

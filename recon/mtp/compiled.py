@@ -1,0 +1,184 @@
+"""The compiled per-frame solve (engine ``"compiled"``) behind the numpy path's signatures.
+
+Every function here takes and returns what its namesake in :mod:`recon.mtp.solve`,
+:mod:`recon.mtp.translate` or :mod:`recon.mtp.sequence` does, so the frame loop swaps
+one set for the other (:data:`recon.mtp.sequence.ENGINES`). The numpy functions stay
+the readable reference; the kernels (:mod:`.compiled_solve`,
+:mod:`.compiled_rotations`) repeat their arithmetic in the same order and agree with
+them to rounding (``tests/recon/test_compiled.py`` compares the two on generated motions).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from ..kinematics import matrices_from_euler
+from ..kinematics import rotvecs_from_matrices as scipy_rotvecs
+from ..skeleton import DOF_AXES, JOINTS, PARENTS, limits_array
+from . import compiled_rotations as rk
+from . import compiled_solve as sk
+from .deviation import TERM_NAMES, FrameData
+from .solve import _MOVES, TIE_TOLERANCE, FrameFit, Pose
+from .topology import BONES, LEVELS, ROOT_LEVEL
+from .translate import MAX_DEPTH_STEP, TREND_FRAMES, TREND_GAIN, depth_search_rounds
+from .weights import Weights
+
+N_JOINTS = len(JOINTS)
+FIT_TERM_NAMES = TERM_NAMES + ("translation", "total")
+_PARENTS = np.array(PARENTS, dtype=np.int64)
+_BONES = np.ascontiguousarray(BONES, dtype=np.int64)
+_LIMITS = limits_array()
+_NO_TARGETS = np.zeros((N_JOINTS, 3))
+_AXIS_CODE = np.array([{"x": rk.SINGLE_X, "y": rk.SINGLE_Y, "z": rk.SINGLE_Z}.get(DOF_AXES[n], rk.GENERAL)
+                       for n in JOINTS], dtype=np.int64)
+
+
+def _topology() -> tuple[np.ndarray, ...]:
+    """Return the solving order flattened to rows: the arrays of compiled_solve's docstring."""
+    levels = (ROOT_LEVEL,) + LEVELS
+    order = np.concatenate([lv.joints for lv in levels]).astype(np.int64)
+    level_start = np.cumsum([0] + [len(lv.joints) for lv in levels]).astype(np.int64)
+    point_joint = np.concatenate([lv.point_joint for lv in levels]).astype(np.int64)
+    via_child = np.concatenate([lv.via_child for lv in levels]).astype(np.int64)
+    paper_leaf = np.concatenate([lv.is_paper_leaf for lv in levels])
+    dof = np.concatenate([lv.dof_mask for lv in levels]).astype(float)
+    limits = np.ascontiguousarray(np.concatenate([lv.limits for lv in levels]), dtype=float)
+    return order, level_start, point_joint, via_child, paper_leaf, dof, limits
+
+
+TOPOLOGY = _topology()
+
+
+@lru_cache(maxsize=32)
+def weights_vector(weights: Weights) -> np.ndarray:
+    """Return the DF weights (7,) in the order of compiled_solve's ``wvec``."""
+    return np.array([weights.w_orientation, weights.w_position, weights.w_length, weights.w_3d,
+                     weights.w_z, weights.w_leaf, weights.w_lookahead])
+
+
+@lru_cache(maxsize=32)
+def step_tables(steps: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Return the steps (S,) and the root's move matrices (S, 27, 3, 3), as solve._candidates."""
+    deltas = np.array([matrices_from_euler(_MOVES * step) for step in steps]).reshape(-1, 27, 3, 3)
+    return np.array(steps, dtype=float).reshape(-1), np.ascontiguousarray(deltas)
+
+
+@lru_cache(maxsize=8)
+def depth_grids(max_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``1 + linspace(-span, span, n)`` (3, N) of translate_pelvis's rounds and the n's."""
+    rounds = depth_search_rounds(max_step)
+    units = np.zeros((len(rounds), max(n for _, n in rounds)))
+    for i, (span, n) in enumerate(rounds):
+        units[i, :n] = 1.0 + np.linspace(-span, span, n)
+    return units, np.array([n for _, n in rounds], dtype=np.int64)
+
+
+def _readonly(offsets: np.ndarray) -> np.ndarray:
+    # Skeleton offsets are read-only; one array type means one compiled specialisation.
+    if not offsets.flags.writeable:
+        return offsets
+    view = np.asarray(offsets, dtype=float).view()
+    view.flags.writeable = False
+    return view
+
+
+def _camera(data: FrameData) -> np.ndarray:
+    return np.array([data.focal_px, data.cx, data.cy])
+
+
+def _contiguous(pose: Pose) -> None:
+    pose.root = np.ascontiguousarray(pose.root, dtype=float)
+    pose.euler = np.ascontiguousarray(pose.euler, dtype=float)
+    pose.local = np.ascontiguousarray(pose.local, dtype=float)
+
+
+def fk_pose(pose: Pose, offsets: np.ndarray) -> Pose:
+    """Fill ``pose.glob`` and ``pose.positions`` by forward kinematics; return it."""
+    _contiguous(pose)
+    glob, pos = np.empty((N_JOINTS, 3, 3)), np.empty((N_JOINTS, 3))
+    sk.fk_into(pose.root, pose.local, _readonly(offsets), _PARENTS, glob, pos)
+    pose.glob, pose.positions = glob, pos
+    return pose
+
+
+def solve_posture(pose: Pose, data: FrameData, weights: Weights, offsets: np.ndarray,
+                  steps: tuple[float, ...], lookahead: bool) -> dict[str, np.ndarray]:
+    """Solve every joint of ``pose`` root to leaves, in place; return DF terms (17,) each."""
+    _contiguous(pose)
+    steps_arr, deltas = step_tables(tuple(steps))
+    glob, pos = np.empty((N_JOINTS, 3, 3)), np.empty((N_JOINTS, 3))
+    terms = np.empty((len(TERM_NAMES), N_JOINTS))
+    has_targets = data.targets is not None
+    targets = np.ascontiguousarray(data.targets, dtype=float) if has_targets else _NO_TARGETS
+    sk.solve_posture_kernel(pose.root, pose.euler, pose.local, glob, pos, _readonly(offsets),
+                            _PARENTS, np.ascontiguousarray(data.labels, dtype=float),
+                            np.ascontiguousarray(data.visible, dtype=bool), _camera(data),
+                            np.ascontiguousarray(data.root, dtype=float), targets, has_targets,
+                            weights_vector(weights), bool(lookahead), steps_arr, deltas,
+                            *TOPOLOGY, TIE_TOLERANCE, terms)
+    pose.glob, pose.positions = glob, pos
+    return dict(zip(TERM_NAMES, terms))
+
+
+def depth_trend(depth_history: list[float]) -> float | None:
+    """Return translate.depth_trend in plain floats (the same sums in numpy's order)."""
+    if len(depth_history) <= TREND_FRAMES:
+        return None
+    r0, r1, r2, r3 = (float(d) for d in depth_history[-4:])
+    return r3 + TREND_GAIN * ((((r1 - r0) + (r2 - r1)) + (r3 - r2)) / 3)
+
+
+def translate_pelvis(data: FrameData, posture: np.ndarray, root_prev: np.ndarray,
+                     depth_history: list[float], w_depth_trend: float, use_trend: bool,
+                     max_step: float = MAX_DEPTH_STEP) -> tuple[np.ndarray, float]:
+    """Return the pelvis position (3,) and its translation DF (px) (translate.translate_pelvis)."""
+    trend = depth_trend(depth_history) if use_trend else None
+    units, counts = depth_grids(float(max_step))
+    root = np.empty(3)
+    cost = sk.translate_kernel(np.ascontiguousarray(data.labels, dtype=float),
+                               np.ascontiguousarray(data.visible, dtype=bool), _camera(data),
+                               np.ascontiguousarray(posture, dtype=float),
+                               np.ascontiguousarray(root_prev, dtype=float), trend is not None,
+                               0.0 if trend is None else trend, float(w_depth_trend),
+                               float(max_step), units, counts, _BONES, root)
+    return root, float(cost)
+
+
+def residuals(positions: np.ndarray, data: FrameData) -> np.ndarray:
+    """Return |label - projection| (17,), px, NaN where the label is missing."""
+    out = np.empty(N_JOINTS)
+    sk.residuals_into(np.ascontiguousarray(positions, dtype=float),
+                      np.ascontiguousarray(data.labels, dtype=float),
+                      np.ascontiguousarray(data.visible, dtype=bool), _camera(data), out)
+    return out
+
+
+def rotvecs_from_matrices(local: np.ndarray) -> np.ndarray:
+    """Return rotation vectors (17, 3) of local matrices (17, 3, 3), as scipy's."""
+    out = np.empty((local.shape[0], 3))
+    if not rk.rotvecs_into(np.ascontiguousarray(local, dtype=float), out):
+        return scipy_rotvecs(local)   # scipy orthogonalises (or rejects) such a matrix
+    return out
+
+
+def frame_fit(pose: Pose, data: FrameData, terms: dict, translation_df: float,
+              message: str = "") -> FrameFit:
+    """Return the FrameFit of a solved pose (solve.frame_fit)."""
+    table = np.empty((len(FIT_TERM_NAMES), N_JOINTS))
+    for i, name in enumerate(TERM_NAMES):
+        table[i] = terms[name]
+    sk.fit_terms_into(table, float(translation_df))
+    return FrameFit(root=pose.root.copy(), rotations=rotvecs_from_matrices(pose.local),
+                    positions=pose.positions.copy(), residual_px=residuals(pose.positions, data),
+                    terms=dict(zip(FIT_TERM_NAMES, table)), ok=not message, message=message)
+
+
+def first_pose(first_root: np.ndarray, first_rotations: np.ndarray, offsets: np.ndarray) -> Pose:
+    """Return the Pose of frame 0 from a root (3,) and rotation vectors (17, 3) (sequence.first_pose)."""
+    root = np.array(first_root, dtype=float)
+    local, euler = np.empty((N_JOINTS, 3, 3)), np.empty((N_JOINTS, 3))
+    rk.pose_from_rotvecs(np.ascontiguousarray(first_rotations, dtype=float), _LIMITS, _AXIS_CODE,
+                         local, euler)
+    return fk_pose(Pose(root, euler, local), offsets)

@@ -1,0 +1,450 @@
+"""Compiled (numba) kernels of the per-frame MTP solve: the numpy path, loop by loop.
+
+The readable reference is :mod:`recon.mtp.solve`, :mod:`recon.mtp.deviation` and
+:mod:`recon.mtp.translate`; these kernels do the same arithmetic in the same order
+(the same candidate moves, step schedule, clipping to the limits, no-move first so
+that ties keep the current value, the same DF terms and weights, sums over a joint's
+points in order, numpy's pairwise sum over bones), one joint and one candidate at a
+time instead of in batches. They differ from numpy only in rounding: numpy's
+``arctan2`` is vectorised and its 3x3 products may fuse multiply-adds, so single
+values differ in the last bit; a frame's result changes only when two candidates
+of a search tie to that last bit. :mod:`recon.mtp.compiled` wraps them in the
+signatures of the numpy functions.
+
+Topology arrays (built by :mod:`recon.mtp.compiled` from :mod:`recon.mtp.topology`),
+``R`` rows, one per movable joint in solving order, ``P`` points each:
+
+* ``order`` (R,) joint index; ``level_start`` (L + 1,) first row of each level;
+* ``point_joint``, ``via_child`` (R, P) int, as :class:`recon.mtp.topology.Level`;
+* ``paper_leaf`` (R, P) bool; ``dof`` (R, 3) 0/1 float; ``limits`` (R, 3, 2) degrees.
+
+Weights ``wvec`` (7,): orientation, position, length, 3d, z, leaf, lookahead.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+W_ORI, W_POS, W_LEN, W_3D, W_Z, W_LEAF, W_LOOK = range(7)
+T_ORI, T_POS, T_LEN, T_3D, T_Z, T_LEAF = range(6)   # rows of the terms table (TERM_NAMES)
+_MOVE = (0.0, -1.0, 1.0)   # the values of one axis's move, in the order of solve._MOVES
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def fk_into(root, local, offsets, parents, glob, pos):
+    """Write global matrices (17, 3, 3) and positions (17, 3) of a posture (solve.fk_pose)."""
+    for a in range(3):
+        pos[0, a] = root[a]
+        for b in range(3):
+            glob[0, a, b] = local[0, a, b]
+    for j in range(1, local.shape[0]):
+        p = parents[j]
+        for a in range(3):
+            for b in range(3):
+                glob[j, a, b] = ((glob[p, a, 0] * local[j, 0, b] + glob[p, a, 1] * local[j, 1, b])
+                                 + glob[p, a, 2] * local[j, 2, b])
+            pos[j, a] = pos[p, a] + ((glob[p, a, 0] * offsets[j, 0] + glob[p, a, 1] * offsets[j, 1])
+                                     + glob[p, a, 2] * offsets[j, 2])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _matmul3(a, b, out):
+    for i in range(3):
+        for k in range(3):
+            out[i, k] = (a[i, 0] * b[0, k] + a[i, 1] * b[1, k]) + a[i, 2] * b[2, k]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _copy_matrix(src, dst):
+    for a in range(3):
+        for b in range(3):
+            dst[a, b] = src[a, b]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _euler_matrix(cx, sx, cy, sy, cz, sz, out):
+    # R = Rz @ Rx @ Ry, written out as in kinematics.matrices_from_euler.
+    out[0, 0] = cz * cy - sz * sx * sy
+    out[0, 1] = -sz * cx
+    out[0, 2] = cz * sy + sz * sx * cy
+    out[1, 0] = sz * cy + cz * sx * sy
+    out[1, 1] = cz * cx
+    out[1, 2] = sz * sy - cz * sx * cy
+    out[2, 0] = -cx * sy
+    out[2, 1] = sx
+    out[2, 2] = cx * cy
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _project(x, y, z, cam):
+    """Return pixels (u, v) of a camera point, as FrameData.project."""
+    zc = z if not z < 1e-6 else 1e-6     # np.maximum: NaN stays NaN
+    t = cam[0] / zc
+    return x * t + cam[1], y * t + cam[2]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def point_setup(r, local, offsets, visible, has_targets, wvec, lookahead, point_joint, via_child,
+                paper_leaf, order, vecs, pw):
+    """Fill a row's point vectors (P, 3) and weights (6, P) (deviation.point_weights); return P used."""
+    j = order[r]
+    n = 0
+    for p in range(point_joint.shape[1]):
+        pj = point_joint[r, p]
+        for t in range(6):
+            pw[t, p] = 0.0
+        if pj < 0:
+            continue
+        n = p + 1
+        via = via_child[r, p]
+        seen = visible[pj]
+        if via < 0:   # a child: its offset
+            for a in range(3):
+                vecs[p, a] = offsets[pj, a]
+            pw[T_POS, p] = wvec[W_POS] if seen else 0.0
+            if seen and visible[j]:
+                pw[T_ORI, p] = wvec[W_ORI]
+                pw[T_LEN, p] = wvec[W_LEN]
+            if has_targets:
+                pw[T_3D, p] = wvec[W_3D]
+                pw[T_Z, p] = wvec[W_Z]
+        else:         # a grandchild, the child held at its current rotation
+            for a in range(3):
+                held = ((local[via, a, 0] * offsets[pj, 0] + local[via, a, 1] * offsets[pj, 1])
+                        + local[via, a, 2] * offsets[pj, 2])
+                vecs[p, a] = offsets[via, a] + held
+            leaf_w = wvec[W_LEAF] if paper_leaf[r, p] else (wvec[W_LOOK] if lookahead else 0.0)
+            pw[T_LEAF, p] = leaf_w if seen else 0.0
+    return n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def candidate_cost(g, xj, vecs, n, pts_label, own, own_proj, pw, do_ol, do_pred, cam, droot,
+                   pts_target, ppm):
+    """Return the DF of one candidate: joint at ``xj``, its LCS ``g`` (deviation.fast_deviation)."""
+    total_pos = 0.0
+    total_ol = 0.0
+    total_pred = 0.0
+    for p in range(n):
+        v0, v1, v2 = vecs[p, 0], vecs[p, 1], vecs[p, 2]
+        x = xj[0] + ((g[0, 0] * v0 + g[0, 1] * v1) + g[0, 2] * v2)
+        y = xj[1] + ((g[1, 0] * v0 + g[1, 1] * v1) + g[1, 2] * v2)
+        z = xj[2] + ((g[2, 0] * v0 + g[2, 1] * v1) + g[2, 2] * v2)
+        u, v = _project(x, y, z, cam)
+        du, dv = pts_label[p, 0] - u, pts_label[p, 1] - v
+        total_pos += math.sqrt(du * du + dv * dv) * (pw[T_POS, p] + pw[T_LEAF, p])
+        w_ori, w_len = pw[T_ORI, p], pw[T_LEN, p]
+        if do_ol and (w_ori != 0.0 or w_len != 0.0):
+            ix, iy = pts_label[p, 0] - own[0], pts_label[p, 1] - own[1]
+            qx, qy = u - own_proj[0], v - own_proj[1]
+            img_len = math.sqrt(ix * ix + iy * iy)
+            prj_len = math.sqrt(qx * qx + qy * qy)
+            angle = math.atan2(ix * qy - iy * qx, ix * qx + iy * qy)
+            total_ol += abs(angle) * img_len * w_ori + abs(img_len - prj_len) * w_len
+        w3, wz = pw[T_3D, p], pw[T_Z, p]
+        if do_pred and (w3 != 0.0 or wz != 0.0):
+            r0 = (x - droot[0]) - pts_target[p, 0]
+            r1 = (y - droot[1]) - pts_target[p, 1]
+            r2 = (z - droot[2]) - pts_target[p, 2]
+            total_pred += math.sqrt((r0 * r0 + r1 * r1) + r2 * r2) * w3 + abs(r2) * wz
+    total = total_pos
+    if do_ol:
+        total = total + total_ol
+    if do_pred:
+        total = total + ppm * total_pred
+    return total
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _nan_to_zero(x):
+    return 0.0 if math.isnan(x) else x
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def joint_terms(g, xj, j, vecs, n, labels, pts_joint, pw, has_targets, cam, droot, targets,
+                ppm, terms):
+    """Write the weighted DF terms of joint ``j`` at LCS ``g`` into ``terms[:, j]``.
+
+    As deviation.deviation_terms + term_breakdown: NaN labels, ``hypot``, each
+    weighted term summed over the points, NaN products counted as 0.
+    """
+    for t in range(6):
+        terms[t, j] = 0.0
+    own_u, own_v = _project(xj[0], xj[1], xj[2], cam)
+    for p in range(n):
+        pj = pts_joint[p]
+        v0, v1, v2 = vecs[p, 0], vecs[p, 1], vecs[p, 2]
+        x = xj[0] + ((g[0, 0] * v0 + g[0, 1] * v1) + g[0, 2] * v2)
+        y = xj[1] + ((g[1, 0] * v0 + g[1, 1] * v1) + g[1, 2] * v2)
+        z = xj[2] + ((g[2, 0] * v0 + g[2, 1] * v1) + g[2, 2] * v2)
+        u, v = _project(x, y, z, cam)
+        ix, iy = labels[pj, 0] - labels[j, 0], labels[pj, 1] - labels[j, 1]
+        qx, qy = u - own_u, v - own_v
+        img_len = math.hypot(ix, iy)
+        position = math.hypot(labels[pj, 0] - u, labels[pj, 1] - v)
+        if pw[T_ORI, p] != 0.0:
+            angle = math.atan2(ix * qy - iy * qx, ix * qx + iy * qy)
+            terms[T_ORI, j] += _nan_to_zero(abs(angle) * img_len * pw[T_ORI, p])
+        if pw[T_POS, p] != 0.0:
+            terms[T_POS, j] += _nan_to_zero(position * pw[T_POS, p])
+        if pw[T_LEN, p] != 0.0:
+            terms[T_LEN, j] += _nan_to_zero(abs(img_len - math.hypot(qx, qy)) * pw[T_LEN, p])
+        if pw[T_LEAF, p] != 0.0:
+            terms[T_LEAF, j] += _nan_to_zero(position * pw[T_LEAF, p])
+        if has_targets:
+            r0 = (x - droot[0]) - targets[pj, 0]
+            r1 = (y - droot[1]) - targets[pj, 1]
+            r2 = (z - droot[2]) - targets[pj, 2]
+            if pw[T_3D, p] != 0.0:
+                d3 = math.sqrt((r0 * r0 + r1 * r1) + r2 * r2) * ppm
+                terms[T_3D, j] += _nan_to_zero(d3 * pw[T_3D, p])
+            if pw[T_Z, p] != 0.0:
+                terms[T_Z, j] += _nan_to_zero(abs(r2) * ppm * pw[T_Z, p])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def first_minimum(costs, n, tolerance):
+    """Return the first index of ``costs[:n]`` within ``tolerance`` (relative) of their minimum.
+
+    As solve.first_minimum: NaN anywhere keeps index 0.
+    """
+    low = costs[0]
+    for i in range(1, n):
+        c = costs[i]
+        if math.isnan(c):
+            return 0
+        if c < low:
+            low = c
+    if math.isnan(low):
+        return 0
+    limit = low + tolerance * abs(low)
+    for i in range(n):
+        if costs[i] <= limit:
+            return i
+    return 0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _axis_values(r, e, step, dof, limits, vals, cos_v, sin_v):
+    """Fill the three candidate values (move 0, -1, +1) of each Euler axis, clipped, and their trig."""
+    for a in range(3):
+        lo, hi = limits[r, a, 0], limits[r, a, 1]
+        for m in range(3):
+            val = e[a] + (_MOVE[m] * dof[r, a]) * step
+            val = min(max(val, lo), hi)
+            rad = val * (math.pi / 180.0)      # np.radians
+            vals[a, m] = val
+            cos_v[a, m] = math.cos(rad)
+            sin_v[a, m] = math.sin(rad)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def search_limited(r, j, steps, euler, local, pglob, xj, vecs, n, pts_label, own, own_proj, pw,
+                   do_ol, do_pred, cam, droot, pts_target, ppm, dof, limits, tolerance):
+    """Pattern search of a limited joint's Euler angles, in place (solve._candidates, limits)."""
+    vals, cos_v, sin_v = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    g = np.empty((3, 3))
+    mats, costs, moves = np.empty((27, 3, 3)), np.empty(27), np.empty((27, 3), np.int64)
+    e = np.empty(3)
+    for a in range(3):
+        e[a] = euler[j, a]
+    for step in steps:
+        _axis_values(r, e, step, dof, limits, vals, cos_v, sin_v)
+        # A masked axis gives the same candidate for all its moves: only its first is
+        # scored (the later copies cannot come before it under first_minimum).
+        m = costs.shape[0] - costs.shape[0]   # 0, typed int64
+        for ix in range(3 if dof[r, 0] != 0.0 else 1):
+            for iy in range(3 if dof[r, 1] != 0.0 else 1):
+                for iz in range(3 if dof[r, 2] != 0.0 else 1):
+                    _euler_matrix(cos_v[0, ix], sin_v[0, ix], cos_v[1, iy], sin_v[1, iy],
+                                  cos_v[2, iz], sin_v[2, iz], mats[m])
+                    _matmul3(pglob, mats[m], g)
+                    costs[m] = candidate_cost(g, xj, vecs, n, pts_label, own, own_proj, pw,
+                                              do_ol, do_pred, cam, droot, pts_target, ppm)
+                    moves[m, 0], moves[m, 1], moves[m, 2] = ix, iy, iz
+                    m += 1
+        best = first_minimum(costs, m, tolerance)
+        for a in range(3):
+            e[a] = vals[a, moves[best, a]]
+        _copy_matrix(mats[best], local[j])
+    for a in range(3):
+        euler[j, a] = e[a]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def search_free(steps_deltas, local, xj, vecs, n, pts_label, own, own_proj, pw, do_ol, do_pred,
+                cam, droot, pts_target, ppm, tolerance):
+    """Search of the root's free rotation: 27 small rotations composed onto it, per step."""
+    n_moves = steps_deltas.shape[1]
+    mats, costs = np.empty((n_moves, 3, 3)), np.empty(n_moves)
+    for s in range(steps_deltas.shape[0]):
+        for m in range(n_moves):
+            _matmul3(local[0], steps_deltas[s, m], mats[m])
+            costs[m] = candidate_cost(mats[m], xj, vecs, n, pts_label, own, own_proj, pw, do_ol,
+                                      do_pred, cam, droot, pts_target, ppm)
+        _copy_matrix(mats[first_minimum(costs, n_moves, tolerance)], local[0])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def solve_posture_kernel(root, euler, local, glob, pos, offsets, parents, labels, visible, cam,
+                         droot, targets, has_targets, wvec, lookahead, steps, root_deltas, order,
+                         level_start, point_joint, via_child, paper_leaf, dof, limits, tolerance,
+                         terms):
+    """Solve every joint root to leaves in place (solve.solve_posture); write terms (6, 17).
+
+    ``steps`` (S,) degrees; ``root_deltas`` (S, 27, 3, 3) the root's move matrices per step;
+    ``glob`` and ``pos`` receive the final forward kinematics.
+    """
+    n_points = point_joint.shape[1]
+    vecs, pw = np.zeros((n_points, 3)), np.zeros((6, n_points))
+    pts_label, pts_target = np.zeros((n_points, 2)), np.zeros((n_points, 3))
+    pts_joint = np.zeros(n_points, np.int64)
+    xj, own, own_proj = np.empty(3), np.empty(2), np.empty(2)
+    g = np.empty((3, 3))
+    ppm = cam[0] / (droot[2] if not droot[2] < 1e-6 else 1e-6)
+    for t in range(terms.shape[0]):
+        for j in range(terms.shape[1]):
+            terms[t, j] = 0.0
+    fk_into(root, local, offsets, parents, glob, pos)
+    for li in range(level_start.shape[0] - 1):
+        for r in range(level_start[li], level_start[li + 1]):
+            j = order[r]
+            n = point_setup(r, local, offsets, visible, has_targets, wvec, lookahead, point_joint,
+                            via_child, paper_leaf, order, vecs, pw)
+            do_ol = n < 0      # False, typed bool (a literal False would compile the callees twice)
+            do_pred = n < 0
+            for p in range(n):
+                pj = max(point_joint[r, p], 0)
+                pts_joint[p] = pj
+                for a in range(2):
+                    pts_label[p, a] = labels[pj, a] if visible[pj] else 0.0
+                for a in range(3):
+                    pts_target[p, a] = targets[pj, a]
+                do_ol = do_ol or pw[T_ORI, p] != 0.0 or pw[T_LEN, p] != 0.0
+                do_pred = do_pred or (has_targets and (pw[T_3D, p] != 0.0 or pw[T_Z, p] != 0.0))
+            for a in range(2):
+                own[a] = labels[j, a] if visible[j] else 0.0
+            for a in range(3):
+                xj[a] = pos[j, a]
+            own_proj[0], own_proj[1] = _project(xj[0], xj[1], xj[2], cam)
+            p_of_j = parents[j]
+            if p_of_j < 0:
+                search_free(root_deltas, local, xj, vecs, n, pts_label, own, own_proj, pw, do_ol,
+                            do_pred, cam, droot, pts_target, ppm, tolerance)
+                _copy_matrix(local[0], g)
+            else:
+                search_limited(r, j, steps, euler, local, glob[p_of_j], xj, vecs, n, pts_label,
+                               own, own_proj, pw, do_ol, do_pred, cam, droot, pts_target, ppm,
+                               dof, limits, tolerance)
+                _matmul3(glob[p_of_j], local[j], g)
+            joint_terms(g, xj, j, vecs, n, labels, pts_joint, pw, has_targets, cam, droot,
+                        targets, ppm, terms)
+        fk_into(root, local, offsets, parents, glob, pos)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pairwise_sum(values, n):
+    """Return the sum of ``values[:n]`` in numpy's order (pairwise, 8 partial sums from n = 8)."""
+    if n < 8:
+        total = 0.0
+        for i in range(n):
+            total += values[i]
+        return total
+    r = np.empty(8)
+    for k in range(8):
+        r[k] = values[k]
+    i = 8
+    while i + 8 <= n:
+        for k in range(8):
+            r[k] += values[i + k]
+        i += 8
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        total += values[i]
+        i += 1
+    return total
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def translate_kernel(labels, visible, cam, posture, root_prev, has_trend, trend, w_trend,
+                     max_step, units, counts, bones, out_root):
+    """Write the pelvis position (3,) into ``out_root``; return its translation DF (px).
+
+    As translate.translate_pelvis: ``units`` (3, N) holds ``1 + linspace(-span, span, n)``
+    of the three rounds, ``counts`` (3,) their n; ``bones`` (16, 2) parent, child.
+    """
+    ray = np.empty(3)
+    if visible[0]:
+        ray[0] = (labels[0, 0] - cam[1]) / cam[0]
+        ray[1] = (labels[0, 1] - cam[2]) / cam[0]
+        ray[2] = 1.0
+    else:
+        for a in range(3):
+            ray[a] = root_prev[a] / root_prev[2]
+    seen = np.empty(bones.shape[0], np.int64)
+    nb = bones.shape[0] - bones.shape[0]   # 0, typed int64 (see solve_posture_kernel)
+    for b in range(bones.shape[0]):
+        if visible[bones[b, 0]] and visible[bones[b, 1]]:
+            seen[nb] = b
+            nb += 1
+    z_prev = root_prev[2]
+    if nb == 0:
+        z = trend if has_trend else z_prev
+        for a in range(3):
+            out_root[a] = ray[a] * z
+        return 0.0
+    lengths = np.empty(nb)
+    for i in range(nb):
+        b0, b1 = bones[seen[i], 0], bones[seen[i], 1]
+        lengths[i] = math.hypot(labels[b1, 0] - labels[b0, 0], labels[b1, 1] - labels[b0, 1])
+    s_img = pairwise_sum(lengths, nb)
+    lo, hi = z_prev * (1 - max_step), z_prev * (1 + max_step)
+    proj = np.empty((posture.shape[0], 2))
+    z, cost = z_prev, 0.0
+    for rnd in range(3):
+        best_z, best_cost, first = 0.0, 0.0, True
+        for i in range(counts[rnd]):
+            c = min(max(z * units[rnd, i], lo), hi)
+            for j in range(posture.shape[0]):
+                proj[j, 0], proj[j, 1] = _project(c * ray[0] + posture[j, 0],
+                                                  c * ray[1] + posture[j, 1],
+                                                  c * ray[2] + posture[j, 2], cam)
+            for k in range(nb):
+                b0, b1 = bones[seen[k], 0], bones[seen[k], 1]
+                lengths[k] = math.hypot(proj[b1, 0] - proj[b0, 0], proj[b1, 1] - proj[b0, 1])
+            cost_i = abs(s_img - pairwise_sum(lengths, nb))
+            if has_trend:
+                cost_i = cost_i + w_trend * abs(c - trend) * cam[0] / c
+            # np.argmin: the first minimum; a NaN wins
+            if first or (not math.isnan(best_cost) and (math.isnan(cost_i) or cost_i < best_cost)):
+                best_z, best_cost, first = c, cost_i, False
+        z, cost = best_z, best_cost
+    for a in range(3):
+        out_root[a] = ray[a] * z
+    return cost
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def residuals_into(pos, labels, visible, cam, out):
+    """Write |label - projection| (17,), px, NaN where the label is missing (solve.residuals)."""
+    for j in range(pos.shape[0]):
+        if visible[j]:
+            u, v = _project(pos[j, 0], pos[j, 1], pos[j, 2], cam)
+            out[j] = math.hypot(labels[j, 0] - u, labels[j, 1] - v)
+        else:
+            out[j] = math.nan
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def fit_terms_into(table, translation_df):
+    """Fill rows 6 (translation: pelvis only) and 7 (total) of a FrameFit's terms table (8, 17)."""
+    n_terms = table.shape[0] - 2
+    for j in range(table.shape[1]):
+        table[n_terms, j] = translation_df if j == 0 else 0.0
+        total = 0.0
+        for t in range(n_terms):
+            total += table[t, j]
+        table[n_terms + 1, j] = total + table[n_terms, j]
