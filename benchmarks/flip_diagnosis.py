@@ -6,7 +6,9 @@ noise, true first frame) the mtp+ pipeline is run one stage at a time:
 * ``solve``: the per-frame MTP solve plus the filter passes;
 * ``branches``: after the whole-clip branch choice (:mod:`recon.mtp.branches`);
 * ``refine``: after the whole-clip position refinement (:mod:`recon.mtp.positions`);
-* ``final``: the skeleton fitted to those positions and re-solved (the output).
+* ``final``: the skeleton fitted to those positions and re-solved (the output);
+* ``oracle``: the refinement started from the truth's branches instead (a bound:
+  what a perfect branch choice would give).
 
 It prints, per stage, MPJPE and the flip rate, and, per flipped limb of the final
 stage, the share of frames and the runs (first frame + length). Each flipped
@@ -72,20 +74,56 @@ def solved_stage(scene, conditions, cache: Path | None):
     return out
 
 
+def oracle_branches(start: np.ndarray, truth: np.ndarray, scene, camera, skeleton) -> np.ndarray:
+    """Return ``start`` with every limb on the cheapest branch path that agrees with the truth."""
+    x = np.array(start, dtype=float)
+    rays, seen = limb_rays(scene.tracks.points, scene.tracks.confidence, camera)
+    for limb in LIMBS:
+        problem = limb_problem(x, rays, seen, skeleton, limb)
+        path = viterbi2(problem.unary() + 1e6 * _disagrees(problem, truth), problem.step,
+                        problem.accel)
+        _, m, e = problem.joints
+        moved = np.nonzero(path != problem.near)[0]
+        x[moved, m] = problem.mids[moved, path[moved]]
+        x[moved, e] = problem.ends[moved, path[moved]]
+    return x
+
+
+def _disagrees(problem, truth: np.ndarray) -> np.ndarray:
+    """Return (F, 4): the states whose bones point in depth against the truth, where it is clear."""
+    r, m, e = problem.joints
+    ideal = truth_states(problem, truth)
+    clear_m = np.abs(truth[:, m, 2] - truth[:, r, 2]) > THRESHOLD
+    clear_e = np.abs(truth[:, e, 2] - truth[:, m, 2]) > THRESHOLD
+    upper_bad = clear_m[:, None] & ((np.arange(4) // 2)[None] != (ideal // 2)[:, None])
+    lower_bad = clear_e[:, None] & ((np.arange(4) % 2)[None] != (ideal % 2)[:, None])
+    return upper_bad | lower_bad
+
+
 def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
-    """Return the positions (F, 17, 3) after each whole-clip stage of mtp+."""
+    """Return the positions (F, 17, 3) after each whole-clip stage of mtp+.
+
+    ``oracle``: the refinement started from the truth's branches (``oracle_branches``),
+    what a perfect branch choice would give.
+    """
     t, w = scene.tracks, DEFAULT_WEIGHTS
     out = {"solve": np.array([f.positions for f in fits])}
     out["branches"] = rc.choose_branches(out["solve"], t.points, t.confidence, camera,
                                          first.skeleton)
-    out["refine"] = rc.refine_positions(out["branches"], t.points, t.confidence, camera,
-                                        first.skeleton, w_smooth=w.w_smooth, w_bone=w.w_bone,
-                                        w_lean=rc.W_LEAN)
+
+    def refine(x):
+        return rc.refine_positions(x, t.points, t.confidence, camera, first.skeleton,
+                                   w_smooth=w.w_smooth, w_bone=w.w_bone, w_lean=rc.W_LEAN)
+
+    out["refine"] = refine(out["branches"])
+    oracle = refine(oracle_branches(out["solve"], scene.positions_truth, scene, camera,
+                                    first.skeleton))
     motion = motion_from_positions(out["refine"], t.fps, first.skeleton)
     final = [refine_frame(camera, first.skeleton, w, motion.root_positions[k],
                           motion.local_rotations[k], t.points[k], t.confidence[k], steps=())
              for k in range(t.n_frames)]
     out["final"] = np.array([f.positions for f in final])
+    out["oracle"] = oracle
     return out
 
 
@@ -150,9 +188,7 @@ def branch_costs(start: np.ndarray, truth: np.ndarray, scene, camera, skeleton) 
         clear_m = np.abs(truth[:, m, 2] - truth[:, r, 2]) > THRESHOLD
         clear_e = np.abs(truth[:, e, 2] - truth[:, m, 2]) > THRESHOLD
         # the cheapest path that agrees with the truth wherever the truth is clear
-        upper_bad = clear_m[:, None] & ((np.arange(4) // 2)[None] != (ideal // 2)[:, None])
-        lower_bad = clear_e[:, None] & ((np.arange(4) % 2)[None] != (ideal % 2)[:, None])
-        mixed = viterbi2(problem.unary() + 1e6 * (upper_bad | lower_bad), problem.step,
+        mixed = viterbi2(problem.unary() + 1e6 * _disagrees(problem, truth), problem.step,
                          problem.accel)
         wrong = int((mixed != chosen).sum())
         if not wrong:
@@ -212,7 +248,7 @@ def main() -> None:
     start, cpu = time.perf_counter(), time.process_time()
     table = {c.stem: diagnose(c, conditions, args.cache) for c in clips}
     print("\nmean over clips:")
-    for stage in ("solve", "branches", "refine", "final"):
+    for stage in ("solve", "branches", "refine", "final", "oracle"):
         mp = np.mean([t[stage][0] for t in table.values()])
         fr = np.mean([t[stage][1] for t in table.values()])
         print(f"  {stage:>8}: MPJPE {mp:6.1f} mm, flips {fr:6.1%}")
