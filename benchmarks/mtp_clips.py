@@ -23,7 +23,8 @@ sys.path.insert(0, str(ROOT))
 from recon import metrics  # noqa: E402
 from recon.bvh import read_bvh  # noqa: E402
 from recon.camera import Camera, look_at  # noqa: E402
-from recon.mtp.init import auto_init, first_frame_from_3d  # noqa: E402
+from recon.mtp.init import first_frame_from_3d  # noqa: E402
+from recon.mtp.proportions import auto_init_with_proportions  # noqa: E402
 from recon.reconstruct import reconstruct  # noqa: E402
 from recon.retarget import retarget  # noqa: E402
 from recon.mtp.weights import DEFAULT_WEIGHTS  # noqa: E402
@@ -58,7 +59,8 @@ def main() -> None:
     ap.add_argument("--elevation", type=float, default=8.0)
     ap.add_argument("--noise", type=float, default=1.0)
     ap.add_argument("--focal-error", type=float, default=0.2)
-    ap.add_argument("--auto", action="store_true", help="auto-init instead of the true frame 0")
+    ap.add_argument("--auto", action="store_true", help="auto-init (proportions from the "
+                    "track, 1.75 m) instead of the true frame 0")
     ap.add_argument("--clips", default="")
     ap.add_argument("--set", default="", help="weights overrides, e.g. w_smooth=0.5,velocity_gain=0")
     args = ap.parse_args()
@@ -78,7 +80,8 @@ def main() -> None:
         for mode in args.modes.split(","):
             t0 = time.perf_counter()
             if args.auto:
-                first = auto_init(tracks.points, tracks.confidence, cam, 1.75)
+                first = auto_init_with_proportions(tracks.points, tracks.confidence, cam,
+                                                   1.75, tracks.fps)[0]
             else:
                 first = first_frame_from_3d(pos[0], tracks.points[0], cam)
             rec = reconstruct(tracks, first_frame=first, focal_px=cam.focal_px, mode=mode,

@@ -6,7 +6,8 @@ each result is scored against the truth with :func:`recon.metrics.summarize`:
 
 * ``init="true"``: the first frame from the true 3D positions, as the operator
   would set it (:func:`recon.mtp.init.first_frame_from_3d`);
-* ``init="auto"``: :func:`recon.mtp.init.auto_init`, sized to ``height``.
+* ``init="auto"``: :func:`recon.mtp.init.auto_init` on the skeleton estimated from the
+  whole track (:func:`recon.mtp.proportions.estimate_proportions`), ``height`` tall.
 
 The reconstructor assumes a focal length ``recon_focal_px``, by default 20 % off
 the true one (the issue's conditions); the principal point is the image centre.
@@ -167,11 +168,13 @@ def scene_from_bvh(bvh_path: str | Path, conditions: EvalConditions) -> Scene:
 
 def first_frame_for(init: str, scene: Scene, camera: Camera, height: float):
     """Return the FirstFrame of ``init``: from the true 3D frame 0, or ``auto_init``."""
-    from .mtp.init import auto_init, first_frame_from_3d
+    from .mtp.init import first_frame_from_3d
+    from .mtp.proportions import auto_init_with_proportions
     tracks = scene.tracks
     if init == "true":
         return first_frame_from_3d(scene.positions_truth[0], tracks.points[0], camera)
-    return auto_init(tracks.points, tracks.confidence, camera, height)
+    return auto_init_with_proportions(tracks.points, tracks.confidence, camera, height,
+                                      tracks.fps)[0]
 
 
 def _reconstruct(tracks: Tracks, **kwargs):

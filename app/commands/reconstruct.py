@@ -19,7 +19,8 @@ with the Motion Trend Prediction solver, and write it as BVH.
 The first frame must be given one of three ways: --first-frame POSE.json (a pose file as
 the GUI saves it), --first-frame-3d FILE (JSON {"joints": [...17 names...], "positions":
 [[x, y, z], ...]} in camera coordinates, metres), or --auto-init (solved from the labels
-for a person --height metres tall).
+for a person --height metres tall, the body proportions measured from the whole track;
+the report's first_frame.proportions lists them).
 
 Modes: "independent" (each frame on its own, no predictors), "mtp" (the paper),
 "mtp+" (ours: the paper's per-frame solve, lost frames re-seeded by a wide search, then
@@ -83,13 +84,21 @@ def add_solver_arguments(p) -> None:
 
 def first_frame_from_args(args: argparse.Namespace, tracks, camera):
     """Return the FirstFrame chosen by the options; raise if none was given."""
-    from recon.mtp.init import auto_init, first_frame_from_3d, first_frame_from_pose_file
+    return first_frame_and_proportions(args, tracks, camera)[0]
+
+
+def first_frame_and_proportions(args: argparse.Namespace, tracks, camera):
+    """Return (FirstFrame, Proportions or None): the options' first frame, and with
+    --auto-init the body proportions estimated from the whole track."""
+    from recon.mtp.init import first_frame_from_3d, first_frame_from_pose_file
+    from recon.mtp.proportions import auto_init_with_proportions
     if args.first_frame is not None:
-        return first_frame_from_pose_file(args.first_frame)
+        return first_frame_from_pose_file(args.first_frame), None
     if args.first_frame_3d is not None:
-        return first_frame_from_3d(args.first_frame_3d, tracks.points[0], camera)
+        return first_frame_from_3d(args.first_frame_3d, tracks.points[0], camera), None
     if args.auto_init:
-        return auto_init(tracks.points, tracks.confidence, camera, args.height)
+        return auto_init_with_proportions(tracks.points, tracks.confidence, camera,
+                                          args.height, tracks.fps)
     raise ReconstructOptionError("no first frame given: add --first-frame POSE.json, "
                                  "--first-frame-3d FILE or --auto-init")
 
@@ -140,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     bvh_writer()   # fail before the work, not after it
     camera = Camera.default(tracks.width, tracks.height, focal_px=args.focal_px)
     weights = load_weights(args.weights) if args.weights is not None else None
-    first = first_frame_from_args(args, tracks, camera)
+    first, proportions = first_frame_and_proportions(args, tracks, camera)
     if first.ambiguous_limbs:
         print(f"monocap reconstruct: auto-init found these limbs ambiguous in frame 0: "
               f"{', '.join(first.ambiguous_limbs)}", file=sys.stderr)
@@ -159,6 +168,9 @@ def run(args: argparse.Namespace) -> int:
         cancel.set()
         bar.close()
     _write_bvh(args.output, result.motion, args.units, args.bvh_names)
+    if proportions is not None:
+        # Beside the first frame's source: which bone lengths auto-init used, and why.
+        result.report["first_frame"]["proportions"] = proportions.as_dict()
     if args.report is not None:
         write_text_atomic(args.report, json.dumps(result.report) + "\n")
     if args.positions_out is not None:

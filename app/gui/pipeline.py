@@ -153,8 +153,11 @@ class Pipeline:
         Also returns the limbs whose front/back choice was uncertain ("l_arm",
         "r_leg", ...), for the operator to check.
         """
-        from recon.mtp.init import auto_init
-        first = auto_init(tracks.points, tracks.confidence, camera, height=height)
+        from recon.mtp.proportions import auto_init_with_proportions
+        # Sized from the whole track, not the default proportions: those left chest and
+        # shoulders off their labels (a squat: 4.6 px mean, 23 px max residual).
+        first, _ = auto_init_with_proportions(tracks.points, tracks.confidence, camera,
+                                              height, tracks.fps)
         return pose_from_first_frame(first), tuple(first.ambiguous_limbs)
 
     def pose_from_3d(self, path: str | os.PathLike, points_2d_frame0: np.ndarray,

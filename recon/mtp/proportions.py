@@ -1,0 +1,344 @@
+"""The subject's body proportions (bone lengths) estimated from the whole 2D track.
+
+A bone's projected length, times its depth over the focal length, is a lower bound
+of its true length, and nearly equal to it in the frames where the bone lies
+parallel to the image. Limbs swing, so a high percentile of these scaled lengths
+over the clip estimates the bone. The depth of each frame is unknown; it comes from
+the bones themselves, alternating two steps from the default proportions:
+
+1. **Per-frame scale** (depth over focal, metres per normalised image unit): every
+   bone gives an upper bound, its length over its projected length; the frame's
+   scale is a low quantile of these bounds (the bones nearly parallel to the image
+   bound it tightly), then a running median over about a second, because the
+   subject's depth changes slowly;
+2. **Per-bone length**: the chosen percentile of projected length times scale over
+   the frames, left and right bones pooled (symmetry).
+
+The overall scale is unobservable from one camera (a subject twice as big and twice
+as far projects the same), so after each round the skeleton is scaled to the given
+body height, as :func:`recon.skeleton.default_skeleton` relates height to bones.
+Labels with confidence below 1 (gap fills, see ``recon.tracks``) are skipped; a
+bone measured in too few frames keeps its default proportion, with the reason.
+The skeleton keeps the default bone directions (:func:`recon.mtp.init.skeleton_from_bone_lengths`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..camera import Camera
+from ..skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, default_skeleton, rest_positions
+from .init import skeleton_from_bone_lengths
+
+BONE_GROUPS: dict[str, tuple[str, ...]] = {
+    "waist": ("waist",), "chest": ("chest",), "neck": ("neck",), "head": ("head",),
+    "shoulder": ("l_shoulder", "r_shoulder"), "upper_arm": ("l_elbow", "r_elbow"),
+    "forearm": ("l_wrist", "r_wrist"), "hip": ("l_hip", "r_hip"),
+    "thigh": ("l_knee", "r_knee"), "shin": ("l_ankle", "r_ankle"),
+}
+"""Bones estimated together (left and right are one length), named by their end joints."""
+
+PERCENTILE = 95.0
+"""Percentile of the scaled projected lengths taken as a bone's length."""
+SCALE_QUANTILE = 0.2
+"""Quantile of a frame's per-bone scale bounds taken as its scale."""
+MIN_BONE_PX = 15.0
+"""Projected bones shorter than this bound the scale too loosely (1 px noise is 10 %)."""
+MIN_FRAMES = 10
+"""A bone group measured in fewer frames keeps its default proportion."""
+SCALE_WINDOW_S = 1.0
+"""Running-median window of the per-frame scale, seconds."""
+ROUNDS = 6
+
+
+class ProportionsError(ValueError):
+    """Tracks from which no proportions can be estimated; the message says why."""
+
+
+@dataclass(frozen=True)
+class BoneEstimate:
+    """One bone group's length and how it was found.
+
+    Attributes
+    ----------
+    group : str, a key of :data:`BONE_GROUPS`
+    length_m : float, the length used, metres
+    default_m : float, the default proportion at the same height, metres
+    frames : int, frame-bone samples that measured it (left and right both count)
+    spread : float, relative spread of the top of the samples: (P99 - P90) / length
+    source : str, "measured" or "default: <why>"
+    """
+
+    group: str
+    length_m: float
+    default_m: float
+    frames: int
+    spread: float
+    source: str
+
+    def as_dict(self) -> dict:
+        """Return the estimate as JSON-ready data."""
+        return {"length_m": round(self.length_m, 4), "default_m": round(self.default_m, 4),
+                "frames": self.frames, "spread": round(self.spread, 4), "source": self.source}
+
+
+@dataclass(frozen=True)
+class Proportions:
+    """Estimated skeleton and per-bone diagnostics.
+
+    Attributes
+    ----------
+    skeleton : Skeleton, default bone directions, estimated lengths, ``height`` tall
+    bones : tuple of BoneEstimate, one per :data:`BONE_GROUPS` entry
+    height : float, body height the skeleton was scaled to, metres
+    frames : int, frames of the track
+    """
+
+    skeleton: Skeleton
+    bones: tuple[BoneEstimate, ...] = field(repr=False)
+    height: float = 1.75
+    frames: int = 0
+
+    def as_dict(self) -> dict:
+        """Return the proportions as JSON-ready data (for the reconstruction report)."""
+        return {"height_m": self.height, "frames": self.frames,
+                "bone_lengths": {k: round(v, 4) for k, v in self.skeleton.bone_length_dict().items()},
+                "bones": {b.group: b.as_dict() for b in self.bones}}
+
+    def summary(self) -> str:
+        """Return a one-line description of the measured and defaulted bones."""
+        measured = sum(b.source == "measured" for b in self.bones)
+        return f"proportions from the labels ({measured}/{len(self.bones)} bone groups measured)"
+
+
+_BONES = np.arange(1, len(JOINTS))
+_PARENT = np.array(PARENTS)[_BONES]
+_GROUP_OF = {JOINT_INDEX[j]: g for g, joints in BONE_GROUPS.items() for j in joints}
+
+
+def _check(points_2d: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pts = np.asarray(points_2d, dtype=float)
+    conf = np.asarray(confidence, dtype=float)
+    if pts.ndim != 3 or pts.shape[1:] != (len(JOINTS), 2) or conf.shape != pts.shape[:2]:
+        raise ProportionsError(f"proportions need points (F, 17, 2) and confidence (F, 17), "
+                               f"got {pts.shape} and {conf.shape}")
+    return pts, conf
+
+
+def projected_bone_lengths(points_2d: np.ndarray, confidence: np.ndarray,
+                           camera: Camera) -> np.ndarray:
+    """Return projected bone lengths, shape (F, 17), normalised image units (px / focal).
+
+    Column j is the bone from joint j's parent to j (column 0, the root, is NaN);
+    NaN where either end is missing or is a fill (confidence below 1).
+    """
+    pts, conf = _check(points_2d, confidence)
+    seen = (conf >= 1.0) & np.isfinite(pts).all(axis=2)
+    seg = pts[:, _BONES] - pts[:, _PARENT]
+    lengths = np.full(conf.shape, np.nan)
+    ok = seen[:, _BONES] & seen[:, _PARENT]
+    lengths[:, _BONES] = np.where(ok, np.linalg.norm(seg, axis=2), np.nan) / camera.focal_px
+    return lengths
+
+
+def _running_median(values: np.ndarray, half: int) -> np.ndarray:
+    """Return the NaN-ignoring running median of ``values`` (F,) over +-half frames."""
+    out = np.full(values.shape, np.nan)
+    for f in range(values.size):
+        window = values[max(0, f - half):f + half + 1]
+        if np.isfinite(window).any():
+            out[f] = np.nanmedian(window)
+    return out
+
+
+def frame_scales(projected: np.ndarray, lengths: np.ndarray, focal_px: float,
+                 half_window: int) -> np.ndarray:
+    """Return each frame's scale (depth over focal, metres per normalised unit), shape (F,).
+
+    Parameters
+    ----------
+    projected : ndarray (F, 17), projected bone lengths, normalised units, NaN unseen
+    lengths : ndarray (17,), current bone lengths, metres
+    focal_px : float, for the minimum projected length in pixels
+    half_window : int, frames each side of the running median
+    """
+    usable = projected * focal_px >= MIN_BONE_PX
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bounds = np.where(usable, lengths[None] / projected, np.nan)
+    raw = np.full(projected.shape[0], np.nan)
+    enough = np.isfinite(bounds).sum(axis=1) >= 3
+    if enough.any():
+        raw[enough] = np.nanquantile(bounds[enough], SCALE_QUANTILE, axis=1)
+    scales = _running_median(raw, half_window)
+    if not np.isfinite(scales).any():
+        raise ProportionsError("no frame shows 3 bones longer than "
+                               f"{MIN_BONE_PX:.0f} px; the subject is too small or unseen")
+    # Frames far from any measured one take the clip's median scale.
+    return np.where(np.isfinite(scales), scales, np.nanmedian(scales))
+
+
+def _group_lengths(samples: np.ndarray, defaults: np.ndarray) -> tuple[np.ndarray, list]:
+    """Return lengths (17,) per bone from scaled samples (F, 17), and per-group stats."""
+    lengths = defaults.copy()
+    stats = []
+    for group, joints in BONE_GROUPS.items():
+        cols = [JOINT_INDEX[j] for j in joints]
+        values = samples[:, cols].ravel()
+        values = values[np.isfinite(values)]
+        if values.size < MIN_FRAMES:
+            stats.append((group, values.size, np.nan, f"default: measured in {values.size} "
+                          f"frame-bones, fewer than {MIN_FRAMES}"))
+            continue
+        top, p90, p99 = np.percentile(values, [PERCENTILE, 90.0, 99.0])
+        lengths[cols] = top
+        stats.append((group, values.size, (p99 - p90) / top, "measured"))
+    return lengths, stats
+
+
+TORSO_BONES: tuple[str, ...] = ("waist", "chest", "neck", "head", "l_shoulder", "l_hip")
+"""Bones whose rest offset (not only length) is measured, in frames facing the camera
+(the right shoulder and hip mirror the left ones); limbs keep the default directions."""
+FRONTAL_FRACTION = 0.9
+"""Frames whose trunk height and shoulder + hip width are at least this fraction of their
+95th percentile count as facing the camera (or away from it) and upright."""
+_SPINE = ("waist", "chest", "neck", "head")
+_MIRROR = {"l_shoulder": "r_shoulder", "l_hip": "r_hip"}
+
+
+def _trunk_axes(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return per-frame image axes (F, 2): up the trunk, and towards the subject's left."""
+    j = JOINT_INDEX
+    up = pts[:, j["neck"]] - pts[:, j["pelvis"]]
+    up = up / np.linalg.norm(up, axis=1, keepdims=True)
+    side = np.stack([-up[:, 1], up[:, 0]], axis=1)
+    width = ((pts[:, j["l_shoulder"]] - pts[:, j["r_shoulder"]])
+             + (pts[:, j["l_hip"]] - pts[:, j["r_hip"]]))
+    facing = np.sign(np.sum(width * side, axis=1, keepdims=True))
+    return up, side * np.where(facing == 0, 1.0, facing)
+
+
+def _frontal_frames(pts: np.ndarray, scales: np.ndarray, side: np.ndarray) -> np.ndarray:
+    """Return a mask (F,) of frames whose trunk is upright and faces the camera or away."""
+    j = JOINT_INDEX
+    with np.errstate(invalid="ignore"):
+        width = scales * (np.abs(np.sum((pts[:, j["l_shoulder"]] - pts[:, j["r_shoulder"]])
+                                        * side, axis=1))
+                          + np.abs(np.sum((pts[:, j["l_hip"]] - pts[:, j["r_hip"]]) * side, axis=1)))
+        trunk = scales * np.linalg.norm(pts[:, j["neck"]] - pts[:, j["pelvis"]], axis=1)
+    ok = np.isfinite(width) & np.isfinite(trunk)
+    if not ok.any():
+        return ok
+    w95, t95 = np.percentile(width[ok], 95), np.percentile(trunk[ok], 95)
+    with np.errstate(invalid="ignore"):
+        return ok & (width >= FRONTAL_FRACTION * w95) & (trunk >= FRONTAL_FRACTION * t95)
+
+
+def torso_offsets(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
+                  scales: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
+    """Return the torso bones' rest offsets {joint: (3,)} in metres, and the frames used.
+
+    Measured in the frames where the subject faces the camera (or away) upright: each
+    bone's image offset in the trunk's axes (up, the subject's left) times the frame's
+    scale, median over those frames; depth 0 (it is unseen there). The spine is held
+    on the body's midline. Empty when fewer than :data:`MIN_FRAMES` frames qualify.
+
+    Parameters
+    ----------
+    points_2d, confidence : as for :func:`estimate_proportions`
+    camera : Camera
+    scales : ndarray (F,), per-frame scale (:func:`frame_scales`), metres per normalised unit
+    """
+    pts, conf = _check(points_2d, confidence)
+    pts = np.where(((conf >= 1.0) & np.isfinite(pts).all(axis=2))[..., None], pts, np.nan)
+    pts = pts / camera.focal_px
+    up, side = _trunk_axes(pts)
+    frontal = _frontal_frames(pts, scales, side)
+    torso = [JOINT_INDEX[n] for n in ("pelvis",) + TORSO_BONES + tuple(_MIRROR.values())]
+    frontal &= np.isfinite(pts[:, torso]).all(axis=(1, 2))
+    if frontal.sum() < MIN_FRAMES:
+        return {}, int(frontal.sum())
+    out = {}
+    for name in TORSO_BONES:
+        j = JOINT_INDEX[name]
+        rows = [(j, 1.0)] + ([(JOINT_INDEX[_MIRROR[name]], -1.0)] if name in _MIRROR else [])
+        samples = []
+        for child, sign in rows:
+            d = (pts[frontal, child] - pts[frontal, PARENTS[child]]) * scales[frontal, None]
+            # The trunk's image axes are the rest pose's +Y (up) and +X (left).
+            samples.append(np.stack([sign * np.sum(d * side[frontal], axis=1),
+                                     np.sum(d * up[frontal], axis=1)], axis=1))
+        lat, vert = np.median(np.concatenate(samples), axis=0)
+        out[name] = np.array([0.0 if name in _SPINE else lat, vert, 0.0])
+    return out, int(frontal.sum())
+
+
+def _skeleton(lengths: np.ndarray, torso: dict[str, np.ndarray], height: float) -> Skeleton:
+    """Return the skeleton of ``lengths`` with the measured torso offsets, ``height`` tall."""
+    offsets = skeleton_from_bone_lengths(lengths).offsets.copy()
+    for name, offset in torso.items():
+        offsets[JOINT_INDEX[name]] = offset
+        if name in _MIRROR:
+            offsets[JOINT_INDEX[_MIRROR[name]]] = offset * [-1.0, 1.0, 1.0]
+    offsets[0] = 0.0
+    offsets[0, 1] = -rest_positions(Skeleton(offsets))[[13, 16], 1].min()
+    skeleton = Skeleton(offsets)
+    return skeleton.scaled(default_skeleton(height).height / skeleton.height)
+
+
+def _to_height(lengths: np.ndarray, height: float) -> np.ndarray:
+    """Return ``lengths`` scaled so that their skeleton is as tall as the default at ``height``."""
+    target = default_skeleton(height).height
+    return lengths * (target / skeleton_from_bone_lengths(lengths).height)
+
+
+def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
+                         height: float = 1.75, fps: float = 20.0) -> Proportions:
+    """Return the subject's skeleton estimated from all frames of the labels.
+
+    Parameters
+    ----------
+    points_2d : ndarray, shape (F, 17, 2), pixels, x right, y down; NaN where missing
+    confidence : ndarray, shape (F, 17); labels below 1 (fills) are not measured
+    camera : Camera, focal length and principal point (its error cancels out: the
+        height fixes the scale)
+    height : float, body height, metres (floor to the top of the head)
+    fps : float, frames per second (for the time window of the depth)
+    """
+    projected = projected_bone_lengths(points_2d, confidence, camera)
+    defaults = default_skeleton(height).bone_lengths
+    half = max(1, int(round(SCALE_WINDOW_S * fps / 2)))
+    lengths, stats = defaults.copy(), []
+    for _ in range(ROUNDS):
+        scales = frame_scales(projected, lengths, camera.focal_px, half)
+        lengths, stats = _group_lengths(projected * scales[:, None], defaults)
+        lengths = _to_height(lengths, height)
+    torso, n_frontal = torso_offsets(points_2d, confidence, camera, scales)
+    skeleton = _skeleton(lengths, torso, height)
+    final = skeleton.bone_lengths
+    bones = []
+    for group, n, spread, source in stats:
+        first = BONE_GROUPS[group][0]
+        if first in torso:
+            source, n = f"measured (offset from {n_frontal} frames facing the camera)", n_frontal
+        bones.append(BoneEstimate(group, float(final[JOINT_INDEX[first]]),
+                                  float(defaults[JOINT_INDEX[first]]), int(n), float(spread),
+                                  source))
+    return Proportions(skeleton, tuple(bones), float(height), int(projected.shape[0]))
+
+
+def auto_init_with_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
+                               height: float = 1.75, fps: float = 20.0):
+    """Return (FirstFrame, Proportions): ``auto_init`` on the skeleton estimated from the track.
+
+    The FirstFrame's ``source`` says that the proportions came from the labels; the
+    Proportions hold the per-bone diagnostics (:meth:`Proportions.as_dict` for a report).
+    Arguments as for :func:`estimate_proportions`.
+    """
+    from dataclasses import replace
+
+    from .init import auto_init
+    sized = estimate_proportions(points_2d, confidence, camera, height, fps)
+    first = auto_init(points_2d, confidence, camera, height, skeleton=sized.skeleton)
+    return replace(first, source=f"{first.source}; {sized.summary()}"), sized

@@ -1,0 +1,133 @@
+"""Body proportions estimated from the whole 2D track (recon.mtp.proportions)."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from recon.kinematics import forward_kinematics
+from recon.mtp.proportions import (BONE_GROUPS, ProportionsError, estimate_proportions,
+                                   projected_bone_lengths)
+from recon.skeleton import JOINT_INDEX, Skeleton, default_skeleton, rest_positions
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mtp_synthetic import make_clip  # noqa: E402
+
+SCALES = {"l_ankle": 1.12, "r_ankle": 1.12, "l_wrist": 0.85, "r_wrist": 0.85,
+          "l_knee": 1.05, "r_knee": 1.05, "chest": 1.25, "neck": 0.6, "head": 0.55}
+
+
+def _subject() -> Skeleton:
+    """Return a skeleton whose proportions are not the default ones."""
+    offsets = default_skeleton(1.75).offsets.copy()
+    for name, factor in SCALES.items():
+        offsets[JOINT_INDEX[name]] *= factor
+    # Shoulders lower and narrower than the default, level with the chest joint's top.
+    offsets[JOINT_INDEX["l_shoulder"]] = [0.19, 0.05, 0.0]
+    offsets[JOINT_INDEX["r_shoulder"]] = [-0.19, 0.05, 0.0]
+    offsets[0] = [0.0, -rest_positions(Skeleton(offsets))[[13, 16], 1].min(), 0.0]
+    return Skeleton(offsets)
+
+
+def _observe(skeleton, seed=3, noise_px=1.0, depth_ramp=0.0, n_frames=160):
+    """Return (points, confidence, camera, height) of a swinging motion of ``skeleton``."""
+    clip = make_clip(n_frames, seed=seed, amplitude_deg=35.0, depth=4.0)
+    root = clip.root.copy()
+    root[:, 2] += np.linspace(0.0, depth_ramp, n_frames)
+    positions = forward_kinematics(skeleton, root, clip.rotations)
+    rng = np.random.default_rng(seed)
+    points = clip.camera.project(positions) + rng.normal(scale=noise_px, size=(n_frames, 17, 2))
+    height = skeleton.height / default_skeleton(1.0).height
+    return points, np.ones((n_frames, 17)), clip.camera, height
+
+
+def _group_errors_mm(estimated: Skeleton, truth: Skeleton) -> dict[str, float]:
+    out = {}
+    for group, joints in BONE_GROUPS.items():
+        cols = [JOINT_INDEX[j] for j in joints]
+        out[group] = 1000 * float(np.abs(estimated.bone_lengths[cols]
+                                         - truth.bone_lengths[cols]).mean())
+    return out
+
+
+@pytest.fixture(scope="module")
+def subject():
+    return _subject()
+
+
+def test_bone_lengths_come_out_near_the_subjects_and_far_better_than_the_default(subject):
+    points, conf, camera, height = _observe(subject)
+    est = estimate_proportions(points, conf, camera, height, fps=20.0)
+    errors = _group_errors_mm(est.skeleton, subject)
+    default_errors = _group_errors_mm(default_skeleton(height), subject)
+    # The shin is the worst (about 28 mm here): a leg swung forward is nearer the camera
+    # than the pelvis whose depth scales it, so it looks longer (weak perspective).
+    assert max(errors.values()) < 30.0, errors
+    assert np.mean(list(errors.values())) < 0.4 * np.mean(list(default_errors.values()))
+    assert all(b.source.startswith("measured") for b in est.bones)
+
+
+def test_torso_offsets_put_the_shoulders_where_the_labels_are(subject):
+    points, conf, camera, height = _observe(subject)
+    est = estimate_proportions(points, conf, camera, height, fps=20.0)
+    for name in ("l_shoulder", "r_shoulder"):
+        got, want = est.skeleton.offsets[JOINT_INDEX[name]], subject.offsets[JOINT_INDEX[name]]
+        assert np.abs(got[:2] - want[:2]).max() < 0.02, (name, got, want)
+
+
+def test_a_subject_walking_away_is_not_sized_by_its_nearest_frames(subject):
+    points, conf, camera, height = _observe(subject, depth_ramp=2.0)
+    errors = _group_errors_mm(estimate_proportions(points, conf, camera, height).skeleton,
+                              subject)
+    assert max(errors.values()) < 30.0, errors
+
+
+def test_the_height_fixes_the_scale_and_left_equals_right(subject):
+    points, conf, camera, height = _observe(subject, n_frames=80)
+    small = estimate_proportions(points, conf, camera, height).skeleton
+    tall = estimate_proportions(points, conf, camera, 1.1 * height).skeleton
+    np.testing.assert_allclose(tall.bone_lengths, 1.1 * small.bone_lengths, rtol=1e-6)
+    assert small.height == pytest.approx(default_skeleton(height).height)
+    lengths = small.bone_length_dict()
+    for joint in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle"):
+        assert lengths[f"l_{joint}"] == pytest.approx(lengths[f"r_{joint}"])
+
+
+def test_the_focal_length_error_cancels_out(subject):
+    points, conf, camera, height = _observe(subject, n_frames=80)
+    from dataclasses import replace
+    wrong = replace(camera, focal_px=camera.focal_px * 1.2)
+    a = estimate_proportions(points, conf, camera, height).skeleton.bone_lengths
+    b = estimate_proportions(points, conf, wrong, height).skeleton.bone_lengths
+    np.testing.assert_allclose(a, b, atol=0.005)
+
+
+def test_fills_are_not_measured_and_an_unseen_bone_keeps_its_default(subject):
+    points, conf, camera, height = _observe(subject, n_frames=80)
+    conf[:, [JOINT_INDEX["l_wrist"], JOINT_INDEX["r_wrist"]]] = 0.5
+    assert np.isnan(projected_bone_lengths(points, conf, camera)[:, JOINT_INDEX["l_wrist"]]).all()
+    est = estimate_proportions(points, conf, camera, height)
+    forearm = {b.group: b for b in est.bones}["forearm"]
+    assert forearm.source.startswith("default") and forearm.frames == 0
+    ratio = np.ones(17)
+    ratio[1:] = est.skeleton.bone_lengths[1:] / default_skeleton(height).bone_lengths[1:]
+    # The default proportion, at the estimate's overall scale (the upper arm's neighbour).
+    assert ratio[JOINT_INDEX["l_wrist"]] == pytest.approx(ratio[JOINT_INDEX["waist"]], rel=0.3)
+    assert est.as_dict()["bones"]["forearm"]["source"].startswith("default")
+
+
+def test_outliers_in_a_few_frames_do_not_lengthen_the_bones(subject):
+    points, conf, camera, height = _observe(subject)
+    clean = estimate_proportions(points, conf, camera, height).skeleton.bone_lengths
+    rng = np.random.default_rng(5)
+    bad = rng.choice(points.shape[0], size=4, replace=False)
+    points[bad, JOINT_INDEX["l_ankle"]] += 60.0
+    spoiled = estimate_proportions(points, conf, camera, height).skeleton.bone_lengths
+    assert abs(spoiled[JOINT_INDEX["l_ankle"]] - clean[JOINT_INDEX["l_ankle"]]) < 0.015
+
+
+def test_wrong_shapes_are_rejected_with_the_shapes():
+    with pytest.raises(ProportionsError, match=r"\(F, 17, 2\)"):
+        estimate_proportions(np.zeros((5, 16, 2)), np.ones((5, 16)),
+                             make_clip(2).camera)
