@@ -18,6 +18,7 @@ A term whose labels are missing is dropped (weight 0 for that point).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -48,9 +49,11 @@ class FrameData:
     root: np.ndarray
     targets: np.ndarray | None
 
-    def __post_init__(self) -> None:
-        # Missing labels as 0: their terms have weight 0, and 0 keeps the sums finite.
-        object.__setattr__(self, "filled", np.nan_to_num(np.asarray(self.labels, float)))
+    @cached_property
+    def filled(self) -> np.ndarray:
+        """The labels (17, 2) with missing ones as 0: their terms have weight 0, and 0 keeps
+        the sums finite. Made on first use (the compiled engine never asks)."""
+        return np.nan_to_num(np.asarray(self.labels, float))
 
     @property
     def px_per_m(self) -> float:
