@@ -48,3 +48,21 @@ def test_reconstruct_without_first_frame_is_a_clear_error(tmp_path, monkeypatch,
     code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh")])
     assert code == 2
     assert "--first-frame" in capsys.readouterr().err
+
+
+def test_auto_init_report_says_which_proportions_were_used(tmp_path, monkeypatch):
+    clip = _scene(tmp_path)
+    monkeypatch.setattr(command, "bvh_writer", lambda: lambda *a, **k: None)
+    code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
+                     "--auto-init", "--height", "1.75", "--focal-px", str(clip.camera.focal_px),
+                     "--report", str(tmp_path / "r.json"), "--mode", "mtp"])
+    assert code == 0
+    first = json.loads((tmp_path / "r.json").read_text())["first_frame"]
+    assert "proportions" in first["source"]
+    used = first["proportions"]
+    assert used["height_m"] == 1.75 and set(used["bone_lengths"]) == set(clip.skeleton.bone_length_dict())
+    assert {b["source"].split(" ")[0] for b in used["bones"].values()} <= {"measured", "default:"}
+    # The clip's subject has the default proportions at 1.75 m; 12 frames measure them
+    # to a few centimetres (the shin worst: the legs swing towards the camera).
+    truth = clip.skeleton.bone_length_dict()
+    assert max(abs(used["bone_lengths"][k] - truth[k]) for k in truth) < 0.05
