@@ -118,7 +118,7 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
     scratch_label, scratch_stamp, owner : ndarray (H, W) uint8, int32, int32: label of
         each pixel tested, the call that tested it, the call that put it in a component
     stamp : int, this call's number (> every earlier call's)
-    queue : ndarray (H * W,) int64, room for the pixels of one component
+    queue : ndarray (H * W, 2) int32, room for the pixels (y, x) of one component
     out_label : ndarray (N,) int64, label index of each blob found, -1 where it holds
         several labels (the caller measures those)
     out_stats : ndarray (N, 3) float64, x, y (saturation-weighted centroid, pixels) and area
@@ -132,15 +132,12 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
         x0, y0, x1, y1 = rects[r, 0], rects[r, 1], rects[r, 2], rects[r, 3]
         for y in range(y0 + (-y0) % SEED_STEP, y1, SEED_STEP):
             for x in range(x0 + (-x0) % SEED_STEP, x1, SEED_STEP):
-                if owner[y, x] == stamp:
+                # Most seeds are background: test them first, and remember only the label
+                # pixels (the few that follow read the scratch arrays).
+                label = _label_of(frame, y, x, lut, bounds, s_table, h_table)
+                if label == 0 or owner[y, x] == stamp:
                     continue
-                # The label tests are written out where they are used: numba does not
-                # inline a helper taking these arrays, and the call costs ~30x the test.
-                if scratch_stamp[y, x] != stamp:
-                    scratch_label[y, x] = _label_of(frame, y, x, lut, bounds, s_table, h_table)
-                    scratch_stamp[y, x] = stamp
-                if not scratch_label[y, x]:
-                    continue
+                scratch_label[y, x], scratch_stamp[y, x] = label, stamp
                 n = _grow(frame, y, x, lut, bounds, s_table, h_table, scratch_label,
                           scratch_stamp, owner, stamp, queue)
                 count, used, full = _measure_component(
@@ -154,13 +151,17 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
 @njit(cache=True, nogil=True)
 def _grow(frame, y, x, lut, bounds, s_table, h_table, scratch_label, scratch_stamp, owner,
           stamp, queue):
-    """Put the 8-connected label pixels joined to (y, x) in ``queue`` (y * W + x); return how many."""
+    """Put the 8-connected label pixels joined to (y, x) in ``queue`` (y, x); return how many.
+
+    The label tests are written out here and in :func:`find_blobs`: numba does not inline
+    a helper taking these arrays, and such a call per pixel costs ~30x the test.
+    """
     height, width = frame.shape[0], frame.shape[1]
-    queue[0] = y * width + x
+    queue[0, 0], queue[0, 1] = y, x
     owner[y, x] = stamp
     head, n = 0, 1
     while head < n:
-        py, px = divmod(queue[head], width)
+        py, px = np.int64(queue[head, 0]), np.int64(queue[head, 1])
         head += 1
         for d in range(8):
             ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
@@ -171,7 +172,7 @@ def _grow(frame, y, x, lut, bounds, s_table, h_table, scratch_label, scratch_sta
                 scratch_stamp[ny, nx] = stamp
             if scratch_label[ny, nx]:
                 owner[ny, nx] = stamp
-                queue[n] = ny * width + nx
+                queue[n, 0], queue[n, 1] = ny, nx
                 n += 1
     return n
 
@@ -187,7 +188,7 @@ def _measure_component(frame, queue, n, scratch_label, s_table, rim_floor, min_a
     height, width = frame.shape[0], frame.shape[1]
     bx0, by0, bx1, by1 = width, height, -1, -1
     for i in range(n):
-        py, px = divmod(queue[i], width)
+        py, px = np.int64(queue[i, 0]), np.int64(queue[i, 1])
         bx0, bx1, by0, by1 = min(bx0, px), max(bx1, px), min(by0, py), max(by1, py)
     if (bx1 - bx0 + 1) < 3 or (by1 - by0 + 1) < 3:
         return count, used, False  # nothing this thin survives the opening
@@ -197,11 +198,10 @@ def _measure_component(frame, queue, n, scratch_label, s_table, rim_floor, min_a
     lw, lh = bx1 - bx0 + 5, by1 - by0 + 5
     inside = np.zeros((lh, lw), np.uint8)
     for i in range(n):
-        py, px = divmod(queue[i], width)
-        inside[py - oy, px - ox] = 1
+        inside[queue[i, 0] - oy, queue[i, 1] - ox] = 1
     opened = _opening(inside, ox, oy, width, height)
     piece = np.zeros((lh, lw), np.int32)
-    local_queue = np.empty(lh * lw, np.int64)
+    local_queue = np.empty((lh * lw, 2), np.int64)
     pieces = 0
     for ly in range(lh):
         for lx in range(lw):
@@ -223,27 +223,29 @@ def _measure_component(frame, queue, n, scratch_label, s_table, rim_floor, min_a
 
 @njit(cache=True, nogil=True)
 def _opening(inside, ox, oy, width, height):
-    """Return the 3x3 opening of ``inside`` (pixels beyond the image count as set for the
-    erosion, as OpenCV's default border does)."""
+    """Return the 3x3 opening of ``inside`` (local pixels; (ox, oy) is its corner in the
+    frame). Pixels beyond the image count as set for the erosion, as OpenCV's default
+    border does; the opening keeps only pixels in the image. Both steps are separable.
+    """
     lh, lw = inside.shape
+    in_image = np.zeros((lh, lw), np.uint8)
+    in_image[max(-oy, 0):min(height - oy, lh), max(-ox, 0):min(width - ox, lw)] = 1
+    solid = inside | (1 - in_image)
+    rows = np.zeros((lh, lw), np.uint8)
+    for ly in range(lh):
+        for lx in range(1, lw - 1):
+            rows[ly, lx] = solid[ly, lx - 1] & solid[ly, lx] & solid[ly, lx + 1]
+    core = np.zeros((lh, lw), np.uint8)
+    for ly in range(1, lh - 1):
+        for lx in range(lw):
+            core[ly, lx] = rows[ly - 1, lx] & rows[ly, lx] & rows[ly + 1, lx] & inside[ly, lx]
+    for ly in range(lh):
+        for lx in range(1, lw - 1):
+            rows[ly, lx] = core[ly, lx - 1] | core[ly, lx] | core[ly, lx + 1]
     opened = np.zeros((lh, lw), np.uint8)
     for ly in range(1, lh - 1):
-        for lx in range(1, lw - 1):
-            if not inside[ly, lx]:
-                continue
-            core = True
-            for dy in range(-1, 2):
-                for dx in range(-1, 2):
-                    fy, fx = ly + dy + oy, lx + dx + ox
-                    within = 0 <= fy < height and 0 <= fx < width
-                    if within and not inside[ly + dy, lx + dx]:
-                        core = False
-            if core:
-                for dy in range(-1, 2):
-                    for dx in range(-1, 2):
-                        fy, fx = ly + dy + oy, lx + dx + ox
-                        if 0 <= fy < height and 0 <= fx < width:
-                            opened[ly + dy, lx + dx] = 1
+        for lx in range(lw):
+            opened[ly, lx] = (rows[ly - 1, lx] | rows[ly, lx] | rows[ly + 1, lx]) & in_image[ly, lx]
     return opened
 
 
@@ -251,17 +253,17 @@ def _opening(inside, ox, oy, width, height):
 def _piece(opened, piece, number, ly, lx, local_queue):
     """Mark the 8-connected piece of ``opened`` holding (ly, lx) with ``number``; return its size."""
     lh, lw = opened.shape
-    local_queue[0] = ly * lw + lx
+    local_queue[0, 0], local_queue[0, 1] = ly, lx
     piece[ly, lx] = number
     head, n = 0, 1
     while head < n:
-        py, px = divmod(local_queue[head], lw)
+        py, px = local_queue[head, 0], local_queue[head, 1]
         head += 1
         for d in range(8):
             ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
             if 0 <= ny < lh and 0 <= nx < lw and opened[ny, nx] and not piece[ny, nx]:
                 piece[ny, nx] = number
-                local_queue[n] = ny * lw + nx
+                local_queue[n, 0], local_queue[n, 1] = ny, nx
                 n += 1
     return n
 
@@ -280,7 +282,7 @@ def _measure_piece(frame, piece, number, local_queue, m, ox, oy, scratch_label, 
     px0, py0, px1, py1 = lw, lh, -1, -1
     label = -2
     for i in range(m):
-        py, px = divmod(local_queue[i], lw)
+        py, px = local_queue[i, 0], local_queue[i, 1]
         px0, px1, py0, py1 = min(px0, px), max(px1, px), min(py0, py), max(py1, py)
         value = np.int64(scratch_label[py + oy, px + ox]) - 1
         label = value if label == -2 or label == value else -1

@@ -218,7 +218,7 @@ class LabelDetector:
             self._label_scratch = np.zeros(shape, np.uint8)
             self._stamp_scratch = np.zeros(shape, np.int32)
             self._owner = np.zeros(shape, np.int32)
-            self._queue = np.empty(shape[0] * shape[1], np.int64)
+            self._queue = np.empty((shape[0] * shape[1], 2), np.int32)
             self._scratch_shape = shape
             self._stamp = 0
 

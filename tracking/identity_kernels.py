@@ -84,3 +84,84 @@ def unambiguous_choice(costs, gates, rows, free):
             taken[best] = True
         chosen[i] = best
     return chosen, unique
+
+
+@njit(cache=True, nogil=True)
+def choose_blobs(costs, gates, missing):
+    """Return (joints, blobs, free, ok): each joint's cheapest blob within its gate, in two
+    rounds (joints seen in the last frame first, then the missing ones from the blobs left).
+
+    ``ok`` is False where two joints of a round want the same blob: then the caller solves
+    that frame with ``linear_sum_assignment``. ``free`` (N,) bool marks the blobs left.
+    """
+    n_joints, n_blobs = costs.shape
+    free = np.ones(n_blobs, np.bool_)
+    joints = np.empty(n_joints, np.int64)
+    blobs = np.empty(n_joints, np.int64)
+    count = 0
+    for seen_round in (True, False):
+        start = count
+        for j in range(n_joints):
+            if (missing[j] == 0) != seen_round:
+                continue
+            best, best_cost = -1, np.inf
+            for n in range(n_blobs):
+                if free[n] and costs[j, n] <= gates[j] and costs[j, n] < best_cost:
+                    best, best_cost = n, costs[j, n]
+            if best < 0:
+                continue
+            for i in range(start, count):
+                if blobs[i] == best:
+                    return joints[:0], blobs[:0], free, False
+            joints[count], blobs[count] = j, best
+            count += 1
+        for i in range(start, count):
+            free[blobs[i]] = False
+    return joints[:count], blobs[:count], free, True
+
+
+@njit(cache=True, nogil=True)
+def needs_closer_look(joints, blobs, free, centroids, areas, labels, usual_area,
+                      partial_share, n_labels):
+    """Return (len(joints),) bool: the joint's blob is much smaller than its usual area (a
+    partly hidden label), or a spare blob of a colour just taken lies within two of the
+    joint's radii (a fragment of it)."""
+    taken = np.zeros(n_labels, np.bool_)
+    for i in range(len(blobs)):
+        taken[labels[blobs[i]]] = True
+    closer = np.zeros(len(joints), np.bool_)
+    for i in range(len(joints)):
+        j, b = joints[i], blobs[i]
+        closer[i] = areas[b] < partial_share * usual_area[j]
+        reach = 2 * np.sqrt(max(usual_area[j], 1.0) / np.pi)
+        for n in range(len(areas)):
+            if free[n] and taken[labels[n]] and not closer[i]:
+                dx, dy = centroids[b, 0] - centroids[n, 0], centroids[b, 1] - centroids[n, 1]
+                closer[i] = np.sqrt(dx * dx + dy * dy) < reach
+    return closer
+
+
+@njit(cache=True, nogil=True)
+def flag_merges(joint_label, predicted, points, areas, flags, merged_points, missing,
+                usual_area, merged_flag):
+    """Flag, in place, joints whose blob swallowed that of another joint of its colour.
+
+    A joint lost this frame (and seen at most two frames ago) whose prediction lies within
+    2.5 radii (+3 px) of a same-coloured joint whose blob is 1.3 times its usual size has
+    merged with it: both get the merged centroid and ``merged_flag``, and no position.
+    """
+    n = len(joint_label)
+    for j in range(n):
+        if np.isfinite(points[j, 0]) or missing[j] > 2:
+            continue
+        for k in range(n):
+            if k == j or joint_label[k] != joint_label[j] or not np.isfinite(points[k, 0]):
+                continue
+            radius = np.sqrt(max(usual_area[k], 1.0) / np.pi)
+            dx, dy = predicted[j, 0] - points[k, 0], predicted[j, 1] - points[k, 1]
+            if np.sqrt(dx * dx + dy * dy) < 2.5 * radius + 3 and areas[k] > 1.3 * usual_area[k]:
+                for i in (j, k):
+                    merged_points[i, 0], merged_points[i, 1] = points[k, 0], points[k, 1]
+                    flags[i] = merged_flag
+                for i in (j, k):
+                    points[i, 0] = points[i, 1] = np.nan

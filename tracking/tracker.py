@@ -26,7 +26,8 @@ from .detect import Blobs, LabelDetector, fit_disc_centre
 from .flags import TrackFlag
 from .gaps import fill_gaps, reject_spikes
 from .identity import BONE_WEIGHT, assign, bones, directed_bones, initial_assignment
-from .identity_kernels import cost_matrix, unambiguous_choice
+from .identity_kernels import (choose_blobs, cost_matrix, flag_merges, needs_closer_look,
+                               unambiguous_choice)
 from .motion_state import JointMotion
 from .markers import MarkerSet, load_markers
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
@@ -147,13 +148,16 @@ class FrameTracker:
         if not motion.started:
             return self._first(frame, index)
         predicted = motion.predict()
-        found = self._assign(self._window_blobs(frame, predicted), predicted)
+        half, gates = motion.windows_and_gates()
+        reach = motion.bone_reach()
+        found = self._assign(self._window_blobs(frame, predicted, half), predicted, gates, reach)
         lost = ~np.isfinite(found.points[:, 0])
         if np.any(lost & (motion.missing % FALLBACK_EVERY == FALLBACK_AFTER - 1)):
-            again = self._assign(self.detector.detect_all(frame), predicted)
+            again = self._assign(self.detector.detect_all(frame), predicted, gates, reach)
             again.flags[lost & np.isfinite(again.points[:, 0])] |= np.uint8(TrackFlag.REACQUIRED)
             found = again
-        self._flag_merges(predicted, found)
+        flag_merges(self.joint_label, predicted, found.points, found.areas, found.flags,
+                    found.merged_points, motion.missing, motion.area, np.uint8(TrackFlag.MERGED))
         motion.update(found.points, found.flags, found.areas)
         return found
 
@@ -186,15 +190,22 @@ class FrameTracker:
                 "recalibrate the colours with `monocap calibrate`")
 
     # -- search and assignment ---------------------------------------------------------
-    def _window_blobs(self, frame: np.ndarray, predicted: np.ndarray) -> Blobs:
-        """Return the blobs that reach into a window around any predicted joint."""
-        half = self.motion.half_windows()[:, None]
-        rects = np.concatenate([predicted - half, predicted + half + 1], axis=1)
+    def _window_blobs(self, frame: np.ndarray, predicted: np.ndarray,
+                      half: np.ndarray) -> Blobs:
+        """Return the blobs that reach into a window of half-size ``half`` (J,) px round
+        any predicted joint."""
+        rects = np.concatenate([predicted - half[:, None], predicted + half[:, None] + 1], axis=1)
         rects = rects[np.isfinite(rects).all(axis=1)]
         return self.detector.detect_all(frame, np.floor(rects))
 
-    def _assign(self, blobs: Blobs, predicted: np.ndarray) -> FrameDetections:
-        """Return the detections: every label's blobs given one-to-one to its joints."""
+    def _assign(self, blobs: Blobs, predicted: np.ndarray, gates: np.ndarray,
+                reach: np.ndarray) -> FrameDetections:
+        """Return the detections: every label's blobs given one-to-one to its joints.
+
+        ``gates`` (J,) are the largest costs each joint may take a blob at, ``reach``
+        (J, J) how far a joint may lie from each neighbour (see
+        :class:`~tracking.motion_state.JointMotion`).
+        """
         n = len(predicted)
         found = FrameDetections(np.full((n, 2), np.nan), np.zeros(n, np.uint8), np.zeros(n),
                                 np.full((n, 2), np.nan))
@@ -204,10 +215,12 @@ class FrameTracker:
         # A fragment of a label (cut by something in front of it) is a worse match than
         # the label itself: a blob far smaller than the joint's usual size costs more.
         costs = cost_matrix(blobs.centroids, blobs.areas, blobs.labels, self.joint_label,
-                            predicted, motion.bone_length, self.pairs, motion.bone_reach(),
+                            predicted, motion.bone_length, self.pairs, reach,
                             motion.missing == 0, np.maximum(motion.area, 1.0), BONE_WEIGHT,
                             AREA_COST_PX)
-        joints, cols, free = self._choose(costs, motion.gates())
+        joints, cols, free, ok = choose_blobs(costs, gates, motion.missing)
+        if not ok:
+            joints, cols, free = self._choose_with_hungarian(costs, gates)
         if not joints.size:
             return found
         found.points[joints] = blobs.centroids[cols]
@@ -215,27 +228,22 @@ class FrameTracker:
         found.flags[joints] = TrackFlag.DETECTED
         # Most labels show whole, alone: only partial ones, or ones with a same-coloured
         # fragment left over nearby, need a closer look.
-        labels = blobs.labels
-        partial = blobs.areas[cols] < PARTIAL_SHARE * motion.area[joints]
-        taken_label = np.zeros(len(self.markers.labels), bool)
-        taken_label[labels[cols]] = True
-        spare = free & taken_label[labels]
-        if spare.any():
-            gaps = np.linalg.norm(blobs.centroids[cols, None] - blobs.centroids[None, spare],
-                                  axis=2)
-            partial |= (gaps < 2 * motion.radius[joints][:, None]).any(axis=1)
-        for j, col in zip(joints[partial], cols[partial]):
-            self._place(j, col, blobs, labels, free, predicted, found)
+        closer = needs_closer_look(joints, cols, free, blobs.centroids, blobs.areas,
+                                   blobs.labels, motion.area, PARTIAL_SHARE,
+                                   len(self.markers.labels))
+        for j, col in zip(joints[closer], cols[closer]):
+            self._place(j, col, blobs, blobs.labels, free, predicted, found)
         return found
 
-    def _choose(self, costs: np.ndarray, gates: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return the joints given a blob, their blobs (columns) and which blobs are left.
+    def _choose_with_hungarian(self, costs: np.ndarray, gates: np.ndarray
+                               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the joints given a blob, their blobs (columns) and which blobs are left,
+        where some joints want the same blob.
 
         Joints seen in the last frame choose first; joints that were missing, with their
         wider gates, then take from the blobs left, so they never steal a tracked blob.
-        Where no two joints want the same blob, each takes its cheapest; otherwise
-        ``linear_sum_assignment`` decides (:func:`tracking.identity.assign`).
+        A round where no two joints want the same blob gives each its cheapest;
+        otherwise ``linear_sum_assignment`` decides (:func:`tracking.identity.assign`).
         """
         missing = self.motion.missing
         free = np.ones(costs.shape[1], bool)
@@ -282,23 +290,6 @@ class FrameTracker:
         outline = np.concatenate([blobs.outline(k) for k in parts])
         found.points[j] = fit_disc_centre(outline, radius - 0.5, predicted[j])
         found.flags[j] |= np.uint8(TrackFlag.PARTIAL)
-
-    def _flag_merges(self, predicted: np.ndarray, found: FrameDetections) -> None:
-        """Flag joints whose blob swallowed that of another joint of the same colour."""
-        motion = self.motion
-        for ids in self.label_joints:
-            for j in ids:
-                if np.isfinite(found.points[j, 0]) or motion.missing[j] > 2:
-                    continue
-                for k in ids:
-                    if k == j or not np.isfinite(found.points[k, 0]):
-                        continue
-                    near = (np.linalg.norm(predicted[j] - found.points[k])
-                            < 2.5 * motion.radius[k] + 3)
-                    if near and found.areas[k] > 1.3 * motion.area[k]:
-                        found.merged_points[[j, k]] = found.points[k]
-                        found.flags[[j, k]] = TrackFlag.MERGED
-                        found.points[[j, k]] = np.nan
 
 
 def iter_track(video_path: str | os.PathLike, markers: MarkerSet | None = None,
