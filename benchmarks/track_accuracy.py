@@ -7,6 +7,7 @@ Usage::
     python benchmarks/track_accuracy.py VIDEO.mp4 ...   # videos with TRUTH beside them
     python benchmarks/track_accuracy.py --breakdown     # and where the occluded labels went
     python benchmarks/track_accuracy.py --fills proposed  # gaps filled by tracking.fills
+    python benchmarks/track_accuracy.py --max-gap 30    # the tracker's --max-gap
 
 Each video ``NAME.mp4`` needs ``NAME_truth.json`` beside it (``monocap render
 --truth-out``), which holds every joint's position and whether its label was visible.
@@ -92,11 +93,12 @@ def canonical(result: tracker.TrackResult) -> tuple[np.ndarray, np.ndarray, np.n
     return result.points[:, order], result.confidence[:, order], result.flags[:, order]
 
 
-def evaluate(video: Path, fills: str = "shipped") -> tuple[dict, tracker.TrackResult]:
+def evaluate(video: Path, fills: str = "shipped", max_gap: int = 10
+             ) -> tuple[dict, tracker.TrackResult]:
     """Return the accuracy figures of tracking ``video`` against its truth, and the tracks."""
     true_points, visible = truth_of(video)
     start = time.perf_counter()
-    result = tracked(video, fills)
+    result = tracked(video, fills, max_gap)
     seconds = time.perf_counter() - start
     points, confidence, _ = canonical(result)
     accuracy = track_accuracy(points, confidence, true_points, visible)
@@ -212,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="also render other motions to /tmp/monocap_track_accuracy and track them")
     parser.add_argument("--fills", choices=("shipped", "proposed"), default="shipped",
                         help="fill gaps as finish_tracks does now, or by tracking.fills")
+    parser.add_argument("--max-gap", type=int, default=10,
+                        help="the tracker's --max-gap (longest gap filled; default 10)")
     parser.add_argument("--breakdown", action="store_true",
                         help="print where the occluded label-frames lie and how they ended")
     args = parser.parse_args(argv)
@@ -223,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, total = [], Counter()
     for video in videos:
         try:
-            figures, result = evaluate(video, args.fills)
+            figures, result = evaluate(video, args.fills, args.max_gap)
         except (ValueError, OSError) as exc:
             print(f"{video.name}: not tracked: {exc}", file=sys.stderr)
             continue

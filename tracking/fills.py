@@ -1,14 +1,15 @@
 """Filling hidden labels with what the rest of the body shows, at confidences that hold.
 
 :func:`fill_tracks` takes the arguments of :func:`tracking.gaps.fill_gaps` and returns the
-same two arrays, but fills longer gaps where something tracked carries the joint, and
-gives each filled frame the confidence measured for fills like it:
+same two arrays (gaps of up to ``max_gap`` frames filled), but fills gaps longer than a
+spline can bridge only where something tracked carries the joint, and gives each filled
+frame the confidence measured for fills like it:
 
-- **Short gaps** (up to ``max_gap`` frames) are filled as :func:`~tracking.gaps.fill_gaps`
-  fills them: a torso joint moves with the rest of the torso (rigid-body fill), a limb
-  joint with its parent or grandparent tracked through the gap, any other joint follows
-  the spline of its own track.
-- **Longer gaps** (up to ``long_gap`` frames) are filled only where something tracked
+- **Short gaps** (up to ``spline_gap`` frames) are filled as
+  :func:`~tracking.gaps.fill_gaps` fills them: a torso joint moves with the rest of the
+  torso (rigid-body fill), a limb joint with its parent or grandparent tracked through
+  the gap, any other joint follows the spline of its own track.
+- **Longer gaps** (up to ``max_gap`` frames) are filled only where something tracked
   carries the joint: the torso, or the parent, whose offset to the joint is interpolated
   linearly between the gap ends (a cubic through a few frames each side swings wide over
   twenty frames; a line does not).
@@ -37,8 +38,9 @@ import numpy as np
 
 from .gaps import _carriers, _curve_through, rigid_blend, rigid_donors
 
-LONG_GAP = 30
-"""The longest gap (frames) filled by a tracked carrier."""
+SPLINE_GAP = 10
+"""The longest gap (frames) a spline may bridge (../shared/TRACKING.md: 10 frames to about
+2 px, 20 frames to 16 px); longer gaps are filled only by a tracked carrier."""
 
 MIN_CONFIDENCE = 0.25
 """A fill whose measured chance of lying within 3 px is lower than this is left out."""
@@ -92,18 +94,19 @@ def fill_confidence(method: str, drift_px: np.ndarray) -> np.ndarray:
 
 def fill_tracks(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
                 parents: np.ndarray | None = None, rigid: np.ndarray | None = None, *,
-                long_gap: int = LONG_GAP) -> tuple[np.ndarray, np.ndarray]:
+                spline_gap: int = SPLINE_GAP) -> tuple[np.ndarray, np.ndarray]:
     """Return positions filled over gaps and their confidence (see the module docstring).
 
     Parameters
     ----------
     points : ndarray, shape (F, J, 2), pixels; NaN or anything where not ``valid``
     valid : ndarray, shape (F, J), bool: the positions to trust
-    max_gap : the longest gap (frames) filled by every method
+    max_gap : the longest gap (frames) that is filled; gaps at the clip's start or end
+        stay empty
     parents : ndarray, shape (J,), int: each joint's parent (-1: none); None: no parents
     rigid : ndarray, shape (J,), bool: the joints that move together (None: none)
-    long_gap : the longest gap (frames) filled by a tracked carrier (at most ``max_gap``:
-        no longer gap is filled)
+    spline_gap : the longest gap (frames) filled by every method; longer ones only by a
+        tracked carrier
 
     Returns
     -------
@@ -113,7 +116,7 @@ def fill_tracks(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
     """
     filled = np.where(valid[..., None], points, np.nan)
     confidence = valid.astype(float)
-    for fill in iter_fills(points, valid, max_gap, parents, rigid, long_gap=long_gap):
+    for fill in iter_fills(points, valid, max_gap, parents, rigid, spline_gap=spline_gap):
         score = fill.confidence
         keep = score >= MIN_CONFIDENCE
         filled[fill.frames[keep], fill.joint] = fill.positions[keep]
@@ -123,7 +126,7 @@ def fill_tracks(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
 
 def iter_fills(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
                parents: np.ndarray | None = None, rigid: np.ndarray | None = None, *,
-               long_gap: int = LONG_GAP) -> Iterator[GapFill]:
+               spline_gap: int = SPLINE_GAP) -> Iterator[GapFill]:
     """Yield a :class:`GapFill` for every gap :func:`fill_tracks` fills (before its
     confidence floor); the arguments are those of :func:`fill_tracks`."""
     body = _Body(points, valid, parents, rigid)
@@ -131,10 +134,10 @@ def iter_fills(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
         frames = np.flatnonzero(valid[:, j])
         for before, after in zip(frames[:-1], frames[1:]):
             gap = after - before - 1
-            if gap == 0 or gap > max(max_gap, long_gap):
+            if gap == 0 or gap > max_gap:
                 continue
             span = np.arange(before + 1, after)
-            fill = (body.short(j, before, after, span) if gap <= max_gap
+            fill = (body.short(j, before, after, span) if gap <= spline_gap
                     else body.long(j, before, after, span))
             if fill is not None:
                 positions, method, track = fill

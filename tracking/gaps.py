@@ -11,7 +11,9 @@ with what is still tracked where it can be: a torso joint with the rest of the t
 rigid-body fill), a limb joint with its parent or grandparent (the spline then runs
 through its offset from them); only a joint with nothing tracked beside it gets the
 spline of its own track. ``benchmarks/track_fill_confidence.py`` checks that the
-confidence given matches the share of fills within 3 px.
+confidence given matches the share of fills within 3 px. :func:`tracking.fills.fill_tracks`
+fills the same short gaps the same way, longer ones only with a tracked carrier, at
+confidences measured per method and drift.
 """
 
 from __future__ import annotations

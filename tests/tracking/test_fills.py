@@ -46,14 +46,13 @@ def test_a_long_gap_is_carried_by_the_tracked_parent_and_left_empty_without_one(
     points = arm()
     valid = np.ones((80, 2), bool)
     valid[20:45, 1] = False
-    filled, confidence = fill_tracks(points, valid, 10, PARENTS)
+    filled, confidence = fill_tracks(points, valid, 30, PARENTS)
     kept = confidence[20:45, 1] > 0
     assert kept[:3].all() and kept[-3:].all()
     error = np.linalg.norm(filled[20:45, 1] - points[20:45, 1], axis=1)
     assert error[kept].max() < 3
-    assert np.isnan(fill_gaps(points, valid, 10, PARENTS)[0][20:45, 1]).all()
     valid[30, 0] = False  # a parent lost inside the gap cannot carry its child
-    filled, confidence = fill_tracks(points, valid, 10, PARENTS)
+    filled, confidence = fill_tracks(points, valid, 30, PARENTS)
     assert (confidence[20:45, 1] == 0).all() and np.isnan(filled[20:45, 1]).all()
 
 
@@ -61,7 +60,7 @@ def test_gaps_at_the_clip_ends_stay_empty():
     points = arm()
     valid = np.ones((80, 2), bool)
     valid[60:, 1] = valid[:5, 1] = False
-    filled, confidence = fill_tracks(points, valid, 10, PARENTS)
+    filled, confidence = fill_tracks(points, valid, 30, PARENTS)
     assert (confidence[60:, 1] == 0).all() and (confidence[:5, 1] == 0).all()
     assert np.isnan(filled[60:, 1]).all()
 
@@ -70,12 +69,12 @@ def test_a_torso_joint_hidden_long_moves_with_the_rest_of_the_torso():
     points = rigid_body()
     valid = np.ones((80, 4), bool)
     valid[20:40, 3] = False
-    filled, confidence = fill_tracks(points, valid, 10, rigid=np.ones(4, bool))
+    filled, confidence = fill_tracks(points, valid, 30, rigid=np.ones(4, bool))
     kept = confidence[20:40, 3] > 0
     assert kept.any()
     error = np.linalg.norm(filled[20:40, 3] - points[20:40, 3], axis=1)
     assert error[kept].max() < 1
-    assert np.isnan(fill_tracks(points, valid, 10)[0][20:40, 3]).all()
+    assert np.isnan(fill_tracks(points, valid, 30)[0][20:40, 3]).all()
 
 
 @pytest.mark.parametrize("method", sorted(FILL_CONFIDENCE))
@@ -95,7 +94,7 @@ def offset_walker(speed_px, n_frames=80):
 def test_a_fill_gets_the_confidence_of_its_method_and_drift_and_low_ones_are_dropped():
     valid = np.ones((80, 2), bool)
     valid[20:45, 1] = False  # 25 frames: carried by the parent over a long gap
-    filled, confidence = fill_tracks(offset_walker(0.5), valid, 10, PARENTS)
+    filled, confidence = fill_tracks(offset_walker(0.5), valid, 30, PARENTS)
     distance = np.minimum(np.arange(20, 45) - 19, 45 - np.arange(20, 45))
     expected = fill_confidence("carried_long", 0.5 * distance)
     expected[expected < MIN_CONFIDENCE] = 0
@@ -117,15 +116,27 @@ def test_a_faster_carried_track_gets_lower_confidence():
 def test_every_fill_is_reported_with_its_frames_method_and_drift():
     valid = np.ones((80, 2), bool)
     valid[30:36, 1] = valid[50:70, 1] = False
-    fills = list(iter_fills(offset_walker(1.0), valid, 10, PARENTS))
+    fills = list(iter_fills(offset_walker(1.0), valid, 30, PARENTS))
     assert [(f.joint, f.frames[0], f.frames[-1], f.method) for f in fills] == [
         (1, 30, 35, "carried"), (1, 50, 69, "carried_long")]
     assert np.allclose(fills[0].drift_px, [1, 2, 3, 3, 2, 1])
 
 
-def test_long_gap_at_most_max_gap_fills_nothing_longer():
+def test_no_gap_longer_than_max_gap_is_filled():
     points = arm()
     valid = np.ones((80, 2), bool)
-    valid[20:45, 1] = False
-    _, confidence = fill_tracks(points, valid, 10, PARENTS, long_gap=10)
-    assert (confidence[20:45, 1] == 0).all()
+    valid[20:45, 1] = valid[60:63, 1] = False
+    _, confidence = fill_tracks(points, valid, 10, PARENTS)
+    assert (confidence[20:45, 1] == 0).all() and (confidence[60:63, 1] > 0).all()
+    assert (fill_tracks(points, valid, 0, PARENTS)[1][~valid] == 0).all()
+
+
+def test_a_gap_longer_than_a_spline_bridges_is_left_to_the_carriers():
+    points = arm()
+    valid = np.ones((80, 2), bool)
+    valid[20:34, 0] = False  # the root: nothing carries it
+    valid[50:64, 1] = False  # the child: its parent does
+    _, confidence = fill_tracks(points, valid, 30, PARENTS, spline_gap=10)
+    assert (confidence[20:34, 0] == 0).all() and (confidence[50:64, 1] > 0).any()
+    _, splined = fill_tracks(points, valid, 30, PARENTS, spline_gap=20)
+    assert (splined[20:34, 0] > 0).any()
