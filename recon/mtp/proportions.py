@@ -328,17 +328,42 @@ def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: 
     return Proportions(skeleton, tuple(bones), float(height), int(projected.shape[0]))
 
 
+RETRY_RESIDUAL_PX = 8.0
+"""An auto-init whose frame-0 fit leaves a label further than this is solved again."""
+RETRY_SEEDS = (1, 2)
+
+
+def _worst_label_px(first, points_2d: np.ndarray, camera: Camera) -> float:
+    """Return the largest distance (px) between frame 0's labels and the fit's projection."""
+    with np.errstate(invalid="ignore"):
+        gaps = np.linalg.norm(camera.project(first.positions()) - points_2d[0], axis=1)
+    return float(np.nanmax(gaps)) if np.isfinite(gaps).any() else 0.0
+
+
 def auto_init_with_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
                                height: float = 1.75, fps: float = 20.0):
     """Return (FirstFrame, Proportions): ``auto_init`` on the skeleton estimated from the track.
 
+    The auto-init's limb search starts from random postures; when its fit leaves a
+    label of frame 0 more than :data:`RETRY_RESIDUAL_PX` away (a limb it did not
+    find), it is solved again from other random starts and the closest fit kept.
     The FirstFrame's ``source`` says that the proportions came from the labels; the
     Proportions hold the per-bone diagnostics (:meth:`Proportions.as_dict` for a report).
     Arguments as for :func:`estimate_proportions`.
     """
     from dataclasses import replace
 
+    from .auto import solve_first_frame
     from .init import auto_init
     sized = estimate_proportions(points_2d, confidence, camera, height, fps)
     first = auto_init(points_2d, confidence, camera, height, skeleton=sized.skeleton)
+    worst = _worst_label_px(first, points_2d, camera)
+    for seed in RETRY_SEEDS:
+        if worst <= RETRY_RESIDUAL_PX:
+            break
+        again = solve_first_frame(points_2d, confidence, camera, height, seed=seed,
+                                  skeleton=sized.skeleton)
+        again_worst = _worst_label_px(again, points_2d, camera)
+        if again_worst < worst:
+            first, worst = again, again_worst
     return replace(first, source=f"{first.source}; {sized.summary()}"), sized

@@ -131,3 +131,24 @@ def test_wrong_shapes_are_rejected_with_the_shapes():
     with pytest.raises(ProportionsError, match=r"\(F, 17, 2\)"):
         estimate_proportions(np.zeros((5, 16, 2)), np.ones((5, 16)),
                              make_clip(2).camera)
+
+
+def test_an_auto_init_that_misses_a_label_is_solved_again_and_the_closest_kept(monkeypatch):
+    from recon.mtp import auto, init, proportions
+    clip = make_clip(30, seed=4, noise_px=0.5)
+    good = init.first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
+    bent = good.rotations.copy()
+    bent[JOINT_INDEX["r_shoulder"]] += [0.0, 0.0, 1.2]       # the right arm off its labels
+    bad = init.FirstFrame(good.skeleton, good.root, bent, source="auto-init, height 1.75 m")
+    seeds = []
+    monkeypatch.setattr(init, "auto_init", lambda *a, **k: bad)
+    monkeypatch.setattr(auto, "solve_first_frame",
+                        lambda *a, seed=0, **k: seeds.append(seed) or good)
+    first, sized = proportions.auto_init_with_proportions(clip.points_2d, clip.confidence,
+                                                          clip.camera, 1.75)
+    assert seeds == [1] and np.allclose(first.rotations, good.rotations)
+    assert "proportions from the labels" in first.source and sized.frames == 30
+    monkeypatch.setattr(init, "auto_init", lambda *a, **k: good)
+    seeds.clear()
+    proportions.auto_init_with_proportions(clip.points_2d, clip.confidence, clip.camera, 1.75)
+    assert seeds == []                                       # a good fit is not solved again
