@@ -30,6 +30,14 @@ SEED_STEP = 3
 """Seeds are tested on a grid of this step: after a 3x3 opening every blob holds a 3x3
 square of label pixels, and every 3x3 square holds exactly one point of a 3-pixel grid."""
 
+STAMP_SHIFT = 8
+LABEL_MASK = 0xFF
+"""A pixel's state packs ((2 * stamp + in a component) << 8) | (1 + label index): one
+int32 per pixel, so that the few pixels round each blob touch few cache lines."""
+
+MAX_STAMP = 2 ** 22 - 1
+"""Calls with one state array before it must be cleared (stamps fit in the int32)."""
+
 _NEIGHBOURS_Y = np.array([-1, -1, -1, 0, 0, 1, 1, 1], np.int64)
 _NEIGHBOURS_X = np.array([-1, 0, 1, -1, 1, -1, 0, 1], np.int64)
 
@@ -89,6 +97,12 @@ def _label_of(frame, y, x, lut, bounds, s_table, h_table):
     return k if inside else 0
 
 
+@njit(cache=True, nogil=True, inline="always")
+def pack(stamp, grown, label):
+    """Return the state of a pixel tested by call ``stamp`` (see :data:`STAMP_SHIFT`)."""
+    return np.int32(((2 * stamp + (1 if grown else 0)) << STAMP_SHIFT) | label)
+
+
 @njit(cache=True, nogil=True)
 def label_pixels(frame, lut, bounds, s_table, h_table) -> np.ndarray:
     """Return (H, W) uint8: 1 + the label index of each pixel of ``frame``, 0 for none."""
@@ -101,7 +115,7 @@ def label_pixels(frame, lut, bounds, s_table, h_table) -> np.ndarray:
 
 @njit(cache=True, nogil=True)
 def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
-               scratch_label, scratch_stamp, owner, stamp, queue,
+               state, stamp, queue,
                out_label, out_stats, out_box, masks):
     """Find the opened label blobs that reach into ``rects``; return (count, masks used, status).
 
@@ -115,9 +129,9 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
     s_table, h_table : from :func:`hsv_division_tables`
     rim_floor : saturation below which a rim pixel weighs nothing
     min_area : smallest blob, pixels
-    scratch_label, scratch_stamp, owner : ndarray (H, W) uint8, int32, int32: label of
-        each pixel tested, the call that tested it, the call that put it in a component
-    stamp : int, this call's number (> every earlier call's)
+    state : ndarray (H, W) int32, what this call knows of each pixel (see :func:`pack`):
+        the call that tested it, whether it is in a component, its label
+    stamp : int, this call's number (> every earlier call's, < 2 ** 22)
     queue : ndarray (H * W, 2) int32, room for the pixels (y, x) of one component
     out_label : ndarray (N,) int64, label index of each blob found, -1 where it holds
         several labels (the caller measures those)
@@ -126,22 +140,28 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
         offset in ``masks``
     masks : ndarray (M,) uint8, the filled masks (255 inside, 0 outside), row-major
     """
-    height, width = frame.shape[0], frame.shape[1]
     count, used = 0, 0
-    for r in range(rects.shape[0]):
-        x0, y0, x1, y1 = rects[r, 0], rects[r, 1], rects[r, 2], rects[r, 3]
-        for y in range(y0 + (-y0) % SEED_STEP, y1, SEED_STEP):
-            for x in range(x0 + (-x0) % SEED_STEP, x1, SEED_STEP):
+    starts = np.empty(rects.shape[0], np.int64)
+    ends = np.empty(rects.shape[0], np.int64)
+    top, bottom = _rows_spanned(rects)
+    for y in range(top + (-top) % SEED_STEP, bottom, SEED_STEP):
+        # The rectangles overlap (neighbouring joints): each row is scanned once, over
+        # the union of the intervals that cover it.
+        k = _intervals_on_row(rects, y, starts, ends)
+        reached = 0
+        for i in range(k):
+            x0 = max(starts[i], reached)
+            reached = max(reached, ends[i])
+            for x in range(x0 + (-x0) % SEED_STEP, ends[i], SEED_STEP):
                 # Most seeds are background: test them first, and remember only the label
                 # pixels (the few that follow read the scratch arrays).
                 label = _label_of(frame, y, x, lut, bounds, s_table, h_table)
-                if label == 0 or owner[y, x] == stamp:
-                    continue
-                scratch_label[y, x], scratch_stamp[y, x] = label, stamp
-                n = _grow(frame, y, x, lut, bounds, s_table, h_table, scratch_label,
-                          scratch_stamp, owner, stamp, queue)
+                if label == 0 or state[y, x] >> STAMP_SHIFT == 2 * stamp + 1:
+                    continue  # background, or already in a component
+                state[y, x] = pack(stamp, True, label)
+                n = _grow(frame, y, x, lut, bounds, s_table, h_table, state, stamp, queue)
                 count, used, full = _measure_component(
-                    frame, queue, n, scratch_label, s_table, rim_floor, min_area,
+                    frame, queue, n, state, s_table, rim_floor, min_area,
                     out_label, out_stats, out_box, masks, count, used)
                 if full:
                     return count, used, STATUS_FULL
@@ -149,8 +169,33 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
 
 
 @njit(cache=True, nogil=True)
-def _grow(frame, y, x, lut, bounds, s_table, h_table, scratch_label, scratch_stamp, owner,
-          stamp, queue):
+def _rows_spanned(rects):
+    """Return the first and (exclusive) last row any non-empty rectangle covers."""
+    top, bottom = np.int64(2 ** 62), np.int64(0)
+    for r in range(rects.shape[0]):
+        if rects[r, 2] > rects[r, 0] and rects[r, 3] > rects[r, 1]:
+            top, bottom = min(top, rects[r, 1]), max(bottom, rects[r, 3])
+    return top, bottom
+
+
+@njit(cache=True, nogil=True)
+def _intervals_on_row(rects, y, starts, ends):
+    """Put the x intervals of the rectangles covering row ``y`` in ``starts``/``ends``,
+    sorted by start; return how many."""
+    k = 0
+    for r in range(rects.shape[0]):
+        if rects[r, 1] <= y < rects[r, 3] and rects[r, 0] < rects[r, 2]:
+            i = k
+            while i > 0 and starts[i - 1] > rects[r, 0]:  # insertion sort: a few dozen at most
+                starts[i], ends[i] = starts[i - 1], ends[i - 1]
+                i -= 1
+            starts[i], ends[i] = rects[r, 0], rects[r, 2]
+            k += 1
+    return k
+
+
+@njit(cache=True, nogil=True)
+def _grow(frame, y, x, lut, bounds, s_table, h_table, state, stamp, queue):
     """Put the 8-connected label pixels joined to (y, x) in ``queue`` (y, x); return how many.
 
     The label tests are written out here and in :func:`find_blobs`: numba does not inline
@@ -158,27 +203,30 @@ def _grow(frame, y, x, lut, bounds, s_table, h_table, scratch_label, scratch_sta
     """
     height, width = frame.shape[0], frame.shape[1]
     queue[0, 0], queue[0, 1] = y, x
-    owner[y, x] = stamp
     head, n = 0, 1
     while head < n:
         py, px = np.int64(queue[head, 0]), np.int64(queue[head, 1])
         head += 1
         for d in range(8):
             ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
-            if ny < 0 or nx < 0 or ny >= height or nx >= width or owner[ny, nx] == stamp:
+            if ny < 0 or nx < 0 or ny >= height or nx >= width:
                 continue
-            if scratch_stamp[ny, nx] != stamp:
-                scratch_label[ny, nx] = _label_of(frame, ny, nx, lut, bounds, s_table, h_table)
-                scratch_stamp[ny, nx] = stamp
-            if scratch_label[ny, nx]:
-                owner[ny, nx] = stamp
+            known = state[ny, nx]
+            if known >> STAMP_SHIFT == 2 * stamp + 1:
+                continue  # in the component already
+            if known >> STAMP_SHIFT == 2 * stamp:
+                label = known & LABEL_MASK
+            else:
+                label = _label_of(frame, ny, nx, lut, bounds, s_table, h_table)
+            state[ny, nx] = pack(stamp, label != 0, label)
+            if label:
                 queue[n, 0], queue[n, 1] = ny, nx
                 n += 1
     return n
 
 
 @njit(cache=True, nogil=True)
-def _measure_component(frame, queue, n, scratch_label, s_table, rim_floor, min_area,
+def _measure_component(frame, queue, n, state, s_table, rim_floor, min_area,
                        out_label, out_stats, out_box, masks, count, used):
     """Open one component of label pixels and measure each piece that survives.
 
@@ -212,7 +260,7 @@ def _measure_component(frame, queue, n, scratch_label, s_table, rim_floor, min_a
             if count >= out_label.shape[0]:
                 return count, used, True
             ok, used = _measure_piece(frame, piece, pieces, local_queue, m, ox, oy,
-                                      scratch_label, s_table, rim_floor, min_area,
+                                      state, s_table, rim_floor, min_area,
                                       out_label, out_stats, out_box, masks, count, used)
             if used < 0:
                 return count, 0, True
@@ -269,7 +317,7 @@ def _piece(opened, piece, number, ly, lx, local_queue):
 
 
 @njit(cache=True, nogil=True)
-def _measure_piece(frame, piece, number, local_queue, m, ox, oy, scratch_label, s_table,
+def _measure_piece(frame, piece, number, local_queue, m, ox, oy, state, s_table,
                    rim_floor, min_area, out_label, out_stats, out_box, masks, count, used):
     """Measure one opened piece into row ``count`` of the outputs; return (kept, mask bytes used).
 
@@ -284,7 +332,7 @@ def _measure_piece(frame, piece, number, local_queue, m, ox, oy, scratch_label, 
     for i in range(m):
         py, px = local_queue[i, 0], local_queue[i, 1]
         px0, px1, py0, py1 = min(px0, px), max(px1, px), min(py0, py), max(py1, py)
-        value = np.int64(scratch_label[py + oy, px + ox]) - 1
+        value = np.int64(state[py + oy, px + ox] & LABEL_MASK) - 1
         label = value if label == -2 or label == value else -1
     filled = _filled(piece, number, px0, py0, px1, py1)
     fh, fw = filled.shape

@@ -151,7 +151,7 @@ class LabelDetector:
         self._hue_centres = [((r.h_low + ((r.h_high - r.h_low) % 180) / 2) % 180)
                              for r in ranges]
         self._scratch_shape = None
-        self._capacity = 256
+        self._grow_outputs(256)
 
     def hsv(self, bgr: np.ndarray) -> np.ndarray:
         """Return the (H, W, 3) uint8 OpenCV HSV of a BGR image (what ``cv2.cvtColor`` gives)."""
@@ -179,7 +179,8 @@ class LabelDetector:
         ----------
         frame : ndarray, shape (H, W, 3), uint8 BGR
         rects : (x0, y0, x1, y1) pixels, x1/y1 exclusive, or an array (R, 4) of them;
-            None for the whole frame. A blob is found when a 2x2 block of it lies inside.
+            None for the whole frame. A blob is found when a 3x3 block of it lies
+            inside (after the opening every blob holds one).
         """
         frame = np.ascontiguousarray(frame)
         height, width = frame.shape[:2]
@@ -187,7 +188,10 @@ class LabelDetector:
             rects = np.array([[0, 0, width, height]], np.int64)
         rects = np.asarray(rects, np.int64).reshape(-1, 4)
         rects = np.clip(rects, 0, [width, height, width, height])
-        labels, stats, boxes, masks = self._run_kernel(frame, rects)
+        return self._blobs_of(frame, rects)
+
+    def _blobs_of(self, frame: np.ndarray, rects: np.ndarray, again: bool = False) -> Blobs:
+        labels, stats, boxes, masks = self._run_kernel(frame, rects, again)
         mixed = labels < 0
         if not mixed.any():
             return Blobs(stats[:, :2], stats[:, 2], labels, boxes, masks)
@@ -196,28 +200,45 @@ class LabelDetector:
         return Blobs.concatenate([plain] + [self._measure_mixed(frame, masks, boxes[k])
                                             for k in np.flatnonzero(mixed)])
 
-    def _run_kernel(self, frame: np.ndarray, rects: np.ndarray):
-        """Return (labels (N,), stats (N, 3), boxes (N, 5), masks) from :func:`find_blobs`."""
+    def detect_rest(self, frame: np.ndarray, found: Blobs) -> Blobs:
+        """Return ``found`` and the blobs of the rest of the frame: what :meth:`detect_all`
+        of the whole frame gives, if ``found`` is what the last call gave for this frame.
+
+        The blobs already found are not measured again (the full-frame search for a lost
+        label only has to look where the windows did not).
+        """
+        frame = np.ascontiguousarray(frame)
+        height, width = frame.shape[:2]
+        rest = self._blobs_of(frame, np.array([[0, 0, width, height]], np.int64), again=True)
+        return Blobs.concatenate([found, rest])
+
+    def _run_kernel(self, frame: np.ndarray, rects: np.ndarray, again: bool = False):
+        """Return (labels (N,), stats (N, 3), boxes (N, 5), masks) from :func:`find_blobs`.
+
+        The output arrays are kept between calls (fresh ones would page-fault on every
+        frame); what a call found is copied out of them. ``again``: the same frame as the
+        last call, whose blobs are not to be found again.
+        """
         self._ensure_scratch(frame.shape[:2])
         while True:
-            labels = np.empty(self._capacity, np.int64)
-            stats = np.empty((self._capacity, 3))
-            boxes = np.empty((self._capacity, 5), np.int64)
-            masks = np.empty(self._capacity * 512, np.uint8)
-            self._stamp += 1
+            if not again:
+                self._stamp += 1
+            labels, stats, boxes, masks = self._outputs
             n, used, status = kernels.find_blobs(
                 frame, rects, self._lut, self._bounds, self._s_table, self._h_table,
-                self._rim_floor, self.min_area, self._label_scratch, self._stamp_scratch,
-                self._owner, self._stamp, self._queue, labels, stats, boxes, masks)
+                self._rim_floor, self.min_area, self._state, self._stamp, self._queue,
+                labels, stats, boxes, masks)
             if status == kernels.STATUS_OK:
-                return labels[:n], stats[:n], boxes[:n], masks[:used]
-            self._capacity *= 4  # a frame full of colour: room for more blobs next time
+                return labels[:n].copy(), stats[:n].copy(), boxes[:n].copy(), masks[:used].copy()
+            self._grow_outputs(4 * len(labels))  # a frame full of colour
+
+    def _grow_outputs(self, capacity: int) -> None:
+        self._outputs = (np.empty(capacity, np.int64), np.empty((capacity, 3)),
+                         np.empty((capacity, 5), np.int64), np.empty(capacity * 512, np.uint8))
 
     def _ensure_scratch(self, shape: tuple[int, int]) -> None:
-        if self._scratch_shape != shape or self._stamp > 2 ** 31 - 8:
-            self._label_scratch = np.zeros(shape, np.uint8)
-            self._stamp_scratch = np.zeros(shape, np.int32)
-            self._owner = np.zeros(shape, np.int32)
+        if self._scratch_shape != shape or self._stamp >= kernels.MAX_STAMP:
+            self._state = np.zeros(shape, np.int32)
             self._queue = np.empty((shape[0] * shape[1], 2), np.int32)
             self._scratch_shape = shape
             self._stamp = 0

@@ -150,10 +150,12 @@ class FrameTracker:
         predicted = motion.predict()
         half, gates = motion.windows_and_gates()
         reach = motion.bone_reach()
-        found = self._assign(self._window_blobs(frame, predicted, half), predicted, gates, reach)
+        blobs = self._window_blobs(frame, predicted, half)
+        found = self._assign(blobs, predicted, gates, reach)
         lost = ~np.isfinite(found.points[:, 0])
         if np.any(lost & (motion.missing % FALLBACK_EVERY == FALLBACK_AFTER - 1)):
-            again = self._assign(self.detector.detect_all(frame), predicted, gates, reach)
+            everywhere = self.detector.detect_rest(frame, blobs)
+            again = self._assign(everywhere, predicted, gates, reach)
             again.flags[lost & np.isfinite(again.points[:, 0])] |= np.uint8(TrackFlag.REACQUIRED)
             found = again
         flag_merges(self.joint_label, predicted, found.points, found.areas, found.flags,

@@ -113,3 +113,19 @@ def test_the_blend_between_two_labels_is_not_a_third_label():
     cv2.circle(frame, (334, 200), 8, colours["violet"], -1, cv2.LINE_AA)
     violet = DETECTOR.detect(frame)[label_index("violet")]
     assert len(violet) == 1 and nearest_error(violet, np.array([334.0, 200.0])) < 1.0
+
+
+def test_the_rest_of_the_frame_completes_a_window_search():
+    rng = np.random.default_rng(6)
+    colours = np.array([label.display_bgr for label in MARKERS.labels])
+    centres = rng.uniform(40, 440, (len(colours), 2))
+    frame = draw_discs(textured_background(), centres, colours, radius=6)
+    detector = LabelDetector(MARKERS)
+    near_two = detector.detect_all(frame, np.array([window_around(c, 15, (640, 480))
+                                                    for c in centres[:2]]))
+    rest = detector.detect_rest(frame, near_two)
+    whole = detector.detect_all(frame)
+    assert len(near_two) == 2 and len(rest) == len(whole) == len(colours)
+    order = np.lexsort(rest.centroids.T), np.lexsort(whole.centroids.T)
+    assert np.allclose(rest.centroids[order[0]], whole.centroids[order[1]])
+    assert np.array_equal(rest.labels[order[0]], whole.labels[order[1]])
