@@ -1,14 +1,16 @@
 """Tracking throughput next to decode-only throughput, measured in the same run.
 
-    python benchmarks/track_speed.py [VIDEO ...] [--repeats N] [--threads N]
+    python benchmarks/track_speed.py [VIDEO ...] [--repeats N] [--threads N] [--prefetch N]
 
 Without arguments it uses sample_videos/*.mp4, or, while there are none, a synthetic
 640x480 video (17 labels of the default set on a moving stick figure, 300 frames, mp4v).
 Decode-only is a bare ``cv2.VideoCapture.read`` loop over the same file. Each figure is the
 best of ``--repeats`` runs (the machine is shared; the best run is the least disturbed).
-The target is tracking >= 1/2 of decode-only. CPU milliseconds per frame (all threads of
-the process) are printed too: they vary less than wall time when other work shares the
-cores, and the load average at the end says how shared they were.
+The target is tracking >= 1/2 of decode-only. Tracking decodes in a background thread
+(``tracking.tracker.PREFETCH_FRAMES`` frames ahead; ``--prefetch 0`` decodes in line), so on
+two cores decoding overlaps the tracking. CPU milliseconds per frame (all threads of the
+process) are printed too: they vary less than wall time when other work shares the cores,
+and the load averages before and after say how shared they were.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from tracking.markers import load_markers  # noqa: E402
 from tracking.synthetic import figure_positions, write_disc_video  # noqa: E402
+import tracking.tracker  # noqa: E402
 from tracking.tracker import track_video  # noqa: E402
 
 
@@ -68,9 +71,15 @@ def main() -> int:
     parser.add_argument("--threads", type=int, default=None,
                         help="cv2.setNumThreads(N) for decode and tracking alike (default: "
                              "OpenCV's own choice; 1 for single-core figures)")
+    parser.add_argument("--prefetch", type=int, default=None,
+                        help="frames decoded ahead in a background thread (default: "
+                             f"the tracker's {tracking.tracker.PREFETCH_FRAMES}; 0: none)")
     args = parser.parse_args()
     if args.threads is not None:
         cv2.setNumThreads(args.threads)
+    if args.prefetch is not None:
+        tracking.tracker.PREFETCH_FRAMES = args.prefetch
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         videos = args.videos or sorted(p for p in (ROOT / "sample_videos").glob("*.mp4")
                                        if not p.name.startswith("."))  # skip partial writes
@@ -90,8 +99,9 @@ def main() -> int:
             print(f"{path.name:20s} {frames:6d} {decode:11.0f} {track:10.0f} {track / decode:6.2f}"
                   f" {decode_cpu:14.2f} {track_cpu:13.2f}")
         print(f"mean ratio track/decode: {np.mean(ratios):.2f} (target >= 0.50); "
-              f"OpenCV threads {cv2.getNumThreads()}; "
-              f"load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+              f"prefetch {tracking.tracker.PREFETCH_FRAMES}; OpenCV threads "
+              f"{cv2.getNumThreads()}; load average {load_before:.1f} before, "
+              f"{os.getloadavg()[0]:.1f} after, on {os.cpu_count()} cores")
     return 0
 
 
