@@ -122,7 +122,40 @@ def point_setup(r, local, offsets, visible, has_targets, wvec, lookahead, point_
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def candidate_cost(g, xj, vecs, n, pts_label, own, own_proj, pw, do_ol, do_pred, cam, droot,
+def abs_atan2(y, x):
+    """Return |atan2(y, x)|, radians, within 2 ulp of libm's: Cephes' atan, twice as fast.
+
+    numpy's own ``arctan2`` differs from libm's by an ulp too; the search only needs
+    the angle to rounding (ties within solve.TIE_TOLERANCE are resolved alike).
+    """
+    ay, ax = abs(y), abs(x)
+    if ay == 0.0 and ax == 0.0:
+        return math.pi if math.copysign(1.0, x) < 0.0 else 0.0
+    t = ay / ax
+    if t > 2.41421356237309504880:           # tan(3 pi / 8)
+        base, flag, t = math.pi / 2, 1, -(1.0 / t)
+    elif t <= 0.66:
+        base, flag = 0.0, 0
+    else:
+        base, flag, t = math.pi / 4, 2, (t - 1.0) / (t + 1.0)
+    z = t * t
+    p = ((((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z
+           - 7.500855792314704667340e1) * z - 1.228866684490136173410e2) * z
+         - 6.485021904942025371773e1)
+    q = (((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z
+           + 4.328810604912902668951e2) * z + 4.853903996359136964868e2) * z
+         + 1.945506571482613964425e2)
+    r = t * (z * p / q) + t
+    if flag == 2:
+        r += 0.5 * 6.123233995736765886130e-17
+    elif flag == 1:
+        r += 6.123233995736765886130e-17
+    angle = base + r
+    return math.pi - angle if x < 0.0 else angle
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def candidate_cost(g, xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol, do_pred, cam, droot,
                    pts_target, ppm):
     """Return the DF of one candidate: joint at ``xj``, its LCS ``g`` (deviation.fast_deviation)."""
     total_pos = 0.0
@@ -138,12 +171,11 @@ def candidate_cost(g, xj, vecs, n, pts_label, own, own_proj, pw, do_ol, do_pred,
         total_pos += math.sqrt(du * du + dv * dv) * (pw[T_POS, p] + pw[T_LEAF, p])
         w_ori, w_len = pw[T_ORI, p], pw[T_LEN, p]
         if do_ol and (w_ori != 0.0 or w_len != 0.0):
-            ix, iy = pts_label[p, 0] - own[0], pts_label[p, 1] - own[1]
+            ix, iy, img_len = pts_img[p, 0], pts_img[p, 1], pts_img[p, 2]
             qx, qy = u - own_proj[0], v - own_proj[1]
-            img_len = math.sqrt(ix * ix + iy * iy)
             prj_len = math.sqrt(qx * qx + qy * qy)
-            angle = math.atan2(ix * qy - iy * qx, ix * qx + iy * qy)
-            total_ol += abs(angle) * img_len * w_ori + abs(img_len - prj_len) * w_len
+            angle = abs_atan2(ix * qy - iy * qx, ix * qx + iy * qy)
+            total_ol += angle * img_len * w_ori + abs(img_len - prj_len) * w_len
         w3, wz = pw[T_3D, p], pw[T_Z, p]
         if do_pred and (w3 != 0.0 or wz != 0.0):
             r0 = (x - droot[0]) - pts_target[p, 0]
@@ -242,7 +274,7 @@ def _axis_values(r, e, step, dof, limits, vals, cos_v, sin_v):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def search_limited(r, j, steps, euler, local, pglob, xj, vecs, n, pts_label, own, own_proj, pw,
+def search_limited(r, j, steps, euler, local, pglob, xj, vecs, n, pts_label, pts_img, own_proj, pw,
                    do_ol, do_pred, cam, droot, pts_target, ppm, dof, limits, tolerance):
     """Pattern search of a limited joint's Euler angles, in place (solve._candidates, limits)."""
     vals, cos_v, sin_v = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
@@ -262,7 +294,7 @@ def search_limited(r, j, steps, euler, local, pglob, xj, vecs, n, pts_label, own
                     _euler_matrix(cos_v[0, ix], sin_v[0, ix], cos_v[1, iy], sin_v[1, iy],
                                   cos_v[2, iz], sin_v[2, iz], mats[m])
                     _matmul3(pglob, mats[m], g)
-                    costs[m] = candidate_cost(g, xj, vecs, n, pts_label, own, own_proj, pw,
+                    costs[m] = candidate_cost(g, xj, vecs, n, pts_label, pts_img, own_proj, pw,
                                               do_ol, do_pred, cam, droot, pts_target, ppm)
                     moves[m, 0], moves[m, 1], moves[m, 2] = ix, iy, iz
                     m += 1
@@ -275,7 +307,7 @@ def search_limited(r, j, steps, euler, local, pglob, xj, vecs, n, pts_label, own
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def search_free(steps_deltas, local, xj, vecs, n, pts_label, own, own_proj, pw, do_ol, do_pred,
+def search_free(steps_deltas, local, xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol, do_pred,
                 cam, droot, pts_target, ppm, tolerance):
     """Search of the root's free rotation: 27 small rotations composed onto it, per step."""
     n_moves = steps_deltas.shape[1]
@@ -283,7 +315,7 @@ def search_free(steps_deltas, local, xj, vecs, n, pts_label, own, own_proj, pw, 
     for s in range(steps_deltas.shape[0]):
         for m in range(n_moves):
             _matmul3(local[0], steps_deltas[s, m], mats[m])
-            costs[m] = candidate_cost(mats[m], xj, vecs, n, pts_label, own, own_proj, pw, do_ol,
+            costs[m] = candidate_cost(mats[m], xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol,
                                       do_pred, cam, droot, pts_target, ppm)
         _copy_matrix(mats[first_minimum(costs, n_moves, tolerance)], local[0])
 
@@ -301,6 +333,7 @@ def solve_posture_kernel(root, euler, local, glob, pos, offsets, parents, labels
     n_points = point_joint.shape[1]
     vecs, pw = np.zeros((n_points, 3)), np.zeros((6, n_points))
     pts_label, pts_target = np.zeros((n_points, 2)), np.zeros((n_points, 3))
+    pts_img = np.zeros((n_points, 3))       # image segment joint -> point: du, dv, length
     pts_joint = np.zeros(n_points, np.int64)
     xj, own, own_proj = np.empty(3), np.empty(2), np.empty(2)
     g = np.empty((3, 3))
@@ -327,17 +360,20 @@ def solve_posture_kernel(root, euler, local, glob, pos, offsets, parents, labels
                 do_pred = do_pred or (has_targets and (pw[T_3D, p] != 0.0 or pw[T_Z, p] != 0.0))
             for a in range(2):
                 own[a] = labels[j, a] if visible[j] else 0.0
+            for p in range(n):
+                ix, iy = pts_label[p, 0] - own[0], pts_label[p, 1] - own[1]
+                pts_img[p, 0], pts_img[p, 1], pts_img[p, 2] = ix, iy, math.sqrt(ix * ix + iy * iy)
             for a in range(3):
                 xj[a] = pos[j, a]
             own_proj[0], own_proj[1] = _project(xj[0], xj[1], xj[2], cam)
             p_of_j = parents[j]
             if p_of_j < 0:
-                search_free(root_deltas, local, xj, vecs, n, pts_label, own, own_proj, pw, do_ol,
+                search_free(root_deltas, local, xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol,
                             do_pred, cam, droot, pts_target, ppm, tolerance)
                 _copy_matrix(local[0], g)
             else:
                 search_limited(r, j, steps, euler, local, glob[p_of_j], xj, vecs, n, pts_label,
-                               own, own_proj, pw, do_ol, do_pred, cam, droot, pts_target, ppm,
+                               pts_img, own_proj, pw, do_ol, do_pred, cam, droot, pts_target, ppm,
                                dof, limits, tolerance)
                 _matmul3(glob[p_of_j], local[j], g)
             joint_terms(g, xj, j, vecs, n, labels, pts_joint, pw, has_targets, cam, droot,

@@ -1,5 +1,6 @@
 """The compiled engine against the numpy reference: kernels, the per-frame solve, the frame loop."""
 
+import math
 import warnings
 
 import numpy as np
@@ -75,6 +76,18 @@ def test_numpy_order_sums_and_trend():
     for _ in range(50):
         history = list(rng.uniform(1.0, 6.0, rng.integers(0, 8)))
         assert compiled.depth_trend(history) == translate.depth_trend(history)
+
+
+def test_abs_atan2_within_two_ulp_of_libm():
+    rng = np.random.default_rng(4)
+    y = rng.normal(size=3000) * 10.0 ** rng.uniform(-6, 6, 3000)
+    x = rng.normal(size=3000) * 10.0 ** rng.uniform(-6, 6, 3000)
+    y[:300] = x[:300] * rng.normal(size=300) * 1e-9      # (anti)parallel segments
+    y[300:310], x[310:320] = 0.0, 0.0
+    x[320:330], y[320:330] = -0.0, 0.0
+    fast = np.array([sk.abs_atan2(a, b) for a, b in zip(y, x)])
+    ref = np.abs([math.atan2(a, b) for a, b in zip(y, x)])
+    assert np.all(np.abs(fast - ref) <= 2 * np.spacing(np.maximum(ref, 1e-300)))
 
 
 def test_first_minimum_ties_and_nan():
