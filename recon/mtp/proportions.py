@@ -203,7 +203,12 @@ TORSO_BONES: tuple[str, ...] = ("waist", "chest", "neck", "head", "l_shoulder", 
 FRONTAL_FRACTION = 0.9
 """Frames whose trunk height and shoulder + hip width are at least this fraction of their
 95th percentile count as facing the camera (or away from it) and upright."""
+MIN_WIDTH_FRACTION = 0.35
+"""Torso offsets are kept only if the half shoulder width over the pelvis-to-neck height
+is at least this fraction of the default proportions' (else the default directions)."""
 _SPINE = ("waist", "chest", "neck", "head")
+_DEFAULT_WIDTH = (default_skeleton(1.0).offsets[JOINT_INDEX["l_shoulder"], 0]
+                  / default_skeleton(1.0).offsets[[1, 2, 3], 1].sum())
 _MIRROR = {"l_shoulder": "r_shoulder", "l_hip": "r_hip"}
 
 
@@ -236,13 +241,15 @@ def _frontal_frames(pts: np.ndarray, scales: np.ndarray, side: np.ndarray) -> np
 
 
 def torso_offsets(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
-                  scales: np.ndarray) -> tuple[dict[str, np.ndarray], int]:
-    """Return the torso bones' rest offsets {joint: (3,)} in metres, and the frames used.
+                  scales: np.ndarray) -> tuple[dict[str, np.ndarray], int, str]:
+    """Return the torso bones' rest offsets {joint: (3,)} in metres, the frames used, and
+    why the offsets are missing ("" when they are not).
 
     Measured in the frames where the subject faces the camera (or away) upright: each
     bone's image offset in the trunk's axes (up, the subject's left) times the frame's
     scale, median over those frames; depth 0 (it is unseen there). The spine is held
-    on the body's midline. Empty when fewer than :data:`MIN_FRAMES` frames qualify.
+    on the body's midline. Empty when fewer than :data:`MIN_FRAMES` frames qualify, or
+    when even those show the shoulders narrow (:data:`MIN_WIDTH_FRACTION`).
 
     Parameters
     ----------
@@ -257,8 +264,9 @@ def torso_offsets(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
     frontal = _frontal_frames(pts, scales, side)
     torso = [JOINT_INDEX[n] for n in ("pelvis",) + TORSO_BONES + tuple(_MIRROR.values())]
     frontal &= np.isfinite(pts[:, torso]).all(axis=(1, 2))
-    if frontal.sum() < MIN_FRAMES:
-        return {}, int(frontal.sum())
+    n = int(frontal.sum())
+    if n < MIN_FRAMES:
+        return {}, n, f"only {n} frames face the camera upright, fewer than {MIN_FRAMES}"
     out = {}
     for name in TORSO_BONES:
         j = JOINT_INDEX[name]
@@ -271,7 +279,12 @@ def torso_offsets(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
                                      np.sum(d * up[frontal], axis=1)], axis=1))
         lat, vert = np.median(np.concatenate(samples), axis=0)
         out[name] = np.array([0.0 if name in _SPINE else lat, vert, 0.0])
-    return out, int(frontal.sum())
+    width = out["l_shoulder"][0] / sum(out[b][1] for b in ("waist", "chest", "neck"))
+    if not width >= MIN_WIDTH_FRACTION * _DEFAULT_WIDTH:
+        # Its widest frames are still turned: the clip never shows the subject's front.
+        return {}, n, (f"the shoulders never look wider than {width / _DEFAULT_WIDTH:.0%} of "
+                       "the default's against the trunk: the subject never faces the camera")
+    return out, n, ""
 
 
 def _skeleton(lengths: np.ndarray, torso: dict[str, np.ndarray], height: float) -> Skeleton:
@@ -314,7 +327,7 @@ def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: 
         scales = frame_scales(projected, lengths, camera.focal_px, half)
         lengths, stats = _group_lengths(projected * scales[:, None], defaults)
         lengths = _to_height(lengths, height)
-    torso, n_frontal = torso_offsets(points_2d, confidence, camera, scales)
+    torso, n_frontal, torso_note = torso_offsets(points_2d, confidence, camera, scales)
     skeleton = _skeleton(lengths, torso, height)
     final = skeleton.bone_lengths
     bones = []
@@ -322,6 +335,8 @@ def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: 
         first = BONE_GROUPS[group][0]
         if first in torso:
             source, n = f"measured (offset from {n_frontal} frames facing the camera)", n_frontal
+        elif first in TORSO_BONES and source == "measured":
+            source = f"measured length, default direction: {torso_note}"
         bones.append(BoneEstimate(group, float(final[JOINT_INDEX[first]]),
                                   float(defaults[JOINT_INDEX[first]]), int(n), float(spread),
                                   source))

@@ -152,3 +152,19 @@ def test_an_auto_init_that_misses_a_label_is_solved_again_and_the_closest_kept(m
     seeds.clear()
     proportions.auto_init_with_proportions(clip.points_2d, clip.confidence, clip.camera, 1.75)
     assert seeds == []                                       # a good fit is not solved again
+
+
+def test_a_subject_never_facing_the_camera_keeps_the_default_torso_directions(subject):
+    clip = make_clip(80, seed=3, amplitude_deg=35.0, depth=4.0)
+    positions = forward_kinematics(subject, clip.root, clip.rotations)
+    quarter = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # 90 deg about y
+    side_on = (positions - clip.root[:, None]) @ quarter.T + clip.root[:, None]
+    points = clip.camera.project(side_on)
+    height = subject.height / default_skeleton(1.0).height
+    est = estimate_proportions(points, np.ones((80, 17)), clip.camera, height)
+    shoulder = {b.group: b for b in est.bones}["shoulder"]
+    assert shoulder.source.startswith("measured length, default direction")
+    direction = est.skeleton.offsets[JOINT_INDEX["l_shoulder"]]
+    default = default_skeleton(1.0).offsets[JOINT_INDEX["l_shoulder"]]
+    np.testing.assert_allclose(direction / np.linalg.norm(direction),
+                               default / np.linalg.norm(default), atol=1e-9)
