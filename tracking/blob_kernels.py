@@ -207,9 +207,10 @@ def _grow(frame, y, x, lut, bounds, s_table, h_table, state, stamp, queue):
     while head < n:
         py, px = np.int64(queue[head, 0]), np.int64(queue[head, 1])
         head += 1
+        interior = 0 < py < height - 1 and 0 < px < width - 1
         for d in range(8):
             ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
-            if ny < 0 or nx < 0 or ny >= height or nx >= width:
+            if not interior and (ny < 0 or nx < 0 or ny >= height or nx >= width):
                 continue
             known = state[ny, nx]
             if known >> STAMP_SHIFT == 2 * stamp + 1:
@@ -299,8 +300,11 @@ def _opening(inside, ox, oy, width, height):
 
 @njit(cache=True, nogil=True)
 def _piece(opened, piece, number, ly, lx, local_queue):
-    """Mark the 8-connected piece of ``opened`` holding (ly, lx) with ``number``; return its size."""
-    lh, lw = opened.shape
+    """Mark the 8-connected piece of ``opened`` holding (ly, lx) with ``number``; return its size.
+
+    Opened pixels never lie on the border of the local arrays (their margin is two pixels),
+    so neighbours need no bounds checks.
+    """
     local_queue[0, 0], local_queue[0, 1] = ly, lx
     piece[ly, lx] = number
     head, n = 0, 1
@@ -309,7 +313,7 @@ def _piece(opened, piece, number, ly, lx, local_queue):
         head += 1
         for d in range(8):
             ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
-            if 0 <= ny < lh and 0 <= nx < lw and opened[ny, nx] and not piece[ny, nx]:
+            if opened[ny, nx] and not piece[ny, nx]:
                 piece[ny, nx] = number
                 local_queue[n, 0], local_queue[n, 1] = ny, nx
                 n += 1
@@ -394,10 +398,25 @@ def _dilated(mask):
 def _filled(piece, number, px0, py0, px1, py1):
     """Return the (h, w) uint8 mask (0/1) of piece ``number`` in its box, holes filled.
 
-    Background is whatever a 4-connected walk from outside the box reaches without
-    crossing the piece (the complement of 8-connected foreground); the rest is the piece.
+    A piece whose every row is one run of pixels has no holes (a hole's row would hold
+    piece pixels on both sides of it); that is most labels. Otherwise background is
+    whatever a 4-connected walk from outside the box reaches without crossing the piece
+    (the complement of 8-connected foreground); the rest is the piece.
     """
     fh, fw = py1 - py0 + 1, px1 - px0 + 1
+    filled = np.zeros((fh, fw), np.uint8)
+    runs = True
+    for i in range(fh):
+        first, last, count = -1, -1, 0
+        for j in range(fw):
+            if piece[py0 + i, px0 + j] == number:
+                filled[i, j] = 1
+                first = j if first < 0 else first
+                last = j
+                count += 1
+        runs &= count == last - first + 1
+    if runs:
+        return filled
     outside = np.zeros((fh + 2, fw + 2), np.uint8)  # 1-pixel frame: the walk starts there
     walk = np.empty((fh + 2) * (fw + 2), np.int64)
     walk[0] = 0
