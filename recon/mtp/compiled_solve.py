@@ -264,7 +264,7 @@ def _axis_values(r, e, step, dof, limits, vals, cos_v, sin_v):
     """Fill the three candidate values (move 0, -1, +1) of each Euler axis, clipped, and their trig."""
     for a in range(3):
         lo, hi = limits[r, a, 0], limits[r, a, 1]
-        for m in range(3):
+        for m in range(3 if dof[r, a] != 0.0 else 1):   # a masked axis has one value
             val = e[a] + (_MOVE[m] * dof[r, a]) * step
             val = min(max(val, lo), hi)
             rad = val * (math.pi / 180.0)      # np.radians
