@@ -7,7 +7,10 @@ each result is scored against the truth with :func:`recon.metrics.summarize`:
 * ``init="true"``: the first frame from the true 3D positions, as the operator
   would set it (:func:`recon.mtp.init.first_frame_from_3d`);
 * ``init="auto"``: :func:`recon.mtp.init.auto_init` on the skeleton estimated from the
-  whole track (:func:`recon.mtp.proportions.estimate_proportions`), ``height`` tall.
+  whole track (:func:`recon.mtp.proportions.estimate_proportions`), ``height`` tall;
+  ``height`` 0 means the truth's own height (as an operator who measured the subject
+  would give it), because one camera cannot tell the overall size: a wrong height
+  scales every joint's error.
 
 The reconstructor assumes a focal length ``recon_focal_px``, by default 20 % off
 the true one (the issue's conditions); the principal point is the image centre.
@@ -28,6 +31,7 @@ import numpy as np
 
 from . import metrics
 from .camera import Camera
+from .skeleton import Skeleton, default_skeleton
 from .tracks import Tracks
 
 MODES: tuple[str, ...] = ("independent", "mtp", "mtp+")
@@ -62,6 +66,7 @@ class EvalConditions:
 
     ``None`` for a camera option means the synthesizer's default. The reconstructor
     gets ``recon_focal_px`` if given, else the true focal times ``1 + focal_error``.
+    ``height`` is the body height auto-init is told, metres; 0 for the truth's.
     """
 
     fps: float = 20.0
@@ -91,6 +96,9 @@ class EvalConditions:
                                   f"choose from {', '.join(INITS)}")
         if not self.fps > 0:
             raise EvaluationError(f"fps must be positive, got {self.fps}")
+        if not (self.height == 0 or 0.5 < self.height < 2.5):
+            raise EvaluationError(f"auto-init height must be 0.5-2.5 m, or 0 for the truth's "
+                                  f"own height; got {self.height}")
         if not -0.9 < self.focal_error < 10:
             raise EvaluationError(f"focal error must be a fraction above -0.9, got {self.focal_error}")
 
@@ -120,6 +128,7 @@ class Scene:
     points_clean : ndarray, shape (F, 17, 2), pixels, noise-free projections of the truth
     positions_truth : ndarray, shape (F, 17, 3), metres, camera coordinates
     camera : Camera, the true camera (never shown to the reconstructor)
+    truth_skeleton : Skeleton or None, the truth's (for its height only)
     """
 
     name: str
@@ -127,13 +136,14 @@ class Scene:
     points_clean: np.ndarray = field(repr=False)
     positions_truth: np.ndarray = field(repr=False)
     camera: Camera
+    truth_skeleton: Skeleton | None = None
 
     def window(self, start: int, stop: int) -> "Scene":
         """Return the frames ``start:stop`` as a scene of their own."""
         t = self.tracks
         tracks = Tracks(t.points[start:stop], t.confidence[start:stop], t.width, t.height, t.fps)
         return Scene(f"{self.name}[{start}:{stop}]", tracks, self.points_clean[start:stop],
-                     self.positions_truth[start:stop], self.camera)
+                     self.positions_truth[start:stop], self.camera, self.truth_skeleton)
 
 
 @dataclass(frozen=True)
@@ -162,8 +172,21 @@ def _synthesize(bvh_path, **kwargs):
 def scene_from_bvh(bvh_path: str | Path, conditions: EvalConditions) -> Scene:
     """Return the synthesized scene of one mocap clip under ``conditions``."""
     result = _synthesize(bvh_path, **conditions.synth_kwargs())
+    motion = getattr(result, "motion", None)
     return Scene(Path(bvh_path).stem, result.tracks, np.asarray(result.points_clean),
-                 np.asarray(result.positions_camera), result.camera)
+                 np.asarray(result.positions_camera), result.camera,
+                 None if motion is None else motion.skeleton)
+
+
+def auto_init_height(scene: Scene, height: float) -> float:
+    """Return the body height (m) auto-init is told: ``height``, or the truth's if it is 0."""
+    if height > 0:
+        return float(height)
+    if scene.truth_skeleton is None:
+        raise EvaluationError(f"{scene.name}: height 0 asks for the truth's height, but the "
+                              "scene has no truth skeleton; give a height in metres")
+    # default_skeleton relates body height (floor to head top) to the ankle-to-head height.
+    return float(scene.truth_skeleton.height / default_skeleton(1.0).height)
 
 
 def first_frame_for(init: str, scene: Scene, camera: Camera, height: float):
@@ -173,8 +196,8 @@ def first_frame_for(init: str, scene: Scene, camera: Camera, height: float):
     tracks = scene.tracks
     if init == "true":
         return first_frame_from_3d(scene.positions_truth[0], tracks.points[0], camera)
-    return auto_init_with_proportions(tracks.points, tracks.confidence, camera, height,
-                                      tracks.fps)[0]
+    return auto_init_with_proportions(tracks.points, tracks.confidence, camera,
+                                      auto_init_height(scene, height), tracks.fps)[0]
 
 
 def _reconstruct(tracks: Tracks, **kwargs):

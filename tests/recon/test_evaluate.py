@@ -186,3 +186,23 @@ def test_real_synth_and_reconstructor_plug_in():
     assert result.metrics["mpjpe_mm"] == pytest.approx(
         mpjpe(rec.positions_camera, truth.positions_camera[:10]))
     assert result.failed_frames == sum(not f for f in rec.fits)
+
+
+def test_auto_init_is_sized_from_the_track_at_the_given_or_the_true_height(monkeypatch):
+    from recon.mtp import proportions
+    asked = []
+    monkeypatch.setattr(proportions, "auto_init_with_proportions",
+                        lambda points, conf, camera, height, fps: asked.append(height) or ("ff", None))
+    parts = _generated_scene_parts()
+    truth = default_skeleton(1.62)
+    scene = Scene("s", parts.tracks, parts.points_clean, parts.positions_camera, parts.camera,
+                  truth)
+    camera = Camera.default(640, 480)
+    assert evaluate.first_frame_for("auto", scene, camera, 1.75) == "ff"
+    assert evaluate.first_frame_for("auto", scene.window(0, 5), camera, 0.0) == "ff"
+    assert asked == [1.75, pytest.approx(1.62)]
+    no_truth = Scene("s", parts.tracks, parts.points_clean, parts.positions_camera, parts.camera)
+    with pytest.raises(EvaluationError, match="truth's height"):
+        evaluate.first_frame_for("auto", no_truth, camera, 0.0)
+    with pytest.raises(EvaluationError, match="0 for the truth's"):
+        EvalConditions(height=0.3)
