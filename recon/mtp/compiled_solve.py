@@ -2,14 +2,19 @@
 
 The readable reference is :mod:`recon.mtp.solve`, :mod:`recon.mtp.deviation` and
 :mod:`recon.mtp.translate`; these kernels do the same arithmetic in the same order
-(the same candidate moves, step schedule, clipping to the limits, no-move first so
-that ties keep the current value, the same DF terms and weights, sums over a joint's
-points in order, numpy's pairwise sum over bones), one joint and one candidate at a
-time instead of in batches. They differ from numpy only in rounding: numpy's
-``arctan2`` is vectorised and its 3x3 products may fuse multiply-adds, so single
-values differ in the last bit; a frame's result changes only when two candidates
-of a search tie to that last bit. :mod:`recon.mtp.compiled` wraps them in the
-signatures of the numpy functions.
+(the same candidate moves, step schedule, clipping to the limits, the same DF terms
+and weights, sums over a joint's points in order, numpy's pairwise sum over bones,
+the first candidate within ``solve.TIE_TOLERANCE`` of the best), one joint and one
+candidate at a time instead of in batches. They differ from numpy only in rounding:
+numpy's ``arctan2`` is vectorised, its 3x3 products go through BLAS (fused
+multiply-adds) and the orientation angle here is Cephes' atan (:func:`abs_atan2`),
+so single values differ in the last bits. A search could only choose differently
+where two candidates' DFs are within rounding of each other but not within the tie
+tolerance, which random inputs practically never meet.
+
+:mod:`recon.mtp.compiled` wraps the kernels in the signatures of the numpy functions.
+The kernels that call each other live in this one module: numba's cache checks the
+source file of the kernel it loads, not of the kernels compiled into it.
 
 Topology arrays (built by :mod:`recon.mtp.compiled` from :mod:`recon.mtp.topology`),
 ``R`` rows, one per movable joint in solving order, ``P`` points each:
@@ -30,7 +35,7 @@ from numba import njit
 
 W_ORI, W_POS, W_LEN, W_3D, W_Z, W_LEAF, W_LOOK = range(7)
 T_ORI, T_POS, T_LEN, T_3D, T_Z, T_LEAF = range(6)   # rows of the terms table (TERM_NAMES)
-_MOVE = (0.0, -1.0, 1.0)   # the values of one axis's move, in the order of solve._MOVES
+_MOVE = (0.0, -1.0, 1.0)   # the values of one axis's move, in the order of solve.MOVES
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

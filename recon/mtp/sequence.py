@@ -2,8 +2,9 @@
 
 Two engines run the same frame loop: ``"numpy"`` (:mod:`recon.mtp.solve`,
 :mod:`recon.mtp.translate`: the readable reference, batched numpy) and ``"compiled"``
-(:mod:`recon.mtp.compiled`: the same arithmetic in numba kernels, the default, about
-20 times faster). They agree to rounding; see :mod:`recon.mtp.compiled_solve`.
+(:mod:`recon.mtp.compiled`: the same arithmetic in numba kernels, the default; its
+frame loop is about 30 times faster). They agree to rounding; see
+:mod:`recon.mtp.compiled_solve`.
 """
 
 from __future__ import annotations

@@ -42,7 +42,7 @@ TIE_TOLERANCE = 1e-9
 when it is among them) wins. Some ties are exact in theory but not in rounding: at a
 gimbal lock (a shoulder at its x limit of 90 degrees) z and y turn about the same axis,
 so two candidates are one posture, and only rounding would choose between them."""
-_MOVES = np.array([(a, b, c) for a in (0, -1, 1) for b in (0, -1, 1) for c in (0, -1, 1)],
+MOVES = np.array([(a, b, c) for a in (0, -1, 1) for b in (0, -1, 1) for c in (0, -1, 1)],
                   dtype=float)   # (27, 3), the no-move first so that ties keep the current value
 N_JOINTS = len(JOINTS)
 PARENT_INDEX = np.array(PARENTS)
@@ -136,10 +136,10 @@ def _point_vectors(level: Level, pose: Pose, offsets: np.ndarray) -> np.ndarray:
 def _candidates(level: Level, pose: Pose, step: float, free: bool) -> tuple[np.ndarray, np.ndarray]:
     """Return candidate Euler angles (J, 27, 3) and local matrices (J, 27, 3, 3)."""
     if free:
-        delta = matrices_from_euler(_MOVES * step)
+        delta = matrices_from_euler(MOVES * step)
         local = pose.local[level.joints][:, None] @ delta[None]
         return np.broadcast_to(pose.euler[level.joints][:, None], local.shape[:-1]), local
-    moves = _MOVES[None] * level.dof_mask[:, None, :] * step
+    moves = MOVES[None] * level.dof_mask[:, None, :] * step
     cand = np.clip(pose.euler[level.joints][:, None] + moves,
                    level.limits[:, None, :, 0], level.limits[:, None, :, 1])
     return cand, matrices_from_euler(cand)
