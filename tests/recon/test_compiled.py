@@ -140,10 +140,10 @@ def test_translate_matches_numpy():
         assert cost_c == pytest.approx(cost_np, abs=1e-9)
 
 
-def _fits(clip, mode, engine, points, confidence):
+def _fits(clip, mode, engine, points, confidence, weights=None):
     return [fit for _, fit in iter_reconstruct(
         points, confidence, camera=clip.camera, skeleton=clip.skeleton, first_root=clip.root[0],
-        first_rotations=clip.rotations[0], mode=mode, engine=engine)]
+        first_rotations=clip.rotations[0], mode=mode, engine=engine, weights=weights)]
 
 
 def assert_fits_close(fits_a, fits_b):
@@ -161,8 +161,10 @@ def assert_fits_close(fits_a, fits_b):
             assert np.abs(a.terms[name] - b.terms[name]).max() < TERM_TOL_PX, name
 
 
-@pytest.mark.parametrize("mode", ["independent", "mtp", "mtp+"])
-def test_frame_loop_matches_numpy(mode):
+@pytest.mark.parametrize("mode, weights", [
+    ("independent", None), ("mtp", None), ("mtp+", None),
+    ("mtp+", DEFAULT_WEIGHTS.replace(velocity_gain=0.5, w_lookahead=0.3))])
+def test_frame_loop_matches_numpy(mode, weights):
     clip = make_clip(30, seed=13, noise_px=1.5, amplitude_deg=35)
     pts, conf = clip.points_2d.copy(), clip.confidence.copy()
     wrist, knee = JOINT_INDEX["r_wrist"], JOINT_INDEX["l_knee"]
@@ -170,7 +172,7 @@ def test_frame_loop_matches_numpy(mode):
     conf[18:20, [knee, 0]] = 0.0
     pts[22], conf[22] = np.nan, 0.0          # a frame that cannot be fitted
     pts[25:27, JOINT_INDEX["l_elbow"]] += 25.0   # a jump that makes mtp+ re-seed
-    fits = {engine: _fits(clip, mode, engine, pts, conf) for engine in ENGINES}
+    fits = {engine: _fits(clip, mode, engine, pts, conf, weights) for engine in ENGINES}
     assert not fits["compiled"][22]
     assert_fits_close(fits["compiled"], fits["numpy"])
 
