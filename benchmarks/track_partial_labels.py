@@ -5,11 +5,13 @@
 The tracker treats a blob smaller than ``PARTIAL_SHARE`` of its joint's usual area as a
 partly hidden label: it places it by the circle of the usual radius through its visible
 edge (:func:`tracking.detect.fit_disc_centre`), or drops it under ``TOO_PARTIAL_SHARE``.
-This records every such blob (it wraps ``FrameTracker._place``) and prints, per band of
+This records every such blob (it wraps ``FrameTracker._place``; where a frame is searched
+twice, the second search's) and prints, per band of
 the share of the label the renderer showed, how often each way of placing it lands
 within 3 px of the truth (and the median error): as placed (a dropped label counts as a
-miss), the disc fit on every blob, the blob's centroid, and of those two the one nearer
-the tracker's prediction. The videos are those of ``benchmarks/track_accuracy.py
+miss; before spike rejection, which later removes some of the worst), the disc fit on
+every blob, the blob's centroid, and of those two the one nearer the tracker's
+prediction. The videos are those of ``benchmarks/track_accuracy.py
 --extra`` (rendered there when missing).
 """
 
@@ -38,7 +40,7 @@ def partial_placements(video: Path) -> np.ndarray:
     """Return (N, 6): seen share, then the error (px) of each of WAYS, for every blob the
     tracker placed as a partly hidden label in ``video``."""
     true_points, seen = truth_of(video)
-    rows, frame = [], [0]
+    rows, frame = {}, [0]
     place, step = tracker.FrameTracker._place, tracker.FrameTracker.step
 
     def stepping(self, image, index=0):
@@ -57,12 +59,12 @@ def partial_placements(video: Path) -> np.ndarray:
         centroid = blobs.centroids[col]
         nearer = min((disc, centroid), key=lambda p: np.linalg.norm(p - predicted[j]))
         errors = [np.linalg.norm(p - truth) for p in (found.points[j], disc, centroid, nearer)]
-        rows.append([seen[frame[0], k]] + errors)
+        rows[frame[0], j] = [seen[frame[0], k]] + errors  # a second search in a frame wins
 
     with mock.patch.object(tracker.FrameTracker, "_place", placing), \
             mock.patch.object(tracker.FrameTracker, "step", stepping):
         tracker.track_video(video)
-    return np.array(rows, float).reshape(-1, 1 + len(WAYS))
+    return np.array(list(rows.values()), float).reshape(-1, 1 + len(WAYS))
 
 
 def print_bands(rows: np.ndarray) -> None:
