@@ -151,7 +151,7 @@ class FrameTracker:
         predicted = motion.predict()
         half, gates = motion.windows_and_gates()
         reach = motion.bone_reach()
-        blobs = self._window_blobs(frame, predicted, half)
+        blobs = self._window_blobs(frame, predicted, half, reach)
         found = self._assign(blobs, predicted, gates, reach)
         lost = ~np.isfinite(found.points[:, 0])
         if np.any(lost & (motion.missing % FALLBACK_EVERY == FALLBACK_AFTER - 1)):
@@ -193,11 +193,27 @@ class FrameTracker:
                 "recalibrate the colours with `monocap calibrate`")
 
     # -- search and assignment ---------------------------------------------------------
-    def _window_blobs(self, frame: np.ndarray, predicted: np.ndarray,
-                      half: np.ndarray) -> Blobs:
+    def _window_blobs(self, frame: np.ndarray, predicted: np.ndarray, half: np.ndarray,
+                      reach: np.ndarray) -> Blobs:
         """Return the blobs that reach into a window of half-size ``half`` (J,) px round
-        any predicted joint."""
+        any predicted joint.
+
+        A joint lost for longer than ``max_gap`` frames may be found anywhere its bones
+        allow (its gate): it is searched within its bone ``reach`` (J, J) of every
+        neighbour seen in the last frame, or, with none, over the box of all windows.
+        """
         rects = np.concatenate([predicted - half[:, None], predicted + half[:, None] + 1], axis=1)
+        motion = self.motion
+        lost = motion.missing > motion.max_gap
+        if lost.any():
+            joint, neighbour = self.pairs[:, 0], self.pairs[:, 1]
+            bound = reach[joint, neighbour]
+            use = lost[joint] & (motion.missing[neighbour] == 0) & np.isfinite(bound)
+            centres, sizes = predicted[neighbour[use]], bound[use, None]
+            around = np.concatenate([centres - sizes, centres + sizes + 1], axis=1)
+            unbound = lost & ~np.isin(np.arange(len(lost)), joint[use])
+            body = np.concatenate([np.nanmin(rects[:, :2], axis=0), np.nanmax(rects[:, 2:], axis=0)])
+            rects = np.concatenate([rects, around, np.repeat(body[None], unbound.any(), axis=0)])
         rects = rects[np.isfinite(rects).all(axis=1)]
         return self.detector.detect_all(frame, np.floor(rects))
 

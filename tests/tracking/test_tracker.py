@@ -298,3 +298,31 @@ def test_sample_videos_track_to_half_a_pixel_without_swaps(clip):
                               true_points, np.array(truth["label_visible_fraction"]))
     assert accuracy.mean_error_px <= 0.5
     assert accuracy.swap_events == 0
+
+
+def test_a_joint_lost_beyond_max_gap_is_searched_within_its_bones_reach():
+    from tracking.synthetic import draw_discs, textured_background
+    from tracking.tracker import FrameTracker
+
+    truth = figure_positions(MARKERS.joints, 1, seed=12)[0]
+    wrist, elbow = MARKERS.joints.index("l_wrist"), MARKERS.joints.index("l_elbow")
+    tracker = FrameTracker(MARKERS, max_gap=10)
+    tracker.step(draw_discs(textured_background(), truth, COLOURS, radius=5))
+    motion = tracker.motion
+    predicted = motion.predict()
+    half, _ = motion.windows_and_gates()
+    reach = motion.bone_reach()
+    # The wrist shows again beyond every joint's window, but within reach of its elbow.
+    outward = truth[elbow] - truth.mean(axis=0)
+    far = truth[elbow] + 0.9 * reach[wrist, elbow] * outward / np.linalg.norm(outward)
+    assert (np.abs(far - predicted).max(axis=1) > half + 6).all()
+    frame = draw_discs(textured_background(), np.vstack([np.delete(truth, wrist, 0), far]),
+                       np.vstack([np.delete(COLOURS, wrist, 0), COLOURS[wrist]]), radius=5)
+    label = MARKERS.joint_label_index[wrist]
+
+    def found_far(missing):
+        motion.missing[wrist] = missing
+        blobs = tracker._window_blobs(frame, predicted, half, reach).of_label(label)
+        return bool((np.linalg.norm(blobs.centroids - far, axis=1) < 1).any())
+
+    assert not found_far(5) and found_far(11)
