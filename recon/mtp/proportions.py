@@ -19,7 +19,19 @@ as far projects the same), so after each round the skeleton is scaled to the giv
 body height, as :func:`recon.skeleton.default_skeleton` relates height to bones.
 Labels with confidence below 1 (gap fills, see ``recon.tracks``) are skipped; a
 bone measured in too few frames keeps its default proportion, with the reason.
-The skeleton keeps the default bone directions (:func:`recon.mtp.init.skeleton_from_bone_lengths`).
+
+Limbs keep the default bone directions (:func:`recon.mtp.init.skeleton_from_bone_lengths`).
+The torso does not: where the neck, shoulders and hips sit against the spine differs
+much between subjects and mocap skeletons (the shoulders 5 to 18 cm above the chest
+joint on the shared clips, the default 13 cm), and default offsets leave those labels
+off by several pixels whatever the lengths. So the torso's offsets (up and sideways,
+depth 0) are measured in the frames where the subject faces the camera or away
+(:func:`torso_offsets`).
+
+Known limits: weak perspective (a limb swung towards the camera looks longer than
+the pelvis depth makes it, about +7 % on a shin in the tests); a bone never parallel
+to the image is underestimated (the shared 14_14 clips' shins: -17 %); a subject
+never seen from the front keeps the default torso directions.
 """
 
 from __future__ import annotations
