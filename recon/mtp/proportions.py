@@ -22,8 +22,8 @@ bone measured in too few frames keeps its default proportion, with the reason.
 
 Limbs keep the default bone directions (:func:`recon.mtp.init.skeleton_from_bone_lengths`).
 The torso does not: where the neck, shoulders and hips sit against the spine differs
-much between subjects and mocap skeletons (the shoulders 5 to 18 cm above the chest
-joint on the shared clips, the default 13 cm), and default offsets leave those labels
+much between subjects and mocap skeletons (the shoulders -2 to 18 cm above the chest
+joint on the shared clips, the default 17 cm at 1.75 m), and default offsets leave those labels
 off by several pixels whatever the lengths. So the torso's offsets (up and sideways,
 depth 0) are measured in the frames where the subject faces the camera or away
 (:func:`torso_offsets`).
