@@ -172,7 +172,8 @@ class LabelDetector:
         return [found.of_label(k) for k in range(len(self.markers.labels))]
 
     def detect_all(self, frame: np.ndarray,
-                   rects: tuple[int, int, int, int] | np.ndarray | None = None) -> Blobs:
+                   rects: tuple[int, int, int, int] | np.ndarray | None = None,
+                   clipped: bool = False) -> Blobs:
         """Return the blobs of all labels that reach into ``rects``, each measured whole.
 
         Parameters
@@ -181,13 +182,16 @@ class LabelDetector:
         rects : (x0, y0, x1, y1) pixels, x1/y1 exclusive, or an array (R, 4) of them;
             None for the whole frame. A blob is found when a 3x3 block of it lies
             inside (after the opening every blob holds one).
+        clipped : ``rects`` is already an int64 array (R, 4) inside the frame, as
+            :func:`tracking.motion_kernels.search_rects` gives (no checks, per frame)
         """
         frame = np.ascontiguousarray(frame)
         height, width = frame.shape[:2]
         if rects is None:
             rects = np.array([[0, 0, width, height]], np.int64)
-        rects = np.asarray(rects, np.int64).reshape(-1, 4)
-        rects = np.clip(rects, 0, [width, height, width, height])
+        if not clipped:
+            rects = np.asarray(rects, np.int64).reshape(-1, 4)
+            rects = np.clip(rects, 0, [width, height, width, height])
         return self._blobs_of(frame, rects)
 
     def _blobs_of(self, frame: np.ndarray, rects: np.ndarray, again: bool = False) -> Blobs:

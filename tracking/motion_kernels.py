@@ -163,3 +163,53 @@ def record_sightings(points, seen, whole, areas, last, missing, area, bones, bon
             bone_length[c, p] = bone_length[p, c] = length
             longest = np.fmax(bone_max[c, p], length)
             bone_max[c, p] = bone_max[p, c] = longest
+
+
+@njit(cache=True, nogil=True)
+def search_rects(predicted, half, missing, max_gap, pairs, reach, width, height):
+    """Return (R, 4) int64 search rectangles (x0, y0, x1, y1), clipped to the image.
+
+    One square of half-size ``half[j]`` round each predicted joint; a joint lost for longer
+    than ``max_gap`` frames is also searched within its bone ``reach`` (J, J) of each
+    neighbour (``pairs`` (P, 2): joint, neighbour) seen in the last frame, or, with none,
+    over the box of all the squares.
+    """
+    n = predicted.shape[0]
+    rects = np.empty((n + pairs.shape[0] + 1, 4), np.int64)
+    count = 0
+    box = np.array([np.inf, np.inf, -np.inf, -np.inf])
+    for j in range(n):
+        if not (np.isfinite(predicted[j, 0]) and np.isfinite(predicted[j, 1])):
+            continue
+        _put_rect(rects, count, predicted[j], half[j], width, height)
+        box[0], box[1] = min(box[0], predicted[j, 0] - half[j]), min(box[1], predicted[j, 1] - half[j])
+        box[2], box[3] = max(box[2], predicted[j, 0] + half[j]), max(box[3], predicted[j, 1] + half[j])
+        count += 1
+    unbound = False
+    for j in range(n):
+        if missing[j] <= max_gap:
+            continue
+        bound = False
+        for p in range(pairs.shape[0]):
+            k = pairs[p, 1]
+            if (pairs[p, 0] == j and missing[k] == 0 and np.isfinite(reach[j, k])
+                    and np.isfinite(predicted[k, 0]) and np.isfinite(predicted[k, 1])):
+                _put_rect(rects, count, predicted[k], reach[j, k], width, height)
+                count += 1
+                bound = True
+        unbound |= not bound
+    if unbound and count:
+        limits = (width, height, width, height)
+        for a in range(4):
+            edge = np.int64(np.floor(box[a] + (1 if a >= 2 else 0)))
+            rects[count, a] = min(max(edge, 0), limits[a])
+        count += 1
+    return rects[:count]
+
+
+@njit(cache=True, nogil=True)
+def _put_rect(rects, row, centre, half, width, height):
+    rects[row, 0] = min(max(np.int64(np.floor(centre[0] - half)), 0), width)
+    rects[row, 1] = min(max(np.int64(np.floor(centre[1] - half)), 0), height)
+    rects[row, 2] = min(max(np.int64(np.floor(centre[0] + half + 1)), 0), width)
+    rects[row, 3] = min(max(np.int64(np.floor(centre[1] + half + 1)), 0), height)

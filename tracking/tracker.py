@@ -28,6 +28,7 @@ from .gaps import fill_gaps, reject_spikes
 from .identity import BONE_WEIGHT, assign, bones, directed_bones, initial_assignment
 from .identity_kernels import (choose_blobs, cost_matrix, flag_merges, needs_closer_look,
                                unambiguous_choice)
+from .motion_kernels import search_rects
 from .motion_state import JointMotion
 from .markers import MarkerSet, load_markers
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
@@ -202,20 +203,10 @@ class FrameTracker:
         allow (its gate): it is searched within its bone ``reach`` (J, J) of every
         neighbour seen in the last frame, or, with none, over the box of all windows.
         """
-        rects = np.concatenate([predicted - half[:, None], predicted + half[:, None] + 1], axis=1)
         motion = self.motion
-        lost = motion.missing > motion.max_gap
-        if lost.any():
-            joint, neighbour = self.pairs[:, 0], self.pairs[:, 1]
-            bound = reach[joint, neighbour]
-            use = lost[joint] & (motion.missing[neighbour] == 0) & np.isfinite(bound)
-            centres, sizes = predicted[neighbour[use]], bound[use, None]
-            around = np.concatenate([centres - sizes, centres + sizes + 1], axis=1)
-            unbound = lost & ~np.isin(np.arange(len(lost)), joint[use])
-            body = np.concatenate([np.nanmin(rects[:, :2], axis=0), np.nanmax(rects[:, 2:], axis=0)])
-            rects = np.concatenate([rects, around, np.repeat(body[None], unbound.any(), axis=0)])
-        rects = rects[np.isfinite(rects).all(axis=1)]
-        return self.detector.detect_all(frame, np.floor(rects))
+        rects = search_rects(predicted, half, motion.missing, motion.max_gap, self.pairs, reach,
+                             frame.shape[1], frame.shape[0])
+        return self.detector.detect_all(frame, rects, clipped=True)
 
     def _assign(self, blobs: Blobs, predicted: np.ndarray, gates: np.ndarray,
                 reach: np.ndarray) -> FrameDetections:
