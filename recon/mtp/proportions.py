@@ -157,11 +157,11 @@ def projected_bone_lengths(points_2d: np.ndarray, confidence: np.ndarray,
 
 def _running_median(values: np.ndarray, half: int) -> np.ndarray:
     """Return the NaN-ignoring running median of ``values`` (F,) over +-half frames."""
+    padded = np.concatenate([np.full(half, np.nan), values, np.full(half, np.nan)])
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)
     out = np.full(values.shape, np.nan)
-    for f in range(values.size):
-        window = values[max(0, f - half):f + half + 1]
-        if np.isfinite(window).any():
-            out[f] = np.nanmedian(window)
+    seen = np.isfinite(windows).any(axis=1)
+    out[seen] = np.nanmedian(windows[seen], axis=1)
     return out
 
 

@@ -168,3 +168,27 @@ def test_a_subject_never_facing_the_camera_keeps_the_default_torso_directions(su
     default = default_skeleton(1.0).offsets[JOINT_INDEX["l_shoulder"]]
     np.testing.assert_allclose(direction / np.linalg.norm(direction),
                                default / np.linalg.norm(default), atol=1e-9)
+
+
+def test_the_running_median_of_the_scale_matches_a_plain_loop():
+    from recon.mtp.proportions import _running_median
+    rng = np.random.default_rng(8)
+    values = rng.normal(size=40)
+    values[[3, 4, 5, 6, 7, 8, 9, 20]] = np.nan
+    loop = [np.nanmedian(values[max(0, f - 2):f + 3])
+            if np.isfinite(values[max(0, f - 2):f + 3]).any() else np.nan for f in range(40)]
+    np.testing.assert_allclose(_running_median(values, 2), loop)
+
+
+def test_frame_scales_follow_the_subjects_depth(subject):
+    from recon.mtp.proportions import frame_scales
+    clip = make_clip(120, seed=3, amplitude_deg=35.0, depth=4.0)
+    root = clip.root.copy()
+    root[:, 2] += np.linspace(0.0, 2.0, 120)
+    points = clip.camera.project(forward_kinematics(subject, root, clip.rotations))
+    projected = projected_bone_lengths(points, np.ones((120, 17)), clip.camera)
+    scales = frame_scales(projected, subject.bone_lengths, clip.camera.focal_px, 5)
+    # With the true lengths, the scale is the pelvis depth (metres per normalised unit);
+    # a little over it where no bone lies parallel to the image (it is an upper bound).
+    ratio = scales / root[:, 2]
+    assert abs(np.median(ratio) - 1.0) < 0.03 and np.all(np.abs(ratio - 1.0) < 0.1)
