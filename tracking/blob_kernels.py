@@ -115,7 +115,7 @@ def label_pixels(frame, lut, bounds, s_table, h_table) -> np.ndarray:
 
 @njit(cache=True, nogil=True)
 def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
-               state, stamp, queue,
+               state, stamp, queue, stack,
                out_label, out_stats, out_box, masks):
     """Find the opened label blobs that reach into ``rects``; return (count, masks used, status).
 
@@ -132,7 +132,7 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
     state : ndarray (H, W) int32, what this call knows of each pixel (see :func:`pack`):
         the call that tested it, whether it is in a component, its label
     stamp : int, this call's number (> every earlier call's, < 2 ** 22)
-    queue : ndarray (H * W, 2) int32, room for the pixels (y, x) of one component
+    queue, stack : ndarray (H * W, 2) int32, room for the pixels (y, x) of one component
     out_label : ndarray (N,) int64, label index of each blob found, -1 where it holds
         several labels (the caller measures those)
     out_stats : ndarray (N, 3) float64, x, y (saturation-weighted centroid, pixels) and area
@@ -159,7 +159,8 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
                 if label == 0 or state[y, x] >> STAMP_SHIFT == 2 * stamp + 1:
                     continue  # background, or already in a component
                 state[y, x] = pack(stamp, True, label)
-                n = _grow(frame, y, x, lut, bounds, s_table, h_table, state, stamp, queue)
+                n = _grow(frame, y, x, lut, bounds, s_table, h_table, state, stamp, queue,
+                          stack)
                 count, used, full = _measure_component(
                     frame, queue, n, state, s_table, rim_floor, min_area,
                     out_label, out_stats, out_box, masks, count, used)
@@ -195,34 +196,67 @@ def _intervals_on_row(rects, y, starts, ends):
 
 
 @njit(cache=True, nogil=True)
-def _grow(frame, y, x, lut, bounds, s_table, h_table, state, stamp, queue):
+def _grow(frame, y, x, lut, bounds, s_table, h_table, state, stamp, queue, stack):
     """Put the 8-connected label pixels joined to (y, x) in ``queue`` (y, x); return how many.
 
+    A scanline fill: each run of label pixels along a row is taken whole, and the rows
+    above and below are searched along it (one pixel wider, for 8-connectivity) for the
+    runs that continue it, whose first pixels become seeds. A pixel joins the component,
+    and ``queue``, when first reached, so ``stack`` (room for every pixel, like ``queue``)
+    never holds one twice.
     The label tests are written out here and in :func:`find_blobs`: numba does not inline
     a helper taking these arrays, and such a call per pixel costs ~30x the test.
     """
     height, width = frame.shape[0], frame.shape[1]
+    grown = 2 * stamp + 1
     queue[0, 0], queue[0, 1] = y, x
-    head, n = 0, 1
-    while head < n:
-        py, px = np.int64(queue[head, 0]), np.int64(queue[head, 1])
-        head += 1
-        interior = 0 < py < height - 1 and 0 < px < width - 1
-        for d in range(8):
-            ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
-            if not interior and (ny < 0 or nx < 0 or ny >= height or nx >= width):
-                continue
-            known = state[ny, nx]
-            if known >> STAMP_SHIFT == 2 * stamp + 1:
-                continue  # in the component already
-            if known >> STAMP_SHIFT == 2 * stamp:
-                label = known & LABEL_MASK
-            else:
-                label = _label_of(frame, ny, nx, lut, bounds, s_table, h_table)
-            state[ny, nx] = pack(stamp, label != 0, label)
-            if label:
-                queue[n, 0], queue[n, 1] = ny, nx
+    stack[0, 0], stack[0, 1] = y, x
+    n, top = 1, 1
+    while top > 0:
+        top -= 1
+        ry, rx = np.int64(stack[top, 0]), np.int64(stack[top, 1])
+        left, right = rx, rx
+        for step in (-1, 1):
+            cx = rx + step
+            while 0 <= cx < width:
+                known = state[ry, cx]
+                if known >> STAMP_SHIFT == grown:
+                    break
+                if known >> STAMP_SHIFT == 2 * stamp:
+                    label = known & LABEL_MASK
+                else:
+                    label = _label_of(frame, ry, cx, lut, bounds, s_table, h_table)
+                state[ry, cx] = pack(stamp, label != 0, label)
+                if not label:
+                    break
+                queue[n, 0], queue[n, 1] = ry, cx
                 n += 1
+                cx += step
+            if step < 0:
+                left = cx + 1
+            else:
+                right = cx - 1
+        for ny in (ry - 1, ry + 1):
+            if ny < 0 or ny >= height:
+                continue
+            in_run = False  # only the first pixel of each run is a seed: its fill takes the rest
+            for nx in range(max(left - 1, 0), min(right + 2, width)):
+                known = state[ny, nx]
+                if known >> STAMP_SHIFT == grown:
+                    in_run = False
+                    continue
+                if known >> STAMP_SHIFT == 2 * stamp:
+                    label = known & LABEL_MASK
+                else:
+                    label = _label_of(frame, ny, nx, lut, bounds, s_table, h_table)
+                    state[ny, nx] = pack(stamp, False, label)
+                if label and not in_run:
+                    state[ny, nx] = pack(stamp, True, label)
+                    queue[n, 0], queue[n, 1] = ny, nx
+                    stack[top, 0], stack[top, 1] = ny, nx
+                    n += 1
+                    top += 1
+                in_run = label != 0
     return n
 
 

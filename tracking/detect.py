@@ -231,6 +231,7 @@ class LabelDetector:
             n, used, status = kernels.find_blobs(
                 frame, rects, self._lut, self._bounds, self._s_table, self._h_table,
                 self._rim_floor, self.min_area, self._state, self._stamp, self._queue,
+                self._stack,
                 labels, stats, boxes, masks)
             if status == kernels.STATUS_OK:
                 return labels[:n].copy(), stats[:n].copy(), boxes[:n].copy(), masks[:used].copy()
@@ -244,6 +245,7 @@ class LabelDetector:
         if self._scratch_shape != shape or self._stamp >= kernels.MAX_STAMP:
             self._state = np.zeros(shape, np.int32)
             self._queue = np.empty((shape[0] * shape[1], 2), np.int32)
+            self._stack = np.empty((shape[0] * shape[1], 2), np.int32)
             self._scratch_shape = shape
             self._stamp = 0
 
