@@ -10,10 +10,18 @@ clip minimises
 
 * joint limits as soft penalties: the knee bends only backwards, the hip extends
   at most ~25 degrees, the elbow bends only to the front side of the upper arm;
-* first-order smoothness: squared displacement of the two joints between frames.
+* second-order smoothness: squared acceleration (second difference) of the two
+  joints over three frames (:func:`viterbi2`, states taken in pairs).
 
 Near the image plane the branches meet and switching is cheap; away from it the
-limits decide. The result is a starting point for :mod:`recon.mtp.positions`.
+limits decide. Why second order: ``benchmarks/flip_diagnosis.py`` found the truth's
+branches costing *more* than the flipped ones under a first-order (displacement)
+cost. In discrete frames a bone that crosses the image plane jumps from one side
+to the other, while one that bounces back stays close; the acceleration charges the
+bounce (the depth velocity reverses) instead. The labels are smoothed over frames
+for this choice only (:data:`LABEL_SMOOTHING`), since near the image plane 1 px of
+noise moves the ray-sphere points by centimetres and the acceleration amplifies it.
+The result is a starting point for :mod:`recon.mtp.positions`.
 """
 
 from __future__ import annotations
@@ -31,10 +39,10 @@ LIMBS = (("l_hip", "l_knee", "l_ankle", "leg"), ("r_hip", "r_knee", "r_ankle", "
          ("l_shoulder", "l_elbow", "l_wrist", "arm"),
          ("r_shoulder", "r_elbow", "r_wrist", "arm"))
 STEP_M = 0.1            # displacement per frame that costs as much as one unit of limit penalty
-W_STEP = 1.0            # weight of that first-order cost; it prefers a limb that bounces back
-                        # at the image plane to one that crosses it (flip_diagnosis.py)
+W_STEP = 0.0            # weight of that first-order cost: off, it prefers a limb that bounces
+                        # back at the image plane to one that crosses it (flip_diagnosis.py)
 ACCEL_M = 0.1           # second difference per frame that costs one unit ...
-W_ACCEL = 0.0           # ... times this; measured noisier than the first-order cost alone
+W_ACCEL = 1.0           # ... times this
 LIMIT_SCALE = 0.1       # a limit exceeded by this (sine of the angle) costs one unit
 HIP_EXTENSION_SIN = np.sin(np.radians(30.0))
 SHOULDER_EXTENSION_SIN = np.sin(np.radians(45.0))  # upper arm behind the frontal plane
@@ -226,7 +234,8 @@ def limb_rays(points: np.ndarray, confidence: np.ndarray,
     return _rays(np.nan_to_num(np.asarray(points, float)), camera), seen
 
 
-LABEL_SMOOTHING = 0.0   # std of a Gaussian over frames applied to the labels, frames
+LABEL_SMOOTHING = 1.0   # std (frames) of the Gaussian over frames applied to the labels: near
+                        # the image plane 1 px of noise moves the ray-sphere points by cm
 
 
 def seen_labels(points: np.ndarray, confidence: np.ndarray) -> np.ndarray:
@@ -234,19 +243,23 @@ def seen_labels(points: np.ndarray, confidence: np.ndarray) -> np.ndarray:
     return (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
 
 
-def _smoothed(points: np.ndarray, seen: np.ndarray) -> np.ndarray:
-    """Return labels (F, 17, 2) averaged over neighbouring frames where seen (NaN elsewhere)."""
-    if LABEL_SMOOTHING <= 0:
+def smoothed_labels(points: np.ndarray, seen: np.ndarray, sigma: float) -> np.ndarray:
+    """Return labels (F, 17, 2) averaged over neighbouring frames where seen (NaN elsewhere).
+
+    A Gaussian of std ``sigma`` frames, normalised over the seen frames only.
+    """
+    if sigma <= 0:
         return points
     weight = seen.astype(float)[..., None]
     values = np.where(weight > 0, np.nan_to_num(np.asarray(points, float)), 0.0)
-    num = gaussian_filter1d(values, LABEL_SMOOTHING, axis=0, mode="nearest")
-    den = gaussian_filter1d(weight, LABEL_SMOOTHING, axis=0, mode="nearest")
+    num = gaussian_filter1d(values, sigma, axis=0, mode="nearest")
+    den = gaussian_filter1d(weight, sigma, axis=0, mode="nearest")
     return np.where(seen[..., None], num / np.maximum(den, 1e-9), np.nan)
 
 
 def choose_branches(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
-                    camera: Camera, skeleton: Skeleton) -> np.ndarray:
+                    camera: Camera, skeleton: Skeleton, *,
+                    label_smoothing: float | None = None) -> np.ndarray:
     """Return positions (F, 17, 3): ``start`` with each limb put on its best branch path.
 
     Parameters
@@ -256,11 +269,15 @@ def choose_branches(start: np.ndarray, points: np.ndarray, confidence: np.ndarra
     confidence : ndarray (F, 17), 0 where missing
     camera : Camera, the reconstructor's camera (identity pose)
     skeleton : Skeleton, the bone lengths
+    label_smoothing : std of the labels' smoothing over frames (frames), default
+        :data:`LABEL_SMOOTHING`; 0 for none
     """
     x = np.array(start, dtype=float)
     if x.shape[0] < 2:
         return x
-    rays, seen = limb_rays(_smoothed(points, seen_labels(points, confidence)), confidence, camera)
+    sigma = LABEL_SMOOTHING if label_smoothing is None else float(label_smoothing)
+    smooth = smoothed_labels(points, seen_labels(points, confidence), sigma)
+    rays, seen = limb_rays(smooth, confidence, camera)
     for limb in LIMBS:
         problem = limb_problem(x, rays, seen, skeleton, limb)
         path = (viterbi2(problem.unary(), problem.step, problem.accel) if W_ACCEL > 0

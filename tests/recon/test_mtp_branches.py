@@ -4,8 +4,8 @@ import numpy as np
 
 from recon.camera import CAMERA_FROM_UPRIGHT, Camera
 from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
-from recon.mtp.branches import (body_axes, choose_branches, limit_penalty, ray_sphere, viterbi,
-                                 viterbi2)
+from recon.mtp.branches import (body_axes, choose_branches, limit_penalty, ray_sphere,
+                                 smoothed_labels, viterbi, viterbi2)
 from recon.skeleton import JOINT_INDEX as JI, JOINTS, default_skeleton
 
 from .mtp_synthetic import BASE_EULER
@@ -94,3 +94,52 @@ def test_second_order_viterbi_finds_the_cheapest_path():
     paths = np.array(np.meshgrid(*[range(s)] * n, indexing="ij")).reshape(n, -1).T
     best = min(paths, key=cost)
     assert tuple(viterbi2(unary, step, accel)) == tuple(best)
+
+
+def _thigh_through_the_image_plane(n_frames: int = 40, fps: float = 20.0):
+    """Return (camera, skeleton, positions): a straight left leg swung from flexed to extended.
+
+    The hip goes from 35 degrees of flexion to 25 of extension at a constant speed,
+    so the thigh crosses the image plane once, mid-clip, as in walking.
+    """
+    euler = np.zeros((n_frames, len(JOINTS), 3))
+    for name, value in BASE_EULER.items():
+        euler[:, JI[name]] = value
+    euler[:, JI["l_hip"], 0] = np.linspace(-35.0, 25.0, n_frames)
+    euler[:, JI["l_knee"], 0] = 5.0
+    local = matrices_from_euler(euler)
+    local[:, 0] = CAMERA_FROM_UPRIGHT
+    skeleton = default_skeleton(1.75)
+    root = np.tile([0.0, 0.0, 3.0], (n_frames, 1))
+    positions = forward_kinematics(skeleton, root, rotvecs_from_matrices(local))
+    return Camera.default(focal_px=554.3), skeleton, positions
+
+
+def test_a_thigh_that_crosses_the_image_plane_is_not_bounced_back():
+    # The first-order cost of the earlier branch choice kept the bounce here: in
+    # discrete frames bouncing moves the knee less than crossing does.
+    camera, skeleton, truth = _thigh_through_the_image_plane()
+    knee, hip = JI["l_knee"], JI["l_hip"]
+    depth = truth[:, knee, 2] - truth[:, hip, 2]
+    assert depth[0] < -0.1 and depth[-1] > 0.1                   # in front, then behind
+    bounced = _other_branch(truth, camera, np.flatnonzero(depth > 0.02))
+    clear = np.abs(depth) > 0.05
+    flipped = lambda x: np.sign(x[:, knee, 2] - x[:, hip, 2]) != np.sign(depth)
+    assert flipped(bounced)[clear].sum() >= 10
+    out = choose_branches(bounced, camera.project(truth), np.ones(truth.shape[:2]), camera,
+                          skeleton, label_smoothing=0.0)
+    assert not flipped(out)[clear].any()
+
+
+def test_smoothed_labels_average_the_seen_frames_only():
+    rng = np.random.default_rng(53)
+    points = rng.normal(size=(30, len(JOINTS), 2)) + np.arange(30)[:, None, None]
+    seen = rng.random((30, len(JOINTS))) > 0.2
+    points[~seen] = np.nan
+    out = smoothed_labels(points, seen, 1.0)
+    assert np.isnan(out[~seen]).all() and np.isfinite(out[seen]).all()
+    # a linear trend survives the averaging; the noise shrinks
+    trend = np.arange(30)[:, None, None] * np.ones((1, len(JOINTS), 2))
+    inner = seen.copy()
+    inner[:3], inner[-3:] = False, False
+    assert np.std((out - trend)[inner]) < 0.8 * np.std((points - trend)[inner])
