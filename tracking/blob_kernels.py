@@ -285,13 +285,14 @@ def _measure_component(frame, queue, n, state, s_table, rim_floor, min_area,
     opened = _opening(inside, ox, oy, width, height)
     piece = np.zeros((lh, lw), np.int32)
     local_queue = np.empty((lh * lw, 2), np.int64)
+    stack = np.empty((lh * lw, 2), np.int64)
     pieces = 0
     for ly in range(lh):
         for lx in range(lw):
             if not opened[ly, lx] or piece[ly, lx]:
                 continue
             pieces += 1
-            m = _piece(opened, piece, pieces, ly, lx, local_queue)
+            m = _piece(opened, piece, pieces, ly, lx, local_queue, stack)
             if count >= out_label.shape[0]:
                 return count, used, True
             ok, used = _measure_piece(frame, piece, pieces, local_queue, m, ox, oy,
@@ -333,24 +334,43 @@ def _opening(inside, ox, oy, width, height):
 
 
 @njit(cache=True, nogil=True)
-def _piece(opened, piece, number, ly, lx, local_queue):
-    """Mark the 8-connected piece of ``opened`` holding (ly, lx) with ``number``; return its size.
+def _piece(opened, piece, number, ly, lx, local_queue, stack):
+    """Mark the 8-connected piece of ``opened`` holding (ly, lx) with ``number``, listing its
+    pixels in ``local_queue``; return its size.
 
-    Opened pixels never lie on the border of the local arrays (their margin is two pixels),
-    so neighbours need no bounds checks.
+    A scanline fill, as :func:`_grow`. Opened pixels never lie on the border of the local
+    arrays (their margin is two pixels), so neighbours need no bounds checks.
     """
     local_queue[0, 0], local_queue[0, 1] = ly, lx
+    stack[0, 0], stack[0, 1] = ly, lx
     piece[ly, lx] = number
-    head, n = 0, 1
-    while head < n:
-        py, px = local_queue[head, 0], local_queue[head, 1]
-        head += 1
-        for d in range(8):
-            ny, nx = py + _NEIGHBOURS_Y[d], px + _NEIGHBOURS_X[d]
-            if opened[ny, nx] and not piece[ny, nx]:
-                piece[ny, nx] = number
-                local_queue[n, 0], local_queue[n, 1] = ny, nx
-                n += 1
+    n, top = 1, 1
+    while top > 0:
+        top -= 1
+        ry, rx = stack[top, 0], stack[top, 1]
+        left = rx
+        while opened[ry, left - 1] and not piece[ry, left - 1]:
+            left -= 1
+            piece[ry, left] = number
+            local_queue[n, 0], local_queue[n, 1] = ry, left
+            n += 1
+        right = rx
+        while opened[ry, right + 1] and not piece[ry, right + 1]:
+            right += 1
+            piece[ry, right] = number
+            local_queue[n, 0], local_queue[n, 1] = ry, right
+            n += 1
+        for ny in (ry - 1, ry + 1):
+            in_run = False
+            for nx in range(left - 1, right + 2):
+                free = opened[ny, nx] and not piece[ny, nx]
+                if free and not in_run:
+                    piece[ny, nx] = number
+                    local_queue[n, 0], local_queue[n, 1] = ny, nx
+                    stack[top, 0], stack[top, 1] = ny, nx
+                    n += 1
+                    top += 1
+                in_run = free
     return n
 
 
