@@ -150,6 +150,10 @@ def run(args: argparse.Namespace) -> int:
     camera = Camera.default(tracks.width, tracks.height, focal_px=args.focal_px)
     weights = load_weights(args.weights) if args.weights is not None else None
     first, proportions = first_frame_and_proportions(args, tracks, camera)
+    if proportions is not None:
+        print(f"monocap reconstruct: auto-init {proportions.summary()}, scaled to "
+              f"{proportions.height} m (the report's first_frame.proportions lists them)",
+              file=sys.stderr)
     if first.ambiguous_limbs:
         print(f"monocap reconstruct: auto-init found these limbs ambiguous in frame 0: "
               f"{', '.join(first.ambiguous_limbs)}", file=sys.stderr)

@@ -50,13 +50,14 @@ def test_reconstruct_without_first_frame_is_a_clear_error(tmp_path, monkeypatch,
     assert "--first-frame" in capsys.readouterr().err
 
 
-def test_auto_init_report_says_which_proportions_were_used(tmp_path, monkeypatch):
+def test_auto_init_report_says_which_proportions_were_used(tmp_path, monkeypatch, capsys):
     clip = _scene(tmp_path)
     monkeypatch.setattr(command, "bvh_writer", lambda: lambda *a, **k: None)
     code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
                      "--auto-init", "--height", "1.75", "--focal-px", str(clip.camera.focal_px),
                      "--report", str(tmp_path / "r.json"), "--mode", "mtp"])
     assert code == 0
+    assert "proportions from the labels" in capsys.readouterr().err
     first = json.loads((tmp_path / "r.json").read_text())["first_frame"]
     assert "proportions" in first["source"]
     used = first["proportions"]
