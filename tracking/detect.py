@@ -197,8 +197,9 @@ class LabelDetector:
     def _blobs_of(self, frame: np.ndarray, rects: np.ndarray, again: bool = False) -> Blobs:
         labels, stats, boxes, masks = self._run_kernel(frame, rects, again)
         mixed = labels < 0
-        if not mixed.any():
-            return Blobs(stats[:, :2], stats[:, 2], labels, boxes, masks)
+        if not mixed.any():  # contiguous centroids: one compiled signature downstream
+            return Blobs(np.ascontiguousarray(stats[:, :2]), stats[:, 2].copy(), labels, boxes,
+                         masks)
         whole = np.flatnonzero(~mixed)
         plain = Blobs(stats[whole, :2], stats[whole, 2], labels[whole], boxes[whole], masks)
         return Blobs.concatenate([plain] + [self._measure_mixed(frame, masks, boxes[k])

@@ -63,14 +63,15 @@ def measure_pieces(frame, box, filled, margin, lut, bounds, s_table, h_table, ri
     n_labels = bounds.shape[0] - 1
     piece = np.zeros((ph, pw), np.int64)
     queue = np.empty(ph * pw, np.int64)
-    starts = []
-    sizes = []
+    starts = np.empty(ph * pw, np.int64)
+    sizes = np.empty(ph * pw, np.int64)
+    n_pieces = 0
     for i in range(ph):
         for j in range(pw):
             if inside[i, j] and ids[i, j] and not piece[i, j]:
-                sizes.append(_flood(ids, inside, piece, len(starts) + 1, i, j, queue))
-                starts.append(i * pw + j)
-    n_pieces = len(starts)
+                sizes[n_pieces] = _flood(ids, inside, piece, n_pieces + 1, i, j, queue)
+                starts[n_pieces] = i * pw + j
+                n_pieces += 1
     labels = np.empty(n_pieces, np.int64)
     stats = np.empty((n_pieces, 3))
     touching = np.zeros((n_pieces, n_labels), np.bool_)

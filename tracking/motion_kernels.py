@@ -74,13 +74,28 @@ def bone_reach_matrix(bones, bone_share, bone_max, speed, factor, margin_px):
             seen += 1
     if seen == 0:
         return reach
-    height = np.sort(implied[:seen])[(3 * (seen - 1)) // 4]
+    height = _sorted(implied[:seen])[(3 * (seen - 1)) // 4]
     for b in range(bones.shape[0]):
         c, p = bones[b, 0], bones[b, 1]
         length = np.fmax(bone_share[b] * height, bone_max[c, p])
         reach[c, p] = factor * length + margin_px + speed[p]
         reach[p, c] = factor * length + margin_px + speed[c]
     return reach
+
+
+@njit(cache=True, nogil=True)
+def _sorted(values):
+    """Return ``values`` sorted, NaN last (as ``np.sort``); an insertion sort, for the 16
+    bones (numba compiles ``np.sort`` for seconds)."""
+    out = values.copy()
+    for i in range(1, len(out)):
+        v = out[i]
+        k = i
+        while k > 0 and (np.isnan(out[k - 1]) and not np.isnan(v) or out[k - 1] > v):
+            out[k] = out[k - 1]
+            k -= 1
+        out[k] = v
+    return out
 
 
 @njit(cache=True, nogil=True)
