@@ -83,7 +83,10 @@ def _hsv(frame, y, x, s_table, h_table):
 
 @njit(cache=True, nogil=True)
 def _label_of(frame, y, x, lut, bounds, s_table, h_table):
-    """Return 1 + the label index of pixel (y, x), 0 for none (bounds row k: S low/high, V low/high)."""
+    """Return 1 + the label index of pixel (y, x), 0 for none.
+
+    ``bounds`` row k holds S low, S high, V low, V high of label k - 1; row 0 the loosest.
+    """
     h, s, v = _hsv(frame, y, x, s_table, h_table)
     if s < bounds[0, 0]:  # row 0: the loosest S of all labels, a quick refusal
         return 0
@@ -410,7 +413,8 @@ def _measure_piece(frame, piece, number, local_queue, m, ox, oy, state, s_table,
             fx = gx - 1 + px0 + ox
             if not grown[gy, gx] or fy < 0 or fx < 0 or fy >= height or fx >= width:
                 continue
-            b, g, r = np.int64(frame[fy, fx, 0]), np.int64(frame[fy, fx, 1]), np.int64(frame[fy, fx, 2])
+            b, g, r = (np.int64(frame[fy, fx, 0]), np.int64(frame[fy, fx, 1]),
+                       np.int64(frame[fy, fx, 2]))
             v = max(b, g, r)
             saturation = ((v - min(b, g, r)) * s_table[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
             w = max(saturation - rim_floor, 0)

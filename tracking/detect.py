@@ -288,7 +288,8 @@ class LabelDetector:
         return False
 
 
-def window_around(center: np.ndarray, half: float, size: tuple[int, int]) -> tuple[int, int, int, int]:
+def window_around(center: np.ndarray, half: float,
+                  size: tuple[int, int]) -> tuple[int, int, int, int]:
     """Return the rect (x0, y0, x1, y1) of half-size ``half`` px around ``center``, clipped."""
     width, height = size
     cx, cy = float(center[0]), float(center[1])

@@ -165,3 +165,41 @@ def flag_merges(joint_label, predicted, points, areas, flags, merged_points, mis
                     flags[i] = merged_flag
                 for i in (j, k):
                     points[i, 0] = points[i, 1] = np.nan
+
+
+@njit(cache=True, nogil=True)
+def assign_frame(centroids, areas, blob_label, joint_label, predicted, bone_length, pairs,
+                 bone_reach, missing, usual_area, gates, bone_weight, area_cost_px,
+                 partial_share, n_labels, detected_flag):
+    """Return one frame's assignment in one call: :func:`cost_matrix`, :func:`choose_blobs`,
+    the detections they give and :func:`needs_closer_look`.
+
+    Returns
+    -------
+    points : ndarray (J, 2), the chosen blobs' centroids, NaN where none
+    found_areas : ndarray (J,), their areas, 0 where none
+    flags : ndarray (J,) uint8, ``detected_flag`` where a blob was chosen
+    joints, blobs, free, closer, ok : as :func:`choose_blobs` and :func:`needs_closer_look`
+        return them (``ok`` False: two joints want one blob; nothing is filled in)
+    costs : ndarray (J, N), for the caller's ``linear_sum_assignment`` where not ``ok``
+    """
+    n_joints = predicted.shape[0]
+    typical = np.empty(n_joints)
+    for j in range(n_joints):
+        typical[j] = max(usual_area[j], 1.0)
+    costs = cost_matrix(centroids, areas, blob_label, joint_label, predicted, bone_length,
+                        pairs, bone_reach, missing == 0, typical, bone_weight, area_cost_px)
+    joints, blobs, free, ok = choose_blobs(costs, gates, missing)
+    points = np.full((n_joints, 2), np.nan)
+    found_areas = np.zeros(n_joints)
+    flags = np.zeros(n_joints, np.uint8)
+    closer = np.zeros(len(joints), np.bool_)
+    if ok:
+        for i in range(len(joints)):
+            j, b = joints[i], blobs[i]
+            points[j, 0], points[j, 1] = centroids[b, 0], centroids[b, 1]
+            found_areas[j] = areas[b]
+            flags[j] = detected_flag
+        closer = needs_closer_look(joints, blobs, free, centroids, areas, blob_label,
+                                   usual_area, partial_share, n_labels)
+    return points, found_areas, flags, joints, blobs, free, closer, ok, costs

@@ -54,7 +54,8 @@ def measure_pieces(frame, box, filled, margin, lut, bounds, s_table, h_table, ri
         for j in range(pw):
             fy, fx = sy0 + i, sx0 + j
             ids[i, j] = _label_of(frame, fy, fx, lut, bounds, s_table, h_table)
-            b, g, r = np.int64(frame[fy, fx, 0]), np.int64(frame[fy, fx, 1]), np.int64(frame[fy, fx, 2])
+            b, g, r = (np.int64(frame[fy, fx, 0]), np.int64(frame[fy, fx, 1]),
+                       np.int64(frame[fy, fx, 2]))
             v = max(b, g, r)
             saturation = ((v - min(b, g, r)) * s_table[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
             weights[i, j] = max(saturation - rim_floor, 0)

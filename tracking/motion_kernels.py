@@ -197,8 +197,9 @@ def search_rects(predicted, half, missing, max_gap, pairs, reach, width, height)
         if not (np.isfinite(predicted[j, 0]) and np.isfinite(predicted[j, 1])):
             continue
         _put_rect(rects, count, predicted[j], half[j], width, height)
-        box[0], box[1] = min(box[0], predicted[j, 0] - half[j]), min(box[1], predicted[j, 1] - half[j])
-        box[2], box[3] = max(box[2], predicted[j, 0] + half[j]), max(box[3], predicted[j, 1] + half[j])
+        for a in range(2):
+            box[a] = min(box[a], predicted[j, a] - half[j])
+            box[a + 2] = max(box[a + 2], predicted[j, a] + half[j])
         count += 1
     unbound = False
     for j in range(n):
@@ -228,3 +229,40 @@ def _put_rect(rects, row, centre, half, width, height):
     rects[row, 1] = min(max(np.int64(np.floor(centre[1] - half)), 0), height)
     rects[row, 2] = min(max(np.int64(np.floor(centre[0] + half + 1)), 0), width)
     rects[row, 3] = min(max(np.int64(np.floor(centre[1] + half + 1)), 0), height)
+
+
+@njit(cache=True, nogil=True)
+def plan_frame(last, velocity, missing, drift, body_step, damping, area, speed, max_gap,
+               gate_px, tracked_gate_px, bones, bone_share, bone_max, reach_factor,
+               reach_margin_px):
+    """Return (predicted, half windows, gates, bone reach) for the next frame in one call
+    (:func:`predict_positions`, :func:`windows_and_gates`, :func:`bone_reach_matrix`)."""
+    predicted = predict_positions(last, velocity, missing, drift, body_step, damping)
+    half, gates = windows_and_gates(area, speed, missing, max_gap, gate_px, tracked_gate_px)
+    reach = bone_reach_matrix(bones, bone_share, bone_max, speed, reach_factor, reach_margin_px)
+    return predicted, half, gates, reach
+
+
+@njit(cache=True, nogil=True)
+def advance(points, flags, areas, started, not_whole_flags, last, velocity, speed, suspect,
+            missing, drift, body_step, carrier, area, bones, bone_length, bone_max, damping,
+            max_change):
+    """Advance, in place, the motion state by one frame's detections (see
+    :meth:`~tracking.motion_state.JointMotion.update`): body steps and drift, velocities,
+    speeds, then the sightings. Blobs flagged with any of ``not_whole_flags`` (partial,
+    merged) do not change a joint's usual area."""
+    n = points.shape[0]
+    seen = np.empty(n, np.bool_)
+    whole = np.empty(n, np.bool_)
+    for j in range(n):
+        seen[j] = np.isfinite(points[j, 0])
+        whole[j] = seen[j] and (flags[j] & not_whole_flags) == 0
+    if started:
+        follow_body(points, seen, last, missing, velocity, carrier, drift, body_step, damping)
+        update_velocity_in_place(velocity, suspect, last, points, missing, max_change)
+        for j in range(n):
+            vx = 0.0 if np.isnan(velocity[j, 0]) else velocity[j, 0]
+            vy = 0.0 if np.isnan(velocity[j, 1]) else velocity[j, 1]
+            speed[j] = np.hypot(vx, vy)
+    record_sightings(points, seen, whole, areas, last, missing, area, bones, bone_length,
+                     bone_max)

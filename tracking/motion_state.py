@@ -13,8 +13,8 @@ import numpy as np
 
 from .flags import TrackFlag
 from .identity import ACCELERATION_PX, BONE_SHARE, GATE_PX, bones
-from .motion_kernels import (bone_reach_matrix, follow_body, predict_positions,
-                             record_sightings, update_velocity_in_place, windows_and_gates)
+from .motion_kernels import (advance, bone_reach_matrix, plan_frame, predict_positions,
+                             windows_and_gates)
 
 TRACKED_GATE_PX = 15.0
 """Margin (px) of the gate of a joint seen in the last frame, beyond its size and speed."""
@@ -69,6 +69,15 @@ class JointMotion:
         return predict_positions(self.last, self.velocity, self.missing, self.drift,
                                  self.body_step, HIDDEN_DAMPING)
 
+    def plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Return the next frame's (J, 2) predictions, (J,) window half-sizes, (J,) gates
+        and (J, J) bone reaches in one call (see :meth:`predict`, :meth:`half_windows`,
+        :meth:`gates`, :meth:`bone_reach`)."""
+        return plan_frame(self.last, self.velocity, self.missing, self.drift, self.body_step,
+                          HIDDEN_DAMPING, self.area, self.speed, self.max_gap, GATE_PX,
+                          TRACKED_GATE_PX, self.bones, self.bone_share, self.bone_max,
+                          BONE_REACH_FACTOR, BONE_REACH_PX)
+
     def half_windows(self) -> np.ndarray:
         """Return (J,) half-sizes (px) of each joint's search window: blob, speed, time lost."""
         return self.windows_and_gates()[0]
@@ -111,17 +120,9 @@ class JointMotion:
             change a joint's usual size)
         areas : ndarray, shape (J,), pixels of each joint's blob
         """
-        seen = np.isfinite(points[:, 0])
-        if self.started:
-            follow_body(points, seen, self.last, self.missing, self.velocity, self.carrier,
-                        self.drift, self.body_step, HIDDEN_DAMPING)
-            update_velocity_in_place(self.velocity, self.suspect, self.last, points,
-                                     self.missing, ACCELERATION_PX)
-            self.speed = np.hypot(*self._known_velocity().T)
+        not_whole = np.uint8(TrackFlag.MERGED | TrackFlag.PARTIAL)
+        advance(points, flags, areas, self.started, not_whole, self.last, self.velocity,
+                self.speed, self.suspect, self.missing, self.drift, self.body_step,
+                self.carrier, self.area, self.bones, self.bone_length, self.bone_max,
+                HIDDEN_DAMPING, ACCELERATION_PX)
         self.started = True
-        whole = seen & ((flags & np.uint8(TrackFlag.MERGED | TrackFlag.PARTIAL)) == 0)
-        record_sightings(points, seen, whole, areas, self.last, self.missing, self.area,
-                         self.bones, self.bone_length, self.bone_max)
-
-    def _known_velocity(self) -> np.ndarray:
-        return np.where(np.isnan(self.velocity), 0.0, self.velocity)

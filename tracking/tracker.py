@@ -26,8 +26,7 @@ from .detect import Blobs, LabelDetector, fit_disc_centre
 from .flags import TrackFlag
 from .gaps import fill_gaps, reject_spikes
 from .identity import BONE_WEIGHT, assign, bones, directed_bones, initial_assignment
-from .identity_kernels import (choose_blobs, cost_matrix, flag_merges, needs_closer_look,
-                               unambiguous_choice)
+from .identity_kernels import assign_frame, flag_merges, needs_closer_look, unambiguous_choice
 from .motion_kernels import search_rects
 from .motion_state import JointMotion
 from .markers import MarkerSet, load_markers
@@ -149,9 +148,7 @@ class FrameTracker:
         motion = self.motion
         if not motion.started:
             return self._first(frame, index)
-        predicted = motion.predict()
-        half, gates = motion.windows_and_gates()
-        reach = motion.bone_reach()
+        predicted, half, gates, reach = motion.plan()
         blobs = self._window_blobs(frame, predicted, half, reach)
         found = self._assign(blobs, predicted, gates, reach)
         lost = ~np.isfinite(found.points[:, 0])
@@ -217,30 +214,28 @@ class FrameTracker:
         :class:`~tracking.motion_state.JointMotion`).
         """
         n = len(predicted)
-        found = FrameDetections(np.full((n, 2), np.nan), np.zeros(n, np.uint8), np.zeros(n),
-                                np.full((n, 2), np.nan))
         if not len(blobs):
-            return found
+            return FrameDetections(np.full((n, 2), np.nan), np.zeros(n, np.uint8), np.zeros(n),
+                                   np.full((n, 2), np.nan))
         motion = self.motion
         # A fragment of a label (cut by something in front of it) is a worse match than
-        # the label itself: a blob far smaller than the joint's usual size costs more.
-        costs = cost_matrix(blobs.centroids, blobs.areas, blobs.labels, self.joint_label,
-                            predicted, motion.bone_length, self.pairs, reach,
-                            motion.missing == 0, np.maximum(motion.area, 1.0), BONE_WEIGHT,
-                            AREA_COST_PX)
-        joints, cols, free, ok = choose_blobs(costs, gates, motion.missing)
+        # the label itself: a blob far smaller than the joint's usual size costs more
+        # (AREA_COST_PX). Most labels show whole, alone: only partial ones, or ones with a
+        # same-coloured fragment left over nearby, need a closer look (_place).
+        points, areas, flags, joints, cols, free, closer, ok, costs = assign_frame(
+            blobs.centroids, blobs.areas, blobs.labels, self.joint_label, predicted,
+            motion.bone_length, self.pairs, reach, motion.missing, motion.area, gates,
+            BONE_WEIGHT, AREA_COST_PX, PARTIAL_SHARE, len(self.markers.labels),
+            np.uint8(TrackFlag.DETECTED))
+        found = FrameDetections(points, flags, areas, np.full((n, 2), np.nan))
         if not ok:
             joints, cols, free = self._choose_with_hungarian(costs, gates)
-        if not joints.size:
-            return found
-        found.points[joints] = blobs.centroids[cols]
-        found.areas[joints] = blobs.areas[cols]
-        found.flags[joints] = TrackFlag.DETECTED
-        # Most labels show whole, alone: only partial ones, or ones with a same-coloured
-        # fragment left over nearby, need a closer look.
-        closer = needs_closer_look(joints, cols, free, blobs.centroids, blobs.areas,
-                                   blobs.labels, motion.area, PARTIAL_SHARE,
-                                   len(self.markers.labels))
+            found.points[joints] = blobs.centroids[cols]
+            found.areas[joints] = blobs.areas[cols]
+            found.flags[joints] = TrackFlag.DETECTED
+            closer = needs_closer_look(joints, cols, free, blobs.centroids, blobs.areas,
+                                       blobs.labels, motion.area, PARTIAL_SHARE,
+                                       len(self.markers.labels))
         for j, col in zip(joints[closer], cols[closer]):
             self._place(j, col, blobs, blobs.labels, free, predicted, found)
         return found
