@@ -121,7 +121,7 @@ class Proportions:
 
     def summary(self) -> str:
         """Return a one-line description of the measured and defaulted bones."""
-        measured = sum(b.source == "measured" for b in self.bones)
+        measured = sum(b.source.startswith("measured") for b in self.bones)
         return f"proportions from the labels ({measured}/{len(self.bones)} bone groups measured)"
 
 

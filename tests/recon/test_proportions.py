@@ -66,6 +66,7 @@ def test_bone_lengths_come_out_near_the_subjects_and_far_better_than_the_default
     assert max(errors.values()) < 30.0, errors
     assert np.mean(list(errors.values())) < 0.4 * np.mean(list(default_errors.values()))
     assert all(b.source.startswith("measured") for b in est.bones)
+    assert est.summary() == "proportions from the labels (10/10 bone groups measured)"
 
 
 def test_torso_offsets_put_the_shoulders_where_the_labels_are(subject):
@@ -110,6 +111,7 @@ def test_fills_are_not_measured_and_an_unseen_bone_keeps_its_default(subject):
     est = estimate_proportions(points, conf, camera, height)
     forearm = {b.group: b for b in est.bones}["forearm"]
     assert forearm.source.startswith("default") and forearm.frames == 0
+    assert "(9/10 bone groups measured)" in est.summary()
     ratio = np.ones(17)
     ratio[1:] = est.skeleton.bone_lengths[1:] / default_skeleton(height).bone_lengths[1:]
     # The default proportion, at the estimate's overall scale (the upper arm's neighbour).
