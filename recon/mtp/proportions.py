@@ -79,7 +79,8 @@ class BoneEstimate:
     length_m : float, the length used, metres
     default_m : float, the default proportion at the same height, metres
     frames : int, frame-bone samples that measured it (left and right both count)
-    spread : float, relative spread of the top of the samples: (P99 - P90) / length
+    spread : float, relative spread of the top of the samples: (P99 - P90) / length;
+        NaN when not measured (None in :meth:`as_dict`)
     source : str, "measured" or "default: <why>"
     """
 
@@ -93,7 +94,9 @@ class BoneEstimate:
     def as_dict(self) -> dict:
         """Return the estimate as JSON-ready data."""
         return {"length_m": round(self.length_m, 4), "default_m": round(self.default_m, 4),
-                "frames": self.frames, "spread": round(self.spread, 4), "source": self.source}
+                "frames": self.frames,
+                "spread": round(self.spread, 4) if np.isfinite(self.spread) else None,
+                "source": self.source}
 
 
 @dataclass(frozen=True)
@@ -355,6 +358,14 @@ def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: 
     return Proportions(skeleton, tuple(bones), float(height), int(projected.shape[0]))
 
 
+def default_proportions(height: float, frames: int, reason: str) -> Proportions:
+    """Return the default proportions at ``height`` as a Proportions, every bone citing ``reason``."""
+    lengths = default_skeleton(height).bone_lengths
+    bones = tuple(BoneEstimate(g, float(lengths[JOINT_INDEX[j[0]]]), float(lengths[JOINT_INDEX[j[0]]]),
+                               0, float("nan"), reason) for g, j in BONE_GROUPS.items())
+    return Proportions(default_skeleton(height), bones, float(height), int(frames))
+
+
 RETRY_RESIDUAL_PX = 8.0
 """An auto-init whose frame-0 fit leaves a label further than this is solved again."""
 RETRY_SEEDS = (1, 2)
@@ -382,7 +393,11 @@ def auto_init_with_proportions(points_2d: np.ndarray, confidence: np.ndarray, ca
 
     from .auto import solve_first_frame
     from .init import auto_init
-    sized = estimate_proportions(points_2d, confidence, camera, height, fps)
+    try:
+        sized = estimate_proportions(points_2d, confidence, camera, height, fps)
+    except ProportionsError as exc:
+        # Too little to measure is no reason to refuse auto-init: the default will do.
+        sized = default_proportions(height, len(points_2d), f"default: {exc}")
     first = auto_init(points_2d, confidence, camera, height, skeleton=sized.skeleton)
     worst = _worst_label_px(first, points_2d, camera)
     for seed in RETRY_SEEDS:

@@ -194,3 +194,21 @@ def test_frame_scales_follow_the_subjects_depth(subject):
     # a little over it where no bone lies parallel to the image (it is an upper bound).
     ratio = scales / root[:, 2]
     assert abs(np.median(ratio) - 1.0) < 0.03 and np.all(np.abs(ratio - 1.0) < 0.1)
+
+
+def test_a_subject_too_small_to_measure_gets_the_default_proportions(monkeypatch):
+    import json
+
+    from recon.mtp import init, proportions
+    clip = make_clip(20, seed=2)
+    tiny = (clip.points_2d - clip.points_2d[:, :1]) * 0.05 + clip.points_2d[:, :1]
+    with pytest.raises(ProportionsError, match="too small"):
+        estimate_proportions(tiny, clip.confidence, clip.camera)
+    monkeypatch.setattr(init, "auto_init", lambda *a, skeleton=None, **k: init.first_frame_from_3d(
+        clip.positions[0], clip.points_2d[0], clip.camera))
+    monkeypatch.setattr(proportions, "RETRY_SEEDS", ())
+    _, sized = proportions.auto_init_with_proportions(tiny, clip.confidence, clip.camera, 1.6)
+    np.testing.assert_allclose(sized.skeleton.offsets, default_skeleton(1.6).offsets)
+    data = json.loads(json.dumps(sized.as_dict(), allow_nan=False))
+    assert all(b["source"].startswith("default: ") and b["spread"] is None
+               for b in data["bones"].values())
