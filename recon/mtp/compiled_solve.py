@@ -101,7 +101,9 @@ def point_setup(r, local, offsets, visible, has_targets, wvec, lookahead, point_
         pj = point_joint[r, p]
         for t in range(6):
             pw[t, p] = 0.0
-        if pj < 0:
+        if pj < 0:       # a pad: no weight, and a finite vector
+            for a in range(3):
+                vecs[p, a] = 0.0
             continue
         n = p + 1
         via = via_child[r, p]
@@ -124,6 +126,31 @@ def point_setup(r, local, offsets, visible, has_targets, wvec, lookahead, point_
             leaf_w = wvec[W_LEAF] if paper_leaf[r, p] else (wvec[W_LOOK] if lookahead else 0.0)
             pw[T_LEAF, p] = leaf_w if seen else 0.0
     return n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def point_data(r, j, n, point_joint, labels, visible, targets, has_targets, pw, pts_joint,
+               pts_label, pts_target, pts_img):
+    """Fill a row's point labels (missing: 0), RCS targets and image segments from the joint.
+
+    Return whether the orientation / length terms and the predictors have any weight.
+    """
+    do_ol = n < 0      # False, typed bool (a literal False would compile the callees twice)
+    do_pred = n < 0
+    own_u = labels[j, 0] if visible[j] else 0.0
+    own_v = labels[j, 1] if visible[j] else 0.0
+    for p in range(n):
+        pj = max(point_joint[r, p], 0)
+        pts_joint[p] = pj
+        for a in range(2):
+            pts_label[p, a] = labels[pj, a] if visible[pj] else 0.0
+        for a in range(3):
+            pts_target[p, a] = targets[pj, a]
+        ix, iy = pts_label[p, 0] - own_u, pts_label[p, 1] - own_v
+        pts_img[p, 0], pts_img[p, 1], pts_img[p, 2] = ix, iy, math.sqrt(ix * ix + iy * iy)
+        do_ol = do_ol or pw[T_ORI, p] != 0.0 or pw[T_LEN, p] != 0.0
+        do_pred = do_pred or (has_targets and (pw[T_3D, p] != 0.0 or pw[T_Z, p] != 0.0))
+    return do_ol, do_pred
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -340,7 +367,7 @@ def solve_posture_kernel(root, euler, local, glob, pos, offsets, parents, labels
     pts_label, pts_target = np.zeros((n_points, 2)), np.zeros((n_points, 3))
     pts_img = np.zeros((n_points, 3))       # image segment joint -> point: du, dv, length
     pts_joint = np.zeros(n_points, np.int64)
-    xj, own, own_proj = np.empty(3), np.empty(2), np.empty(2)
+    xj, own_proj = np.empty(3), np.empty(2)
     g = np.empty((3, 3))
     ppm = cam[0] / (droot[2] if not droot[2] < 1e-6 else 1e-6)
     for t in range(terms.shape[0]):
@@ -352,22 +379,8 @@ def solve_posture_kernel(root, euler, local, glob, pos, offsets, parents, labels
             j = order[r]
             n = point_setup(r, local, offsets, visible, has_targets, wvec, lookahead, point_joint,
                             via_child, paper_leaf, order, vecs, pw)
-            do_ol = n < 0      # False, typed bool (a literal False would compile the callees twice)
-            do_pred = n < 0
-            for p in range(n):
-                pj = max(point_joint[r, p], 0)
-                pts_joint[p] = pj
-                for a in range(2):
-                    pts_label[p, a] = labels[pj, a] if visible[pj] else 0.0
-                for a in range(3):
-                    pts_target[p, a] = targets[pj, a]
-                do_ol = do_ol or pw[T_ORI, p] != 0.0 or pw[T_LEN, p] != 0.0
-                do_pred = do_pred or (has_targets and (pw[T_3D, p] != 0.0 or pw[T_Z, p] != 0.0))
-            for a in range(2):
-                own[a] = labels[j, a] if visible[j] else 0.0
-            for p in range(n):
-                ix, iy = pts_label[p, 0] - own[0], pts_label[p, 1] - own[1]
-                pts_img[p, 0], pts_img[p, 1], pts_img[p, 2] = ix, iy, math.sqrt(ix * ix + iy * iy)
+            do_ol, do_pred = point_data(r, j, n, point_joint, labels, visible, targets,
+                                        has_targets, pw, pts_joint, pts_label, pts_target, pts_img)
             for a in range(3):
                 xj[a] = pos[j, a]
             own_proj[0], own_proj[1] = _project(xj[0], xj[1], xj[2], cam)
