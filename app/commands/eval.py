@@ -87,7 +87,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--inits", type=lambda s: _names(s, INITS, "init"), default=INITS,
                    help="comma-separated first-frame inits: true (the true 3D first frame), "
                         "auto (--auto-init) (true,auto)")
-    p.add_argument("--height", type=float, default=1.75, help="body height for auto-init, m")
+    p.add_argument("--height", type=float, default=1.75,
+                   help="body height for auto-init, m (1.75); 0: each clip's true height, "
+                        "as an operator who measured the subject would give")
     p.add_argument("--weights", type=Path, help="DF weights TOML (default: the shipped ones)")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write all numbers here")
     p.set_defaults(run=run)

@@ -6,7 +6,9 @@ Schema (``schema_version`` 1)::
       "schema_version": 1, "mode": "mtp", "weights": {...}, "fps": 20.0,
       "focal_px": 554.3, "filter_passes": 1, "cutoff_hz": 5.0,
       "joints": [17 names],
-      "first_frame": {"source": "...", "ambiguous_limbs": ["l_leg", ...]},
+      "first_frame": {"source": "...", "ambiguous_limbs": ["l_leg", ...],
+                      "proportions": {...}},   # --auto-init only: the bone lengths measured
+                                               # from the track (recon.mtp.proportions)
       "summary": {"frames", "failed_frames", "residual_mean_px", "residual_max_px",
                   "flagged_frames"},
       "flagged_frames": [{"frame": 41, "residual_max_px": 9.1, "jump_px": 7.9}, ...],
