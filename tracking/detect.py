@@ -26,7 +26,7 @@ import numpy as np
 from . import blob_kernels as kernels
 from .disc_fit import fit_disc_centre  # noqa: F401  (part of this module's interface)
 from .markers import MarkerSet
-from .mixed_kernels import measure_pieces
+from .mixed_kernels import labels_kept, measure_pieces
 
 MIN_AREA_PX = 3
 """Smallest blob (pixels, after the opening) that counts as a label; noise is smaller."""
@@ -148,8 +148,8 @@ class LabelDetector:
         self._s_table, self._h_table = kernels.hsv_division_tables()
         # Saturation below half the lowest threshold is background: it weighs nothing.
         self._rim_floor = min(r.s_low for r in ranges) // 2
-        self._hue_centres = [((r.h_low + ((r.h_high - r.h_low) % 180) / 2) % 180)
-                             for r in ranges]
+        self._hue_centres = np.array([((r.h_low + ((r.h_high - r.h_low) % 180) / 2) % 180)
+                                      for r in ranges])
         self._scratch_shape = None
         self._grow_outputs(256)
 
@@ -262,30 +262,13 @@ class LabelDetector:
         labels, stats, touching, regions, origin = measure_pieces(
             frame, box[:4], filled, PATCH_MARGIN, self._lut, self._bounds, self._s_table,
             self._h_table, self._rim_floor, self.min_area)
-        largest = stats[:, 2].max(initial=0.0)
-        kept = [k for k in range(len(labels)) if stats[k, 2] >= FRINGE_SHARE * largest
-                and not (stats[k, 2] < BLEND_SHARE * largest
-                         and self._is_blend(int(labels[k]), set(np.flatnonzero(touching[k]))))]
-        if not kept:
-            return Blobs.empty()
+        kept = np.flatnonzero(labels_kept(labels, stats[:, 2].copy(), touching, self._hue_centres,
+                                          FRINGE_SHARE, BLEND_SHARE))
         ph, pw = regions.shape[1:]
-        boxes = np.array([[origin[0], origin[1], pw, ph, i * ph * pw] for i in range(len(kept))],
-                         np.int64)
+        boxes = np.zeros((len(kept), 5), np.int64)
+        boxes[:] = origin[0], origin[1], pw, ph, 0
+        boxes[:, 4] = np.arange(len(kept)) * ph * pw
         return Blobs(stats[kept, :2], stats[kept, 2], labels[kept], boxes, regions[kept].ravel())
-
-    def _is_blend(self, label: int, touching: set[int]) -> bool:
-        """True when ``label``'s hue lies between the hues of two labels it touches."""
-        hue = self._hue_centres[label]
-        others = sorted(touching - {label})
-        for i, a in enumerate(others):
-            for b in others[i + 1:]:
-                ha, hb = self._hue_centres[a], self._hue_centres[b]
-                span = (hb - ha) % 180
-                if span > 90:  # the short way round goes from b to a
-                    ha, span = hb, 180 - span
-                if 0 < (hue - ha) % 180 < span:
-                    return True
-        return False
 
 
 def window_around(center: np.ndarray, half: float,

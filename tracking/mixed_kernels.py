@@ -145,3 +145,42 @@ def _mark_round(piece, number, margin, near, ring, region):
             region[i, j] = 255
             near[max(i - margin, 0):i + margin + 1, max(j - margin, 0):j + margin + 1] = True
             ring[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2] = True
+
+
+@njit(cache=True, nogil=True)
+def labels_kept(labels, areas, touching, hue_centres, fringe_share, blend_share):
+    """Return (P,) bool: which pieces of a blob of several colours are labels.
+
+    A piece smaller than ``fringe_share`` of the blob's largest is the blended edge
+    between two labels, and so is one smaller than ``blend_share`` of it whose hue
+    (``hue_centres``, OpenCV units, per label) lies between the hues of two labels it
+    touches (the short way round the hue circle).
+    """
+    largest = 0.0
+    for k in range(len(areas)):
+        largest = max(largest, areas[k])
+    kept = np.zeros(len(areas), np.bool_)
+    for k in range(len(areas)):
+        if areas[k] < fringe_share * largest:
+            continue
+        kept[k] = not (areas[k] < blend_share * largest
+                       and _is_blend(labels[k], touching[k], hue_centres))
+    return kept
+
+
+@njit(cache=True, nogil=True)
+def _is_blend(label, touching, hue_centres):
+    hue = hue_centres[label]
+    for a in range(len(touching)):
+        if not touching[a] or a == label:
+            continue
+        for b in range(a + 1, len(touching)):
+            if not touching[b] or b == label:
+                continue
+            ha, hb = hue_centres[a], hue_centres[b]
+            span = (hb - ha) % 180
+            if span > 90:  # the short way round goes from b to a
+                ha, span = hb, 180 - span
+            if 0 < (hue - ha) % 180 < span:
+                return True
+    return False
