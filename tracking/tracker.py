@@ -5,12 +5,20 @@ done (for a progress bar, and to be cancelled); :func:`finish_tracks` then rejec
 and fills short gaps over the whole clip; :func:`track_video` does both.
 
 Per frame: every joint is predicted (:mod:`tracking.motion_state`); the labels are
-searched in one window around all predictions, and over the whole frame when a joint has
-been missing a few frames and every few frames while it stays lost; blobs go to joints by
-one-to-one assignment on prediction, bone-length and blob-size costs
-(:mod:`tracking.identity`); a partly hidden label is placed by the circle through its
-visible edge. Joint order and names are those of the marker set.
+searched in a window round each prediction (a joint lost for longer than ``max_gap`` also
+within its bones' reach of its tracked neighbours), every blob reaching into a window being
+measured whole, and over the whole frame when a joint has been missing a few frames and
+every few frames while it stays lost; blobs go to joints by one-to-one assignment on
+prediction, bone-length and blob-size costs (:mod:`tracking.identity`; the Hungarian
+algorithm only where two joints want one blob); a partly hidden label is placed by the
+circle through its visible edge. Joint order and names are those of the marker set.
 Positions are pixels, x right, y down, origin at the top-left pixel's centre.
+
+Speed: the per-pixel and per-joint loops are numba kernels (:mod:`tracking.blob_kernels`,
+:mod:`tracking.mixed_kernels`, :mod:`tracking.identity_kernels`,
+:mod:`tracking.motion_kernels`, :mod:`tracking.disc_fit`) that release the GIL, and frames
+are decoded ahead in a background thread (:data:`PREFETCH_FRAMES`), so decoding and
+tracking share two cores. ``python benchmarks/track_speed.py`` measures it.
 """
 
 from __future__ import annotations
