@@ -185,7 +185,7 @@ class LabelDetector:
         clipped : ``rects`` is already an int64 array (R, 4) inside the frame, as
             :func:`tracking.motion_kernels.search_rects` gives (no checks, per frame)
         """
-        frame = np.ascontiguousarray(frame)
+        frame = _checked_frame(frame)
         height, width = frame.shape[:2]
         if rects is None:
             rects = np.array([[0, 0, width, height]], np.int64)
@@ -212,7 +212,7 @@ class LabelDetector:
         The blobs already found are not measured again (the full-frame search for a lost
         label only has to look where the windows did not).
         """
-        frame = np.ascontiguousarray(frame)
+        frame = _checked_frame(frame)
         height, width = frame.shape[:2]
         rest = self._blobs_of(frame, np.array([[0, 0, width, height]], np.int64), again=True)
         return Blobs.concatenate([found, rest])
@@ -224,7 +224,7 @@ class LabelDetector:
         frame); what a call found is copied out of them. ``again``: the same frame as the
         last call, whose blobs are not to be found again.
         """
-        self._ensure_scratch(frame.shape[:2])
+        self._ensure_scratch(frame.shape[:2], again)
         while True:
             if not again:
                 self._stamp += 1
@@ -242,8 +242,10 @@ class LabelDetector:
         self._outputs = (np.empty(capacity, np.int64), np.empty((capacity, 3)),
                          np.empty((capacity, 5), np.int64), np.empty(capacity * 512, np.uint8))
 
-    def _ensure_scratch(self, shape: tuple[int, int]) -> None:
-        if self._scratch_shape != shape or self._stamp >= kernels.MAX_STAMP:
+    def _ensure_scratch(self, shape: tuple[int, int], again: bool = False) -> None:
+        # Never cleared between a search and its continuation on the same frame (``again``),
+        # which goes on with that search's stamp.
+        if self._scratch_shape != shape or (self._stamp >= kernels.MAX_STAMP and not again):
             self._state = np.zeros(shape, np.int32)
             self._queue = np.empty((shape[0] * shape[1], 2), np.int32)
             self._stack = np.empty((shape[0] * shape[1], 2), np.int32)
@@ -269,6 +271,15 @@ class LabelDetector:
         boxes[:] = origin[0], origin[1], pw, ph, 0
         boxes[:, 4] = np.arange(len(kept)) * ph * pw
         return Blobs(stats[kept, :2], stats[kept, 2], labels[kept], boxes, regions[kept].ravel())
+
+
+def _checked_frame(frame: np.ndarray) -> np.ndarray:
+    """Return ``frame`` as a C-contiguous (H, W, 3) uint8 array, or raise ValueError."""
+    frame = np.ascontiguousarray(frame)
+    if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+        raise ValueError(f"a frame must be an (H, W, 3) uint8 BGR image, as OpenCV decodes "
+                         f"it; got shape {frame.shape}, dtype {frame.dtype}")
+    return frame
 
 
 def window_around(center: np.ndarray, half: float,

@@ -2,7 +2,9 @@
 
 import cv2
 import numpy as np
+import pytest
 
+from tracking import blob_kernels as kernels
 from tracking.detect import LabelDetector, fit_disc_centre, window_around
 from tracking.markers import load_markers
 from tracking.synthetic import draw_discs, textured_background, write_disc_video
@@ -129,3 +131,22 @@ def test_the_rest_of_the_frame_completes_a_window_search():
     order = np.lexsort(rest.centroids.T), np.lexsort(whole.centroids.T)
     assert np.allclose(rest.centroids[order[0]], whole.centroids[order[1]])
     assert np.array_equal(rest.labels[order[0]], whole.labels[order[1]])
+
+
+def test_a_frame_that_is_not_8_bit_bgr_is_refused():
+    with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8 BGR.*float64"):
+        DETECTOR.detect_all(np.zeros((48, 64, 3)))
+    with pytest.raises(ValueError, match=r"shape \(48, 64\)"):
+        DETECTOR.detect_all(np.zeros((48, 64), np.uint8))
+
+
+def test_the_search_state_is_cleared_only_between_frames():
+    detector = LabelDetector(MARKERS)
+    frame = draw_discs(textured_background(), np.array([[100.0, 100.0], [400.0, 300.0]]),
+                       np.array([MARKERS.label("blue").display_bgr] * 2), radius=6)
+    detector.detect_all(frame)  # makes the state arrays
+    detector._stamp = kernels.MAX_STAMP - 1  # the next search takes the last stamp
+    near = detector.detect_all(frame, window_around(np.array([100.0, 100.0]), 15, (640, 480)))
+    rest = detector.detect_rest(frame, near)
+    assert len(near) == 1 and len(rest) == 2
+    assert len(detector.detect_all(frame)) == 2 and detector._stamp == 1  # cleared, anew
