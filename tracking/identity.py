@@ -27,6 +27,8 @@ import itertools
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from .identity_kernels import combination_costs
+
 PARENT_OF: dict[str, str] = {
     "waist": "pelvis", "chest": "waist", "neck": "chest", "head": "neck",
     "l_shoulder": "chest", "l_elbow": "l_shoulder", "l_wrist": "l_elbow",
@@ -200,13 +202,18 @@ def initial_assignment(joints: tuple[str, ...], joint_label: np.ndarray,
     pairs = bones(joints)
     share = np.array([BONE_SHARE.get(joints[c], 0.15) for c, _ in pairs])
 
+    # Every label's options, padded to one array for the compiled scoring of combinations.
+    most_options = max(len(o) for o in options)
+    most_joints = max(max(len(ids) for ids, _ in labels), 1)
+    option_points = np.full((len(labels), most_options, most_joints, 2), np.nan)
+    option_joints = np.full((len(labels), most_joints), -1)
+    for k, (ids, _) in enumerate(labels):
+        option_points[k, :len(options[k]), :len(ids)] = options[k]
+        option_joints[k, :len(ids)] = ids
+
     def costs(choices: np.ndarray) -> np.ndarray:  # (C, L) option indices -> (C,)
-        points = np.full((len(choices), len(joints), 2), np.nan)
-        for k, (ids, _) in enumerate(labels):
-            if ids.size:
-                points[:, ids] = options[k][choices[:, k]]
-        lengths = np.linalg.norm(points[:, pairs[:, 0]] - points[:, pairs[:, 1]], axis=2) / share
-        return np.nansum(lengths ** 2, axis=1)
+        return combination_costs(np.ascontiguousarray(choices, dtype=np.int64), option_points,
+                                 option_joints, pairs, share, len(joints))
 
     sizes = [len(o) for o in options]
     if np.prod(sizes, dtype=float) <= max_combinations:

@@ -203,3 +203,37 @@ def assign_frame(centroids, areas, blob_label, joint_label, predicted, bone_leng
         closer = needs_closer_look(joints, blobs, free, centroids, areas, blob_label,
                                    usual_area, partial_share, n_labels)
     return points, found_areas, flags, joints, blobs, free, closer, ok, costs
+
+
+@njit(cache=True, nogil=True)
+def combination_costs(choices, option_points, option_joints, pairs, share, n_joints):
+    """Return (C,): for each combination of per-colour options, the sum of squared bone
+    lengths divided by their share of body height (bones with an end missing skipped),
+    as :func:`tracking.identity.initial_assignment` scores the first frame.
+
+    Parameters
+    ----------
+    choices : ndarray (C, L) int, an option index per label
+    option_points : ndarray (L, max options, max joints, 2), each option's joint positions
+    option_joints : ndarray (L, max joints) int, the joints of each label (-1: padding)
+    pairs : ndarray (B, 2) int, (child, parent); share : ndarray (B,)
+    """
+    costs = np.empty(choices.shape[0])
+    points = np.empty((n_joints, 2))
+    for c in range(choices.shape[0]):
+        points[:] = np.nan
+        for k in range(choices.shape[1]):
+            for i in range(option_joints.shape[1]):
+                j = option_joints[k, i]
+                if j >= 0:
+                    points[j, 0] = option_points[k, choices[c, k], i, 0]
+                    points[j, 1] = option_points[k, choices[c, k], i, 1]
+        total = 0.0
+        for b in range(pairs.shape[0]):
+            dx = points[pairs[b, 0], 0] - points[pairs[b, 1], 0]
+            dy = points[pairs[b, 0], 1] - points[pairs[b, 1], 1]
+            length = np.sqrt(dx * dx + dy * dy) / share[b]
+            if not np.isnan(length):
+                total += length * length
+        costs[c] = total
+    return costs
