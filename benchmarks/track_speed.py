@@ -10,7 +10,9 @@ The target is tracking >= 1/2 of decode-only. Tracking decodes in a background t
 (``tracking.tracker.PREFETCH_FRAMES`` frames ahead; ``--prefetch 0`` decodes in line), so on
 two cores decoding overlaps the tracking. CPU milliseconds per frame (all threads of the
 process) are printed too: they vary less than wall time when other work shares the cores,
-and the load averages before and after say how shared they were.
+and the load averages before and after say how shared they were. "main thread" is the CPU
+of tracking without the decoding thread: with a second core free, a frame takes about the
+larger of it and decoding.
 """
 
 from __future__ import annotations
@@ -45,13 +47,15 @@ def decode_only_fps(path: Path) -> tuple[float, float]:
             (time.process_time() - cpu) / frames * 1e3)
 
 
-def track_fps(path: Path) -> tuple[float, float, int]:
+def track_fps(path: Path) -> tuple[float, float, float, int]:
     """Return frames per second of ``track_video`` on ``path`` (decode included), CPU ms per
-    frame (all threads), and the number of frames."""
-    start, cpu = time.perf_counter(), time.process_time()
+    frame (all threads; of this thread, i.e. without the decoding thread), and the number
+    of frames."""
+    start, cpu, own = time.perf_counter(), time.process_time(), time.thread_time()
     result = track_video(path)
-    return (result.n_frames / (time.perf_counter() - start),
-            (time.process_time() - cpu) / result.n_frames * 1e3, result.n_frames)
+    n = result.n_frames
+    return (n / (time.perf_counter() - start), (time.process_time() - cpu) / n * 1e3,
+            (time.thread_time() - own) / n * 1e3, n)
 
 
 def synthetic_video(folder: Path) -> Path:
@@ -86,18 +90,19 @@ def main() -> int:
         if not videos:
             videos = [synthetic_video(Path(tmp))]
         print(f"{'video':20s} {'frames':>6s} {'decode fps':>11s} {'track fps':>10s} {'ratio':>6s}"
-              f" {'decode cpu ms':>14s} {'track cpu ms':>13s}")
+              f" {'decode cpu ms':>14s} {'track cpu ms':>13s} {'main thread':>12s}")
         ratios = []
         for path in videos:
-            decode, track, decode_cpu, track_cpu = 0.0, 0.0, np.inf, np.inf
+            decode, track, decode_cpu, track_cpu, main_cpu = 0.0, 0.0, np.inf, np.inf, np.inf
             for _ in range(args.repeats):
                 fps, cpu = decode_only_fps(path)
                 decode, decode_cpu = max(decode, fps), min(decode_cpu, cpu)
-                fps, cpu, frames = track_fps(path)
+                fps, cpu, own, frames = track_fps(path)
                 track, track_cpu = max(track, fps), min(track_cpu, cpu)
+                main_cpu = min(main_cpu, own)
             ratios.append(track / decode)
             print(f"{path.name:20s} {frames:6d} {decode:11.0f} {track:10.0f} {track / decode:6.2f}"
-                  f" {decode_cpu:14.2f} {track_cpu:13.2f}")
+                  f" {decode_cpu:14.2f} {track_cpu:13.2f} {main_cpu:12.2f}")
         print(f"mean ratio track/decode: {np.mean(ratios):.2f} (target >= 0.50); "
               f"prefetch {tracking.tracker.PREFETCH_FRAMES}; OpenCV threads "
               f"{cv2.getNumThreads()}; load average {load_before:.1f} before, "
