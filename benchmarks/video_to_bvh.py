@@ -81,16 +81,17 @@ def run_one(video: Path, truth: dict, init: str, workdir: Path) -> tuple[dict, f
 
 def print_table(rows: list[tuple[str, str, dict, float]]) -> None:
     """Print one row per (video, init) and a mean row per init."""
-    head = f"{'video':<10} {'init':<5}" + "".join(f"{title:>9}" for _, title, _ in COLUMNS)
+    width = max([5] + [len(r[0]) for r in rows])
+    head = f"{'video':<{width}} {'init':<5}" + "".join(f"{title:>9}" for _, title, _ in COLUMNS)
     print(head + f"{'time s':>9}")
     for init in sorted({r[1] for r in rows}):
         mine = [r for r in rows if r[1] == init]
         for name, _, m, sec in mine:
-            print(f"{name:<10} {init:<5}" + "".join(f"{m[k] * s:9.1f}" if s != 2 else
+            print(f"{name:<{width}} {init:<5}" + "".join(f"{m[k] * s:9.1f}" if s != 2 else
                                                     f"{m[k]:9.2f}" for k, _, s in COLUMNS)
                   + f"{sec:9.1f}")
         mean = {k: float(np.mean([r[2][k] for r in mine])) for k, _, _ in COLUMNS}
-        print(f"{'mean':<10} {init:<5}" + "".join(f"{mean[k] * s:9.1f}" if s != 2 else
+        print(f"{'mean':<{width}} {init:<5}" + "".join(f"{mean[k] * s:9.1f}" if s != 2 else
                                                   f"{mean[k]:9.2f}" for k, _, s in COLUMNS))
 
 

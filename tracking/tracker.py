@@ -32,7 +32,8 @@ import numpy as np
 
 from .detect import Blobs, LabelDetector, fit_disc_centre
 from .flags import TrackFlag
-from .gaps import fill_gaps, reject_spikes
+from .fills import fill_tracks
+from .gaps import reject_spikes
 from .identity import BONE_WEIGHT, assign, bones, directed_bones, initial_assignment
 from .identity_kernels import assign_frame, flag_merges, needs_closer_look, unambiguous_choice
 from .motion_kernels import search_rects
@@ -69,7 +70,7 @@ PARTIAL_SPIKE_PX = 4.0
 TORSO = ("pelvis", "waist", "chest", "neck", "head", "l_shoulder", "r_shoulder", "l_hip",
          "r_hip")
 """Joints that move nearly as one rigid body: a hidden one is filled from the others
-(:func:`tracking.gaps.fill_gaps`)."""
+(:func:`tracking.fills.fill_tracks`)."""
 
 MERGED_CONFIDENCE = 0.3
 """Confidence of a merged blob's centroid, used only where no gap fill replaces it."""
@@ -349,7 +350,7 @@ def finish_tracks(detections: list[FrameDetections], info: VideoInfo,
     pairs = bones(tuple(joints))
     parents[pairs[:, 0]] = pairs[:, 1]
     rigid = np.isin(np.array(joints), TORSO)
-    filled, confidence = fill_gaps(points, valid, max_gap, parents, rigid)
+    filled, confidence = fill_tracks(points, valid, max_gap, parents, rigid)
     gap = ~valid & (confidence > 0)
     flags[gap] |= np.uint8(TrackFlag.FILLED)
     # A merge that lasts too long to fill keeps the merged centroid, at low confidence.
