@@ -6,7 +6,6 @@ Usage::
     python benchmarks/track_accuracy.py --extra         # and renders of other motions (to /tmp)
     python benchmarks/track_accuracy.py VIDEO.mp4 ...   # videos with TRUTH beside them
     python benchmarks/track_accuracy.py --breakdown     # and where the occluded labels went
-    python benchmarks/track_accuracy.py --fills proposed  # gaps filled by tracking.fills
     python benchmarks/track_accuracy.py --max-gap 30    # the tracker's --max-gap
 
 Each video ``NAME.mp4`` needs ``NAME_truth.json`` beside it (``monocap render
@@ -22,9 +21,6 @@ longer gaps ("long"), and false detections. Targets: mean <= 0.5 px, zero swaps,
 of at most 10 frames with the label seen on both sides, longer runs, runs reaching the
 clip's start or end; labels wholly hidden or partly seen) and how each ended (within 3 px,
 reported farther off, left empty), the misses per joint, and the frames per run length.
-``--fills proposed`` fills the gaps with :func:`tracking.fills.fill_tracks` instead of
-:func:`tracking.gaps.fill_gaps` (what ``finish_tracks`` calls now), to measure it before
-the tracker adopts it.
 """
 
 from __future__ import annotations
@@ -36,14 +32,12 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
-from unittest import mock
 
 import numpy as np
 
 from recon.camera import Camera, project_points
 from recon.skeleton import JOINTS
 from tracking import tracker
-from tracking.fills import fill_tracks
 from tracking.markers import load_markers
 from tracking.render_accuracy import FILL_TOLERANCE_PX, VISIBLE_FRACTION, track_accuracy
 from tracking.tracker import track_video
@@ -78,13 +72,9 @@ def truth_of(video: Path) -> tuple[np.ndarray, np.ndarray]:
     return points, np.array(data["label_visible_fraction"], dtype=float)
 
 
-def tracked(video: Path, fills: str = "shipped", max_gap: int = 10) -> tracker.TrackResult:
-    """Return the tracks of ``video``, its gaps filled the ``fills`` way ("shipped": as
-    ``finish_tracks`` does; "proposed": by :func:`tracking.fills.fill_tracks`)."""
-    if fills == "shipped":
-        return track_video(video, load_markers(), max_gap)
-    with mock.patch.object(tracker, "fill_gaps", fill_tracks):
-        return track_video(video, load_markers(), max_gap)
+def tracked(video: Path, max_gap: int = 10) -> tracker.TrackResult:
+    """Return the tracks of ``video`` as ``monocap track --max-gap`` makes them."""
+    return track_video(video, load_markers(), max_gap)
 
 
 def canonical(result: tracker.TrackResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -93,12 +83,12 @@ def canonical(result: tracker.TrackResult) -> tuple[np.ndarray, np.ndarray, np.n
     return result.points[:, order], result.confidence[:, order], result.flags[:, order]
 
 
-def evaluate(video: Path, fills: str = "shipped", max_gap: int = 10
+def evaluate(video: Path, max_gap: int = 10
              ) -> tuple[dict, tracker.TrackResult]:
     """Return the accuracy figures of tracking ``video`` against its truth, and the tracks."""
     true_points, visible = truth_of(video)
     start = time.perf_counter()
-    result = tracked(video, fills, max_gap)
+    result = tracked(video, max_gap)
     seconds = time.perf_counter() - start
     points, confidence, _ = canonical(result)
     accuracy = track_accuracy(points, confidence, true_points, visible)
@@ -212,8 +202,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("videos", nargs="*", type=Path, help="rendered videos (default: samples)")
     parser.add_argument("--extra", action="store_true",
                         help="also render other motions to /tmp/monocap_track_accuracy and track them")
-    parser.add_argument("--fills", choices=("shipped", "proposed"), default="shipped",
-                        help="fill gaps as finish_tracks does now, or by tracking.fills")
     parser.add_argument("--max-gap", type=int, default=10,
                         help="the tracker's --max-gap (longest gap filled; default 10)")
     parser.add_argument("--breakdown", action="store_true",
@@ -227,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, total = [], Counter()
     for video in videos:
         try:
-            figures, result = evaluate(video, args.fills, args.max_gap)
+            figures, result = evaluate(video, args.max_gap)
         except (ValueError, OSError) as exc:
             print(f"{video.name}: not tracked: {exc}", file=sys.stderr)
             continue
@@ -241,8 +229,8 @@ def main(argv: list[str] | None = None) -> int:
                                                             *truth_of(video)))
     print_table(rows)
     print(f"all clips: {total['good']} of {total['occluded']} occluded label-frames within "
-          f"3 px ({100 * total['good'] / max(total['occluded'], 1):.1f} %), fills "
-          f"{args.fills}")
+          f"3 px ({100 * total['good'] / max(total['occluded'], 1):.1f} %), max gap "
+          f"{args.max_gap}")
     return 0
 
 

@@ -2,17 +2,16 @@
 
     python benchmarks/track_fill_confidence.py                    # the sample videos
     python benchmarks/track_fill_confidence.py --extra            # and the extra renders
-    python benchmarks/track_fill_confidence.py --fills proposed   # fills of tracking.fills
     python benchmarks/track_fill_confidence.py VIDEO.mp4 ...      # other rendered videos
     python benchmarks/track_fill_confidence.py --max-gap 15
     python benchmarks/track_fill_confidence.py --extra --fit      # fit tracking.fills' table
 
 A fill's confidence is honest when about that share of the fills given it lie within 3 px
-of the truth: the reconstructor weights labels by confidence, so a fill that claims more
-than it delivers does harm. Prints one line per band of confidence (0.1 wide): fills, the
+of the truth: a fill that claims more than it delivers misleads whoever weighs labels by
+confidence. Prints one line per band of confidence (0.1 wide): fills, the
 mean confidence claimed, the share within 3 px and 6 px, and the median error; then the
 same over all fills. The videos and truths are those of ``benchmarks/track_accuracy.py``
-(its ``--extra`` renders are reused when present); ``--fills`` is as there.
+(its ``--extra`` renders are reused when present).
 
 ``--fit`` fits :data:`tracking.fills.FILL_CONFIDENCE` instead: for every fill of
 :func:`tracking.fills.iter_fills` (before its confidence floor) it takes the drift and
@@ -47,10 +46,10 @@ HALVING_GRID = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 30.0,
                 100.0)
 
 
-def fill_errors(video: Path, max_gap: int, fills: str = "shipped") -> np.ndarray:
+def fill_errors(video: Path, max_gap: int) -> np.ndarray:
     """Return (N, 2): confidence given and error (px) of every filled label-frame."""
     true_points, _ = truth_of(video)
-    points, confidence, flags = canonical(tracked(video, fills, max_gap))
+    points, confidence, flags = canonical(tracked(video, max_gap))
     filled = (flags & np.uint8(TrackFlag.FILLED)) > 0
     errors = np.linalg.norm(points - true_points, axis=2)
     return np.stack([confidence[filled], errors[filled]], axis=1)
@@ -65,8 +64,8 @@ def fill_outcomes(video: Path, max_gap: int) -> dict[str, np.ndarray]:
         inputs.append((points, valid, gap, parents, rigid))
         return fills.fill_tracks(points, valid, gap, parents, rigid)
 
-    with mock.patch.object(tracker, "fill_gaps", recording):
-        result = tracked(video, "shipped", max_gap)
+    with mock.patch.object(tracker, "fill_tracks", recording):
+        result = tracked(video, max_gap)
     true_points, _ = truth_of(video)
     truth = true_points[:, [JOINTS.index(name) for name in result.joints]]
     out: dict[str, list] = defaultdict(list)
@@ -138,8 +137,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("videos", nargs="*", type=Path, help="rendered videos (default: samples)")
     parser.add_argument("--extra", action="store_true", help="also the extra renders")
     parser.add_argument("--max-gap", type=int, default=10)
-    parser.add_argument("--fills", choices=("shipped", "proposed"), default="shipped",
-                        help="fill gaps as finish_tracks does now, or by tracking.fills")
     parser.add_argument("--fit", action="store_true",
                         help="fit tracking.fills.FILL_CONFIDENCE to the videos' fills")
     args = parser.parse_args(argv)
@@ -152,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     for video in videos:
         try:
             rows.append(fill_outcomes(video, args.max_gap) if args.fit
-                        else fill_errors(video, args.max_gap, args.fills))
+                        else fill_errors(video, args.max_gap))
         except (ValueError, OSError) as exc:
             print(f"{video.name}: not tracked: {exc}", file=sys.stderr)
     if args.fit:
