@@ -25,6 +25,25 @@ smoothness terms: positive limits = the limit prior prefers the wrong branch,
 positive smoothness = the truth's path is rougher (its states noisier).
 
     python benchmarks/flip_diagnosis.py [CLIP.bvh ...] [--cache DIR]
+
+What it found (December 2026, all 9 clips, seed 0):
+
+* flips are the bone's own branch: "carried" is 0-15 % of the flipped (frame,
+  bone) even on the turning clips; the trunk lean error (20-65 mm) is alike on
+  flipped and other frames;
+* they are long runs (10-40 frames: squats r_elbow 61-99, zombie r_elbow 451-480),
+  on the knees (walking clips) and the elbows (stretches, squats, kick);
+* the joint limits are 0 for all four states in most flipped frames (walking: the
+  thigh forward or back are both in range), so smoothness decides, and the truth's
+  states cost *more* than the chosen ones under it. A first-order cost prefers a
+  bounce at the image plane to a crossing (fixed: accelerations); the truth is still
+  rougher under accelerations, because near the image plane the two ray-sphere
+  points meet at the ray's tangent point, centimetres from the truth, whenever
+  1 px of noise makes the bone look longer than it is;
+* with the truth's branches the refinement reaches 49 mm MPJPE and 8 % flips
+  (``oracle``; mtp+ 63.5 mm, 42 %): the branches are worth ~14 mm, the rest is
+  elsewhere (focal error, trunk, label noise), and the refinement itself re-flips
+  limbs near the image plane.
 """
 
 from __future__ import annotations
@@ -43,7 +62,8 @@ sys.path.insert(0, str(ROOT))
 from recon import metrics  # noqa: E402
 from recon.evaluate import EvalConditions, first_frame_for, recon_camera, scene_from_bvh  # noqa: E402
 from recon.fit import motion_from_positions  # noqa: E402
-from recon.mtp.branches import LIMBS, limb_problem, limb_rays, viterbi2  # noqa: E402
+from recon.mtp.branches import (LABEL_SMOOTHING, LIMBS, limb_problem, limb_rays,  # noqa: E402
+                                 seen_labels, smoothed_labels, viterbi2)
 from recon.mtp.filter import default_cutoff  # noqa: E402
 from recon.mtp.weights import DEFAULT_WEIGHTS  # noqa: E402
 from recon import reconstruct as rc  # noqa: E402
@@ -77,7 +97,7 @@ def solved_stage(scene, conditions, cache: Path | None):
 def oracle_branches(start: np.ndarray, truth: np.ndarray, scene, camera, skeleton) -> np.ndarray:
     """Return ``start`` with every limb on the cheapest branch path that agrees with the truth."""
     x = np.array(start, dtype=float)
-    rays, seen = limb_rays(scene.tracks.points, scene.tracks.confidence, camera)
+    rays, seen = _branch_rays(scene, camera)
     for limb in LIMBS:
         problem = limb_problem(x, rays, seen, skeleton, limb)
         path = viterbi2(problem.unary() + 1e6 * _disagrees(problem, truth), problem.step,
@@ -175,9 +195,16 @@ def path_cost(problem, path: np.ndarray) -> tuple[float, float]:
     return unary, step
 
 
+def _branch_rays(scene, camera):
+    """Return the rays and seen labels that the branch choice uses (labels smoothed as there)."""
+    t = scene.tracks
+    smooth = smoothed_labels(t.points, seen_labels(t.points, t.confidence), LABEL_SMOOTHING)
+    return limb_rays(smooth, t.confidence, camera)
+
+
 def branch_costs(start: np.ndarray, truth: np.ndarray, scene, camera, skeleton) -> list[str]:
     """Return, per limb, the Viterbi path's cost against the truth states' (clear frames)."""
-    rays, seen = limb_rays(scene.tracks.points, scene.tracks.confidence, camera)
+    rays, seen = _branch_rays(scene, camera)
     lines = []
     for limb in LIMBS:
         problem = limb_problem(start, rays, seen, skeleton, limb)
