@@ -163,7 +163,9 @@ def test_pose_place_and_auto_pose_use_the_tracks(qtbot, workspace, model, tmp_pa
     qtbot.addWidget(panel)
     panel.place_on_labels()
     assert np.allclose(model.project.pose.root_position, truth.root_position, rtol=0.01)
-    panel.auto_pose()
+    assert panel.auto_pose()
+    assert not panel.auto_button.isEnabled()  # a job: the window is not blocked meanwhile
+    qtbot.waitUntil(lambda: "uncertain" in panel.status.text(), timeout=5000)
     assert model.project.pose.euler_deg[JOINT_INDEX["l_elbow"], 1] == pytest.approx(-45)
     assert "uncertain front/back: l_arm" in panel.status.text()
     assert panel.spins[0].value() == pytest.approx(model.project.pose.euler_deg[0, 0])

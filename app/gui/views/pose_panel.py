@@ -14,9 +14,11 @@ from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayo
 from recon.camera import CAMERA_FROM_UPRIGHT
 from recon.skeleton import JOINTS, default_skeleton
 
+from ..pipeline import Progress
 from ..posing import (Pose, angle_bounds, default_pose, drag_joint, fit_to_labels,
                       place_on_labels)
 from ..workspace import Workspace
+from .common import TaskControls
 from .orbit import OrbitPlot
 
 _AXES = ("x", "y", "z")
@@ -44,7 +46,10 @@ class PosePanel(QWidget):
         self.height_spin = self._spin(1.0, 2.3, 0.01, " m")
         self.place_button = QPushButton("Place on labels")
         self.fit_button = QPushButton("Fit limbs to labels")
-        self.auto_button = QPushButton("Auto pose (3D solve)")
+        # The auto pose measures the body over the whole track and solves frame 0 (up to a
+        # second or so): it runs as a job, so the window keeps working meanwhile.
+        self.auto_controls = TaskControls("Auto pose (3D solve)")
+        self.auto_button = self.auto_controls.start_button
         self.reset_button = QPushButton("T-pose")
         self.from_3d_button = QPushButton("From 3D positions...")
         self.write_button = QPushButton("Write pose file")
@@ -104,9 +109,8 @@ class PosePanel(QWidget):
         form.addRow("Joint", self.joint_box)
         form.addRow("Body height", self.height_spin)
         buttons = QGridLayout()
-        for i, b in enumerate((self.place_button, self.fit_button, self.auto_button,
-                               self.from_3d_button, self.reset_button, self.write_button,
-                               self.undo_button)):
+        for i, b in enumerate((self.place_button, self.fit_button, self.from_3d_button,
+                               self.reset_button, self.write_button, self.undo_button)):
             buttons.addWidget(b, i // 2, i % 2)
         help_text = QLabel("Frame 0 is posed. Drag a joint in the video to turn its parent, "
                            "or pick a joint and use the sliders. Drag the pelvis to move the "
@@ -118,6 +122,7 @@ class PosePanel(QWidget):
         layout.addWidget(angles)
         layout.addWidget(root)
         layout.addLayout(buttons)
+        layout.addWidget(self.auto_controls)
         layout.addWidget(self.status)
         layout.addWidget(self.orbit, 1)
 
@@ -133,7 +138,9 @@ class PosePanel(QWidget):
         self.height_spin.valueChanged.connect(self._on_height)
         self.place_button.clicked.connect(self.place_on_labels)
         self.fit_button.clicked.connect(self.fit_to_labels)
-        self.auto_button.clicked.connect(self.auto_pose)
+        self.auto_controls.start_clicked.connect(self.auto_pose)
+        self.workspace.runner.busy_changed.connect(
+            lambda busy: self.auto_button.setEnabled(not busy))
         self.reset_button.clicked.connect(self.reset)
         self.from_3d_button.clicked.connect(self._ask_3d_file)
         self.write_button.clicked.connect(self.write_pose_file)
@@ -209,19 +216,35 @@ class PosePanel(QWidget):
                                 "check in the side view below that each limb is on the "
                                 "right side (in front or behind).")
 
-    def auto_pose(self) -> None:
-        """Solve the first posture from the labels (the reconstructor's auto-init)."""
-        height = self.height_spin.value()
-        uncertain: list[str] = []
+    def auto_pose(self) -> bool:
+        """Start solving the first posture from the labels (the reconstructor's auto-init).
 
-        def solve(pose, camera, tracks):
-            solved, ambiguous = self.workspace.pipeline.auto_pose(tracks, camera, height)
-            uncertain.extend(ambiguous)
-            return solved
-        if self._pose_from_labels("the automatic pose", solve):
-            check = (f"uncertain front/back: {', '.join(uncertain)}; check them" if uncertain
-                     else "check each limb's front/back")
-            self.status.setText(f"Pose solved from the labels; {check} in the side view below.")
+        The pose is set when the job ends; False if it could not start (no tracks, or
+        another step running).
+        """
+        tracks = self.workspace.tracks
+        if tracks is None:
+            self.workspace.error.emit("track the video first: the automatic pose needs the labels")
+            return False
+        pipeline, camera, height = self.workspace.pipeline, self.workspace.camera, \
+            self.height_spin.value()
+
+        def job(cancel):
+            yield Progress(0, 1, "measuring the body over the track and solving frame 0")
+            result = pipeline.auto_pose(tracks, camera, height)
+            yield Progress(1, 1, "solved")
+            return result
+        return self.workspace.runner.run(job, self.auto_controls, self._on_auto_pose,
+                                         "Auto pose")
+
+    def _on_auto_pose(self, result) -> None:
+        if result is None:
+            return
+        solved, uncertain = result
+        self.set_pose(solved)
+        check = (f"uncertain front/back: {', '.join(uncertain)}; check them" if uncertain
+                 else "check each limb's front/back")
+        self.status.setText(f"Pose solved from the labels; {check} in the side view below.")
 
     def pose_from_3d(self, path: str) -> bool:
         """Take the first frame from 3D joint positions in a JSON file (see the pipeline)."""
