@@ -25,10 +25,15 @@ def _high_knees(n_frames: int = 60, fps: float = 20.0):
     swing = np.sin(2 * np.pi * 0.8 * t)
     euler[:, JI["l_hip"], 0] = -40.0 + 35.0 * swing              # negative: thigh forward
     euler[:, JI["l_knee"], 0] = 10.0 + 40.0 * (1.0 - swing)
+    return _posed_clip(euler)
+
+
+def _posed_clip(euler):
+    """Return (camera, skeleton, positions) of local Euler angles (F, 17, 3), facing the camera."""
     local = matrices_from_euler(euler)
     local[:, 0] = CAMERA_FROM_UPRIGHT
     skeleton = default_skeleton(1.75)
-    root = np.tile([0.0, 0.0, 3.0], (n_frames, 1))
+    root = np.tile([0.0, 0.0, 3.0], (euler.shape[0], 1))
     positions = forward_kinematics(skeleton, root, rotvecs_from_matrices(local))
     return Camera.default(focal_px=554.3), skeleton, positions
 
@@ -107,12 +112,7 @@ def _thigh_through_the_image_plane(n_frames: int = 40, fps: float = 20.0):
         euler[:, JI[name]] = value
     euler[:, JI["l_hip"], 0] = np.linspace(-35.0, 25.0, n_frames)
     euler[:, JI["l_knee"], 0] = 5.0
-    local = matrices_from_euler(euler)
-    local[:, 0] = CAMERA_FROM_UPRIGHT
-    skeleton = default_skeleton(1.75)
-    root = np.tile([0.0, 0.0, 3.0], (n_frames, 1))
-    positions = forward_kinematics(skeleton, root, rotvecs_from_matrices(local))
-    return Camera.default(focal_px=554.3), skeleton, positions
+    return _posed_clip(euler)
 
 
 def test_a_thigh_that_crosses_the_image_plane_is_not_bounced_back():
