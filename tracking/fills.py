@@ -25,7 +25,7 @@ gap's ends and the farther the frame lies from them: :func:`fill_confidence` tur
 share of such fills found within 3 px of the truth, per method. A frame whose
 confidence falls below :data:`MIN_CONFIDENCE` stays empty: a fill more often wrong than
 right does the reconstructor more harm than a gap. ``benchmarks/track_fill_confidence.py
---fit`` measures the table and ``--fills proposed`` checks it. Arrays follow
+--fit`` measures the table and without it checks it. Arrays follow
 :mod:`tracking.gaps`.
 """
 
