@@ -22,10 +22,14 @@ from ..kinematics import matrices_from_euler, rotvecs_from_matrices
 from ..skeleton import JOINT_INDEX, JOINTS, default_skeleton, limits_array
 from .deviation import TERM_NAMES
 from .init import FirstFrame, FirstFrameError
-from .sequence import FrameSolver, frame_data
-from .solve import Pose, fk_pose, solve_posture
-from .translate import translate_pelvis
+from .sequence import ENGINES, FrameSolver, frame_data
+from .solve import Pose
 from .weights import DEFAULT_WEIGHTS
+
+# The compiled engine: the same results as the numpy functions (recon.mtp.compiled), faster.
+_ENGINE = ENGINES["compiled"]
+fk_pose, solve_posture, translate_pelvis = (_ENGINE.fk_pose, _ENGINE.solve_posture,
+                                            _ENGINE.translate_pelvis)
 
 WIDE_STEPS = (32.0, 16.0, 8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
 LIMBS: dict[str, tuple[str, ...]] = {
