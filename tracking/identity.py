@@ -250,3 +250,80 @@ def _coordinate_descent(sizes: list[int], costs, sweeps: int = 6) -> np.ndarray:
         if np.array_equal(before, choice):
             break
     return choice
+
+
+SPLIT_WINDOW = 10
+"""Frames after a merge of two same-coloured labels in which their split is checked."""
+
+SPLIT_MARGIN_PX = 3.0
+"""An exchange of two split labels must fit the bones better by this much (px)."""
+
+
+def clean_bone_lengths(clean: np.ndarray, bone_length: np.ndarray,
+                       recently_merged: np.ndarray) -> None:
+    """Copy, in place, into ``clean`` (J, J) the bone lengths (J, J) of bones neither of
+    whose joints merged recently (``recently_merged`` (J,) bool): the lengths a split is
+    judged by, since a merged blob's centroid makes its joints' bones wrong."""
+    both = ~recently_merged[:, None] & ~recently_merged[None, :] & np.isfinite(bone_length)
+    clean[both] = bone_length[both]
+
+
+def resolve_splits(points: np.ndarray, areas: np.ndarray, flags: np.ndarray,
+                   joint_label: np.ndarray,
+                   recently_merged: np.ndarray, predicted: np.ndarray, pairs: np.ndarray,
+                   clean_length: np.ndarray) -> list[tuple[int, int]]:
+    """Exchange, in place, the blobs of two same-coloured joints that split the wrong way.
+
+    While two labels of one colour are merged, the one joint still placed sits on the
+    merged centroid and its velocity points at the other; when the blobs part, the
+    prediction then gives each joint the other's blob, and since bone lengths follow the
+    tracks the exchange would last. So for every pair of same-coloured joints both found,
+    at least one merged within :data:`SPLIT_WINDOW` frames, the two ways of giving them
+    their blobs are compared by how well each joint keeps the bone lengths it had before
+    the merge (``clean_length``) to its other neighbours (this frame's positions, else
+    predictions); the bone between the two is left out, as it is the same either way.
+
+    Parameters
+    ----------
+    points : ndarray, shape (J, 2), this frame's detections, pixels (NaN: none); changed
+    areas, flags : ndarray, shape (J,), their blob areas and flags; exchanged with them
+    joint_label : ndarray, shape (J,), label index of each joint
+    recently_merged : ndarray, shape (J,), bool
+    predicted : ndarray, shape (J, 2), this frame's predictions, pixels
+    pairs : ndarray, shape (P, 2), (joint, neighbour) from :func:`directed_bones`
+    clean_length : ndarray, shape (J, J), px (NaN: unknown)
+
+    Returns
+    -------
+    list of (j, k), the pairs exchanged
+    """
+    found = np.isfinite(points[:, 0])
+    exchanged = []
+    for j, k in itertools.combinations(np.flatnonzero(found), 2):
+        if joint_label[j] != joint_label[k] or not (recently_merged[j] or recently_merged[k]):
+            continue
+        reference = np.where(found[:, None], points, predicted)
+        # A joint with no known bone counts 0 both ways: the other decides.
+        kept = np.nansum([_bone_misfit(j, points[j], k, reference, pairs, clean_length),
+                          _bone_misfit(k, points[k], j, reference, pairs, clean_length)])
+        swapped = np.nansum([_bone_misfit(j, points[k], k, reference, pairs, clean_length),
+                             _bone_misfit(k, points[j], j, reference, pairs, clean_length)])
+        if swapped + SPLIT_MARGIN_PX < kept:
+            for values in (points, areas, flags):
+                values[[j, k]] = values[[k, j]]
+            exchanged.append((int(j), int(k)))
+    return exchanged
+
+
+def _bone_misfit(j: int, position: np.ndarray, other: int, reference: np.ndarray,
+                 pairs: np.ndarray, clean_length: np.ndarray) -> float:
+    """Return the summed change (px) of joint j's bones (but the one to ``other``) were it
+    at ``position``; NaN where no bone of it is known."""
+    total, known = 0.0, False
+    for n in pairs[pairs[:, 0] == j, 1]:
+        length = clean_length[j, n]
+        if n == other or not np.isfinite(length) or not np.isfinite(reference[n, 0]):
+            continue
+        total += abs(float(np.hypot(*(position - reference[n]))) - length)
+        known = True
+    return total if known else float("nan")

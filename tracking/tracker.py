@@ -34,7 +34,8 @@ from .detect import Blobs, LabelDetector, fit_disc_centre
 from .flags import TrackFlag
 from .fills import fill_tracks
 from .gaps import reject_spikes
-from .identity import BONE_WEIGHT, assign, bones, directed_bones, initial_assignment
+from .identity import (BONE_WEIGHT, SPLIT_WINDOW, assign, bones, clean_bone_lengths,
+                       directed_bones, initial_assignment, resolve_splits)
 from .identity_kernels import assign_frame, flag_merges, needs_closer_look, unambiguous_choice
 from .motion_kernels import search_rects
 from .motion_state import JointMotion
@@ -151,6 +152,11 @@ class FrameTracker:
                              for k in range(len(markers.labels))]
         self.pairs = directed_bones(markers.joints)
         self.motion = JointMotion(markers.joints, max_gap)
+        n = len(markers.joints)
+        # Frames since each joint was last flagged merged, and the bone lengths from
+        # before merges, by which a split of two same-coloured labels is judged.
+        self.since_merge = np.full(n, SPLIT_WINDOW, int)
+        self.clean_length = np.full((n, n), np.nan)
 
     def step(self, frame: np.ndarray, index: int = 0) -> FrameDetections:
         """Return the detections in ``frame`` (H, W, 3) uint8 BGR, and advance the state."""
@@ -166,9 +172,16 @@ class FrameTracker:
             again = self._assign(everywhere, predicted, gates, reach)
             again.flags[lost & np.isfinite(again.points[:, 0])] |= np.uint8(TrackFlag.REACQUIRED)
             found = again
+        recently_merged = self.since_merge < SPLIT_WINDOW
+        if recently_merged.any():
+            resolve_splits(found.points, found.areas, found.flags, self.joint_label,
+                           recently_merged, predicted, self.pairs, self.clean_length)
         flag_merges(self.joint_label, predicted, found.points, found.areas, found.flags,
                     found.merged_points, motion.missing, motion.area, np.uint8(TrackFlag.MERGED))
         motion.update(found.points, found.flags, found.areas)
+        merged = (found.flags & np.uint8(TrackFlag.MERGED)) > 0
+        self.since_merge = np.where(merged, 0, np.minimum(self.since_merge + 1, SPLIT_WINDOW))
+        clean_bone_lengths(self.clean_length, motion.bone_length, self.since_merge < SPLIT_WINDOW)
         return found
 
     # -- first frame -------------------------------------------------------------------
