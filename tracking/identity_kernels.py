@@ -143,23 +143,28 @@ def needs_closer_look(joints, blobs, free, centroids, areas, labels, usual_area,
 
 @njit(cache=True, nogil=True)
 def flag_merges(joint_label, predicted, points, areas, flags, merged_points, missing,
-                usual_area, merged_flag):
+                usual_area, merged_flag, continuing):
     """Flag, in place, joints whose blob swallowed that of another joint of its colour.
 
     A joint lost this frame (and seen at most two frames ago) whose prediction lies within
     2.5 radii (+3 px) of a same-coloured joint whose blob is 1.3 times its usual size has
     merged with it: both get the merged centroid and ``merged_flag``, and no position.
+    A joint merged in the last frame (``continuing`` (J,) bool) stays merged while its
+    prediction lies within 4 radii, however long: hidden in the merge, its prediction
+    drifts from the merged blob, and the joint left on it would sit on the merged
+    centroid and carry its velocity into the split.
     """
     n = len(joint_label)
     for j in range(n):
-        if np.isfinite(points[j, 0]) or missing[j] > 2:
+        if np.isfinite(points[j, 0]) or (missing[j] > 2 and not continuing[j]):
             continue
+        radii = 4.0 if continuing[j] else 2.5
         for k in range(n):
             if k == j or joint_label[k] != joint_label[j] or not np.isfinite(points[k, 0]):
                 continue
             radius = np.sqrt(max(usual_area[k], 1.0) / np.pi)
             dx, dy = predicted[j, 0] - points[k, 0], predicted[j, 1] - points[k, 1]
-            if np.sqrt(dx * dx + dy * dy) < 2.5 * radius + 3 and areas[k] > 1.3 * usual_area[k]:
+            if np.sqrt(dx * dx + dy * dy) < radii * radius + 3 and areas[k] > 1.3 * usual_area[k]:
                 for i in (j, k):
                     merged_points[i, 0], merged_points[i, 1] = points[k, 0], points[k, 1]
                     flags[i] = merged_flag

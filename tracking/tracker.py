@@ -177,7 +177,8 @@ class FrameTracker:
             resolve_splits(found.points, found.areas, found.flags, self.joint_label,
                            recently_merged, predicted, self.pairs, self.clean_length)
         flag_merges(self.joint_label, predicted, found.points, found.areas, found.flags,
-                    found.merged_points, motion.missing, motion.area, np.uint8(TrackFlag.MERGED))
+                    found.merged_points, motion.missing, motion.area, np.uint8(TrackFlag.MERGED),
+                    self.since_merge == 0)
         motion.update(found.points, found.flags, found.areas)
         merged = (found.flags & np.uint8(TrackFlag.MERGED)) > 0
         self.since_merge = np.where(merged, 0, np.minimum(self.since_merge + 1, SPLIT_WINDOW))
