@@ -65,7 +65,7 @@ do the compiled detection and assignment kernels, so on two cores decoding overl
 tracking: measured on the sample videos (load 5-6 on 2 cores), 2.1 against 3.4 ms per
 frame (best of 6 runs)."""
 
-PARTIAL_SPIKE_PX = 4.0
+PARTIAL_SPIKE_PX = 3.0
 """Spike threshold (px, plus half the local speed) for partly hidden labels."""
 
 TORSO = ("pelvis", "waist", "chest", "neck", "head", "l_shoulder", "r_shoulder", "l_hip",
