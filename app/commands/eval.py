@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import subprocess
@@ -37,6 +38,9 @@ def add_synth_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--drop-rate", type=float, default=0.0,
                    help="fraction of labels dropped at random (0)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the noise (0)")
+    p.add_argument("--seeds", type=_positive, default=1, metavar="N",
+                   help="run every clip under N noise seeds (--seed, --seed+1, ...) and average "
+                        "over all of them: one seed's mean moves by several mm (1)")
 
 
 def add_clip_arguments(p: argparse.ArgumentParser) -> None:
@@ -125,30 +129,45 @@ def code_version() -> dict:
     return {"commit": head, "recon_uncommitted": [line[3:] for line in dirty.splitlines()]}
 
 
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation and print its tables."""
     clips = resolve_clips(args)
     conditions = conditions_from_args(args)
     weights = load_weights_arg(args.weights)
+    seeds = [conditions.seed + k for k in range(args.seeds)]
     per_clip = len(conditions.modes) * len(conditions.inits)
     results = []
     cancel = threading.Event()
-    bar = tqdm(total=len(clips) * per_clip, desc="eval", unit="run", file=sys.stderr)
+    bar = tqdm(total=len(clips) * per_clip * len(seeds), desc="eval", unit="run",
+               file=sys.stderr)
     try:
-        for result in iter_evaluate(clips, conditions, weights=weights, cancel=cancel):
-            results.append(result)
-            bar.set_postfix_str(f"{result.clip} {result.mode}/{result.init}")
-            bar.update()
-            if len(results) % per_clip == 0:
-                title = f"\n{result.clip} ({result.metrics['frames']:.0f} frames)"
-                tqdm.write(format_table(title, results[-per_clip:]), file=sys.stdout)
+        for seed in seeds:
+            seeded = dataclasses.replace(conditions, seed=seed)
+            for result in iter_evaluate(clips, seeded, weights=weights, cancel=cancel):
+                if len(seeds) > 1:  # each (clip, seed) is a row of its own
+                    result = dataclasses.replace(result, clip=f"{result.clip} seed {seed}")
+                results.append(result)
+                bar.set_postfix_str(f"{result.clip} {result.mode}/{result.init}")
+                bar.update()
+                if len(results) % per_clip == 0:
+                    title = f"\n{result.clip} ({result.metrics['frames']:.0f} frames)"
+                    tqdm.write(format_table(title, results[-per_clip:]), file=sys.stdout)
     finally:
         cancel.set()
         bar.close()
-    title = f"\nmean over {len(clips)} clip(s), each counting once (2D max: the largest)"
+    over = f"{len(clips)} clip(s)" + (f" x {len(seeds)} seeds" if len(seeds) > 1 else "")
+    title = f"\nmean over {over}, each counting once (2D max: the largest)"
     print(format_table(title, mean_rows(results), show_targets=True))
     if args.json is not None:
         command = shlex.join(["monocap"] + sys.argv[1:])
-        data = results_to_json(results, conditions, clips, command) | {"code": code_version()}
+        data = results_to_json(results, conditions, clips, command) | {
+            "code": code_version(), "seeds": seeds}
         write_text_atomic(args.json, json.dumps(data, indent=1) + "\n")
     return 0

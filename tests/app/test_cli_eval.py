@@ -39,3 +39,27 @@ def test_eval_rejects_a_missing_clip(tmp_path, capsys):
 def test_eval_rejects_an_unknown_mode(tmp_path):
     with pytest.raises(SystemExit):
         cli.main(["eval", "x.bvh", "--modes", "paper"])
+
+
+def test_eval_seeds_runs_every_clip_under_each_seed_and_averages_them(monkeypatch, tmp_path,
+                                                                      capsys):
+    from recon import evaluate
+    stand = StandIns(monkeypatch, error_m=0.05)
+    seeds = []
+    monkeypatch.setattr(evaluate, "_synthesize",
+                        lambda path, **kw: seeds.append(kw["seed"]) or stand.parts)
+    clip = tmp_path / "a.bvh"
+    clip.write_text("HIERARCHY\n")
+    out = tmp_path / "eval.json"
+    assert cli.main(["eval", str(clip), "--modes", "mtp", "--inits", "true", "--seed", "3",
+                     "--seeds", "2", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert seeds == [3, 4]
+    assert "a seed 3" in text and "a seed 4" in text and "mean over 1 clip(s) x 2 seeds" in text
+    data = json.loads(out.read_text())
+    assert data["seeds"] == [3, 4] and len(data["runs"]) == 2
+
+
+def test_eval_rejects_zero_seeds(tmp_path):
+    with pytest.raises(SystemExit):
+        cli.main(["eval", "x.bvh", "--seeds", "0"])
