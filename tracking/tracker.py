@@ -181,8 +181,12 @@ class FrameTracker:
                     self.since_merge == 0)
         motion.update(found.points, found.flags, found.areas)
         merged = (found.flags & np.uint8(TrackFlag.MERGED)) > 0
-        self.since_merge = np.where(merged, 0, np.minimum(self.since_merge + 1, SPLIT_WINDOW))
-        clean_bone_lengths(self.clean_length, motion.bone_length, self.since_merge < SPLIT_WINDOW)
+        if merged.any() or recently_merged.any():
+            self.since_merge = np.where(merged, 0, np.minimum(self.since_merge + 1, SPLIT_WINDOW))
+            clean_bone_lengths(self.clean_length, motion.bone_length,
+                               self.since_merge < SPLIT_WINDOW)
+        else:  # the usual frame: no merge near, every bone length is clean
+            np.copyto(self.clean_length, motion.bone_length)
         return found
 
     # -- first frame -------------------------------------------------------------------
