@@ -246,7 +246,7 @@ def plan_frame(last, velocity, missing, drift, body_step, damping, area, speed, 
 @njit(cache=True, nogil=True)
 def advance(points, flags, areas, started, not_whole_flags, last, velocity, speed, suspect,
             missing, drift, body_step, carrier, area, bones, bone_length, bone_max, damping,
-            max_change):
+            max_change, partial_run, partial_ref, steady_frames):
     """Advance, in place, the motion state by one frame's detections (see
     :meth:`~tracking.motion_state.JointMotion.update`): body steps and drift, velocities,
     speeds, then the sightings. Blobs flagged with any of ``not_whole_flags`` (partial,
@@ -257,6 +257,17 @@ def advance(points, flags, areas, started, not_whole_flags, last, velocity, spee
     for j in range(n):
         seen[j] = np.isfinite(points[j, 0])
         whole[j] = seen[j] and (flags[j] & not_whole_flags) == 0
+        # A label seen only in part, at a steady size, for many frames running is most
+        # likely just smaller now (the subject walked away): it learns its size again. A
+        # label being covered or uncovered changes size and keeps its old one.
+        if whole[j] or not seen[j]:
+            partial_run[j] = 0
+        elif partial_run[j] == 0 or abs(areas[j] - partial_ref[j]) > 0.2 * partial_ref[j]:
+            partial_run[j], partial_ref[j] = 1, areas[j]  # a new run, or the cover changed
+        else:
+            partial_run[j] += 1
+        if partial_run[j] >= steady_frames:
+            whole[j] = True
     if started:
         follow_body(points, seen, last, missing, velocity, carrier, drift, body_step, damping)
         update_velocity_in_place(velocity, suspect, last, points, missing, max_change)

@@ -25,6 +25,10 @@ BONE_REACH_PX = 6.0
 length, plus 6 px and the neighbour's speed (its prediction may be off by that much),
 cannot be that joint."""
 
+STEADY_PARTIAL_FRAMES = 15
+"""A label seen only in part this many frames running, its blob within 20 % of the size it
+had at the start of the run, learns its usual size again (it is smaller now, not hidden)."""
+
 HIDDEN_DAMPING = 0.7
 """A hidden joint with nothing to carry it keeps this share of its speed per frame."""
 
@@ -51,6 +55,8 @@ class JointMotion:
         self.bone_max = np.full((n, n), np.nan)
         self.drift = np.zeros((n, 2))
         self.body_step = np.full((n, 2), np.nan)
+        self.partial_run = np.zeros(n, np.int64)  # frames seen only in part, running
+        self.partial_ref = np.zeros(n)  # blob area at the start of that run
         self.started = False
 
     @property
@@ -117,12 +123,14 @@ class JointMotion:
         ----------
         points : ndarray, shape (J, 2), pixels; NaN where the joint was not found
         flags : ndarray, shape (J,), uint8 TrackFlag bits (partial or merged blobs do not
-            change a joint's usual size)
+            change a joint's usual size, but for a steady partial one: see
+            :data:`STEADY_PARTIAL_FRAMES`)
         areas : ndarray, shape (J,), pixels of each joint's blob
         """
         not_whole = np.uint8(TrackFlag.MERGED | TrackFlag.PARTIAL)
         advance(points, flags, areas, self.started, not_whole, self.last, self.velocity,
                 self.speed, self.suspect, self.missing, self.drift, self.body_step,
                 self.carrier, self.area, self.bones, self.bone_length, self.bone_max,
-                HIDDEN_DAMPING, ACCELERATION_PX)
+                HIDDEN_DAMPING, ACCELERATION_PX, self.partial_run, self.partial_ref,
+                STEADY_PARTIAL_FRAMES)
         self.started = True

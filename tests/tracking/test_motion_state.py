@@ -7,7 +7,8 @@ from recon.skeleton import JOINTS
 from tracking.flags import TrackFlag
 from tracking.identity import BONE_SHARE, predict, update_velocity
 from tracking.motion_kernels import update_velocity_in_place
-from tracking.motion_state import BONE_REACH_FACTOR, BONE_REACH_PX, JointMotion
+from tracking.motion_state import (BONE_REACH_FACTOR, BONE_REACH_PX, STEADY_PARTIAL_FRAMES,
+                                   JointMotion)
 
 
 def moving_state(seed: int, frames: int = 6) -> tuple[JointMotion, np.ndarray]:
@@ -91,3 +92,31 @@ def test_windows_and_gates_widen_while_a_joint_is_missing():
     assert np.all(lost_half > half) and np.all(lost_gates > gates)
     lost.missing = motion.missing + 30  # beyond max_gap: found anywhere its bones allow
     assert np.all(lost.gates() == lost.gates().max())
+
+
+def _partial_run(blob_areas: np.ndarray) -> float:
+    """Return the usual area of a joint first seen whole at 120 px, then in part at
+    ``blob_areas`` (one per frame)."""
+    motion = JointMotion(JOINTS)
+    points = np.full((len(JOINTS), 2), 200.0) + np.arange(len(JOINTS))[:, None]
+    whole = np.full(len(JOINTS), TrackFlag.DETECTED, np.uint8)
+    areas = np.full(len(JOINTS), 120.0)
+    motion.update(points, whole, areas)
+    partial = whole.copy()
+    partial[0] |= np.uint8(TrackFlag.PARTIAL)
+    for area in blob_areas:
+        areas[0] = area
+        motion.update(points, partial, areas)
+    return float(motion.area[0])
+
+
+def test_a_label_seen_smaller_for_long_at_a_steady_size_learns_its_size():
+    rng = np.random.default_rng(3)
+    steady = 60.0 + rng.uniform(-3, 3, STEADY_PARTIAL_FRAMES + 20)
+    assert _partial_run(steady) < 70.0  # it learnt a size near 60 px
+    assert _partial_run(steady[:STEADY_PARTIAL_FRAMES - 2]) == 120.0  # too short: kept
+
+
+def test_a_label_being_covered_keeps_its_size():
+    shrinking = np.linspace(110.0, 30.0, 3 * STEADY_PARTIAL_FRAMES)  # a cover sliding over
+    assert _partial_run(shrinking) == 120.0
