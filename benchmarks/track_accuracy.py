@@ -164,6 +164,18 @@ def _first_whole_frame(video: Path) -> int:
     return int(whole[0]) if whole.size else 0
 
 
+EXTRA_DIR = Path("/tmp/monocap_track_accuracy")
+
+
+def videos_to_check(videos: list[Path], extra: bool) -> list[Path]:
+    """Return ``videos`` (default: the samples), plus the extra renders when ``extra``."""
+    out = list(videos) or sorted(SAMPLES.glob("*.mp4"))
+    if extra:
+        EXTRA_DIR.mkdir(exist_ok=True)
+        out += render_extra(EXTRA_DIR)
+    return out
+
+
 def render_extra(out_dir: Path) -> list[Path]:
     """Render the extra motions into ``out_dir`` (once); return the video paths.
 
@@ -207,11 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--breakdown", action="store_true",
                         help="print where the occluded label-frames lie and how they ended")
     args = parser.parse_args(argv)
-    videos = args.videos or sorted(SAMPLES.glob("*.mp4"))
-    if args.extra:
-        out_dir = Path("/tmp/monocap_track_accuracy")
-        out_dir.mkdir(exist_ok=True)
-        videos += render_extra(out_dir)
+    videos = videos_to_check(args.videos, args.extra)
     rows, total = [], Counter()
     for video in videos:
         try:

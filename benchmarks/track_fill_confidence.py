@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from recon.skeleton import JOINTS  # noqa: E402
-from track_accuracy import SAMPLES, canonical, render_extra, tracked, truth_of  # noqa: E402
+from track_accuracy import canonical, tracked, truth_of, videos_to_check  # noqa: E402
 from tracking import fills, tracker  # noqa: E402
 from tracking.flags import TrackFlag  # noqa: E402
 
@@ -140,11 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fit", action="store_true",
                         help="fit tracking.fills.FILL_CONFIDENCE to the videos' fills")
     args = parser.parse_args(argv)
-    videos = args.videos or sorted(SAMPLES.glob("*.mp4"))
-    if args.extra:
-        out_dir = Path("/tmp/monocap_track_accuracy")
-        out_dir.mkdir(exist_ok=True)
-        videos += render_extra(out_dir)
+    videos = videos_to_check(args.videos, args.extra)
     rows = [np.zeros((0, 2))]
     for video in videos:
         try:

@@ -30,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from track_accuracy import SAMPLES, canonical, render_extra, truth_of  # noqa: E402
+from track_accuracy import canonical, truth_of, videos_to_check  # noqa: E402
 
 from recon.skeleton import JOINTS  # noqa: E402
 from tracking.flags import TrackFlag  # noqa: E402
@@ -109,11 +109,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="also the renders of benchmarks/track_accuracy.py --extra")
     parser.add_argument("--max-gap", type=int, default=10, help="the tracker's --max-gap")
     args = parser.parse_args(argv)
-    videos = args.videos or sorted(SAMPLES.glob("*.mp4"))
-    if args.extra:
-        out_dir = Path("/tmp/monocap_track_accuracy")
-        out_dir.mkdir(exist_ok=True)
-        videos += render_extra(out_dir)
+    videos = videos_to_check(args.videos, args.extra)
     for video in videos:
         lines = diagnose(video, args.max_gap)
         print(f"{video.name}: {sum(1 for s in lines if s.startswith('  frames'))} swap events")
