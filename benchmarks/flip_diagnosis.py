@@ -132,8 +132,7 @@ def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
                                          first.skeleton)
 
     def refine(x):
-        return rc.refine_positions(x, t.points, t.confidence, camera, first.skeleton,
-                                   w_smooth=w.w_smooth, w_bone=w.w_bone, w_lean=rc.W_LEAN)
+        return rc.refine_clip_positions(x, t, camera, first.skeleton, w)
 
     out["refine"] = refine(out["branches"])
     oracle = refine(oracle_branches(out["solve"], scene.positions_truth, scene, camera,

@@ -22,7 +22,8 @@ from .camera import CAMERA_FROM_UPRIGHT, Camera
 from .kinematics import matrices_from_rotvecs, rotvecs_from_matrices
 from .motion import Motion
 from .fit import motion_from_positions
-from .mtp.branches import choose_branches
+from .mtp.branches import LABEL_SMOOTHING, choose_branches, seen_labels, smoothed_labels
+from .mtp.floor import floor_plane, standing
 from .mtp.filter import default_cutoff, filter_motion
 from .mtp.positions import refine_positions
 from .mtp.init import FirstFrame
@@ -38,6 +39,8 @@ __all__ = ["Reconstruction", "ReconstructionCancelled", "reconstruct", "iter_rec
 
 MAX_TILT_DEG = 35.0
 W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.mtp.positions)
+W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
+W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
 
 
 class ReconstructionCancelled(Exception):
@@ -120,6 +123,20 @@ def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights:
     return fits
 
 
+def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, skeleton,
+                          weights: Weights) -> np.ndarray:
+    """Return positions (F, 17, 3) refined over the clip (:mod:`recon.mtp.positions`).
+
+    The floor is found from ``start`` and the standing ankles (:mod:`recon.mtp.floor`).
+    """
+    seen = seen_labels(tracks.points, tracks.confidence)
+    still = standing(smoothed_labels(tracks.points, seen, LABEL_SMOOTHING), seen)
+    floor = floor_plane(start, still)
+    return refine_positions(start, tracks.points, tracks.confidence, camera, skeleton,
+                            w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
+                            floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL)
+
+
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
                  weights: Weights) -> list[FrameFit]:
     """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`)."""
@@ -127,9 +144,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
-    refined = refine_positions(start, tracks.points, tracks.confidence, camera,
-                               first_frame.skeleton, w_smooth=weights.w_smooth,
-                               w_bone=weights.w_bone, w_lean=W_LEAN)
+    refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)

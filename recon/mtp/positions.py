@@ -15,6 +15,11 @@ Jacobian, the sum of squares of
   clip (from the starting positions), px: the labels hardly see the trunk lean
   towards or away from the camera, and a per-frame solve lets it wander far
   more than people lean;
+* ``w_floor`` times the height above the floor of each standing ankle (its label
+  stands still, :mod:`recon.mtp.floor`), and of any ankle more than
+  :data:`BELOW_TOLERANCE_M` under it, px; ``w_still`` times a standing ankle's
+  displacement between frames, px. The ankle's ray slopes down from the camera,
+  so the floor fixes its depth, and with it the legs' and the pelvis's;
 * a weak pull to the starting positions, which keeps unseen joints in place.
 
 All residuals are in pixels (metres times focal / pelvis depth), so the weights are
@@ -29,10 +34,12 @@ from scipy.sparse.linalg import spsolve
 
 from ..camera import Camera
 from ..skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, rest_positions
+from .floor import ANKLES
 
 N_J = len(JOINTS)
 PULL = 0.02
 NECK = JOINT_INDEX["neck"]
+BELOW_TOLERANCE_M = 0.03
 
 
 def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
@@ -51,7 +58,8 @@ def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
 class _System:
     """Residuals and sparse Jacobian of the position problem."""
 
-    def __init__(self, start, points, visible, camera, skeleton, w_smooth, w_bone, w_lean=0.0):
+    def __init__(self, start, points, visible, camera, skeleton, w_smooth, w_bone, w_lean=0.0,
+                 floor=None, still=None, w_floor=0.0, w_still=0.0):
         self.n = start.shape[0]
         self.f, self.c = camera.focal_px, np.array([camera.cx, camera.cy])
         self.points, self.visible = points, visible
@@ -62,6 +70,8 @@ class _System:
         self.pull = PULL * self.scale
         self.w_lean = w_lean * self.scale
         self.lean = float(np.median(start[:, NECK, 2] - start[:, 0, 2]))
+        self.floor, self.still = floor, still
+        self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
 
     def var(self, frame, joint, axis):
         return (frame * N_J + joint) * 3 + axis
@@ -123,6 +133,8 @@ class _System:
             cols += [self.var(k, NECK, 2), self.var(k, 0, 2)]
             vals += [np.full(self.n, self.w_lean), np.full(self.n, -self.w_lean)]
             offset += self.n
+        if self.floor is not None and self.w_floor > 0:
+            offset = self._floor_terms(x, rows, cols, vals, res, offset)
         # pull to the start
         res.append(((x - self.start) * self.pull).ravel())
         rr = offset + np.arange(x.size)
@@ -135,10 +147,40 @@ class _System:
         return np.concatenate(res), jac
 
 
+    def _floor_terms(self, x, rows, cols, vals, res, offset):
+        up, level = self.floor
+        ankles = np.array(ANKLES)
+        height = x[:, ankles] @ up - level                      # (F, 2)
+        on = self.still | (height < -BELOW_TOLERANCE_M)
+        fr, side = np.nonzero(on)
+        target = np.where(self.still[fr, side], 0.0, -BELOW_TOLERANCE_M)
+        res.append(self.w_floor * (height[fr, side] - target))
+        rr = offset + np.arange(len(fr))
+        for axis in range(3):
+            rows.append(rr)
+            cols.append(self.var(fr, ankles[side], axis))
+            vals.append(np.full(len(fr), self.w_floor * up[axis]))
+        offset += len(fr)
+        if self.w_still > 0:
+            fr, side = np.nonzero(self.still[1:] & self.still[:-1])
+            joint = ankles[side]
+            step = (x[fr + 1, joint] - x[fr, joint]) * self.w_still   # (n, 3)
+            res.append(step.ravel())
+            rr = offset + np.arange(step.size).reshape(-1, 3)
+            for axis in range(3):
+                rows += [rr[:, axis], rr[:, axis]]
+                cols += [self.var(fr + 1, joint, axis), self.var(fr, joint, axis)]
+                vals += [np.full(len(fr), self.w_still), np.full(len(fr), -self.w_still)]
+            offset += step.size
+        return offset
+
+
 def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
                      camera: Camera, skeleton: Skeleton, *, w_smooth: float = 1.0,
                      w_bone: float = 10.0, w_lean: float = 0.0,
-                     iterations: int = 8) -> np.ndarray:
+                     floor: tuple[np.ndarray, float] | None = None,
+                     still: np.ndarray | None = None, w_floor: float = 0.0,
+                     w_still: float = 0.0, iterations: int = 8) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -150,12 +192,17 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     skeleton : Skeleton, its bone lengths and rigid pelvis and chest
     w_smooth, w_bone : weights of accelerations and rigid distances against 1 px
     w_lean : weight of the neck's depth from the pelvis against its clip median
+    floor : (up (3,), level m) of :func:`recon.mtp.floor.floor_plane`, or None
+    still : ndarray (F, 2), bool, the standing ankles (:func:`recon.mtp.floor.standing`)
+    w_floor, w_still : weights of a standing ankle's height and displacement, m against
+        1 px at the pelvis depth
     iterations : Gauss-Newton steps
     """
     start = np.asarray(start, float)
     visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
     system = _System(start, np.nan_to_num(np.asarray(points, float)), visible, camera,
-                     skeleton, w_smooth, w_bone, w_lean)
+                     skeleton, w_smooth, w_bone, w_lean, floor,
+                     None if still is None else np.asarray(still, bool), w_floor, w_still)
     x = start.copy()
     damping = 1e-4
     r, jac = system.build(x)

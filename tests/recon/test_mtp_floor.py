@@ -1,0 +1,88 @@
+"""The floor under the subject (recon.mtp.floor) and its use in the "mtp+" refinement."""
+
+import numpy as np
+
+from recon.mtp.floor import ANKLES, floor_plane, standing
+from recon.mtp.positions import refine_positions
+from recon.skeleton import JOINT_INDEX as JI
+
+from .mtp_synthetic import make_clip
+
+
+def _pitched_up(pitch_deg: float) -> np.ndarray:
+    p = np.radians(pitch_deg)
+    return np.array([0.0, -np.cos(p), -np.sin(p)])
+
+
+def test_standing_flags_the_ankle_label_that_keeps_still():
+    n = 30
+    points = np.zeros((n, 17, 2))
+    points[:, JI["l_ankle"]] = [300.0, 420.0]                       # stands
+    points[:, JI["r_ankle"], 0] = 340.0 + 6.0 * np.arange(n)         # swings, 6 px per frame
+    points[:, JI["r_ankle"], 1] = 410.0
+    seen = np.ones((n, 17), bool)
+    seen[12, JI["l_ankle"]] = False                                  # a frame unseen
+    still = standing(points, seen)
+    assert still.shape == (n, 2)
+    assert not still[:, 1].any()
+    assert still[2:10, 0].all() and not still[11:14, 0].any() and still[15:-1, 0].all()
+    assert not still[0, 0] and not still[-1, 0]                      # no neighbours to tell
+
+
+def test_floor_plane_finds_the_tilt_and_level_of_the_standing_ankles():
+    rng = np.random.default_rng(5)
+    n = 200
+    up = _pitched_up(8.0)
+    # a subject walking in depth, spine up leaning 3 degrees off the floor's normal
+    x = np.zeros((n, 17, 3))
+    base = np.stack([rng.uniform(-1, 1, n), np.zeros(n), np.linspace(3.0, 6.0, n)], 1)
+    x[:] = base[:, None]
+    x[:, JI["neck"]] = base + 0.6 * _pitched_up(5.0)
+    level = -0.95
+    ground = base - (base @ up)[:, None] * up + level * up           # on the floor
+    x[:, ANKLES[0]] = ground + rng.normal(scale=0.01, size=(n, 3))
+    x[:, ANKLES[1]] = ground + [0.2, 0, 0]
+    x[::5, ANKLES[0]] += 0.3 * up                                    # wrong branches
+    still = np.ones((n, 2), bool)
+    got_up, got_level = floor_plane(x, still)
+    assert np.degrees(np.arccos(got_up @ up)) < 1.0
+    assert abs(got_level - level) < 0.02
+    assert floor_plane(x, np.zeros((n, 2), bool)) is None
+
+
+def test_floor_pulls_standing_ankles_back_to_their_depth():
+    clip = make_clip(1, seed=41, amplitude_deg=3)
+    n = 30
+    truth = np.repeat(clip.positions, n, axis=0)                     # standing still
+    rng = np.random.default_rng(41)
+    points = clip.camera.project(truth) + rng.normal(scale=0.5, size=(n, 17, 2))
+    confidence = np.ones((n, 17))
+    still = np.ones((n, 2), bool)
+    up = _pitched_up(0.0)                                            # the camera is level
+    level = float(truth[0, ANKLES[0]] @ up)
+    start = truth.copy()
+    ankle = ANKLES[0]
+    # the left ankle 15 cm too far along its ray in frames 10-19: the labels cannot tell
+    z = start[10:20, ankle, 2]
+    start[10:20, ankle] *= ((z + 0.15) / z)[:, None]
+    err = lambda x: np.abs(x[10:20, ankle, 2] - truth[10:20, ankle, 2]).mean()
+    args = (points, confidence, clip.camera, clip.skeleton)
+    weak = dict(w_bone=0.1, w_smooth=0.1)       # bones and smoothness leave it to the floor
+    plain = refine_positions(start, *args, **weak)
+    held = refine_positions(start, *args, **weak, floor=(up, level), still=still,
+                            w_floor=1.0, w_still=1.0)
+    assert err(plain) > 0.05
+    assert err(held) < 0.3 * err(plain)
+    res = np.linalg.norm(clip.camera.project(held) - clip.camera.project(truth), axis=-1)
+    assert res.mean() < 1.0
+    # an ankle that does not stand is only kept off the floor, not pulled onto it
+    far = truth.copy()
+    z = far[:, ankle, 2]
+    far[:, ankle] *= ((z + 0.4) / z)[:, None]                       # along the ray: under the floor
+    moving = np.zeros((n, 2), bool)
+    below = lambda x: (x[:, ankle] @ up - level).min()
+    loose = dict(w_bone=0.01, w_smooth=0.1)
+    plain = refine_positions(far, *args, **loose)
+    held = refine_positions(far, *args, **loose, floor=(up, level), still=moving, w_floor=1.0)
+    assert below(plain) < -0.08
+    assert below(held) > -0.05
