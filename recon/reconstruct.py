@@ -41,6 +41,7 @@ MAX_TILT_DEG = 35.0
 W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.mtp.positions)
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
+W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
 
 
 class ReconstructionCancelled(Exception):
@@ -134,7 +135,8 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
     floor = floor_plane(start, still)
     return refine_positions(start, tracks.points, tracks.confidence, camera, skeleton,
                             w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
-                            floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL)
+                            floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL,
+                            w_twist=W_TWIST)
 
 
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,

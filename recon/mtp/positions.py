@@ -20,6 +20,9 @@ Jacobian, the sum of squares of
   :data:`BELOW_TOLERANCE_M` under it, px; ``w_still`` times a standing ankle's
   displacement between frames, px. The ankle's ray slopes down from the camera,
   so the floor fixes its depth, and with it the legs' and the pelvis's;
+* ``w_twist`` times the difference between the shoulder line's and the hip line's
+  pointing in depth (sines, times :data:`TWIST_ARM_M`), px: the spine twists
+  little, and the labels hardly see which shoulder is nearer;
 * a weak pull to the starting positions, which keeps unseen joints in place.
 
 All residuals are in pixels (metres times focal / pelvis depth), so the weights are
@@ -40,6 +43,9 @@ N_J = len(JOINTS)
 PULL = 0.02
 NECK = JOINT_INDEX["neck"]
 BELOW_TOLERANCE_M = 0.03
+TWIST_ARM_M = 0.2       # the twist residual is a depth at this distance from the spine
+TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
+               (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
 
 def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
@@ -59,7 +65,7 @@ class _System:
     """Residuals and sparse Jacobian of the position problem."""
 
     def __init__(self, start, points, visible, camera, skeleton, w_smooth, w_bone, w_lean=0.0,
-                 floor=None, still=None, w_floor=0.0, w_still=0.0):
+                 floor=None, still=None, w_floor=0.0, w_still=0.0, w_twist=0.0):
         self.n = start.shape[0]
         self.f, self.c = camera.focal_px, np.array([camera.cx, camera.cy])
         self.points, self.visible = points, visible
@@ -72,6 +78,7 @@ class _System:
         self.lean = float(np.median(start[:, NECK, 2] - start[:, 0, 2]))
         self.floor, self.still = floor, still
         self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
+        self.w_twist = w_twist * self.scale * TWIST_ARM_M
 
     def var(self, frame, joint, axis):
         return (frame * N_J + joint) * 3 + axis
@@ -133,6 +140,8 @@ class _System:
             cols += [self.var(k, NECK, 2), self.var(k, 0, 2)]
             vals += [np.full(self.n, self.w_lean), np.full(self.n, -self.w_lean)]
             offset += self.n
+        if self.w_twist > 0:
+            offset = self._twist_terms(x, rows, cols, vals, res, offset)
         if self.floor is not None and self.w_floor > 0:
             offset = self._floor_terms(x, rows, cols, vals, res, offset)
         # pull to the start
@@ -146,6 +155,26 @@ class _System:
                          shape=(offset, x.size)).tocsr()
         return np.concatenate(res), jac
 
+
+    def _twist_terms(self, x, rows, cols, vals, res, offset):
+        k = np.arange(self.n)
+        rr = offset + k
+        total = np.zeros(self.n)
+        for sign, (a, b) in zip((1.0, -1.0), TWIST_LINES):
+            d = x[:, a] - x[:, b]                                    # (F, 3)
+            length = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+            sine = d[:, 2] / length
+            total += sign * sine
+            # d(sine)/dd = (e_z - sine * d / |d|) / |d|
+            grad = -(sine / length)[:, None] * d / length[:, None]
+            grad[:, 2] += 1.0 / length
+            grad *= sign * self.w_twist
+            for axis in range(3):
+                rows += [rr, rr]
+                cols += [self.var(k, a, axis), self.var(k, b, axis)]
+                vals += [grad[:, axis], -grad[:, axis]]
+        res.append(self.w_twist * total)
+        return offset + self.n
 
     def _floor_terms(self, x, rows, cols, vals, res, offset):
         up, level = self.floor
@@ -180,7 +209,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      w_bone: float = 10.0, w_lean: float = 0.0,
                      floor: tuple[np.ndarray, float] | None = None,
                      still: np.ndarray | None = None, w_floor: float = 0.0,
-                     w_still: float = 0.0, iterations: int = 8) -> np.ndarray:
+                     w_still: float = 0.0, w_twist: float = 0.0,
+                     iterations: int = 8) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -194,6 +224,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     w_lean : weight of the neck's depth from the pelvis against its clip median
     floor : (up (3,), level m) of :func:`recon.mtp.floor.floor_plane`, or None
     still : ndarray (F, 2), bool, the standing ankles (:func:`recon.mtp.floor.standing`)
+    w_twist : weight of the shoulder line's twist in depth from the hip line's
     w_floor, w_still : weights of a standing ankle's height and displacement, m against
         1 px at the pelvis depth
     iterations : Gauss-Newton steps
@@ -202,7 +233,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
     system = _System(start, np.nan_to_num(np.asarray(points, float)), visible, camera,
                      skeleton, w_smooth, w_bone, w_lean, floor,
-                     None if still is None else np.asarray(still, bool), w_floor, w_still)
+                     None if still is None else np.asarray(still, bool), w_floor, w_still,
+                     w_twist)
     x = start.copy()
     damping = 1e-4
     r, jac = system.build(x)

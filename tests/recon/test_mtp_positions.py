@@ -68,3 +68,28 @@ def test_lean_prior_holds_the_trunk_that_the_labels_hardly_see():
     assert err(held) < 0.75 * err(plain) and err(held) < 0.3 * err(start)
     res = np.linalg.norm(clip.camera.project(held) - clip.clean_2d, axis=-1)
     assert res.mean() < 1.5
+
+
+def test_twist_prior_turns_the_shoulders_back_in_line_with_the_hips():
+    clip = make_clip(30, seed=35, noise_px=0.5, amplitude_deg=1)
+    start = clip.positions.copy()
+    # the left shoulder 8 cm nearer and the right 8 cm further along their rays, as a
+    # per-frame solve may leave them: the labels cannot tell
+    for name, dz in (("l_shoulder", -0.08), ("r_shoulder", 0.08)):
+        j = JOINTS.index(name)
+        z = start[:, j, 2]
+        start[:, j] *= ((z + dz) / z)[:, None]
+    ls, rs, lh, rh = (JOINTS.index(n) for n in ("l_shoulder", "r_shoulder", "l_hip", "r_hip"))
+
+    def twist(x):
+        a, b = x[:, ls] - x[:, rs], x[:, lh] - x[:, rh]
+        return a[:, 2] / np.linalg.norm(a, axis=1) - b[:, 2] / np.linalg.norm(b, axis=1)
+
+    err = lambda x: np.abs(twist(x) - twist(clip.positions)).mean()
+    args = (clip.points_2d, clip.confidence, clip.camera, clip.skeleton)
+    plain = refine_positions(start, *args, w_bone=1.0)
+    held = refine_positions(start, *args, w_bone=1.0, w_twist=3.0)
+    assert err(plain) > 0.03
+    assert err(held) < 0.2 * err(plain)
+    res = np.linalg.norm(clip.camera.project(held) - clip.clean_2d, axis=-1)
+    assert res.mean() < 1.0
