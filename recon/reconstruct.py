@@ -175,7 +175,8 @@ def _filter_pass(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
 
 def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | None = None,
                 weights: Weights | None = None, mode: str = "mtp", filter_passes: int = 1,
-                cutoff_hz: float | None = None, cancel: threading.Event | None = None,
+                cutoff_hz: float | None = None, min_confidence: float = 0.0,
+                cancel: threading.Event | None = None,
                 progress: Callable[[int, int], None] | None = None) -> Reconstruction:
     """Return the 3D motion reconstructed from 2D tracks.
 
@@ -189,9 +190,12 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     filter_passes : int >= 0, low-pass + limits + re-solve rounds
     cutoff_hz : float, the low-pass cut-off; default :func:`recon.mtp.filter.default_cutoff`
     cancel : threading.Event; when set, raises ReconstructionCancelled
+    min_confidence : labels below this confidence are left out (the tracker's gap
+        fills are in (0, 1)): the joints follow the trend there instead
     progress : callable(step, total) or None, called after each frame of each stage
     """
     check_mode(mode)
+    tracks = tracks.without_below(min_confidence)
     if filter_passes < 0:
         raise ValueError(f"filter_passes must be 0 or more, got {filter_passes}")
     weights = weights or DEFAULT_WEIGHTS

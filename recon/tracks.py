@@ -82,6 +82,14 @@ class Tracks:
         """Boolean mask (F, 17): the joint has a position (detected or filled)."""
         return self.confidence > 0
 
+    def without_below(self, min_confidence: float) -> "Tracks":
+        """Return these tracks with every label of confidence below ``min_confidence`` removed."""
+        if min_confidence <= 0:
+            return self
+        keep = self.confidence >= min_confidence
+        return Tracks(np.where(keep[..., None], self.points, np.nan),
+                      np.where(keep, self.confidence, 0.0), self.width, self.height, self.fps)
+
 
 def _parse_meta(line: str, key: str, lineno: int, path: str) -> float:
     prefix = f"# {key}="

@@ -26,7 +26,7 @@ from recon.motion import Motion
 from recon.skeleton import JOINTS
 from recon.tracks import Tracks, read_tracks, write_tracks
 
-from ..commands.reconstruct import DEFAULT_MODE
+from ..commands.reconstruct import DEFAULT_MIN_CONFIDENCE, DEFAULT_MODE
 from .posing import Pose, pose_from_rotvecs
 from .results import review_from_reconstruction
 
@@ -208,7 +208,8 @@ class Pipeline:
             first = FirstFrame(pose.skeleton, pose.root_position, pose.rotvecs(),
                                source="pose set in the GUI")
             # "default" is the CLI's default, so that both give the same motion
-            kwargs = {"first_frame": first, "focal_px": focal_px, "mode": mode or DEFAULT_MODE}
+            kwargs = {"first_frame": first, "focal_px": focal_px, "mode": mode or DEFAULT_MODE,
+                      "min_confidence": DEFAULT_MIN_CONFIDENCE}
             kwargs.update({k: v for k, v in options.items() if v is not None})
             try:
                 rec = yield from progress_from_callback(reconstruct, cancel, tracks.n_frames,

@@ -67,3 +67,14 @@ def test_auto_init_report_says_which_proportions_were_used(tmp_path, monkeypatch
     # to a few centimetres (the shin worst: the legs swing towards the camera).
     truth = clip.skeleton.bone_length_dict()
     assert max(abs(used["bone_lengths"][k] - truth[k]) for k in truth) < 0.05
+
+
+def test_min_confidence_out_of_range_is_a_clear_error(tmp_path, monkeypatch, capsys):
+    _scene(tmp_path)
+    monkeypatch.setattr(command, "bvh_writer", lambda: lambda *a, **k: None)
+    code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
+                     "--first-frame-3d", str(tmp_path / "f.json"), "--min-confidence", "1.5"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "--min-confidence" in err and "[0, 1]" in err
+    assert not (tmp_path / "o.bvh").exists()

@@ -60,3 +60,24 @@ def test_cancel_raises(scene):
     cancel.set()
     with pytest.raises(ReconstructionCancelled):
         reconstruct(tracks, first_frame=first, cancel=cancel)
+
+
+def test_min_confidence_leaves_a_wrong_gap_fill_to_the_trend(scene):
+    clip, tracks, first = scene
+    wrist = JOINT_INDEX["l_wrist"]
+    points, conf = tracks.points.copy(), tracks.confidence.copy()
+    # a fill 40 px off for frames 15-22, at a fill's confidence
+    points[15:23, wrist] += [40.0, -10.0]
+    conf[15:23, wrist] = 0.6
+    filled = Tracks(points, conf, 640, 480, clip.fps)
+    dropped = filled.without_below(0.95)
+    assert np.isnan(dropped.points[15:23, wrist]).all() and not dropped.confidence[15:23, wrist].any()
+    assert np.array_equal(dropped.confidence[:15], filled.confidence[:15])
+    assert filled.without_below(0.0) is filled
+    err = {}
+    for mc in (0.0, 0.95):
+        rec = reconstruct(filled, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+",
+                          min_confidence=mc)
+        err[mc] = np.linalg.norm(rec.positions_camera[15:23, wrist]
+                                 - clip.positions[15:23, wrist], axis=-1).mean()
+    assert err[0.95] < 0.6 * err[0.0]
