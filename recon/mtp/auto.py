@@ -11,6 +11,14 @@
 4. When the two best distinct branches of a limb score alike, the limb is
    *ambiguous*: both are tracked over the next few frames with the MTP and the one
    with the lower summed DF wins. The FirstFrame lists the ambiguous limbs.
+5. A subject who stays turned from the camera shows hips and shoulders narrower the
+   whole clip, and measured proportions take that width for the real one: frame 0 is
+   then solved facing the camera, and it cannot be told from frame 0 alone which way
+   the subject turns. So the whole pose is solved again turned by -+ :data:`TURN_DEG`
+   (hips and shoulders widened to match), each of the three is tracked with the MTP
+   over the first :data:`TURN_LOOKAHEAD_FRAMES` frames, and a turned one replaces the
+   facing one only if it follows the labels clearly better (a squat's knees come
+   forward along the facing, which the wrong turn cannot follow).
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ import numpy as np
 
 from ..camera import CAMERA_FROM_UPRIGHT, Camera
 from ..kinematics import matrices_from_euler, rotvecs_from_matrices
-from ..skeleton import JOINT_INDEX, JOINTS, default_skeleton, limits_array
+from ..skeleton import JOINT_INDEX, JOINTS, Skeleton, default_skeleton, limits_array
 from .deviation import TERM_NAMES
 from .init import FirstFrame, FirstFrameError
 from .sequence import ENGINES, FrameSolver, frame_data
@@ -50,6 +58,11 @@ AMBIGUITY_PX = 3.0      # branches closer than this in score are ambiguous
 DISTINCT_M = 0.08       # branches whose limb joints differ by more than this are distinct
 N_STARTS = 24
 LOOKAHEAD_FRAMES = 6
+TURN_DEG = 30.0
+TURN_LOOKAHEAD_FRAMES = 200
+TURN_MIN_FRAMES = 20          # shorter clips keep the facing pose
+TURN_GAIN = 0.8               # a turned pose must track with at most this of the mean residual
+TURN_MARGIN_PX = 0.5          # ... and at least this much lower
 _LIMITS = limits_array()
 
 
@@ -106,10 +119,11 @@ def _solve(pose: Pose, data_args, skeleton, weights, steps=WIDE_STEPS, rounds: i
     return terms
 
 
-def _solve_torso(base: Pose, data_args, skeleton, weights) -> Pose:
+def _solve_torso(base: Pose, data_args, skeleton, weights,
+                 yaws=(-60.0, -30.0, 0.0, 30.0, 60.0)) -> Pose:
     torso = [JOINT_INDEX[n] for n in ("pelvis", "waist", "chest", "neck")]
     best, best_score = None, np.inf
-    for yaw in (-60.0, -30.0, 0.0, 30.0, 60.0):
+    for yaw in yaws:
         pose = base.copy()
         pose.local[0] = pose.local[0] @ matrices_from_euler(np.array([0.0, yaw, 0.0]))
         fk_pose(pose, skeleton.offsets)
@@ -172,6 +186,43 @@ def _lookahead_score(pose: Pose, limb: str, points, confidence, camera, skeleton
     return total
 
 
+def _complete_pose(torso: Pose, data_args, points, conf, camera, skeleton, weights,
+                   rng) -> tuple[Pose, list[str]]:
+    """Return the whole frame-0 pose on ``torso`` (limb branches chosen) and its ambiguous limbs."""
+    branches = _limb_branches(torso, data_args, skeleton, weights, rng)
+    pose, ambiguous = torso.copy(), []
+    for limb, options in branches.items():
+        pose = _with_branch(pose, limb, options[0][1], skeleton)
+    for limb, options in branches.items():
+        if len(options) > 1 and options[1][0] - options[0][0] < AMBIGUITY_PX:
+            ambiguous.append(limb)
+            scores = [_lookahead_score(_with_branch(pose, limb, o[1], skeleton), limb,
+                                       points, conf, camera, skeleton, weights) + o[0]
+                      for o in options[:2]]
+            pose = _with_branch(pose, limb, options[int(np.argmin(scores))][1], skeleton)
+    _solve(pose, data_args, skeleton, weights, steps=(1.0, 0.5, 0.25), rounds=2)
+    return pose, ambiguous
+
+
+def widened(skeleton: Skeleton, factor: float) -> Skeleton:
+    """Return ``skeleton`` with its hips and shoulders ``factor`` times as far from the spine."""
+    offsets = skeleton.offsets.copy()
+    for name in ("l_hip", "r_hip", "l_shoulder", "r_shoulder"):
+        offsets[JOINT_INDEX[name], 0] *= factor
+    return Skeleton(offsets)
+
+
+def _track_residual(pose: Pose, points, confidence, camera, skeleton, weights) -> float:
+    """Return the mean 2D residual (px) of the MTP tracking the clip's start from ``pose``."""
+    solver = FrameSolver(camera, skeleton, weights, "mtp")
+    fits = [solver.start(pose.copy(), points[0], confidence[0])]
+    for k in range(1, min(TURN_LOOKAHEAD_FRAMES, points.shape[0])):
+        fits.append(solver.step(points[k], confidence[k]))
+    res = np.concatenate([f.residual_px.ravel() for f in fits])
+    res = res[np.isfinite(res)]
+    return float(res.mean()) if res.size else np.inf
+
+
 def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
                       height: float = 1.75, seed: int = 0, skeleton=None) -> FirstFrame:
     """Return the automatically solved FirstFrame (see the module docstring).
@@ -200,20 +251,26 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
     weights = DEFAULT_WEIGHTS
     labels = np.where(seen[:, None], points[0], np.nan)
     data_args = (camera, points[0], conf[0])
-    base = _base_pose(labels, camera, skeleton, _facing_yaw(labels),
-                      _depth_guess(labels, camera, height))
+    facing = _facing_yaw(labels)
+    depth = _depth_guess(labels, camera, height)
+    base = _base_pose(labels, camera, skeleton, facing, depth)
     torso = _solve_torso(base, data_args, skeleton, weights)
-    branches = _limb_branches(torso, data_args, skeleton, weights, np.random.default_rng(seed))
-    pose, ambiguous = torso.copy(), []
-    for limb, options in branches.items():
-        pose = _with_branch(pose, limb, options[0][1], skeleton)
-    for limb, options in branches.items():
-        if len(options) > 1 and options[1][0] - options[0][0] < AMBIGUITY_PX:
-            ambiguous.append(limb)
-            scores = [_lookahead_score(_with_branch(pose, limb, o[1], skeleton), limb,
-                                       points, conf, camera, skeleton, weights) + o[0]
-                      for o in options[:2]]
-            pose = _with_branch(pose, limb, options[int(np.argmin(scores))][1], skeleton)
-    _solve(pose, data_args, skeleton, weights, steps=(1.0, 0.5, 0.25), rounds=2)
+    pose, ambiguous = _complete_pose(torso, data_args, points, conf, camera, skeleton, weights,
+                                     np.random.default_rng(seed))
+    source = f"auto-init, height {height} m"
+    if points.shape[0] >= TURN_MIN_FRAMES:
+        best = _track_residual(pose, points, conf, camera, skeleton, weights)
+        wide = widened(skeleton, 1.0 / np.cos(np.radians(TURN_DEG)))
+        for turn in (-TURN_DEG, TURN_DEG):
+            turned = _base_pose(labels, camera, wide, facing + turn, depth)
+            turned = _solve_torso(turned, data_args, wide, weights, yaws=(0.0,))
+            option = _complete_pose(turned, data_args, points, conf, camera, wide, weights,
+                                    np.random.default_rng(seed))
+            score = _track_residual(option[0], points, conf, camera, wide, weights)
+            if score < min(TURN_GAIN * best, best - TURN_MARGIN_PX):
+                (pose, ambiguous), skeleton, best = option, wide, score
+                source = (f"auto-init, height {height} m, turned {turn:+.0f} degrees from the "
+                          f"camera (tracked the first frames at {score:.1f} px against "
+                          "the facing pose's more)")
     return FirstFrame(skeleton, pose.root, rotvecs_from_matrices(pose.local),
-                      tuple(ambiguous), source=f"auto-init, height {height} m")
+                      tuple(ambiguous), source=source)
