@@ -434,8 +434,27 @@ def tpose_frames(positions: np.ndarray, max_angle_deg: float = 25.0) -> np.ndarr
     return np.logical_and.reduce(checks + [level])
 
 
-def leading_tpose_count(positions: np.ndarray, max_angle_deg: float = 25.0) -> int:
-    """Return how many frames at the start of the clip are a T-pose (0 if none)."""
+BLEND_SPEED_M_S = 10.0
+"""After a leading T-pose, frames in which a joint moves faster than this are the
+conversion's blend into the motion (10_01's wrist: 23, 21 and 15 m/s, then 6), not motion."""
+
+
+def leading_tpose_count(positions: np.ndarray, max_angle_deg: float = 25.0,
+                        fps: float | None = None) -> int:
+    """Return how many frames at the start of the clip are a T-pose (0 if none).
+
+    With ``fps``, the frames right after the T-pose in which a joint moves faster than
+    :data:`BLEND_SPEED_M_S` (positions in metres) count too: some conversions blend from
+    the T-pose into the motion within a few frames.
+    """
     mask = tpose_frames(positions, max_angle_deg)
     not_t = np.flatnonzero(~mask)
-    return int(not_t[0]) if not_t.size else int(mask.size)
+    count = int(not_t[0]) if not_t.size else int(mask.size)
+    if fps is not None and 0 < count < mask.size:
+        p = np.asarray(positions, dtype=float)
+        speed = np.linalg.norm(np.diff(p[count - 1:], axis=0), axis=2).max(axis=1) * fps
+        # speed[i]: from frame count-1+i to count+i; keep from the first frame that
+        # moves on slowly (the blend's last frame is where the motion starts)
+        slow = np.flatnonzero(speed <= BLEND_SPEED_M_S)
+        count += max(int(slow[0]) - 1, 0) if slow.size else 0
+    return count

@@ -190,7 +190,7 @@ def _source_positions(bvh: BvhData, joint_map: JointMap, fps: float,
     rot, trans = bvh.local_transforms()
     full = retarget_positions(world_positions(bvh.parents, rot, trans), bvh.names,
                               bvh.fps, joint_map)
-    skip = 0 if keep_tpose else leading_tpose_count(full.positions)
+    skip = 0 if keep_tpose else leading_tpose_count(full.positions, fps=bvh.fps)
     if skip >= bvh.n_frames - 1:
         raise SynthError(f"{bvh.source}: every frame is a T-pose; nothing to synthesize "
                          "(use keep_tpose / --keep-tpose to use them anyway)")

@@ -116,6 +116,11 @@ def test_leading_tpose_frames():
     assert counts["01_01_forward_jumps_turn_around.bvh"] == 1
     assert 20 <= counts["fair1_zombie_walk.bvh"] <= 45            # about a second at 30 fps
     assert counts["131_01_start_walk_stop.bvh"] == 0 and counts["14_14_arm_stretches.bvh"] == 0
+    # with the frame rate, the blend out of the T-pose counts too (10_01 only)
+    bvh = {p.name: read_bvh(p) for p in CLIPS}
+    blended = {n: leading_tpose_count(retarget(b).positions, fps=b.fps) for n, b in bvh.items()}
+    assert blended["10_01_soccer_kick.bvh"] == 4
+    assert all(blended[n] == counts[n] for n in counts if n != "10_01_soccer_kick.bvh")
 
 
 @pytest.mark.parametrize("name, side, base", [
