@@ -48,7 +48,7 @@ HIP_EXTENSION_SIN = np.sin(np.radians(30.0))
 SHOULDER_EXTENSION_SIN = np.sin(np.radians(45.0))  # upper arm behind the frontal plane
 HINGE_TOLERANCE_SIN = np.sin(np.radians(10.0))
 PULL_M = 0.6            # distance from the per-frame solve that costs one unit
-PULL = {"leg": 0.0, "arm": 1.0}
+PULL = {"leg": 0.0, "arm": 0.3}
 FIXED = 1e6             # the cost of leaving the given first frame's branch
 ARM_WEIGHT = 0.5        # the elbow's cue is weaker: the upper arm twists +-90 degrees
 
