@@ -35,7 +35,7 @@ def predict_positions(last, velocity, missing, drift, body_step, damping):
 
 
 @njit(cache=True, nogil=True)
-def windows_and_gates(area, speed, missing, max_gap, gate_px, tracked_gate_px):
+def windows_and_gates(area, speed, missing, max_gap, reach_after, gate_px, tracked_gate_px):
     """Return (J,) search-window half-sizes and (J,) assignment gates, pixels (see
     :meth:`~tracking.motion_state.JointMotion.half_windows` and ``gates``)."""
     n = area.shape[0]
@@ -45,7 +45,7 @@ def windows_and_gates(area, speed, missing, max_gap, gate_px, tracked_gate_px):
         radius = np.sqrt(max(area[j], 1.0) / np.pi)
         lost = min(missing[j], max_gap)
         half[j] = 2.5 * radius + 12 + 1.5 * speed[j] + 6 * lost
-        if missing[j] > max_gap:
+        if missing[j] > reach_after:
             gates[j] = 8 * gate_px
         elif missing[j] == 0:
             gates[j] = min(gate_px, tracked_gate_px + 2 * radius + 2 * speed[j])
@@ -181,11 +181,11 @@ def record_sightings(points, seen, whole, areas, last, missing, area, bones, bon
 
 
 @njit(cache=True, nogil=True)
-def search_rects(predicted, half, missing, max_gap, pairs, reach, width, height):
+def search_rects(predicted, half, missing, reach_after, pairs, reach, width, height):
     """Return (R, 4) int64 search rectangles (x0, y0, x1, y1), clipped to the image.
 
     One square of half-size ``half[j]`` round each predicted joint; a joint lost for longer
-    than ``max_gap`` frames is also searched within its bone ``reach`` (J, J) of each
+    than ``reach_after`` frames is also searched within its bone ``reach`` (J, J) of each
     neighbour (``pairs`` (P, 2): joint, neighbour) seen in the last frame, or, with none,
     over the box of all the squares.
     """
@@ -203,7 +203,7 @@ def search_rects(predicted, half, missing, max_gap, pairs, reach, width, height)
         count += 1
     unbound = False
     for j in range(n):
-        if missing[j] <= max_gap:
+        if missing[j] <= reach_after:
             continue
         bound = False
         for p in range(pairs.shape[0]):
@@ -233,12 +233,13 @@ def _put_rect(rects, row, centre, half, width, height):
 
 @njit(cache=True, nogil=True)
 def plan_frame(last, velocity, missing, drift, body_step, damping, area, speed, max_gap,
-               gate_px, tracked_gate_px, bones, bone_share, bone_max, reach_factor,
-               reach_margin_px):
+               reach_after, gate_px, tracked_gate_px, bones, bone_share, bone_max,
+               reach_factor, reach_margin_px):
     """Return (predicted, half windows, gates, bone reach) for the next frame in one call
     (:func:`predict_positions`, :func:`windows_and_gates`, :func:`bone_reach_matrix`)."""
     predicted = predict_positions(last, velocity, missing, drift, body_step, damping)
-    half, gates = windows_and_gates(area, speed, missing, max_gap, gate_px, tracked_gate_px)
+    half, gates = windows_and_gates(area, speed, missing, max_gap, reach_after, gate_px,
+                                    tracked_gate_px)
     reach = bone_reach_matrix(bones, bone_share, bone_max, speed, reach_factor, reach_margin_px)
     return predicted, half, gates, reach
 

@@ -25,6 +25,12 @@ BONE_REACH_PX = 6.0
 length, plus 6 px and the neighbour's speed (its prediction may be off by that much),
 cannot be that joint."""
 
+REACH_AFTER_FRAMES = 1
+"""A joint lost for longer than this (or than ``max_gap``, if shorter) may be found anywhere
+its bones allow: searched within its bone reach of its tracked neighbours, its gate
+widened. A fast limb seen again after an occlusion has a poor prediction (the kick's ankle:
+44 px off one frame after it showed, then 80-115 px as it swung on)."""
+
 STEADY_PARTIAL_FRAMES = 15
 """A label seen only in part this many frames running, its blob within 20 % of the size it
 had at the start of the run, learns its usual size again (it is smaller now, not hidden)."""
@@ -39,6 +45,7 @@ class JointMotion:
     def __init__(self, joints: tuple[str, ...], max_gap: int = 10):
         n = len(joints)
         self.max_gap = max_gap
+        self.reach_after = min(max_gap, REACH_AFTER_FRAMES)
         self.bones = bones(joints)
         self.bone_share = np.array([BONE_SHARE.get(joints[c], np.nan) for c in self.bones[:, 0]])
         # Whom a hidden joint moves with: its parent (it carries the joint; a child swings
@@ -80,8 +87,8 @@ class JointMotion:
         and (J, J) bone reaches in one call (see :meth:`predict`, :meth:`half_windows`,
         :meth:`gates`, :meth:`bone_reach`)."""
         return plan_frame(self.last, self.velocity, self.missing, self.drift, self.body_step,
-                          HIDDEN_DAMPING, self.area, self.speed, self.max_gap, GATE_PX,
-                          TRACKED_GATE_PX, self.bones, self.bone_share, self.bone_max,
+                          HIDDEN_DAMPING, self.area, self.speed, self.max_gap,
+                          self.reach_after, GATE_PX, TRACKED_GATE_PX, self.bones, self.bone_share, self.bone_max,
                           BONE_REACH_FACTOR, BONE_REACH_PX)
 
     def half_windows(self) -> np.ndarray:
@@ -91,16 +98,16 @@ class JointMotion:
     def windows_and_gates(self) -> tuple[np.ndarray, np.ndarray]:
         """Return (J,) search-window half-sizes and (J,) gates (see :meth:`half_windows`,
         :meth:`gates`), computed together."""
-        return windows_and_gates(self.area, self.speed, self.missing, self.max_gap, GATE_PX,
-                                 TRACKED_GATE_PX)
+        return windows_and_gates(self.area, self.speed, self.missing, self.max_gap,
+                                 self.reach_after, GATE_PX, TRACKED_GATE_PX)
 
     def gates(self) -> np.ndarray:
         """Return (J,) the largest assignment cost (px) each joint may take a blob at.
 
         A joint followed in the last frame moves about as fast as it did: its gate is its
         blob's size, twice its speed and a margin. A missing joint's gate widens with
-        every frame it is missing, and one lost for longer than ``max_gap`` frames may be
-        found anywhere its bones allow.
+        every frame it is missing, and one lost for longer than ``reach_after`` frames
+        (:data:`REACH_AFTER_FRAMES`) may be found anywhere its bones allow.
         """
         return self.windows_and_gates()[1]
 

@@ -223,12 +223,12 @@ class FrameTracker:
         """Return the blobs that reach into a window of half-size ``half`` (J,) px round
         any predicted joint.
 
-        A joint lost for longer than ``max_gap`` frames may be found anywhere its bones
-        allow (its gate): it is searched within its bone ``reach`` (J, J) of every
+        A joint lost for longer than ``motion.reach_after`` frames may be found anywhere its
+        bones allow (its gate): it is searched within its bone ``reach`` (J, J) of every
         neighbour seen in the last frame, or, with none, over the box of all windows.
         """
         motion = self.motion
-        rects = search_rects(predicted, half, motion.missing, motion.max_gap, self.pairs, reach,
+        rects = search_rects(predicted, half, motion.missing, motion.reach_after, self.pairs, reach,
                              frame.shape[1], frame.shape[0])
         return self.detector.detect_all(frame, rects, clipped=True)
 

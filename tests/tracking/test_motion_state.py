@@ -87,10 +87,15 @@ def test_windows_and_gates_widen_while_a_joint_is_missing():
     lost = JointMotion(JOINTS)
     lost.__dict__.update({k: v.copy() if isinstance(v, np.ndarray) else v
                           for k, v in motion.__dict__.items()})
-    lost.missing = motion.missing + 3
+    tracked = motion.missing == 0
+    assert tracked.sum() >= 10
+    lost.missing = np.where(tracked, lost.reach_after, motion.missing)
     lost_half, lost_gates = lost.windows_and_gates()
-    assert np.all(lost_half > half) and np.all(lost_gates > gates)
-    lost.missing = motion.missing + 30  # beyond max_gap: found anywhere its bones allow
+    assert np.all(lost_half[tracked] > half[tracked]) and np.all(lost_gates[tracked] > gates[tracked])
+    lost.missing = motion.missing + 3
+    assert np.all(lost.half_windows() > half)
+    # lost for longer than reach_after: found anywhere its bones allow
+    lost.missing = motion.missing + lost.reach_after + 1
     assert np.all(lost.gates() == lost.gates().max())
 
 

@@ -300,7 +300,7 @@ def test_sample_videos_track_to_half_a_pixel_without_swaps(clip):
     assert accuracy.swap_events == 0
 
 
-def test_a_joint_lost_beyond_max_gap_is_searched_within_its_bones_reach():
+def test_a_joint_lost_a_while_is_searched_within_its_bones_reach():
     from tracking.synthetic import draw_discs, textured_background
     from tracking.tracker import FrameTracker
 
@@ -325,4 +325,5 @@ def test_a_joint_lost_beyond_max_gap_is_searched_within_its_bones_reach():
         blobs = tracker._window_blobs(frame, predicted, half, reach).of_label(label)
         return bool((np.linalg.norm(blobs.centroids - far, axis=1) < 1).any())
 
-    assert not found_far(5) and found_far(11)
+    assert motion.reach_after == 1
+    assert not found_far(1) and found_far(2)
