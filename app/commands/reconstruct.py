@@ -164,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"monocap reconstruct: auto-init {proportions.summary()}, scaled to "
               f"{proportions.height} m (the report's first_frame.proportions lists them)",
               file=sys.stderr)
+    if proportions is not None and "turned" in first.source:
+        print(f"monocap reconstruct: {first.source.split(';')[0]}", file=sys.stderr)
     if first.ambiguous_limbs:
         print(f"monocap reconstruct: auto-init found these limbs ambiguous in frame 0: "
               f"{', '.join(first.ambiguous_limbs)}", file=sys.stderr)

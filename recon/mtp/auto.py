@@ -259,7 +259,7 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
                                      np.random.default_rng(seed))
     source = f"auto-init, height {height} m"
     if points.shape[0] >= TURN_MIN_FRAMES:
-        best = _track_residual(pose, points, conf, camera, skeleton, weights)
+        best = facing_score = _track_residual(pose, points, conf, camera, skeleton, weights)
         wide = widened(skeleton, 1.0 / np.cos(np.radians(TURN_DEG)))
         for turn in (-TURN_DEG, TURN_DEG):
             turned = _base_pose(labels, camera, wide, facing + turn, depth)
@@ -269,8 +269,9 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
             score = _track_residual(option[0], points, conf, camera, wide, weights)
             if score < min(TURN_GAIN * best, best - TURN_MARGIN_PX):
                 (pose, ambiguous), skeleton, best = option, wide, score
+                frames = min(TURN_LOOKAHEAD_FRAMES, points.shape[0])
                 source = (f"auto-init, height {height} m, turned {turn:+.0f} degrees from the "
-                          f"camera (tracked the first frames at {score:.1f} px against "
-                          "the facing pose's more)")
+                          f"camera (over the first {frames} frames it tracks the labels to "
+                          f"{score:.2f} px, facing the camera to {facing_score:.2f} px)")
     return FirstFrame(skeleton, pose.root, rotvecs_from_matrices(pose.local),
                       tuple(ambiguous), source=source)
