@@ -164,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"monocap reconstruct: auto-init {proportions.summary()}, scaled to "
               f"{proportions.height} m (the report's first_frame.proportions lists them)",
               file=sys.stderr)
-    if proportions is not None and "turned" in first.source:
+    if first.turned_deg:
         print(f"monocap reconstruct: {first.source.split(';')[0]}", file=sys.stderr)
     if first.ambiguous_limbs:
         print(f"monocap reconstruct: auto-init found these limbs ambiguous in frame 0: "

@@ -174,16 +174,20 @@ def _with_branch(pose: Pose, limb: str, euler_rows: np.ndarray, skeleton) -> Pos
     return fk_pose(out, skeleton.offsets)
 
 
+def _track(pose: Pose, frames: int, points, confidence, camera, skeleton, weights) -> list:
+    """Return the FrameFits of the MTP tracking the clip's first ``frames`` frames from ``pose``."""
+    solver = FrameSolver(camera, skeleton, weights, "mtp")
+    fits = [solver.start(pose.copy(), points[0], confidence[0])]
+    for k in range(1, min(frames, points.shape[0])):
+        fits.append(solver.step(points[k], confidence[k]))
+    return fits
+
+
 def _lookahead_score(pose: Pose, limb: str, points, confidence, camera, skeleton, weights) -> float:
     """Return the limb's summed DF over the next few frames tracked from ``pose``."""
-    solver = FrameSolver(camera, skeleton, weights, "mtp")
-    solver.start(pose.copy(), points[0], confidence[0])
     joints = [JOINT_INDEX[n] for n in LIMBS[limb]]
-    total = 0.0
-    for k in range(1, min(LOOKAHEAD_FRAMES + 1, points.shape[0])):
-        fit = solver.step(points[k], confidence[k])
-        total += float(fit.terms["total"][joints].sum())
-    return total
+    fits = _track(pose, LOOKAHEAD_FRAMES + 1, points, confidence, camera, skeleton, weights)
+    return float(sum(fit.terms["total"][joints].sum() for fit in fits[1:]))
 
 
 def _complete_pose(torso: Pose, data_args, points, conf, camera, skeleton, weights,
@@ -214,10 +218,7 @@ def widened(skeleton: Skeleton, factor: float) -> Skeleton:
 
 def _track_residual(pose: Pose, points, confidence, camera, skeleton, weights) -> float:
     """Return the mean 2D residual (px) of the MTP tracking the clip's start from ``pose``."""
-    solver = FrameSolver(camera, skeleton, weights, "mtp")
-    fits = [solver.start(pose.copy(), points[0], confidence[0])]
-    for k in range(1, min(TURN_LOOKAHEAD_FRAMES, points.shape[0])):
-        fits.append(solver.step(points[k], confidence[k]))
+    fits = _track(pose, TURN_LOOKAHEAD_FRAMES, points, confidence, camera, skeleton, weights)
     res = np.concatenate([f.residual_px.ravel() for f in fits])
     res = res[np.isfinite(res)]
     return float(res.mean()) if res.size else np.inf
@@ -257,21 +258,21 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
     torso = _solve_torso(base, data_args, skeleton, weights)
     pose, ambiguous = _complete_pose(torso, data_args, points, conf, camera, skeleton, weights,
                                      np.random.default_rng(seed))
-    source = f"auto-init, height {height} m"
+    source, turned = f"auto-init, height {height} m", 0.0
     if points.shape[0] >= TURN_MIN_FRAMES:
         best = facing_score = _track_residual(pose, points, conf, camera, skeleton, weights)
         wide = widened(skeleton, 1.0 / np.cos(np.radians(TURN_DEG)))
         for turn in (-TURN_DEG, TURN_DEG):
-            turned = _base_pose(labels, camera, wide, facing + turn, depth)
-            turned = _solve_torso(turned, data_args, wide, weights, yaws=(0.0,))
-            option = _complete_pose(turned, data_args, points, conf, camera, wide, weights,
+            torso = _base_pose(labels, camera, wide, facing + turn, depth)
+            torso = _solve_torso(torso, data_args, wide, weights, yaws=(0.0,))
+            option = _complete_pose(torso, data_args, points, conf, camera, wide, weights,
                                     np.random.default_rng(seed))
             score = _track_residual(option[0], points, conf, camera, wide, weights)
             if score < min(TURN_GAIN * best, best - TURN_MARGIN_PX):
-                (pose, ambiguous), skeleton, best = option, wide, score
+                (pose, ambiguous), skeleton, best, turned = option, wide, score, turn
                 frames = min(TURN_LOOKAHEAD_FRAMES, points.shape[0])
                 source = (f"auto-init, height {height} m, turned {turn:+.0f} degrees from the "
                           f"camera (over the first {frames} frames it tracks the labels to "
                           f"{score:.2f} px, facing the camera to {facing_score:.2f} px)")
     return FirstFrame(skeleton, pose.root, rotvecs_from_matrices(pose.local),
-                      tuple(ambiguous), source=source)
+                      tuple(ambiguous), source=source, turned_deg=turned)

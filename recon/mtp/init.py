@@ -66,6 +66,8 @@ class FirstFrame:
     ambiguous_limbs : tuple of str, limbs whose front/back choice was uncertain
         (auto-init only): "l_arm", "r_arm", "l_leg", "r_leg"
     source : str, how it was made
+    turned_deg : float, auto-init only: how far it took the subject as turned from the
+        camera for the whole clip (0: facing it; see :mod:`recon.mtp.auto`)
     """
 
     skeleton: Skeleton
@@ -73,6 +75,7 @@ class FirstFrame:
     rotations: np.ndarray = field(repr=False)
     ambiguous_limbs: tuple[str, ...] = ()
     source: str = ""
+    turned_deg: float = 0.0
 
     def __post_init__(self) -> None:
         root = np.array(self.root, dtype=float)

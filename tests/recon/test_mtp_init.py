@@ -112,4 +112,4 @@ def test_auto_init_finds_which_way_a_subject_who_stays_turned_faces(turn):
     hips = lambda p: p[JOINT_INDEX["l_hip"]] - p[JOINT_INDEX["r_hip"]]
     got, want = hips(ff.positions()), hips(positions[0])
     assert np.sign(got[2]) == np.sign(want[2]) and abs(got[2]) > 0.3 * abs(want[2])
-    assert "turned" in ff.source
+    assert "turned" in ff.source and ff.turned_deg == pytest.approx(30.0 * np.sign(turn))
