@@ -216,5 +216,5 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
                              np.array([f.rotations for f in fits]), tracks.fps, rotation)
     report = build_report(fits, raw, mode=mode, weights=weights, first_frame=first_frame,
                           fps=tracks.fps, filter_passes=filter_passes, cutoff_hz=cutoff,
-                          focal_px=camera.focal_px)
+                          focal_px=camera.focal_px, min_confidence=min_confidence)
     return Reconstruction(motion, positions, fits, report, rotation)

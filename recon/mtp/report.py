@@ -4,7 +4,7 @@ Schema (``schema_version`` 1)::
 
     {
       "schema_version": 1, "mode": "mtp", "weights": {...}, "fps": 20.0,
-      "focal_px": 554.3, "filter_passes": 1, "cutoff_hz": 5.0,
+      "focal_px": 554.3, "filter_passes": 1, "cutoff_hz": 5.0, "min_confidence": 0.95,
       "joints": [17 names],
       "first_frame": {"source": "...", "ambiguous_limbs": ["l_leg", ...],
                       "proportions": {...}},   # --auto-init only: the bone lengths measured
@@ -65,7 +65,8 @@ def _frame_entry(k: int, final, raw) -> dict:
 
 
 def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame, fps: float,
-                 filter_passes: int, cutoff_hz: float, focal_px: float) -> dict:
+                 filter_passes: int, cutoff_hz: float, focal_px: float,
+                 min_confidence: float = 0.0) -> dict:
     """Return the report dict (schema in the module docstring)."""
     residuals = np.array([f.residual_px for f in fits])
     flagged = flagged_frames(residuals)
@@ -73,7 +74,8 @@ def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame,
     return {
         "schema_version": SCHEMA_VERSION, "mode": mode, "weights": weights.to_dict(),
         "fps": float(fps), "focal_px": float(focal_px), "filter_passes": int(filter_passes),
-        "cutoff_hz": float(cutoff_hz), "joints": list(JOINTS),
+        "cutoff_hz": float(cutoff_hz), "min_confidence": float(min_confidence),
+        "joints": list(JOINTS),
         "first_frame": {"source": first_frame.source,
                         "ambiguous_limbs": list(first_frame.ambiguous_limbs)},
         "summary": {

@@ -78,6 +78,7 @@ def test_min_confidence_leaves_a_wrong_gap_fill_to_the_trend(scene):
     for mc in (0.0, 0.95):
         rec = reconstruct(filled, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+",
                           min_confidence=mc)
+        assert rec.report["min_confidence"] == mc
         err[mc] = np.linalg.norm(rec.positions_camera[15:23, wrist]
                                  - clip.positions[15:23, wrist], axis=-1).mean()
     assert err[0.95] < 0.6 * err[0.0]
