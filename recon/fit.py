@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from .kinematics import rotvecs_from_matrices
+from .kinematics import rotvecs_from_matrices, unit_vectors
 from .motion import Motion
 from .skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, SkeletonError, rest_positions
 
@@ -47,14 +47,11 @@ class FitError(ValueError):
     """Positions that cannot be fitted; the message says what is wrong."""
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
-
 
 def _frames_from_axes(x: np.ndarray, y_hint: np.ndarray) -> np.ndarray:
     """Return rotations (F, 3, 3) whose columns are x, the part of y_hint normal to x, z."""
-    xu = _unit(x)
-    yu = _unit(y_hint - np.sum(y_hint * xu, axis=-1, keepdims=True) * xu)
+    xu = unit_vectors(x)
+    yu = unit_vectors(y_hint - np.sum(y_hint * xu, axis=-1, keepdims=True) * xu)
     return np.stack([xu, yu, np.cross(xu, yu)], axis=-1)
 
 
@@ -102,8 +99,8 @@ def _chest_frames(p: np.ndarray) -> np.ndarray:
 
 
 def _median_direction(frames: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    local = np.einsum("fji,fj->fi", frames, _unit(vectors))
-    return _unit(np.median(local, axis=0))
+    local = np.einsum("fji,fj->fi", frames, unit_vectors(vectors))
+    return unit_vectors(np.median(local, axis=0))
 
 
 def skeleton_for_positions(positions: np.ndarray) -> Skeleton:
@@ -139,7 +136,7 @@ def _check_limb_axes(skeleton: Skeleton) -> None:
     for side, sign in _ARMS:
         for joint, axis, want in ((f"{side}_elbow", 0, sign), (f"{side}_wrist", 0, sign),
                                   (f"{side}_knee", 1, -1.0), (f"{side}_ankle", 1, -1.0)):
-            if not np.allclose(_unit(o[_J[joint]])[axis], want, atol=1e-6):
+            if not np.allclose(unit_vectors(o[_J[joint]])[axis], want, atol=1e-6):
                 raise SkeletonError(f"skeleton bone to {joint} must lie along "
                                     f"{'+-X' if axis == 0 else '-Y'} in the rest pose to fit "
                                     "its hinge; build it with skeleton_for_positions")
@@ -171,21 +168,21 @@ class _Fitter:
     def aim(self, joint: str, child: str, start: np.ndarray) -> None:
         """Set ``joint``'s rotation: ``start`` turned least to point at the observed child."""
         j, c = _J[joint], _J[child]
-        now = start @ _unit(self.o[c])
-        self.world[:, j] = _least_turn(now, _unit(self.p[:, c] - self.q[:, j])) @ start
+        now = start @ unit_vectors(self.o[c])
+        self.world[:, j] = _least_turn(now, unit_vectors(self.p[:, c] - self.q[:, j])) @ start
 
     def hinge(self, upper: str, middle: str, lower: str, arm: bool, sign: float) -> None:
         """Fit a 3-DOF joint and its 1-DOF child so the lower bone lies in the hinge plane."""
         u_i, m_i, l_i = _J[upper], _J[middle], _J[lower]
         parent_rot = self.world[:, PARENTS[u_i]]
         rest_dir = np.array([sign, 0.0, 0.0]) if arm else np.array([0.0, -1.0, 0.0])
-        u = _unit(self.p[:, m_i] - self.q[:, u_i])
+        u = unit_vectors(self.p[:, m_i] - self.q[:, u_i])
         elbow = self.q[:, u_i] + np.linalg.norm(self.o[m_i]) * u
-        f = _unit(self.p[:, l_i] - elbow)
+        f = unit_vectors(self.p[:, l_i] - elbow)
         bend_sign = 1.0 if arm else -1.0        # forearms bend to local +Z, shins to -Z
         fallback = _least_turn(parent_rot @ rest_dir, u) @ parent_rot
         b_fb = bend_sign * fallback[..., 2]
-        b_fb = _unit(b_fb - np.sum(b_fb * u, axis=-1, keepdims=True) * u)
+        b_fb = unit_vectors(b_fb - np.sum(b_fb * u, axis=-1, keepdims=True) * u)
         along = np.sum(f * u, axis=-1)
         b = _bend_directions(u, f - along[:, None] * u, b_fb, along)
         z = bend_sign * b
@@ -253,7 +250,7 @@ def _bend_directions(u: np.ndarray, w: np.ndarray, b_fb: np.ndarray,
         out.append((x0, x1, x2))
         twist = math.atan2(x0 * sf[0] + x1 * sf[1] + x2 * sf[2],
                            x0 * bf[0] + x1 * bf[1] + x2 * bf[2])
-    return _unit(np.array(out))
+    return unit_vectors(np.array(out))
 
 
 def _axis_rotations(axis: int, angle: np.ndarray) -> np.ndarray:
@@ -285,7 +282,7 @@ def continuous_rotvecs(rotvecs: np.ndarray) -> np.ndarray:
     quat = quat * sign[..., None]
     vec = quat[..., 1:]
     half = np.arctan2(np.linalg.norm(vec, axis=-1, keepdims=True), quat[..., :1])
-    return 2.0 * half * _unit(vec)
+    return 2.0 * half * unit_vectors(vec)
 
 
 def motion_from_positions(positions: np.ndarray, fps: float,

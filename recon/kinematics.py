@@ -16,6 +16,11 @@ EULER_ORDER = "ZXY"
 """scipy Euler sequence for our angles: intrinsic Z, then X, then Y (BVH ZXY)."""
 
 
+def unit_vectors(v: np.ndarray) -> np.ndarray:
+    """Return ``v`` (..., 3) scaled to unit length along the last axis (zero stays zero)."""
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
 def matrices_from_rotvecs(rotvecs: np.ndarray) -> np.ndarray:
     """Return rotation matrices, shape (..., 3, 3), from rotation vectors (..., 3) in radians."""
     rv = np.asarray(rotvecs, dtype=float)

@@ -167,12 +167,19 @@ class _Body:
         self.points, self.valid = points, valid
         self.parents, self.rigid = parents, rigid
 
-    def short(self, j: int, before: int, after: int, span: np.ndarray):
+    def _rigid(self, j: int, before: int, after: int, span: np.ndarray, method: str):
+        """Return the fill from the joints rigid with ``j`` (see :func:`rigid_donors`), or None."""
         donors = rigid_donors(self.points, self.valid, j, self.rigid, before, after,
                               [before, after])
-        if donors:
-            return (rigid_blend(self.points, j, donors, before, after, span), "rigid",
-                    self._relative(j, donors))
+        if not donors:
+            return None
+        return (rigid_blend(self.points, j, donors, before, after, span), method,
+                self._relative(j, donors))
+
+    def short(self, j: int, before: int, after: int, span: np.ndarray):
+        rigid = self._rigid(j, before, after, span, "rigid")
+        if rigid is not None:
+            return rigid
         p = self.points
         for carrier in _carriers(self.parents, j):
             if self._tracked(carrier, before, after):
@@ -183,11 +190,9 @@ class _Body:
         return own, "own", self._relative(j, [])
 
     def long(self, j: int, before: int, after: int, span: np.ndarray):
-        donors = rigid_donors(self.points, self.valid, j, self.rigid, before, after,
-                              [before, after])
-        if donors:
-            return (rigid_blend(self.points, j, donors, before, after, span), "rigid_long",
-                    self._relative(j, donors))
+        rigid = self._rigid(j, before, after, span, "rigid_long")
+        if rigid is not None:
+            return rigid
         parent = -1 if self.parents is None else int(self.parents[j])
         if not self._tracked(parent, before, after):
             return None

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from ..camera import Camera
+from ..kinematics import unit_vectors
 from ..skeleton import JOINT_INDEX as JI, Skeleton, rest_positions
 
 # (root of the limb, middle joint, end joint, kind)
@@ -53,9 +54,6 @@ FIXED = 1e6             # the cost of leaving the given first frame's branch
 ARM_WEIGHT = 0.5        # the elbow's cue is weaker: the upper arm twists +-90 degrees
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
-
 
 def ray_sphere(rays: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
     """Return the two points (..., 2, 3) where unit rays (..., 3) from the origin cut a sphere.
@@ -69,7 +67,7 @@ def ray_sphere(rays: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarra
     t = np.stack([along - root, along + root], axis=-1)
     pts = t[..., None] * rays[..., None, :]
     off = pts - centre[..., None, :]
-    return centre[..., None, :] + radius * _unit(off)
+    return centre[..., None, :] + radius * unit_vectors(off)
 
 
 def body_axes(x: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -80,8 +78,8 @@ def body_axes(x: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndar
     else:
         left = x[:, JI["l_shoulder"]] - x[:, JI["r_shoulder"]]
         up = x[:, JI["neck"]] - x[:, JI["chest"]]
-    left = _unit(left)
-    up = _unit(up - np.sum(up * left, axis=-1, keepdims=True) * left)
+    left = unit_vectors(left)
+    up = unit_vectors(up - np.sum(up * left, axis=-1, keepdims=True) * left)
     return left, up, np.cross(left, up)
 
 
@@ -93,8 +91,8 @@ def limit_penalty(root: np.ndarray, mid: np.ndarray, end: np.ndarray, axes, kind
     ``side`` is +1 for the left limb, -1 for the right one.
     """
     left, up, forward = axes
-    u = _unit(mid - root)
-    v = _unit(end - mid)
+    u = unit_vectors(mid - root)
+    v = unit_vectors(end - mid)
     if kind == "leg":
         # the knee's front: perpendicular to the thigh, turned with it in the sagittal plane
         front = np.cross(u, left)
@@ -155,7 +153,7 @@ def viterbi2(unary: np.ndarray, step: np.ndarray, accel: np.ndarray) -> np.ndarr
 def _rays(points: np.ndarray, camera: Camera) -> np.ndarray:
     d = np.concatenate([(points - [camera.cx, camera.cy]) / camera.focal_px,
                         np.ones(points.shape[:-1] + (1,))], axis=-1)
-    return _unit(d)
+    return unit_vectors(d)
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kinematics import unit_vectors
 from ..skeleton import JOINT_INDEX as JI
 
 ANKLES = (JI["l_ankle"], JI["r_ankle"])
@@ -21,9 +22,6 @@ FIT_SCALE_M = 0.05      # the robust floor fit counts an ankle at most 3 times t
 FLOOR_PITCH_RANGE_DEG = 12.0  # the floor's tilt searched around the spine's "up"
 FLOOR_PITCH_PRIOR_DEG = 4.0   # the spine's "up" is this good a guess of the floor's normal
 
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
 
 
 def _up_from_pitch(pitch: np.ndarray) -> np.ndarray:
@@ -71,7 +69,7 @@ def floor_plane(x: np.ndarray, still: np.ndarray) -> tuple[np.ndarray, float] | 
     """
     if still.sum() < MIN_STANDING:
         return None
-    spine = _unit(x[:, JI["neck"]] - x[:, JI["pelvis"]])
+    spine = unit_vectors(x[:, JI["neck"]] - x[:, JI["pelvis"]])
     median = np.median(spine, axis=0)
     pitch0 = float(np.arctan2(-median[2], -median[1]))
     span = np.radians(FLOOR_PITCH_RANGE_DEG)
