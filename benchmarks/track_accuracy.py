@@ -11,7 +11,9 @@ Usage::
 Each video ``NAME.mp4`` needs ``NAME_truth.json`` beside it (``monocap render
 --truth-out``), which holds every joint's position and whether its label was visible.
 Prints per clip: the share of visible label-frames detected; label error on visible
-labels (mean, max, px; "whole": the mean on labels seen whole), identity swaps (events),
+labels (mean, max, px; "whole": the mean on labels seen whole), identity swaps (events of a
+joint on the label of another joint of its colour), neighbour pulls (the same towards a
+label of another colour: a centroid pulled off by an overlapping label, not an identity),
 the share of occluded label-frames filled within 3 px (all, and those in gaps of at most
 10 frames), how many occluded label-frames show part of their label ("part") or lie in
 longer gaps ("long"), and false detections. Targets: mean <= 0.5 px, zero swaps,
@@ -83,6 +85,12 @@ def canonical(result: tracker.TrackResult) -> tuple[np.ndarray, np.ndarray, np.n
     return result.points[:, order], result.confidence[:, order], result.flags[:, order]
 
 
+def canonical_labels(result: tracker.TrackResult) -> np.ndarray:
+    """Return (17,) each joint's colour label index (default marker set), in JOINTS order."""
+    markers = load_markers()
+    return np.array([markers.joint_label_index[markers.joints.index(n)] for n in JOINTS])
+
+
 def evaluate(video: Path, max_gap: int = 10
              ) -> tuple[dict, tracker.TrackResult]:
     """Return the accuracy figures of tracking ``video`` against its truth, and the tracks."""
@@ -91,7 +99,8 @@ def evaluate(video: Path, max_gap: int = 10
     result = tracked(video, max_gap)
     seconds = time.perf_counter() - start
     points, confidence, _ = canonical(result)
-    accuracy = track_accuracy(points, confidence, true_points, visible)
+    accuracy = track_accuracy(points, confidence, true_points, visible,
+                              joint_label=canonical_labels(result))
     return accuracy.as_dict() | {"frames": result.n_frames, "seconds": seconds}, result
 
 
@@ -197,12 +206,12 @@ def render_extra(out_dir: Path) -> list[Path]:
 def print_table(rows: list[tuple[str, dict]]) -> None:
     """Print one line per clip."""
     print(f"{'clip':<34} {'frames':>6} {'detect%':>7} {'mean px':>7} {'whole':>6} {'max px':>7} "
-          f"{'swaps':>5} {'occl':>5} {'fill3%':>6} {'short':>5} {'sfill%':>6} {'part':>5} "
+          f"{'swaps':>5} {'pulls':>5} {'occl':>5} {'fill3%':>6} {'short':>5} {'sfill%':>6} {'part':>5} "
           f"{'long':>5} {'false':>5}")
     for name, r in rows:
         print(f"{name:<34} {r['frames']:>6} {100 * r['detected_share']:>7.2f} "
               f"{r['mean_error_px']:>7.3f} {r['mean_error_whole_px']:>6.3f} "
-              f"{r['max_error_px']:>7.2f} {r['swap_events']:>5} "
+              f"{r['max_error_px']:>7.2f} {r['swap_events']:>5} {r['neighbour_pulls']:>5} "
               f"{r['occluded_label_frames']:>5} {100 * r['filled_within_tol_share']:>6.1f} "
               f"{r['short_gap_label_frames']:>5} {100 * r['short_gap_filled_share']:>6.1f} "
               f"{r['partly_seen_label_frames']:>5} {r['long_gap_label_frames']:>5} "

@@ -81,6 +81,18 @@ class Blobs:
         x0, y0, w, h, offset = (int(v) for v in self.boxes[k])
         return self.masks[offset:offset + w * h].reshape(h, w), (x0, y0)
 
+    def roundness(self, k: int) -> float:
+        """Return the ratio (0-1) of the smaller to the larger variance of blob ``k``'s
+        pixels: about 1 for a whole disc, 0.5 for a disc cut to three quarters, 0.28
+        for a half disc."""
+        mask, _ = self.mask(k)
+        m = cv2.moments(np.ascontiguousarray(mask), binaryImage=True)
+        if m["m00"] <= 0:
+            return 0.0
+        a, b, c = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]
+        spread = np.hypot(a - b, 2 * c)
+        return float((a + b - spread) / max(a + b + spread, 1e-12))
+
     def outline(self, k: int) -> np.ndarray:
         """Return the boundary pixels (M, 2) of blob ``k``, full-frame pixels, in contour order."""
         mask, origin = self.mask(k)

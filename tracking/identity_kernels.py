@@ -141,14 +141,22 @@ def needs_closer_look(joints, blobs, free, centroids, areas, labels, usual_area,
     return closer
 
 
+MERGE_BOTH_SHARE = 0.75
+"""A blob at least this share of two same-coloured labels' usual sizes together holds both."""
+
+
 @njit(cache=True, nogil=True)
 def flag_merges(joint_label, predicted, points, areas, flags, merged_points, missing,
-                usual_area, merged_flag, continuing):
+                usual_area, speed, merged_flag, continuing):
     """Flag, in place, joints whose blob swallowed that of another joint of its colour.
 
-    A joint lost this frame (and seen at most two frames ago) whose prediction lies within
-    2.5 radii (+3 px) of a same-coloured joint whose blob is 1.3 times its usual size has
-    merged with it: both get the merged centroid and ``merged_flag``, and no position.
+    A joint j lost this frame (and seen at most two frames ago) has merged with a
+    same-coloured joint k when k's blob is 1.3 times k's usual size and j's prediction
+    lies within 2.5 radii (+3 px) of it; or when k's blob holds both labels (at least
+    :data:`MERGE_BOTH_SHARE` of their usual sizes together, and 1.6 times k's) and j's
+    prediction lies within that reach plus twice j's speed (px/frame, ``speed`` (J,)): a
+    fast limb's prediction is off by about its speed (a walker's knee passing the other
+    side's wrist). Both get the merged centroid and ``merged_flag``, and no position.
     A joint merged in the last frame (``continuing`` (J,) bool) stays merged while its
     prediction lies within 4 radii, however long: hidden in the merge, its prediction
     drifts from the merged blob, and the joint left on it would sit on the merged
@@ -164,7 +172,12 @@ def flag_merges(joint_label, predicted, points, areas, flags, merged_points, mis
                 continue
             radius = np.sqrt(max(usual_area[k], 1.0) / np.pi)
             dx, dy = predicted[j, 0] - points[k, 0], predicted[j, 1] - points[k, 1]
-            if np.sqrt(dx * dx + dy * dy) < radii * radius + 3 and areas[k] > 1.3 * usual_area[k]:
+            distance = np.sqrt(dx * dx + dy * dy)
+            near = distance < radii * radius + 3 and areas[k] > 1.3 * usual_area[k]
+            both = (areas[k] >= MERGE_BOTH_SHARE * (usual_area[j] + usual_area[k])
+                    and areas[k] > 1.6 * usual_area[k] and usual_area[j] > 0
+                    and distance < radii * radius + 3 + 2.0 * speed[j])
+            if near or both:
                 for i in (j, k):
                     merged_points[i, 0], merged_points[i, 1] = points[k, 0], points[k, 1]
                     flags[i] = merged_flag

@@ -35,9 +35,14 @@ class TrackAccuracy:
     mean_error_px, max_error_px : float, label error on visible, detected labels
     mean_error_whole_px : float, the same on labels seen whole (at least 95 %): the
         error without the pull of a partial cover
-    swap_events : int, runs of frames in which a detection lies nearer another joint's
-        truth than its own (and more than the fill tolerance from its own); an
-        exchange of two labels over a run of frames is one event
+    swap_events : int, identity swaps: runs of frames in which a detection lies nearer
+        the truth of another joint *of its colour* than its own (and more than the fill
+        tolerance from its own); an exchange of two labels over a run of frames is one
+        event
+    neighbour_pulls : int, the same runs towards a joint of another colour: the tracker
+        never gives a joint a blob of another colour, so these are centroids pulled
+        off by an overlapping or partly hidden label a few pixels away (their error
+        counts in the label error), not identities taken
     occluded_label_frames : int, label-frames in the image whose label is hidden
     filled_within_tol_share : float, share of those with a position within 3 px
     short_gap_label_frames, short_gap_filled_share : int, float: the same, counting
@@ -57,6 +62,7 @@ class TrackAccuracy:
     max_error_px: float
     mean_error_whole_px: float
     swap_events: int
+    neighbour_pulls: int
     occluded_label_frames: int
     filled_within_tol_share: float
     short_gap_label_frames: int
@@ -80,7 +86,7 @@ def swapped_pairs(points: np.ndarray, detected: np.ndarray, true_points: np.ndar
                   tolerance_px: float = FILL_TOLERANCE_PX) -> np.ndarray:
     """Return a mask (F, J, J): joint j's detection lies nearer joint k's truth than its
     own (by more than ``tolerance_px`` from its own), symmetrised so that an exchange of
-    two labels marks one unordered pair."""
+    two labels marks one unordered pair (j < k)."""
     n_joints = points.shape[1]
     dist = np.linalg.norm(points[:, :, None, :] - true_points[:, None, :, :], axis=-1)
     own = np.einsum("fjj->fj", dist)
@@ -115,9 +121,18 @@ def short_gap_mask(hidden: np.ndarray, max_gap: int) -> np.ndarray:
     return out
 
 
+def same_label_pairs(joint_label: np.ndarray | None, n_joints: int) -> np.ndarray:
+    """Return (J, J) bool: the joints wear one colour (``joint_label`` (J,) label index per
+    joint; None: every joint counts as one colour)."""
+    if joint_label is None:
+        return np.ones((n_joints, n_joints), bool)
+    label = np.asarray(joint_label)
+    return label[:, None] == label[None, :]
+
+
 def track_accuracy(points: np.ndarray, confidence: np.ndarray, true_points: np.ndarray,
                    visible_fraction: np.ndarray, width: int = 640, height: int = 480,
-                   max_gap: int = 10) -> TrackAccuracy:
+                   max_gap: int = 10, joint_label: np.ndarray | None = None) -> TrackAccuracy:
     """Return the accuracy of tracks against a rendered video's truth.
 
     Parameters
@@ -128,6 +143,9 @@ def track_accuracy(points: np.ndarray, confidence: np.ndarray, true_points: np.n
     visible_fraction : ndarray, shape (F, J), in [0, 1] (or bool): share of the label seen
     width, height : int, image size (hidden labels outside it are not counted as occluded)
     max_gap : int, longest occlusion (frames) counted among the short gaps
+    joint_label : ndarray, shape (J,), int, optional: each joint's colour label (the
+        marker set's ``joint_label_index`` in this order), which tells identity swaps
+        from neighbour pulls; without it every pair counts as a swap
     """
     pts, conf = np.asarray(points, float), np.asarray(confidence, float)
     truth, seen = np.asarray(true_points, float), np.asarray(visible_fraction, float)
@@ -147,13 +165,16 @@ def track_accuracy(points: np.ndarray, confidence: np.ndarray, true_points: np.n
     nearest = np.linalg.norm(pts[:, :, None, :] - truth[:, None, :, :], axis=-1).min(axis=2)
     stray = detected & ~(nearest <= STRAY_PX)
     wrong_fill = reported & (seen == 0) & ~(error <= FILL_TOLERANCE_PX)
+    pairs = swapped_pairs(pts, detected, truth)
+    same = same_label_pairs(joint_label, pts.shape[1])[None]
     return TrackAccuracy(
         visible_label_frames=int(vis.sum()),
         detected_share=_share(hit.sum(), vis.sum()),
         mean_error_px=_mean(error[hit]),
         max_error_px=float(error[hit].max()) if hit.any() else float("nan"),
         mean_error_whole_px=_mean(error[hit & (seen >= WHOLE_FRACTION)]),
-        swap_events=_runs_started(swapped_pairs(pts, detected, truth).reshape(len(pts), -1)),
+        swap_events=_runs_started((pairs & same).reshape(len(pts), -1)),
+        neighbour_pulls=_runs_started((pairs & ~same).reshape(len(pts), -1)),
         occluded_label_frames=int(hidden.sum()),
         filled_within_tol_share=_share((good_fill & hidden).sum(), hidden.sum()),
         short_gap_label_frames=int(short.sum()),

@@ -51,7 +51,20 @@ window grows with every frame it is missing; a label hidden behind the body is u
 found again there."""
 
 PARTIAL_SHARE = 0.75
-"""A blob smaller than this share of its joint's usual area is a partly hidden label."""
+"""A blob smaller than this share of its joint's usual area is a partly hidden label ..."""
+
+ROUND_RATIO = 0.8
+"""... unless it is round (:meth:`~tracking.detect.Blobs.roundness` at least this, and in
+one piece): then the whole label shows, smaller than the size learnt for it (which motion
+blur or a nearer pose inflated; zombie walk's wrist at 5 m: 210 px blurred, 70 px still),
+and its centroid is its centre. A disc cut to 95 % of its area is this round; its centroid
+is then 0.05 radius off."""
+
+MIN_ROUND_AREA = 20.0
+MIN_ROUND_SHARE = 0.35
+"""A blob needs this many pixels, and this share of its joint's usual area, for its
+roundness to tell a whole label from a cut one: a 4x4 fragment of a hidden label is round
+too, and blur inflates a label's area two- or threefold, not more."""
 
 TOO_PARTIAL_SHARE = 0.25
 """A label showing less than this share of its usual area is not placed at all."""
@@ -177,7 +190,8 @@ class FrameTracker:
             resolve_splits(found.points, found.areas, found.flags, self.joint_label,
                            recently_merged, predicted, self.pairs, self.clean_length)
         flag_merges(self.joint_label, predicted, found.points, found.areas, found.flags,
-                    found.merged_points, motion.missing, motion.area, np.uint8(TrackFlag.MERGED),
+                    found.merged_points, motion.missing, motion.area, motion.speed,
+                    np.uint8(TrackFlag.MERGED),
                     self.since_merge == 0)
         motion.update(found.points, found.flags, found.areas)
         merged = (found.flags & np.uint8(TrackFlag.MERGED)) > 0
@@ -313,7 +327,9 @@ class FrameTracker:
         found.points[j] = (x, y)
         found.areas[j] = area
         found.flags[j] = TrackFlag.DETECTED
-        if area >= PARTIAL_SHARE * usual:
+        if area >= PARTIAL_SHARE * usual or (
+                len(parts) == 1 and area >= max(MIN_ROUND_AREA, MIN_ROUND_SHARE * usual)
+                and blobs.roundness(parts[0]) >= ROUND_RATIO):
             return
         if area < TOO_PARTIAL_SHARE * usual:
             found.points[j] = np.nan  # too little shows to place it; the gap filler will

@@ -150,3 +150,51 @@ def test_the_search_state_is_cleared_only_between_frames():
     rest = detector.detect_rest(frame, near)
     assert len(near) == 1 and len(rest) == 2
     assert len(detector.detect_all(frame)) == 2 and detector._stamp == 1  # cleared, anew
+
+
+def test_roundness_tells_a_whole_label_from_a_cut_one():
+    frame = draw_discs(textured_background(), np.array([[300.4, 200.7]]),
+                       np.array([MARKERS.label("cyan").display_bgr]), radius=6)
+    from tracking.tracker import ROUND_RATIO
+
+    assert DETECTOR.detect(frame)[label_index("cyan")].roundness(0) > ROUND_RATIO
+    frame[:, 301:] = 90  # the right part hidden: 60 % of the disc shows
+    assert DETECTOR.detect(frame)[label_index("cyan")].roundness(0) < 0.6
+
+
+def _placed(frame, usual_area):
+    """Place l_elbow's label (green) found in ``frame`` with ``usual_area`` learnt for it."""
+    from tracking.detect import Blobs
+    from tracking.tracker import FrameDetections, FrameTracker
+
+    tracker = FrameTracker(MARKERS)
+    j = MARKERS.joints.index("l_elbow")
+    blobs = Blobs.concatenate(DETECTOR.detect(frame))
+    col = int(np.flatnonzero(blobs.labels == label_index("green"))[0])
+    tracker.motion.area[j] = usual_area
+    n = len(MARKERS.joints)
+    found = FrameDetections(np.full((n, 2), np.nan), np.zeros(n, np.uint8), np.zeros(n),
+                            np.full((n, 2), np.nan))
+    free = np.ones(len(blobs), bool)
+    free[col] = False
+    tracker._place(j, col, blobs, blobs.labels, free, np.full((n, 2), 300.0), found)
+    return found.points[j], found.flags[j], blobs.centroids[col]
+
+
+def test_a_whole_label_smaller_than_it_was_is_placed_by_its_centroid():
+    """Motion blur inflates a label's usual size; still again, it shows whole but smaller:
+    its centroid is right, a circle of the usual radius through its edge is not."""
+    from tracking.flags import TrackFlag
+
+    centre = np.array([300.4, 200.7])
+    frame = draw_discs(textured_background(), centre[None],
+                       np.array([MARKERS.label("green").display_bgr]), radius=5)
+    whole = DETECTOR.detect(frame)[label_index("green")].areas[0]
+    point, flags, centroid = _placed(frame, usual_area=2.5 * whole)
+    assert not flags & TrackFlag.PARTIAL
+    np.testing.assert_allclose(point, centroid)
+    assert np.linalg.norm(point - centre) < 0.3
+    frame[:, 301:] = 90  # cut: the partial fit still places it by its edge
+    point, flags, centroid = _placed(frame, usual_area=whole)
+    assert flags & TrackFlag.PARTIAL and np.linalg.norm(point - centre) < 1.0
+    assert np.linalg.norm(centroid - centre) > 1.0

@@ -170,6 +170,19 @@ def test_accuracy_counts_an_exchange_of_two_labels_as_one_swap():
     assert 0.1 < result.mean_error_px and result.max_error_px > 20
 
 
+def test_accuracy_tells_identity_swaps_from_pulls_towards_another_colour():
+    truth, visible = _truth_tracks(seed=4)
+    points = truth.copy()
+    points[10:12, [3, 7]] = points[10:12, [7, 3]]    # 3 and 7 wear one colour: a swap
+    points[20, 5] = truth[20, 9]                      # 5 and 9 do not: a pull
+    label = np.arange(17)
+    label[7] = label[3]
+    result = track_accuracy(points, np.ones(visible.shape), truth, visible, joint_label=label)
+    assert result.swap_events == 1 and result.neighbour_pulls == 1
+    unlabelled = track_accuracy(points, np.ones(visible.shape), truth, visible)
+    assert unlabelled.swap_events == 2 and unlabelled.neighbour_pulls == 0
+
+
 def test_accuracy_of_gap_fills_and_false_detections():
     truth, visible = _truth_tracks(seed=3)
     visible[5:9, 2] = False      # a short occlusion, filled well

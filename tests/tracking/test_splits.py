@@ -66,3 +66,40 @@ def test_clean_lengths_keep_the_bones_of_merged_joints_from_before():
     clean_bone_lengths(clean, later, np.array([False, True, False]))
     assert clean[0, 1] == 10.0 and clean[1, 2] == 7.0  # a merged joint's bones: as before
     assert clean[0, 2] == 9.0  # bones of joints that did not merge follow the tracks
+
+
+def _merge_case(blob_area: float, knee_speed: float):
+    """A wrist's blob swallows the same-coloured knee of the other leg, lost this frame
+    with its prediction 40 px off (a walker's knee swings faster than predicted)."""
+    from tracking.identity_kernels import flag_merges
+
+    markers = load_markers()
+    wrist, knee = markers.joints.index("l_wrist"), markers.joints.index("r_knee")
+    assert markers.joint_label_index[wrist] == markers.joint_label_index[knee]
+    n = len(markers.joints)
+    points = np.full((n, 2), 300.0)
+    points[knee] = np.nan
+    predicted = points.copy()
+    predicted[knee] = (340.0, 300.0)
+    areas = np.full(n, 100.0)
+    areas[wrist] = blob_area
+    usual = np.full(n, 100.0)
+    usual[wrist], usual[knee] = 130.0, 260.0
+    speed = np.zeros(n)
+    speed[knee] = knee_speed
+    flags = np.ones(n, np.uint8)
+    merged_points = np.full((n, 2), np.nan)
+    flag_merges(markers.joint_label_index, predicted, points, areas, flags, merged_points,
+                np.zeros(n, np.int64), usual, speed, np.uint8(4), np.zeros(n, bool))
+    return points[[wrist, knee]], flags[[wrist, knee]]
+
+
+def test_a_blob_holding_both_labels_is_a_merge_though_the_lost_one_was_mispredicted():
+    points, flags = _merge_case(blob_area=450.0, knee_speed=30.0)
+    assert np.isnan(points).all() and (flags == 4).all()
+
+
+def test_a_blob_of_one_label_or_a_slow_joint_far_off_is_no_merge():
+    for area, speed in ((180.0, 30.0), (450.0, 2.0)):
+        points, flags = _merge_case(blob_area=area, knee_speed=speed)
+        assert np.isfinite(points[0]).all() and flags[0] == 1
