@@ -38,6 +38,7 @@ __all__ = ["Reconstruction", "ReconstructionCancelled", "reconstruct", "iter_rec
            "world_from_camera", "motion_in_world"]
 
 MAX_TILT_DEG = 35.0
+FLOOR_SPAN_M = 1.0  # standing ankles this far apart in depth level the world by the floor
 W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.mtp.positions)
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
@@ -73,22 +74,55 @@ def _pitch_about_x(angle_rad: float) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def estimate_tilt(positions_camera: np.ndarray) -> float:
-    """Return the camera's downward pitch (radians) from the subject's median spine direction.
+def estimate_tilt(positions_camera: np.ndarray, still: np.ndarray | None = None) -> float:
+    """Return the camera's downward pitch (radians): from the floor, else from the spine.
 
-    The camera is assumed to have no roll; people stand upright on average, so the
-    median direction from pelvis to neck is taken as "up". Clipped to +-35 degrees.
+    The camera is assumed to have no roll. Where the ankles stand still (``still``
+    (F, 2), :func:`recon.mtp.floor.standing`) at places at least :data:`FLOOR_SPAN_M`
+    apart in depth, "up" is the normal of the floor they keep to
+    (:func:`recon.mtp.floor.floor_plane`): people lean forward as they walk, and a world
+    levelled on the spine has them climb or sink as they come nearer (02_01 walk from
+    15 degrees above: 0.3 m over 3 m). Otherwise people stand upright on average, and
+    the median direction from pelvis to neck is "up" (feet standing in one place do
+    not tell the floor's tilt: levelling them tilted arm stretches by 8 degrees).
+    Clipped to +-35 degrees.
+
+    Parameters
+    ----------
+    positions_camera : ndarray (F, 17, 3), metres, camera coordinates
+    still : ndarray (F, 2), bool, or None: the standing ankles (left, right)
     """
-    spine = positions_camera[:, JOINT_INDEX["neck"]] - positions_camera[:, 0]
-    up = np.median(spine / np.linalg.norm(spine, axis=1, keepdims=True), axis=0)
+    floor = None
+    if still is not None and _standing_span(positions_camera, still) >= FLOOR_SPAN_M:
+        floor = floor_plane(positions_camera, still)
+    if floor is not None:
+        up = floor[0]
+    else:
+        spine = positions_camera[:, JOINT_INDEX["neck"]] - positions_camera[:, 0]
+        up = np.median(spine / np.linalg.norm(spine, axis=1, keepdims=True), axis=0)
     pitch = np.arctan2(-up[2], -up[1])
     return float(np.clip(pitch, -np.radians(MAX_TILT_DEG), np.radians(MAX_TILT_DEG)))
 
 
-def world_from_camera(positions_camera: np.ndarray, estimate: bool = True) -> np.ndarray:
-    """Return the rotation (3, 3) from camera coordinates to a Y-up world facing the camera."""
-    tilt = estimate_tilt(positions_camera) if estimate else 0.0
+def _standing_span(positions_camera: np.ndarray, still: np.ndarray) -> float:
+    """Return how far apart in depth (m, 5th to 95th percentile) the standing ankles stand."""
+    depth = positions_camera[:, [JOINT_INDEX["l_ankle"], JOINT_INDEX["r_ankle"]], 2][still]
+    depth = depth[np.isfinite(depth)]
+    return float(np.subtract(*np.percentile(depth, [95, 5]))) if depth.size >= 10 else 0.0
+
+
+def world_from_camera(positions_camera: np.ndarray, estimate: bool = True,
+                      still: np.ndarray | None = None) -> np.ndarray:
+    """Return the rotation (3, 3) from camera coordinates to a Y-up world facing the camera
+    (the tilt from :func:`estimate_tilt`, or none when not ``estimate``)."""
+    tilt = estimate_tilt(positions_camera, still) if estimate else 0.0
     return CAMERA_FROM_UPRIGHT @ _pitch_about_x(-tilt)
+
+
+def standing_ankles(tracks: Tracks) -> np.ndarray:
+    """Return (F, 2) bool: which ankles' labels stand still (:func:`recon.mtp.floor.standing`)."""
+    seen = seen_labels(tracks.points, tracks.confidence)
+    return standing(smoothed_labels(tracks.points, seen, LABEL_SMOOTHING), seen)
 
 
 def motion_in_world(skeleton, root_camera: np.ndarray, rotations_camera: np.ndarray,
@@ -130,8 +164,7 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
 
     The floor is found from ``start`` and the standing ankles (:mod:`recon.mtp.floor`).
     """
-    seen = seen_labels(tracks.points, tracks.confidence)
-    still = standing(smoothed_labels(tracks.points, seen, LABEL_SMOOTHING), seen)
+    still = standing_ankles(tracks)
     floor = floor_plane(start, still)
     return refine_positions(start, tracks.points, tracks.confidence, camera, skeleton,
                             w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
@@ -211,7 +244,7 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     if mode == "mtp+" and weights.w_smooth > 0:
         fits = _refine_clip(fits, tracks, camera, first_frame, weights)
     positions = np.array([f.positions for f in fits])
-    rotation = world_from_camera(positions)
+    rotation = world_from_camera(positions, still=standing_ankles(tracks))
     motion = motion_in_world(first_frame.skeleton, np.array([f.root for f in fits]),
                              np.array([f.rotations for f in fits]), tracks.fps, rotation)
     report = build_report(fits, raw, mode=mode, weights=weights, first_frame=first_frame,

@@ -86,3 +86,30 @@ def test_floor_pulls_standing_ankles_back_to_their_depth():
     held = refine_positions(far, *args, **loose, floor=(up, level), still=moving, w_floor=1.0)
     assert below(plain) < -0.08
     assert below(held) > -0.05
+
+
+def _leaning_walker(n: int = 200, seed: int = 6):
+    """A subject walking 3 m in depth on a floor pitched 8 degrees in the camera, spine
+    leaning 5 degrees forward of the floor's normal (towards the camera)."""
+    rng = np.random.default_rng(seed)
+    up = _pitched_up(8.0)
+    base = np.stack([rng.uniform(-0.2, 0.2, n), np.zeros(n), np.linspace(6.0, 3.0, n)], 1)
+    x = np.zeros((n, 17, 3))
+    x[:] = base[:, None]
+    x[:, JI["neck"]] = base + 0.6 * _pitched_up(3.0)
+    ground = base - (base @ up)[:, None] * up - 0.95 * up
+    x[:, ANKLES[0]] = ground + rng.normal(scale=0.01, size=(n, 3))
+    x[:, ANKLES[1]] = ground + [0.2, 0, 0]
+    return x, up
+
+
+def test_the_world_is_levelled_on_the_floor_where_the_subject_walks_in_depth():
+    from recon.reconstruct import estimate_tilt
+
+    x, up = _leaning_walker()
+    still = np.ones((len(x), 2), bool)
+    assert abs(np.degrees(estimate_tilt(x)) - 3.0) < 0.5          # the spine: 5 degrees off
+    assert abs(np.degrees(estimate_tilt(x, still)) - 8.0) < 1.0   # the floor
+    # standing in one place, the feet do not tell the tilt: the spine does
+    x[:] = x[:1]
+    assert abs(np.degrees(estimate_tilt(x, still)) - 3.0) < 0.5
