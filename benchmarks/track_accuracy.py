@@ -85,8 +85,9 @@ def canonical(result: tracker.TrackResult) -> tuple[np.ndarray, np.ndarray, np.n
     return result.points[:, order], result.confidence[:, order], result.flags[:, order]
 
 
-def canonical_labels(result: tracker.TrackResult) -> np.ndarray:
-    """Return (17,) each joint's colour label index (default marker set), in JOINTS order."""
+def canonical_labels() -> np.ndarray:
+    """Return (17,) each joint's colour label index in the default marker set (the one
+    :func:`tracked` uses), in JOINTS order."""
     markers = load_markers()
     return np.array([markers.joint_label_index[markers.joints.index(n)] for n in JOINTS])
 
@@ -100,7 +101,7 @@ def evaluate(video: Path, max_gap: int = 10
     seconds = time.perf_counter() - start
     points, confidence, _ = canonical(result)
     accuracy = track_accuracy(points, confidence, true_points, visible,
-                              joint_label=canonical_labels(result))
+                              joint_label=canonical_labels())
     return accuracy.as_dict() | {"frames": result.n_frames, "seconds": seconds}, result
 
 

@@ -159,12 +159,13 @@ def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights:
 
 
 def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, skeleton,
-                          weights: Weights) -> np.ndarray:
+                          weights: Weights, still: np.ndarray | None = None) -> np.ndarray:
     """Return positions (F, 17, 3) refined over the clip (:mod:`recon.mtp.positions`).
 
-    The floor is found from ``start`` and the standing ankles (:mod:`recon.mtp.floor`).
+    The floor is found from ``start`` and the standing ankles ``still`` (F, 2)
+    (:func:`standing_ankles` of ``tracks`` if None; :mod:`recon.mtp.floor`).
     """
-    still = standing_ankles(tracks)
+    still = standing_ankles(tracks) if still is None else still
     floor = floor_plane(start, still)
     return refine_positions(start, tracks.points, tracks.confidence, camera, skeleton,
                             w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
@@ -173,13 +174,14 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
 
 
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
-                 weights: Weights) -> list[FrameFit]:
-    """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`)."""
+                 weights: Weights, still: np.ndarray) -> list[FrameFit]:
+    """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`);
+    ``still`` (F, 2) are the standing ankles (:func:`standing_ankles`)."""
     start = np.array([f.positions for f in fits])
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
-    refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights)
+    refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)
@@ -241,10 +243,11 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     for p in range(filter_passes):
         fits = _filter_pass(fits, tracks, camera, first_frame, weights, cutoff, cancel,
                             progress, n * (p + 1), total_steps)
+    still = standing_ankles(tracks)
     if mode == "mtp+" and weights.w_smooth > 0:
-        fits = _refine_clip(fits, tracks, camera, first_frame, weights)
+        fits = _refine_clip(fits, tracks, camera, first_frame, weights, still)
     positions = np.array([f.positions for f in fits])
-    rotation = world_from_camera(positions, still=standing_ankles(tracks))
+    rotation = world_from_camera(positions, still=still)
     motion = motion_in_world(first_frame.skeleton, np.array([f.root for f in fits]),
                              np.array([f.rotations for f in fits]), tracks.fps, rotation)
     report = build_report(fits, raw, mode=mode, weights=weights, first_frame=first_frame,
