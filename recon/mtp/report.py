@@ -54,14 +54,31 @@ def flagged_frames(residuals: np.ndarray, jump_px: float = JUMP_PX) -> list[dict
             for k in rows]
 
 
-def _frame_entry(k: int, final, raw) -> dict:
-    df = {}
-    for j, name in enumerate(JOINTS):
-        df[name] = {term: _num(values[j]) for term, values in raw.terms.items()}
-    return {"frame": k, "ok": bool(raw) and bool(final),
+def _nums(values: np.ndarray) -> list:
+    """Return ``values`` rounded to 4 decimals as nested lists, None where not finite."""
+    values = np.asarray(values, float)
+    out = np.round(values, 4).astype(object)
+    out[~np.isfinite(values)] = None
+    return out.tolist()
+
+
+def _frame_entries(fits: list, raw_fits: list) -> list[dict]:
+    """Return the per-frame entries of the report, built from arrays (not value by value)."""
+    if not fits:
+        return []
+    terms = list(raw_fits[0].terms)
+    df = _nums(np.array([[r.terms[t] for t in terms] for r in raw_fits]))   # (F, T, 17)
+    residual = _nums(np.array([f.residual_px for f in fits]))               # (F, 17)
+    entries = []
+    for k, (final, raw) in enumerate(zip(fits, raw_fits)):
+        per_term = df[k]
+        entries.append({
+            "frame": k, "ok": bool(raw) and bool(final),
             "message": "; ".join(m for m in (raw.message, final.message) if m),
-            "residual_px": {name: _num(v) for name, v in zip(JOINTS, final.residual_px)},
-            "df": df}
+            "residual_px": dict(zip(JOINTS, residual[k])),
+            "df": {name: dict(zip(terms, column)) for name, column
+                   in zip(JOINTS, zip(*per_term))}})
+    return entries
 
 
 def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame, fps: float,
@@ -86,5 +103,5 @@ def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame,
             "flagged_frames": len(flagged),
         },
         "flagged_frames": flagged,
-        "frames": [_frame_entry(k, f, r) for k, (f, r) in enumerate(zip(fits, raw_fits))],
+        "frames": _frame_entries(fits, raw_fits),
     }
