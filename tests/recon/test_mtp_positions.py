@@ -1,6 +1,7 @@
 """The "mtp+" additions: whole-clip position refinement and re-seeding a lost frame."""
 
 import numpy as np
+import scipy.sparse as sp
 
 from recon.mtp.positions import refine_positions, rigid_pairs
 from recon.mtp.sequence import iter_reconstruct
@@ -93,3 +94,29 @@ def test_twist_prior_turns_the_shoulders_back_in_line_with_the_hips():
     assert err(held) < 0.2 * err(plain)
     res = np.linalg.norm(clip.camera.project(held) - clip.clean_2d, axis=-1)
     assert res.mean() < 1.0
+
+
+def _banded_spd(n: int, half_band: int, rng):
+    diagonals = [rng.normal(size=n - k) * 0.3 for k in range(1, half_band + 1)]
+    lower = sp.diags(diagonals, [-k for k in range(1, half_band + 1)], shape=(n, n))
+    return (lower + lower.T + sp.identity(n) * (2.0 * half_band)).tocsr()
+
+
+def test_banded_solve_matches_sparse_lu_on_a_positive_definite_system():
+    from scipy.sparse.linalg import spsolve
+    from recon.mtp.positions import solve_banded_spd
+    rng = np.random.default_rng(3)
+    lhs = _banded_spd(400, 7, rng)
+    rhs = rng.normal(size=400)
+    x = solve_banded_spd(lhs, rhs)
+    np.testing.assert_allclose(x, spsolve(lhs.tocsc(), rhs), atol=1e-10)
+    np.testing.assert_allclose(lhs @ x, rhs, atol=1e-10)
+
+
+def test_banded_solve_falls_back_to_lu_when_not_positive_definite():
+    from recon.mtp.positions import solve_banded_spd
+    rng = np.random.default_rng(4)
+    lhs = _banded_spd(200, 3, rng)
+    lhs = (lhs - sp.identity(200) * 12.0).tocsr()      # every diagonal entry negative
+    rhs = rng.normal(size=200)
+    np.testing.assert_allclose(lhs @ solve_banded_spd(lhs, rhs), rhs, atol=1e-8)
