@@ -19,7 +19,6 @@ confidences measured per method and drift.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 SPIKE_PX = 12.0
 """A detection this far (plus half the local speed) from its neighbours' curve is a spike."""
@@ -248,4 +247,32 @@ def _curve_through(frames: np.ndarray, track: np.ndarray, before: int, after: in
     if len(context) < 4:
         w = (span - before) / (after - before)
         return track[before] * (1 - w[:, None]) + track[after] * w[:, None]
-    return CubicSpline(context.astype(float), track[context], axis=0)(span.astype(float))
+    return not_a_knot_spline(context.astype(float), track[context], span.astype(float))
+
+
+def not_a_knot_spline(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Return (len(t), D): the not-a-knot cubic spline through knots ``x`` (N,), N >= 4,
+    increasing, and values ``y`` (N, D), evaluated at ``t`` (T,) inside [x[0], x[-1]].
+
+    The spline of ``scipy.interpolate.CubicSpline`` (its default end condition), solved
+    here as one small dense system: a fill has at most a few dozen knots, where scipy's
+    set-up costs more than the whole fill.
+    """
+    n = len(x)
+    h = np.diff(x)
+    slope = np.diff(y, axis=0) / h[:, None]
+    # Unknowns: second derivatives m (N, D). Rows 1..N-2: continuity of the first
+    # derivative; rows 0 and N-1: a continuous third derivative at x[1] and x[-2].
+    a = np.zeros((n, n))
+    rhs = np.zeros((n, y.shape[1]))
+    i = np.arange(1, n - 1)
+    a[i, i - 1], a[i, i], a[i, i + 1] = h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:]
+    rhs[1:-1] = 6.0 * (slope[1:] - slope[:-1])
+    a[0, :3] = h[1], -(h[0] + h[1]), h[0]
+    a[-1, -3:] = h[-1], -(h[-2] + h[-1]), h[-2]
+    m = np.linalg.solve(a, rhs)
+    k = np.clip(np.searchsorted(x, t, side="right") - 1, 0, n - 2)
+    hk = h[k][:, None]
+    left, right = (x[k + 1] - t)[:, None], (t - x[k])[:, None]
+    return ((m[k] * left ** 3 + m[k + 1] * right ** 3) / (6.0 * hk)
+            + (y[k] / hk - m[k] * hk / 6.0) * left + (y[k + 1] / hk - m[k + 1] * hk / 6.0) * right)

@@ -140,3 +140,21 @@ def test_a_gap_longer_than_a_spline_bridges_is_left_to_the_carriers():
     assert (confidence[20:34, 0] == 0).all() and (confidence[50:64, 1] > 0).any()
     _, splined = fill_tracks(points, valid, 30, PARENTS, spline_gap=20)
     assert (splined[20:34, 0] > 0).any()
+
+
+def test_fill_spline_is_scipys_not_a_knot_spline():
+    from scipy.interpolate import CubicSpline
+    from tracking.gaps import not_a_knot_spline
+    rng = np.random.default_rng(11)
+    for n in (4, 5, 9, 16):
+        x = np.sort(rng.choice(60, n, replace=False)).astype(float)
+        y = rng.normal(scale=40.0, size=(n, 2))
+        t = np.linspace(x[0], x[-1], 23)
+        np.testing.assert_allclose(not_a_knot_spline(x, y, t), CubicSpline(x, y, axis=0)(t),
+                                   atol=1e-9)
+    # a cubic is reproduced exactly, whatever the knots
+    x = np.array([0.0, 1.0, 3.0, 4.0, 7.0, 8.0])
+    cubic = np.stack([x ** 3 - 2 * x, 0.5 * x ** 2 + 1], axis=1)
+    t = np.array([0.5, 2.0, 5.5, 7.9])
+    np.testing.assert_allclose(not_a_knot_spline(x, cubic, t),
+                               np.stack([t ** 3 - 2 * t, 0.5 * t ** 2 + 1], axis=1), atol=1e-9)
