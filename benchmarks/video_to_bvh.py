@@ -10,7 +10,10 @@ frame solved from the labels (``auto``: the command's default) and once from the
 The 3D positions (``--positions-out``) are scored against the truth with the metrics of
 ``monocap eval``: 2D residual against the noise-free projections, MPJPE, PA-MPJPE, root
 error, jitter and flip rate. Unlike ``monocap eval``, the 2D input here is what our
-tracker made of the video, gaps and all.
+tracker made of the video, gaps and all. ``hid3 %`` is the share of the occluded
+label-frames (the renderer showed under half the label; inside the image) whose
+reconstructed joint projects within 3 px of the truth: the tracker's fill target,
+asked of the 3D instead (``benchmarks/track_accuracy.py`` gives the tracker's own).
 """
 
 from __future__ import annotations
@@ -28,13 +31,15 @@ import numpy as np
 from recon.camera import Camera
 from recon.metrics import summarize
 from recon.skeleton import JOINTS
+from tracking.render import VISIBLE_FRACTION
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_videos"
 COLUMNS = (("residual_2d_mean_px", "2D mean", 1), ("residual_2d_max_px", "2D max", 1),
            ("mpjpe_mm", "MPJPE", 1), ("pa_mpjpe_mm", "PA", 1), ("root_error_mm", "root", 1),
            ("jitter_m_s2", "jitter", 2), ("jitter_truth_m_s2", "truth", 2),
-           ("flip_rate", "flips %", 100))
+           ("flip_rate", "flips %", 100), ("hidden_within_3px", "hid3 %", 100))
+HIDDEN_TOLERANCE_PX = 3.0   # the tracker's fill target (issue 4), applied to the 3D
 
 
 def read_positions_csv(path: Path, n_frames: int) -> np.ndarray:
@@ -74,9 +79,24 @@ def run_one(video: Path, truth: dict, init: str, workdir: Path) -> tuple[dict, f
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
     truth_pos = np.asarray(truth["positions_camera"], dtype=float)
     pred = read_positions_csv(pos, truth_pos.shape[0])
-    metrics = summarize(pred, truth_pos, truth["fps"], points_pred=camera_of(truth).project(pred),
-                        points_ref=np.asarray(truth["points_2d_clean"], dtype=float))
+    projected = camera_of(truth).project(pred)
+    clean = np.asarray(truth["points_2d_clean"], dtype=float)
+    metrics = summarize(pred, truth_pos, truth["fps"], points_pred=projected, points_ref=clean)
+    good, hidden = hidden_within(projected, clean, truth)
+    metrics |= {"hidden_within_3px": good / hidden if hidden else float("nan"),
+                "hidden_good": good, "hidden_frames": hidden}
     return metrics, seconds
+
+
+def hidden_within(projected: np.ndarray, clean: np.ndarray, truth: dict,
+                  tolerance_px: float = HIDDEN_TOLERANCE_PX) -> tuple[int, int]:
+    """Return how many occluded label-frames have their projected joint (F, 17, 2) within
+    ``tolerance_px`` of the true point ``clean`` (F, 17, 2), and how many are occluded."""
+    size = np.array([truth["camera"]["width"], truth["camera"]["height"]]) - 1
+    inside = ((clean >= 0) & (clean <= size)).all(axis=2)
+    hidden = (np.asarray(truth["label_visible_fraction"], dtype=float) < VISIBLE_FRACTION) & inside
+    error = np.linalg.norm(projected - clean, axis=2)
+    return int((np.nan_to_num(error[hidden], nan=np.inf) <= tolerance_px).sum()), int(hidden.sum())
 
 
 def print_table(rows: list[tuple[str, str, dict, float]]) -> None:
@@ -90,9 +110,15 @@ def print_table(rows: list[tuple[str, str, dict, float]]) -> None:
             print(f"{name:<{width}} {init:<5}" + "".join(f"{m[k] * s:9.1f}" if s != 2 else
                                                     f"{m[k]:9.2f}" for k, _, s in COLUMNS)
                   + f"{sec:9.1f}")
-        mean = {k: float(np.mean([r[2][k] for r in mine])) for k, _, _ in COLUMNS}
+        mean = {k: float(np.nanmean([r[2][k] for r in mine])) for k, _, _ in COLUMNS}
         print(f"{'mean':<{width}} {init:<5}" + "".join(f"{mean[k] * s:9.1f}" if s != 2 else
                                                   f"{mean[k]:9.2f}" for k, _, s in COLUMNS))
+        good = sum(r[2]["hidden_good"] for r in mine)
+        total = sum(r[2]["hidden_frames"] for r in mine)
+        if total:
+            print(f"  {init}: occluded label-frames whose 3D joint projects within "
+                  f"{HIDDEN_TOLERANCE_PX:g} px, all videos: {good} of {total} "
+                  f"({100 * good / total:.1f} %)")
 
 
 def main(argv: list[str] | None = None) -> int:
