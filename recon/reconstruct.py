@@ -42,6 +42,7 @@ FLOOR_SPAN_M = 1.0  # standing ankles this far apart in depth level the world by
 W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.mtp.positions)
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
+REFINE_SHARE = 0.9  # of the whole-clip refinement's progress steps, its Gauss-Newton steps
 W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
 
 
@@ -159,35 +160,62 @@ def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights:
 
 
 def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, skeleton,
-                          weights: Weights, still: np.ndarray | None = None) -> np.ndarray:
+                          weights: Weights, still: np.ndarray | None = None,
+                          on_step=None) -> np.ndarray:
     """Return positions (F, 17, 3) refined over the clip (:mod:`recon.mtp.positions`).
 
     The floor is found from ``start`` and the standing ankles ``still`` (F, 2)
     (:func:`standing_ankles` of ``tracks`` if None; :mod:`recon.mtp.floor`).
+    ``on_step(step, steps)`` is called after each Gauss-Newton step (it may raise).
     """
     still = standing_ankles(tracks) if still is None else still
     floor = floor_plane(start, still)
     return refine_positions(start, tracks.points, tracks.confidence, camera, skeleton,
                             w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
                             floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL,
-                            w_twist=W_TWIST)
+                            w_twist=W_TWIST, on_step=on_step)
 
 
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
-                 weights: Weights, still: np.ndarray) -> list[FrameFit]:
+                 weights: Weights, still: np.ndarray, cancel=None, progress=None, done: int = 0,
+                 total_steps: int = 0) -> list[FrameFit]:
     """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`);
-    ``still`` (F, 2) are the standing ankles (:func:`standing_ankles`)."""
+    ``still`` (F, 2) are the standing ankles (:func:`standing_ankles`).
+
+    It counts as ``len(fits)`` steps of ``progress`` from ``done`` on: its Gauss-Newton
+    steps the first :data:`REFINE_SHARE` of them, the skeleton's re-solve the rest.
+    """
+    n = len(fits)
+    solve_steps = int(REFINE_SHARE * n)
+
+    def on_step(step: int, steps: int) -> None:
+        _check_cancel(cancel)
+        if progress is not None:
+            progress(done + solve_steps * step // steps - 1, total_steps)
+
     start = np.array([f.positions for f in fits])
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
-    refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still)
+    refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
+                                    on_step)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)
-    return [refine_frame(camera, first_frame.skeleton, weights, motion.root_positions[k],
-                         motion.local_rotations[k], tracks.points[k], tracks.confidence[k],
-                         steps=()) for k in range(len(fits))]
+    out = []
+    for k in range(n):
+        _check_cancel(cancel)
+        out.append(refine_frame(camera, first_frame.skeleton, weights, motion.root_positions[k],
+                                motion.local_rotations[k], tracks.points[k], tracks.confidence[k],
+                                steps=()))
+        if progress is not None:
+            progress(done + solve_steps + (k + 1) * (n - solve_steps) // n - 1, total_steps)
+    return out
+
+
+def _check_cancel(cancel) -> None:
+    if cancel is not None and cancel.is_set():
+        raise ReconstructionCancelled("reconstruction cancelled")
 
 
 def _filter_pass(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
@@ -199,13 +227,24 @@ def _filter_pass(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     root_f, rot_f = filter_motion(root, rot, tracks.fps, cutoff_hz, valid)
     out = []
     for k in range(len(fits)):
-        if cancel is not None and cancel.is_set():
-            raise ReconstructionCancelled("reconstruction cancelled")
+        _check_cancel(cancel)
         out.append(refine_frame(camera, first_frame.skeleton, weights, root_f[k], rot_f[k],
                                 tracks.points[k], tracks.confidence[k]))
         if progress is not None:
             progress(done + k, total_steps)
     return out
+
+
+def reconstruct_steps(n_frames: int, mode: str, filter_passes: int = 1,
+                      weights: Weights | None = None) -> int:
+    """Return how many steps :func:`reconstruct` reports to its ``progress``: a frame's worth
+    per frame for the solve, each filter pass and mtp+'s whole-clip refinement."""
+    return n_frames * (1 + filter_passes + int(_refines(mode, weights or DEFAULT_WEIGHTS)))
+
+
+def _refines(mode: str, weights: Weights) -> bool:
+    """Return whether this mode and weights run mtp+'s whole-clip refinement."""
+    return mode == "mtp+" and weights.w_smooth > 0
 
 
 def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | None = None,
@@ -237,15 +276,16 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     camera = Camera.default(tracks.width, tracks.height, focal_px=focal_px)
     cutoff = default_cutoff(tracks.fps) if cutoff_hz is None else float(cutoff_hz)
     n = tracks.n_frames
-    total_steps = n * (1 + filter_passes)
+    total_steps = reconstruct_steps(n, mode, filter_passes, weights)
     raw = _solve_all(tracks, camera, first_frame, weights, mode, cancel, progress, total_steps)
     fits = raw
     for p in range(filter_passes):
         fits = _filter_pass(fits, tracks, camera, first_frame, weights, cutoff, cancel,
                             progress, n * (p + 1), total_steps)
     still = standing_ankles(tracks)
-    if mode == "mtp+" and weights.w_smooth > 0:
-        fits = _refine_clip(fits, tracks, camera, first_frame, weights, still)
+    if _refines(mode, weights):
+        fits = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel, progress,
+                            n * (1 + filter_passes), total_steps)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions, still=still)
     motion = motion_in_world(first_frame.skeleton, np.array([f.root for f in fits]),

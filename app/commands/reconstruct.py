@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     """Reconstruct and write the outputs."""
     from recon.camera import Camera
     from recon.mtp.weights import load_weights
-    from recon.reconstruct import reconstruct
+    from recon.reconstruct import reconstruct, reconstruct_steps
     from recon.tracks import read_tracks
     from recon.atomic import write_text_atomic
 
@@ -170,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"monocap reconstruct: auto-init found these limbs ambiguous in frame 0: "
               f"{', '.join(first.ambiguous_limbs)}", file=sys.stderr)
     cancel = threading.Event()
-    total = tracks.n_frames * (1 + args.filter_passes)
+    total = reconstruct_steps(tracks.n_frames, args.mode, args.filter_passes, weights)
     bar = tqdm(total=total, desc="reconstruct", unit="frame", file=sys.stderr)
 
     def progress(step: int, _total: int) -> None:

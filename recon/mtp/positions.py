@@ -230,7 +230,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      floor: tuple[np.ndarray, float] | None = None,
                      still: np.ndarray | None = None, w_floor: float = 0.0,
                      w_still: float = 0.0, w_twist: float = 0.0,
-                     iterations: int = 8) -> np.ndarray:
+                     iterations: int = 8, on_step=None) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -248,6 +248,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     w_floor, w_still : weights of a standing ankle's height and displacement, m against
         1 px at the pelvis depth
     iterations : Gauss-Newton steps
+    on_step : callable(step, iterations) or None, called after each Gauss-Newton step
+        (progress; it may raise to stop the refinement)
     """
     start = np.asarray(start, float)
     visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
@@ -259,7 +261,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     damping = 1e-4
     r, jac = system.build(x)
     cost = float(r @ r)
-    for _ in range(iterations):
+    for it in range(iterations):
         normal = (jac.T @ jac).tocsc()
         grad = jac.T @ r
         diag = normal.diagonal()
@@ -276,4 +278,6 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                 damping = max(damping * 0.3, 1e-7)
                 break
             damping *= 10.0
+        if on_step is not None:
+            on_step(it + 1, iterations)
     return x

@@ -35,7 +35,10 @@ def test_reconstruct_filters_and_reports(scene):
     assert jerk(filtered.positions_camera) < jerk(raw.positions_camera)
     assert jerk(rec.positions_camera) < jerk(raw.positions_camera)
     assert mpjpe_mm(rec.positions_camera, clip.positions) < 90
-    assert calls[-1] == (79, 80)
+    # the solve, the filter pass and the whole-clip refinement: 40 steps each, in order
+    assert calls[-1] == (119, 120)
+    steps = [k for k, _ in calls]
+    assert steps == sorted(steps) and max(steps) == 119 and min(steps[80:]) >= 79
     report = json.loads(json.dumps(rec.report))
     assert report["mode"] == "mtp+" and len(report["frames"]) == 40
     assert set(report["frames"][3]["df"]["l_shoulder"]) >= {"leaf", "position", "total"}
@@ -60,6 +63,22 @@ def test_cancel_raises(scene):
     cancel.set()
     with pytest.raises(ReconstructionCancelled):
         reconstruct(tracks, first_frame=first, cancel=cancel)
+
+
+def test_cancel_stops_the_whole_clip_refinement(scene):
+    clip, tracks, first = scene
+    cancel = threading.Event()
+    seen = []
+
+    def progress(k, n):
+        seen.append(k)
+        if k >= 80:          # the refinement has begun: the solve and filter pass are done
+            cancel.set()
+
+    with pytest.raises(ReconstructionCancelled):
+        reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+",
+                    filter_passes=1, cancel=cancel, progress=progress)
+    assert max(seen) < 119
 
 
 def test_min_confidence_leaves_a_wrong_gap_fill_to_the_trend(scene):
