@@ -219,7 +219,7 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
     band = np.zeros((int(offset.max(initial=0)) + 1, lhs.shape[0]))
     band[offset, lower.col] = lower.data
     try:
-        return solveh_banded(band, rhs, lower=True, check_finite=False)
+        return solveh_banded(band, rhs, lower=True, overwrite_ab=True, check_finite=False)
     except LinAlgError:
         return spsolve(lhs.tocsc(), rhs)
 
