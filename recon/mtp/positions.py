@@ -32,8 +32,8 @@ dimensionless.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import LinAlgError, solveh_banded
-from scipy.sparse import coo_matrix, identity, tril
+from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded, solveh_banded
+from scipy.sparse import coo_matrix, csc_matrix, identity
 from scipy.sparse.linalg import spsolve
 
 from ..camera import Camera
@@ -45,6 +45,8 @@ PULL = 0.02
 NECK = JOINT_INDEX["neck"]
 BELOW_TOLERANCE_M = 0.03
 TWIST_ARM_M = 0.2       # the twist residual is a depth at this distance from the spine
+REFINE_ROUNDS = 4       # refinements of a single-precision banded solve ...
+REFINED_RESIDUAL = 1e-12  # ... until its residual, relative to the right-hand side, is this
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
@@ -209,15 +211,36 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
     """Return the solution of the sparse symmetric positive definite system ``lhs x = rhs``.
 
     The variables are ordered frame by frame and couple at most two frames apart (the
-    accelerations), so ``lhs`` is banded (half-bandwidth 2 x 51 here): a banded
-    Cholesky (LAPACK ``pbsv``) costs about a tenth of a general sparse LU on a 2,000
-    frame clip. A matrix that is not numerically positive definite falls back to LU.
+    accelerations), so ``lhs`` is banded (half-bandwidth 2 x 51 here): a banded Cholesky
+    costs about a tenth of a general sparse LU on a 2,000 frame clip. It is factored in
+    single precision (half the time again) and the solution refined against ``lhs`` in
+    double precision until its residual is at double's rounding (:data:`REFINED_RESIDUAL`,
+    relative); a system where that fails is solved in double precision, and one that is
+    not numerically positive definite by LU.
     """
-    lower = tril(lhs, format="coo")
-    lower.sum_duplicates()
-    offset = lower.row - lower.col
-    band = np.zeros((int(offset.max(initial=0)) + 1, lhs.shape[0]))
-    band[offset, lower.col] = lower.data
+    lhs = csc_matrix(lhs)
+    lhs.sum_duplicates()                      # a no-op on the sums and products made here
+    col = np.repeat(np.arange(lhs.shape[1]), np.diff(lhs.indptr))
+    keep = lhs.indices >= col                 # the lower triangle, diagonal included
+    col, offset, values = col[keep], lhs.indices[keep] - col[keep], lhs.data[keep]
+    shape = (int(offset.max(initial=0)) + 1, lhs.shape[0])
+    scale = max(float(np.linalg.norm(rhs)), 1e-300)
+    band = np.zeros(shape, np.float32)
+    band[offset, col] = values
+    try:
+        factor = (cholesky_banded(band, lower=True, overwrite_ab=True, check_finite=False), True)
+        x = cho_solve_banded(factor, rhs.astype(np.float32), check_finite=False).astype(float)
+        for _ in range(REFINE_ROUNDS):
+            residual = rhs - lhs @ x
+            if np.linalg.norm(residual) <= REFINED_RESIDUAL * scale:
+                return x
+            x += cho_solve_banded(factor, residual.astype(np.float32), check_finite=False)
+        if np.linalg.norm(rhs - lhs @ x) <= REFINED_RESIDUAL * scale:
+            return x
+    except LinAlgError:
+        pass
+    band = np.zeros(shape)
+    band[offset, col] = values
     try:
         return solveh_banded(band, rhs, lower=True, overwrite_ab=True, check_finite=False)
     except LinAlgError:

@@ -120,3 +120,27 @@ def test_banded_solve_falls_back_to_lu_when_not_positive_definite():
     lhs = (lhs - sp.identity(200) * 12.0).tocsr()      # every diagonal entry negative
     rhs = rng.normal(size=200)
     np.testing.assert_allclose(lhs @ solve_banded_spd(lhs, rhs), rhs, atol=1e-8)
+
+
+def test_banded_solve_stays_exact_where_single_precision_cannot_factor_well(monkeypatch):
+    import recon.mtp.positions as positions
+    double = []
+    solveh = positions.solveh_banded
+    monkeypatch.setattr(positions, "solveh_banded",
+                        lambda *a, **k: double.append(1) or solveh(*a, **k))
+    # squared second differences (as the accelerations), barely damped: condition 1.6e8,
+    # beyond what refining a float32 factor can repair
+    n = 300
+    d2 = sp.diags([np.ones(n - 2), -2 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2],
+                  shape=(n - 2, n))
+    lhs = (d2.T @ d2 + sp.identity(n) * 1e-7).tocsr()
+    rhs = lhs @ np.random.default_rng(5).normal(size=n)
+    x = positions.solve_banded_spd(lhs, rhs)
+    assert double, "the double-precision solve was not used"
+    assert np.linalg.norm(lhs @ x - rhs) <= 1e-12 * np.linalg.norm(rhs)
+    # a well-conditioned system stays in single precision, refined to double's rounding
+    double.clear()
+    lhs = _banded_spd(300, 4, np.random.default_rng(6))
+    rhs = np.random.default_rng(7).normal(size=300)
+    x = positions.solve_banded_spd(lhs, rhs)
+    assert not double and np.linalg.norm(lhs @ x - rhs) <= 1e-12 * np.linalg.norm(rhs)
