@@ -31,7 +31,7 @@ import numpy as np
 from recon.camera import Camera
 from recon.metrics import summarize
 from recon.skeleton import JOINTS
-from tracking.render import VISIBLE_FRACTION
+from tracking.render_accuracy import FILL_TOLERANCE_PX, track_accuracy
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "sample_videos"
@@ -39,7 +39,6 @@ COLUMNS = (("residual_2d_mean_px", "2D mean", 1), ("residual_2d_max_px", "2D max
            ("mpjpe_mm", "MPJPE", 1), ("pa_mpjpe_mm", "PA", 1), ("root_error_mm", "root", 1),
            ("jitter_m_s2", "jitter", 2), ("jitter_truth_m_s2", "truth", 2),
            ("flip_rate", "flips %", 100), ("hidden_within_3px", "hid3 %", 100))
-HIDDEN_TOLERANCE_PX = 3.0   # the tracker's fill target (issue 4), applied to the 3D
 
 
 def read_positions_csv(path: Path, n_frames: int) -> np.ndarray:
@@ -88,15 +87,16 @@ def run_one(video: Path, truth: dict, init: str, workdir: Path) -> tuple[dict, f
     return metrics, seconds
 
 
-def hidden_within(projected: np.ndarray, clean: np.ndarray, truth: dict,
-                  tolerance_px: float = HIDDEN_TOLERANCE_PX) -> tuple[int, int]:
+def hidden_within(projected: np.ndarray, clean: np.ndarray, truth: dict) -> tuple[int, int]:
     """Return how many occluded label-frames have their projected joint (F, 17, 2) within
-    ``tolerance_px`` of the true point ``clean`` (F, 17, 2), and how many are occluded."""
-    size = np.array([truth["camera"]["width"], truth["camera"]["height"]]) - 1
-    inside = ((clean >= 0) & (clean <= size)).all(axis=2)
-    hidden = (np.asarray(truth["label_visible_fraction"], dtype=float) < VISIBLE_FRACTION) & inside
-    error = np.linalg.norm(projected - clean, axis=2)
-    return int((np.nan_to_num(error[hidden], nan=np.inf) <= tolerance_px).sum()), int(hidden.sum())
+    the fill tolerance of the true point ``clean`` (F, 17, 2), and how many are occluded:
+    :func:`tracking.render_accuracy.track_accuracy`'s fill count, every joint reported."""
+    camera = truth["camera"]
+    accuracy = track_accuracy(projected, np.ones(projected.shape[:2]), clean,
+                              np.asarray(truth["label_visible_fraction"], dtype=float),
+                              camera["width"], camera["height"])
+    hidden = accuracy.occluded_label_frames
+    return (round(accuracy.filled_within_tol_share * hidden) if hidden else 0), hidden
 
 
 def print_table(rows: list[tuple[str, str, dict, float]]) -> None:
@@ -117,7 +117,7 @@ def print_table(rows: list[tuple[str, str, dict, float]]) -> None:
         total = sum(r[2]["hidden_frames"] for r in mine)
         if total:
             print(f"  {init}: occluded label-frames whose 3D joint projects within "
-                  f"{HIDDEN_TOLERANCE_PX:g} px, all videos: {good} of {total} "
+                  f"{FILL_TOLERANCE_PX:g} px, all videos: {good} of {total} "
                   f"({100 * good / total:.1f} %)")
 
 

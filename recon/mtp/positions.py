@@ -219,7 +219,7 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
     not numerically positive definite by LU.
     """
     lhs = csc_matrix(lhs)
-    lhs.sum_duplicates()                      # a no-op on the sums and products made here
+    lhs.sum_duplicates()   # scipy's sums are not marked canonical: sort, so that no entry repeats
     col = np.repeat(np.arange(lhs.shape[1]), np.diff(lhs.indptr))
     keep = lhs.indices >= col                 # the lower triangle, diagonal included
     col, offset, values = col[keep], lhs.indices[keep] - col[keep], lhs.data[keep]
@@ -229,8 +229,8 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
     band[offset, col] = values
     try:
         factor = (cholesky_banded(band, lower=True, overwrite_ab=True, check_finite=False), True)
-        x = cho_solve_banded(factor, rhs.astype(np.float32), check_finite=False).astype(float)
-        for _ in range(REFINE_ROUNDS):
+        x = np.zeros_like(rhs)
+        for _ in range(1 + REFINE_ROUNDS):     # the solve, then its refinements
             residual = rhs - lhs @ x
             if np.linalg.norm(residual) <= REFINED_RESIDUAL * scale:
                 return x
@@ -244,7 +244,7 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
     try:
         return solveh_banded(band, rhs, lower=True, overwrite_ab=True, check_finite=False)
     except LinAlgError:
-        return spsolve(lhs.tocsc(), rhs)
+        return spsolve(lhs, rhs)
 
 
 def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
