@@ -24,7 +24,7 @@ cost of the truth's states minus the chosen one's, split into joint-limit and
 smoothness terms: positive limits = the limit prior prefers the wrong branch,
 positive smoothness = the truth's path is rougher (its states noisier).
 
-    python benchmarks/flip_diagnosis.py [CLIP.bvh ...] [--cache DIR]
+    python benchmarks/flip_diagnosis.py [CLIP.bvh ...] [--cache DIR] [--noise-px 1] [--focal-error 0.2]
 
 What it found (December 2026, all 9 clips, seed 0):
 
@@ -268,9 +268,13 @@ def main() -> None:
     ap.add_argument("clips", nargs="*", type=Path)
     ap.add_argument("--cache", type=Path, default=None,
                     help="keep the per-frame solve of each clip here (rerun the later stages only)")
+    ap.add_argument("--noise-px", type=float, default=1.0, help="label noise, px (1)")
+    ap.add_argument("--focal-error", type=float, default=0.2,
+                    help="the reconstructor's focal is the true one times 1 + this (0.2)")
     args = ap.parse_args()
     clips = args.clips or sorted(MOCAP.rglob("*.bvh"))
-    conditions = EvalConditions(modes=("mtp+",), inits=("true",))
+    conditions = EvalConditions(modes=("mtp+",), inits=("true",), noise_px=args.noise_px,
+                                focal_error=args.focal_error)
     start, cpu = time.perf_counter(), time.process_time()
     table = {c.stem: diagnose(c, conditions, args.cache) for c in clips}
     print("\nmean over clips:")

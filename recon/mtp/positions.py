@@ -10,7 +10,13 @@ Jacobian, the sum of squares of
 * ``w_bone`` times the error of each bone length and of each distance that the
   rigid pelvis and chest keep (hips, waist; neck, shoulders), in px at the pelvis
   depth;
-* ``w_smooth`` times each joint's acceleration (second difference), px;
+* ``w_smooth`` times the acceleration (second difference) of each joint's position
+  divided by its frame's pelvis depth, in px, and :data:`DEPTH_ACCEL` times as much
+  that of the pelvis's log depth. Moving a stretch of frames along the camera's rays
+  leaves these unchanged; accelerations in metres would not: a body nearer the camera
+  moves fewer metres for the same labels, so they pull it nearer, its bones tilted in
+  depth to keep their projected lengths (jog in place: 0.960 of its true depth, 0.976
+  with these);
 * ``w_lean`` times the depth of the neck from the pelvis minus its median over the
   clip (from the starting positions), px: the labels hardly see the trunk lean
   towards or away from the camera, and a per-frame solve lets it wander far
@@ -44,6 +50,8 @@ N_J = len(JOINTS)
 PULL = 0.02
 NECK = JOINT_INDEX["neck"]
 BELOW_TOLERANCE_M = 0.03
+DEPTH_ACCEL = 12.0      # weight of the pelvis log depth's acceleration, relative to a joint's
+                        # (4: jitter 4.58 against 4.08 m/s2, truth 4.89; MPJPE alike)
 TWIST_ARM_M = 0.2       # the twist residual is a depth at this distance from the spine
 REFINE_ROUNDS = 4       # refinements of a single-precision banded solve ...
 REFINED_RESIDUAL = 1e-12  # ... until its residual, relative to the right-hand side, is this
@@ -75,8 +83,9 @@ class _System:
         self.pairs, self.lengths = rigid_pairs(skeleton)
         self.start = start
         self.scale = self.f / max(float(np.median(start[:, 0, 2])), 0.1)
-        self.w_smooth, self.w_bone = w_smooth * self.scale, w_bone * self.scale
+        self.w_bone = w_bone * self.scale
         self.pull = PULL * self.scale
+        self.w_accel = w_smooth * self.f          # px per unit of position / pelvis depth
         self.w_lean = w_lean * self.scale
         self.lean = float(np.median(start[:, NECK, 2] - start[:, 0, 2]))
         self.floor, self.still = floor, still
@@ -123,17 +132,7 @@ class _System:
         offset += self.n * npairs
         # accelerations
         if self.n >= 3:
-            acc = (x[2:] - 2 * x[1:-1] + x[:-2]) * self.w_smooth
-            res.append(acc.ravel())
-            k = np.arange(self.n - 2)
-            kk, jj, ax = np.meshgrid(k, np.arange(N_J), np.arange(3), indexing="ij")
-            rr = offset + np.arange(acc.size)
-            kk, jj, ax = kk.ravel(), jj.ravel(), ax.ravel()
-            for shift, coef in ((0, 1.0), (1, -2.0), (2, 1.0)):
-                rows.append(rr)
-                cols.append(self.var(kk + shift, jj, ax))
-                vals.append(np.full(rr.size, coef * self.w_smooth))
-            offset += acc.size
+            offset = self._accel_terms(x, rows, cols, vals, res, offset)
         # trunk lean in depth
         if self.w_lean > 0:
             res.append(self.w_lean * (x[:, NECK, 2] - x[:, 0, 2] - self.lean))
@@ -158,6 +157,33 @@ class _System:
                          shape=(offset, x.size)).tocsr()
         return np.concatenate(res), jac
 
+
+    def _accel_terms(self, x, rows, cols, vals, res, offset):
+        z0 = x[:, 0, 2]
+        w = self.w_accel
+        y = x / z0[:, None, None]
+        acc = (y[2:] - 2 * y[1:-1] + y[:-2]) * w
+        res.append(acc.ravel())
+        k = np.arange(self.n - 2)
+        kk, jj, ax = np.meshgrid(k, np.arange(N_J), np.arange(3), indexing="ij")
+        rr = offset + np.arange(acc.size)
+        kk, jj, ax = kk.ravel(), jj.ravel(), ax.ravel()
+        for shift, coef in ((0, 1.0), (1, -2.0), (2, 1.0)):
+            f = kk + shift
+            rows += [rr, rr]
+            cols += [self.var(f, jj, ax), self.var(f, 0, 2)]
+            vals += [coef * w / z0[f], -coef * w * x[f, jj, ax] / z0[f] ** 2]
+        offset += acc.size
+        # the pelvis's own depth (y keeps its z at 1)
+        w = w * DEPTH_ACCEL
+        logz = np.log(z0)
+        res.append((logz[2:] - 2 * logz[1:-1] + logz[:-2]) * w)
+        rr = offset + k
+        for shift, coef in ((0, 1.0), (1, -2.0), (2, 1.0)):
+            rows.append(rr)
+            cols.append(self.var(k + shift, 0, 2))
+            vals.append(coef * w / z0[k + shift])
+        return offset + len(k)
 
     def _twist_terms(self, x, rows, cols, vals, res, offset):
         k = np.arange(self.n)

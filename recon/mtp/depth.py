@@ -1,0 +1,133 @@
+"""The pelvis depth of every frame from the image lengths of the long rigid distances ("mtp+").
+
+The per-frame solve loses depth towards the camera. A body placed too near fits its
+labels by tilting its bones in depth; one placed too far cannot reach them, and
+Eqs. 8-9 bring it nearer. So errors that bring it nearer stay and the others do not:
+the clips of ``../shared/mocap`` come out of the solve at a median 0.96-0.98 of their
+depth, and the whole-clip refinement, started there, keeps the bones tilted.
+
+Here each rigid distance of :data:`MIN_LENGTH_M` or more (the bones, the pelvis and
+chest's rigid pairs) votes for the frame's depth. Its image length is its length at
+that depth times the cosine of its tilt out of the image plane, plus the label noise.
+The tilt's prior is that of a direction uniform over the sphere, which puts much of
+its weight near the image plane (a fifth of directions are within 11 degrees of it).
+The log likelihoods of a grid of depth scales, summed over the distances, give each
+frame's evidence, and a Viterbi path over the frames keeps the scale smooth. The scales
+only move the body farther: the solve's error is the other way, and the likelihood's own
+is nearer (the noise over a bone's length).
+
+Measured (``monocap eval --all-shared --seeds 3``, mtp+ with the true first frame):
+MPJPE 64.4 to 54.5 mm, flips 43.4 to 39.7 %, root 191 to 151 mm; auto-init 109.6 to 106.8 mm.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy.stats import norm
+
+from ..camera import Camera
+from ..skeleton import Skeleton
+from .branches import seen_labels, smoothed_labels
+from .positions import rigid_pairs
+
+MIN_LENGTH_M = 0.15
+LABEL_SMOOTHING = 1.5   # std (frames) of the Gaussian over frames applied to the labels
+NOISE_PX = 2.5          # the std of a label (px, each axis) as assumed: above the 1 px of the
+                        # eval, which the likelihood takes too literally (1.0, 1.5, 2.5 measured)
+SCALES = np.exp(np.arange(np.log(0.75), np.log(1.34), 0.0075))
+SCALE_STEP = 1000.0     # Viterbi cost of a change of log scale between frames, squared
+_TABLE_STEP = 0.25      # grid of the likelihood table, in noise stds
+_TABLE_MAX = 160.0
+_TILTS = 64
+
+
+@lru_cache(maxsize=1)
+def _table() -> np.ndarray:
+    """Return log p(l | u) on a grid (n, n): an image length l given the frontal length u.
+
+    Both in units of the noise std; the tilt integrated out under the uniform prior.
+    """
+    grid = np.arange(0.0, _TABLE_MAX + _TABLE_STEP, _TABLE_STEP)
+    theta = (np.arange(_TILTS) + 0.5) * (np.pi / 2) / _TILTS
+    weight = np.cos(theta) / np.cos(theta).sum()     # uniform over the sphere
+    cosine = np.cos(theta)
+    out = np.empty((grid.size, grid.size))
+    for i, u in enumerate(grid):
+        out[:, i] = np.log((norm.pdf(grid[:, None] - u * cosine[None]) * weight).sum(1) + 1e-300)
+    return out
+
+
+def _lookup(table: np.ndarray, l: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Return the table's value at (l, u) (noise stds), bilinear; clipped to the grid."""
+    top = table.shape[0] - 1.001
+    a = np.clip(l / _TABLE_STEP, 0.0, top)
+    b = np.clip(u / _TABLE_STEP, 0.0, top)
+    i, j = a.astype(int), b.astype(int)
+    fa, fb = a - i, b - j
+    return ((1 - fa) * (1 - fb) * table[i, j] + fa * (1 - fb) * table[i + 1, j]
+            + (1 - fa) * fb * table[i, j + 1] + fa * fb * table[i + 1, j + 1])
+
+
+def _viterbi(evidence: np.ndarray) -> np.ndarray:
+    """Return the scale index per frame (F,) maximising evidence (F, S) minus the steps' cost."""
+    log_s = np.log(SCALES)
+    step = SCALE_STEP * (log_s[:, None] - log_s[None, :]) ** 2
+    cost = -evidence[0]
+    back = np.empty(evidence.shape, dtype=np.int64)
+    for k in range(1, len(evidence)):
+        total = cost[:, None] + step
+        back[k] = np.argmin(total, axis=0)
+        cost = total[back[k], np.arange(len(SCALES))] - evidence[k]
+    path = np.empty(len(evidence), dtype=np.int64)
+    path[-1] = int(np.argmin(cost))
+    for k in range(len(evidence) - 1, 0, -1):
+        path[k - 1] = back[k, path[k]]
+    return path
+
+
+def depth_scales(positions: np.ndarray, points: np.ndarray, confidence: np.ndarray,
+                 camera: Camera, skeleton: Skeleton) -> np.ndarray:
+    """Return per frame (F,) the factor by which the labels put the body farther than ``positions``.
+
+    Parameters
+    ----------
+    positions : ndarray (F, 17, 3), camera coordinates, metres (the per-frame solve's)
+    points : ndarray (F, 17, 2), labels, px; NaN where missing
+    confidence : ndarray (F, 17), 0 where missing
+    camera : Camera, the reconstructor's
+    skeleton : Skeleton, its bone lengths and rigid pelvis and chest
+
+    Returns
+    -------
+    ndarray (F,): 1 where no rigid distance is seen in any frame. Multiplying a frame's
+    positions by it (about the camera centre) keeps their projections.
+    """
+    x = np.asarray(positions, float)
+    pairs, lengths = rigid_pairs(skeleton)
+    keep = lengths >= MIN_LENGTH_M
+    pairs, lengths = pairs[keep], lengths[keep]
+    seen = seen_labels(points, confidence)
+    smooth = smoothed_labels(points, seen, LABEL_SMOOTHING)
+    a, b = pairs[:, 0], pairs[:, 1]
+    image = np.linalg.norm(smooth[:, b] - smooth[:, a], axis=-1)             # (F, P) px
+    both = seen[:, a] & seen[:, b] & np.isfinite(image)
+    if not both.any():
+        return np.ones(len(x))
+    mid = 0.5 * (x[:, a, 2] + x[:, b, 2])
+    frontal = camera.focal_px * lengths[None] / np.maximum(mid, 1e-3)        # (F, P) px
+    f, p = np.nonzero(both)
+    image, frontal = image[f, p], frontal[f, p]
+    # a length's noise: two labels along its axis; wider for lengths past the table
+    sigma = np.maximum(np.sqrt(2.0) * NOISE_PX,
+                       np.maximum(image, frontal / SCALES[0]) / (_TABLE_MAX - 1.0))
+    # a farther body (scale s) has its frontal lengths divided by s
+    votes = _lookup(_table(), (image / sigma)[:, None],
+                    (frontal / sigma)[:, None] / SCALES[None])               # (n, S)
+    evidence = np.zeros((len(x), len(SCALES)))
+    np.add.at(evidence, f, votes)
+    # Only ever farther: a body placed too far cannot fit its labels, so the solve does not
+    # leave it there, and the likelihood's own bias is nearer (about the noise over a
+    # bone's length: 3.5 % on a clean 6-frame walk at 4.5 m).
+    return np.maximum(SCALES[_viterbi(evidence)], 1.0)
