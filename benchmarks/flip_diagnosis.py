@@ -4,7 +4,8 @@ For each clip (issue 3's conditions: 20 fps, camera unseen, focal 20 % off, 1 px
 noise, true first frame) the mtp+ pipeline is run one stage at a time:
 
 * ``solve``: the per-frame MTP solve plus the filter passes;
-* ``branches``: after the whole-clip branch choice (:mod:`recon.mtp.branches`);
+* ``branches``: after the depth scales (:mod:`recon.mtp.depth`) and the whole-clip branch
+  choice (:mod:`recon.mtp.branches`);
 * ``refine``: after the whole-clip position refinement (:mod:`recon.mtp.positions`);
 * ``final``: the skeleton fitted to those positions and re-solved (the output);
 * ``oracle``: the refinement started from the truth's branches instead (a bound:
@@ -62,6 +63,7 @@ sys.path.insert(0, str(ROOT))
 from recon import metrics  # noqa: E402
 from recon.evaluate import EvalConditions, first_frame_for, recon_camera, scene_from_bvh  # noqa: E402
 from recon.fit import motion_from_positions  # noqa: E402
+from recon.mtp.depth import depth_scales  # noqa: E402
 from recon.mtp.branches import (LABEL_SMOOTHING, LIMBS, limb_problem, limb_rays,  # noqa: E402
                                  seen_labels, smoothed_labels, viterbi2)
 from recon.mtp.filter import default_cutoff  # noqa: E402
@@ -128,14 +130,16 @@ def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
     """
     t, w = scene.tracks, DEFAULT_WEIGHTS
     out = {"solve": np.array([f.positions for f in fits])}
-    out["branches"] = rc.choose_branches(out["solve"], t.points, t.confidence, camera,
-                                         first.skeleton)
+    # as mtp+ does: every frame moved out along its rays by its depth scale first
+    scaled = out["solve"] * depth_scales(out["solve"], t.points, t.confidence, camera,
+                                         first.skeleton)[:, None, None]
+    out["branches"] = rc.choose_branches(scaled, t.points, t.confidence, camera, first.skeleton)
 
     def refine(x):
         return rc.refine_clip_positions(x, t, camera, first.skeleton, w)
 
     out["refine"] = refine(out["branches"])
-    oracle = refine(oracle_branches(out["solve"], scene.positions_truth, scene, camera,
+    oracle = refine(oracle_branches(scaled, scene.positions_truth, scene, camera,
                                     first.skeleton))
     motion = motion_from_positions(out["refine"], t.fps, first.skeleton)
     final = [refine_frame(camera, first.skeleton, w, motion.root_positions[k],
