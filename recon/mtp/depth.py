@@ -29,7 +29,7 @@ from scipy.stats import norm
 
 from ..camera import Camera
 from ..skeleton import Skeleton
-from .branches import seen_labels, smoothed_labels
+from .branches import seen_labels, smoothed_labels, viterbi
 from .positions import rigid_pairs
 
 MIN_LENGTH_M = 0.15
@@ -68,23 +68,6 @@ def _lookup(table: np.ndarray, l: np.ndarray, u: np.ndarray) -> np.ndarray:
     fa, fb = a - i, b - j
     return ((1 - fa) * (1 - fb) * table[i, j] + fa * (1 - fb) * table[i + 1, j]
             + (1 - fa) * fb * table[i, j + 1] + fa * fb * table[i + 1, j + 1])
-
-
-def _viterbi(evidence: np.ndarray) -> np.ndarray:
-    """Return the scale index per frame (F,) maximising evidence (F, S) minus the steps' cost."""
-    log_s = np.log(SCALES)
-    step = SCALE_STEP * (log_s[:, None] - log_s[None, :]) ** 2
-    cost = -evidence[0]
-    back = np.empty(evidence.shape, dtype=np.int64)
-    for k in range(1, len(evidence)):
-        total = cost[:, None] + step
-        back[k] = np.argmin(total, axis=0)
-        cost = total[back[k], np.arange(len(SCALES))] - evidence[k]
-    path = np.empty(len(evidence), dtype=np.int64)
-    path[-1] = int(np.argmin(cost))
-    for k in range(len(evidence) - 1, 0, -1):
-        path[k - 1] = back[k, path[k]]
-    return path
 
 
 def depth_scales(positions: np.ndarray, points: np.ndarray, confidence: np.ndarray,
@@ -130,4 +113,7 @@ def depth_scales(positions: np.ndarray, points: np.ndarray, confidence: np.ndarr
     # Only ever farther: a body placed too far cannot fit its labels, so the solve does not
     # leave it there, and the likelihood's own bias is nearer (about the noise over a
     # bone's length: 3.5 % on a clean 6-frame walk at 4.5 m).
-    return np.maximum(SCALES[_viterbi(evidence)], 1.0)
+    log_s = np.log(SCALES)
+    step = SCALE_STEP * (log_s[:, None] - log_s[None, :]) ** 2
+    path = viterbi(-evidence, np.broadcast_to(step, (max(len(x) - 1, 0),) + step.shape))
+    return np.maximum(SCALES[path], 1.0)
