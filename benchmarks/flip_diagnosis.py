@@ -9,7 +9,12 @@ noise, true first frame) the mtp+ pipeline is run one stage at a time:
 * ``refine``: after the whole-clip position refinement (:mod:`recon.mtp.positions`);
 * ``final``: the skeleton fitted to those positions and re-solved (the output);
 * ``oracle``: the refinement started from the truth's branches instead (a bound:
-  what a perfect branch choice would give).
+  what a perfect branch choice would give);
+* ``oracle_depth``: the depth scales replaced by the truth's depth, branches chosen and
+  refined as mtp+ does (what a perfect depth start would give).
+
+Each stage's ``depth`` is the median over frames of the pelvis depth over the truth's (as
+the reconstructor's camera, whose focal is off, sees it: 1 is right, below 1 too near).
 
 It prints, per stage, MPJPE and the flip rate, and, per flipped limb of the final
 stage, the share of frames and the runs (first frame + length). Each flipped
@@ -63,7 +68,7 @@ sys.path.insert(0, str(ROOT))
 from recon import metrics  # noqa: E402
 from recon.evaluate import EvalConditions, first_frame_for, recon_camera, scene_from_bvh  # noqa: E402
 from recon.fit import motion_from_positions  # noqa: E402
-from recon.mtp.depth import depth_scales  # noqa: E402
+from recon.mtp.depth import moved_in_depth  # noqa: E402
 from recon.mtp.branches import (LABEL_SMOOTHING, LIMBS, limb_problem, limb_rays,  # noqa: E402
                                  seen_labels, smoothed_labels, viterbi2)
 from recon.mtp.filter import default_cutoff  # noqa: E402
@@ -131,8 +136,7 @@ def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
     t, w = scene.tracks, DEFAULT_WEIGHTS
     out = {"solve": np.array([f.positions for f in fits])}
     # as mtp+ does: every frame moved out along its rays by its depth scale first
-    scaled = out["solve"] * depth_scales(out["solve"], t.points, t.confidence, camera,
-                                         first.skeleton)[:, None, None]
+    scaled = moved_in_depth(out["solve"], t.points, t.confidence, camera, first.skeleton)
     out["branches"] = rc.choose_branches(scaled, t.points, t.confidence, camera, first.skeleton)
 
     def refine(x):
@@ -141,13 +145,26 @@ def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
     out["refine"] = refine(out["branches"])
     oracle = refine(oracle_branches(scaled, scene.positions_truth, scene, camera,
                                     first.skeleton))
+    # the depth scales replaced by the truth's depth (seen through the assumed focal)
+    true_depth = out["solve"] * (truth_depth(scene, camera) / out["solve"][:, 0, 2])[:, None, None]
+    oracle_depth = refine(rc.choose_branches(true_depth, t.points, t.confidence, camera,
+                                             first.skeleton))
     motion = motion_from_positions(out["refine"], t.fps, first.skeleton)
     final = [refine_frame(camera, first.skeleton, w, motion.root_positions[k],
                           motion.local_rotations[k], t.points[k], t.confidence[k], steps=())
              for k in range(t.n_frames)]
     out["final"] = np.array([f.positions for f in final])
     out["oracle"] = oracle
+    out["oracle_depth"] = oracle_depth
     return out
+
+
+def truth_depth(scene, camera) -> np.ndarray:
+    """Return the truth's pelvis depth per frame (F,) as the reconstructor's camera sees it.
+
+    A focal length ``1 + e`` times the true one puts the same image ``1 + e`` times farther.
+    """
+    return scene.positions_truth[:, 0, 2] * camera.focal_px / scene.camera.focal_px
 
 
 def runs(flags: np.ndarray) -> list[tuple[int, int]]:
@@ -244,12 +261,14 @@ def diagnose(clip: Path, conditions: EvalConditions, cache: Path | None) -> dict
     summary = {}
     for name, x in pos.items():
         flips = metrics.limb_depth_flips(x, truth)
-        summary[name] = (metrics.mpjpe(x, truth), flips.any(axis=1).mean())
+        depth = float(np.median(x[:, 0, 2] / truth_depth(scene, camera)))
+        summary[name] = (metrics.mpjpe(x, truth), flips.any(axis=1).mean(), depth)
         cls = classify(x, truth, flips, rays)
         per = ", ".join(f"{BONE_NAMES[b]} {flips[:, b].mean():.0%}"
                         for b in range(len(BONES)) if flips[:, b].any())
-        print(f"  {name:>8}: MPJPE {summary[name][0]:6.1f} mm, flips "
-              f"{summary[name][1]:6.1%}  own {cls['own']:4d} carried {cls['carried']:4d}  [{per}]")
+        print(f"  {name:>12}: MPJPE {summary[name][0]:6.1f} mm, flips "
+              f"{summary[name][1]:6.1%}, depth {depth:.3f}  own {cls['own']:4d} "
+              f"carried {cls['carried']:4d}  [{per}]")
     flips = metrics.limb_depth_flips(pos["final"], truth)
     for b in range(len(BONES)):
         if flips[:, b].any():
@@ -282,10 +301,12 @@ def main() -> None:
     start, cpu = time.perf_counter(), time.process_time()
     table = {c.stem: diagnose(c, conditions, args.cache) for c in clips}
     print("\nmean over clips:")
-    for stage in ("solve", "branches", "refine", "final", "oracle"):
+    for stage in ("solve", "branches", "refine", "final", "oracle", "oracle_depth"):
         mp = np.mean([t[stage][0] for t in table.values()])
         fr = np.mean([t[stage][1] for t in table.values()])
-        print(f"  {stage:>8}: MPJPE {mp:6.1f} mm, flips {fr:6.1%}")
+        dp = np.median([t[stage][2] for t in table.values()])
+        print(f"  {stage:>12}: MPJPE {mp:6.1f} mm, flips {fr:6.1%}, depth {dp:.3f} (median "
+              "over clips of each clip's median against the truth's)")
     print(f"{time.perf_counter() - start:.0f} s wall, {time.process_time() - cpu:.0f} s CPU")
 
 

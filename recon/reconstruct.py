@@ -23,7 +23,7 @@ from .kinematics import matrices_from_rotvecs, rotvecs_from_matrices
 from .motion import Motion
 from .fit import motion_from_positions
 from .mtp.branches import LABEL_SMOOTHING, choose_branches, seen_labels, smoothed_labels
-from .mtp.depth import depth_scales
+from .mtp.depth import moved_in_depth
 from .mtp.floor import floor_plane, standing
 from .mtp.filter import default_cutoff, filter_motion
 from .mtp.positions import refine_positions
@@ -196,8 +196,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
 
     start = np.array([f.positions for f in fits])
     # The per-frame solve loses depth towards the camera (recon.mtp.depth).
-    start = start * depth_scales(start, tracks.points, tracks.confidence, camera,
-                                 first_frame.skeleton)[:, None, None]
+    start = moved_in_depth(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)

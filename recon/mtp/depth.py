@@ -3,8 +3,10 @@
 The per-frame solve loses depth towards the camera. A body placed too near fits its
 labels by tilting its bones in depth; one placed too far cannot reach them, and
 Eqs. 8-9 bring it nearer. So errors that bring it nearer stay and the others do not:
-the clips of ``../shared/mocap`` come out of the solve at a median 0.96-0.98 of their
-depth, and the whole-clip refinement, started there, keeps the bones tilted.
+under issue 3's conditions the clips of ``../shared/mocap`` come out of the solve at
+0.94-1.01 of their depth, 0.972 the median over clips (``benchmarks/flip_diagnosis.py``,
+the ``solve`` row's depth), and the whole-clip refinement, started there, keeps the bones
+tilted.
 
 Here each rigid distance of :data:`MIN_LENGTH_M` or more (the bones, the pelvis and
 chest's rigid pairs) votes for the frame's depth. Its image length is its length at
@@ -25,8 +27,6 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.stats import norm
-
 from ..camera import Camera
 from ..skeleton import Skeleton
 from .branches import seen_labels, smoothed_labels, viterbi
@@ -39,7 +39,7 @@ NOISE_PX = 2.5          # the std of a label (px, each axis) as assumed: above t
 SCALES = np.exp(np.arange(np.log(0.75), np.log(1.34), 0.0075))
 SCALE_STEP = 1000.0     # Viterbi cost of a change of log scale between frames, squared
 _TABLE_STEP = 0.25      # grid of the likelihood table, in noise stds
-_TABLE_MAX = 160.0
+_TABLE_MAX = 80.0       # 280 px at the assumed noise: a 0.45 m bone 1.1 m from a 640 px camera
 _TILTS = 64
 
 
@@ -51,11 +51,12 @@ def _table() -> np.ndarray:
     """
     grid = np.arange(0.0, _TABLE_MAX + _TABLE_STEP, _TABLE_STEP)
     theta = (np.arange(_TILTS) + 0.5) * (np.pi / 2) / _TILTS
-    weight = np.cos(theta) / np.cos(theta).sum()     # uniform over the sphere
     cosine = np.cos(theta)
+    weight = cosine / cosine.sum() / np.sqrt(2.0 * np.pi)   # uniform over the sphere; N(0, 1)
     out = np.empty((grid.size, grid.size))
     for i, u in enumerate(grid):
-        out[:, i] = np.log((norm.pdf(grid[:, None] - u * cosine[None]) * weight).sum(1) + 1e-300)
+        d = grid[:, None] - u * cosine[None]
+        out[:, i] = np.log(np.exp(-0.5 * d * d) @ weight + 1e-300)
     return out
 
 
@@ -68,6 +69,13 @@ def _lookup(table: np.ndarray, l: np.ndarray, u: np.ndarray) -> np.ndarray:
     fa, fb = a - i, b - j
     return ((1 - fa) * (1 - fb) * table[i, j] + fa * (1 - fb) * table[i + 1, j]
             + (1 - fa) * fb * table[i, j + 1] + fa * fb * table[i + 1, j + 1])
+
+
+def moved_in_depth(positions: np.ndarray, points: np.ndarray, confidence: np.ndarray,
+                   camera: Camera, skeleton: Skeleton) -> np.ndarray:
+    """Return ``positions`` (F, 17, 3) moved along the camera's rays by :func:`depth_scales`."""
+    x = np.asarray(positions, float)
+    return x * depth_scales(x, points, confidence, camera, skeleton)[:, None, None]
 
 
 def depth_scales(positions: np.ndarray, points: np.ndarray, confidence: np.ndarray,

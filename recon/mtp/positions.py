@@ -15,8 +15,7 @@ Jacobian, the sum of squares of
   that of the pelvis's log depth. Moving a stretch of frames along the camera's rays
   leaves these unchanged; accelerations in metres would not: a body nearer the camera
   moves fewer metres for the same labels, so they pull it nearer, its bones tilted in
-  depth to keep their projected lengths (jog in place: 0.960 of its true depth, 0.976
-  with these);
+  depth to keep their projected lengths;
 * ``w_lean`` times the depth of the neck from the pelvis minus its median over the
   clip (from the starting positions), px: the labels hardly see the trunk lean
   towards or away from the camera, and a per-frame solve lets it wander far
@@ -51,7 +50,8 @@ PULL = 0.02
 NECK = JOINT_INDEX["neck"]
 BELOW_TOLERANCE_M = 0.03
 DEPTH_ACCEL = 12.0      # weight of the pelvis log depth's acceleration, relative to a joint's
-                        # (4: jitter 4.58 against 4.08 m/s2, truth 4.89; MPJPE alike)
+                        # (before the depth scales, 4 gave jitter 4.58 against 4.08 m/s2,
+                        # truth 4.89, and the same MPJPE)
 TWIST_ARM_M = 0.2       # the twist residual is a depth at this distance from the spine
 REFINE_ROUNDS = 4       # refinements of a single-precision banded solve ...
 REFINED_RESIDUAL = 1e-12  # ... until its residual, relative to the right-hand side, is this
