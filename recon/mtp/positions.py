@@ -38,11 +38,12 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded, solveh_banded
-from scipy.sparse import coo_matrix, csc_matrix, identity
+from scipy.sparse import coo_matrix, csc_matrix, csr_matrix, diags, issparse
 from scipy.sparse.linalg import spsolve
 
 from ..camera import Camera
 from ..skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, rest_positions
+from . import compiled_normal as cn
 from .floor import ANKLES
 
 N_J = len(JOINTS)
@@ -57,6 +58,20 @@ REFINE_ROUNDS = 4       # refinements of a single-precision banded solve ...
 REFINED_RESIDUAL = 1e-12  # ... until its residual, relative to the right-hand side, is this
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
+
+
+def column_order() -> np.ndarray:
+    """Return the column (51,) of coordinate ``3 joint + axis`` within its frame's block.
+
+    Every acceleration of a frame touches its pelvis depth, and a frame's coordinates
+    couple with those of the frames two before and after: the pelvis depth in the middle
+    of the block makes the normal matrix's half-bandwidth 2 x 51 + 25 = 127, against
+    150 with it third.
+    """
+    local = np.arange(3 * N_J)
+    middle = 3 * N_J // 2
+    local[[2, middle]] = local[[middle, 2]]
+    return local
 
 
 def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
@@ -91,6 +106,7 @@ class _System:
         self.floor, self.still = floor, still
         self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
         self.w_twist = w_twist * self.scale * TWIST_ARM_M
+        self._compiled_setup()
 
     def var(self, frame, joint, axis):
         return (frame * N_J + joint) * 3 + axis
@@ -233,6 +249,116 @@ class _System:
         return offset
 
 
+    def _compiled_setup(self) -> None:
+        """Arrange the problem's constants for :func:`compiled_normal.evaluate`."""
+        self.local = column_order()
+        self.seen = np.argwhere(self.visible).astype(np.int64)
+        self.twist_joints = np.array(TWIST_LINES, np.int64).ravel()
+        self.on_floor = self.floor is not None and self.w_floor > 0
+        up, level = self.floor if self.on_floor else (np.zeros(3), 0.0)
+        self.up = np.asarray(up, float)
+        self.weights = np.array([self.f, self.c[0], self.c[1], self.w_bone, self.w_accel,
+                                 DEPTH_ACCEL, self.w_lean, self.lean, self.w_floor,
+                                 self.w_still, self.w_twist, self.pull, level])
+        self.terms = np.array([self.w_lean > 0, self.w_twist > 0, self.on_floor], np.int64)
+        self.still_rows = np.zeros((0, 2), np.int64)
+        if self.on_floor and self.w_still > 0:
+            fr, side = np.nonzero(self.still[1:] & self.still[:-1])
+            self.still_rows = np.stack([fr, np.array(ANKLES)[side]], 1).astype(np.int64)
+
+    def _floor_rows(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the (frame, ankle) (Q, 2) held to the floor at x, and their heights' targets."""
+        if not self.on_floor:
+            return np.zeros((0, 2), np.int64), np.zeros(0)
+        ankles = np.array(ANKLES)
+        height = x[:, ankles] @ self.up - self.weights[cn.W_LEVEL]
+        fr, side = np.nonzero(self.still | (height < -BELOW_TOLERANCE_M))
+        target = np.where(self.still[fr, side], 0.0, -BELOW_TOLERANCE_M)
+        return np.stack([fr, ankles[side]], 1).astype(np.int64), target
+
+    def evaluate(self, x: np.ndarray, jacobian: bool = True):
+        """Return residuals (R,) at x (F, 17, 3) and, if ``jacobian``, the Jacobian's rows.
+
+        The same residuals as :meth:`build` (in another order) by a compiled kernel; the
+        Jacobian is ``(indptr (R + 1,), cols, vals)``, its columns in the frame blocks of
+        :func:`column_order`.
+        """
+        floor_rows, floor_target = self._floor_rows(x)
+        n, accel = self.n, max(self.n - 2, 0)
+        lean, twist = self.terms[0] * n, self.terms[1] * n
+        rows = (2 * len(self.seen) + n * len(self.pairs) + 52 * accel + lean + twist
+                + len(floor_rows) + 3 * len(self.still_rows) + x.size)
+        nnz = (4 * len(self.seen) + 6 * n * len(self.pairs) + 309 * accel + 2 * lean
+               + 12 * twist + 3 * len(floor_rows) + 6 * len(self.still_rows) + x.size)
+        r = np.empty(rows)
+        indptr = np.empty(rows + 1, np.int64)
+        cols = np.empty(nnz if jacobian else 0, np.int64)
+        vals = np.empty(nnz if jacobian else 0)
+        cn.evaluate(x, self.start, self.points, self.seen, self.pairs, self.lengths,
+                    self.twist_joints, NECK, floor_rows, floor_target, self.still_rows,
+                    self.up, self.weights, self.terms, self.local, r, indptr, cols, vals,
+                    jacobian)
+        return (r, (indptr, cols, vals)) if jacobian else r
+
+
+class _DampedNormal:
+    """The damped normal matrix ``J^T J + diag(shift)`` of Jacobian rows, for
+    :func:`solve_banded_spd`; ``J^T J`` is never formed as a sparse matrix.
+
+    jacobian : (indptr (R + 1,), cols, vals) rows of J (R, V)
+    """
+
+    def __init__(self, jacobian, n_vars: int):
+        self.jacobian, self.n_vars = jacobian, n_vars
+        self.k = int(cn.half_bandwidth(*jacobian[:2]))
+        self._band32 = np.zeros((n_vars, self.k + 1), np.float32)
+        self.diagonal = np.zeros(n_vars)
+        cn.normal_band(*jacobian, self._band32, self.diagonal)
+        self.shift = np.zeros(n_vars)
+
+    def band(self, dtype) -> np.ndarray:
+        """Return the lower band (k + 1, V) of the damped matrix, Fortran-ordered."""
+        if dtype == np.float32:
+            band = self._band32.copy()
+        else:
+            band = np.zeros((self.n_vars, self.k + 1), dtype)
+            cn.normal_band(*self.jacobian, band, np.zeros(self.n_vars))
+        band[:, 0] = self.diagonal + self.shift
+        return band.T
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        return cn.normal_times(*self.jacobian, self.shift, v, np.empty_like(v))
+
+    def sparse(self):
+        indptr, cols, vals = self.jacobian
+        jac = csr_matrix((vals, cols, indptr), shape=(len(indptr) - 1, self.n_vars))
+        return (jac.T @ jac + diags(self.shift)).tocsc()
+
+
+class _SparseLhs:
+    """A sparse symmetric matrix in the interface of :class:`_DampedNormal`."""
+
+    def __init__(self, lhs):
+        self.lhs = csc_matrix(lhs)
+        # scipy's sums are not marked canonical: sort, so that no entry repeats
+        self.lhs.sum_duplicates()
+        col = np.repeat(np.arange(self.lhs.shape[1]), np.diff(self.lhs.indptr))
+        keep = self.lhs.indices >= col                 # the lower triangle, diagonal included
+        self.col, self.offset = col[keep], self.lhs.indices[keep] - col[keep]
+        self.values = self.lhs.data[keep]
+
+    def band(self, dtype) -> np.ndarray:
+        band = np.zeros((int(self.offset.max(initial=0)) + 1, self.lhs.shape[0]), dtype)
+        band[self.offset, self.col] = self.values
+        return band
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        return self.lhs @ v
+
+    def sparse(self):
+        return self.lhs
+
+
 def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
     """Return the solution of the sparse symmetric positive definite system ``lhs x = rhs``.
 
@@ -243,34 +369,29 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
     double precision until its residual is at double's rounding (:data:`REFINED_RESIDUAL`,
     relative); a system where that fails is solved in double precision, and one that is
     not numerically positive definite by LU.
+
+    ``lhs`` is a scipy sparse matrix or a :class:`_DampedNormal`.
     """
-    lhs = csc_matrix(lhs)
-    lhs.sum_duplicates()   # scipy's sums are not marked canonical: sort, so that no entry repeats
-    col = np.repeat(np.arange(lhs.shape[1]), np.diff(lhs.indptr))
-    keep = lhs.indices >= col                 # the lower triangle, diagonal included
-    col, offset, values = col[keep], lhs.indices[keep] - col[keep], lhs.data[keep]
-    shape = (int(offset.max(initial=0)) + 1, lhs.shape[0])
+    lhs = _SparseLhs(lhs) if issparse(lhs) else lhs
     scale = max(float(np.linalg.norm(rhs)), 1e-300)
-    band = np.zeros(shape, np.float32)
-    band[offset, col] = values
     try:
+        band = lhs.band(np.float32)
         factor = (cholesky_banded(band, lower=True, overwrite_ab=True, check_finite=False), True)
         x = np.zeros_like(rhs)
         for _ in range(1 + REFINE_ROUNDS):     # the solve, then its refinements
-            residual = rhs - lhs @ x
+            residual = rhs - lhs.matvec(x)
             if np.linalg.norm(residual) <= REFINED_RESIDUAL * scale:
                 return x
             x += cho_solve_banded(factor, residual.astype(np.float32), check_finite=False)
-        if np.linalg.norm(rhs - lhs @ x) <= REFINED_RESIDUAL * scale:
+        if np.linalg.norm(rhs - lhs.matvec(x)) <= REFINED_RESIDUAL * scale:
             return x
     except LinAlgError:
         pass
-    band = np.zeros(shape)
-    band[offset, col] = values
     try:
-        return solveh_banded(band, rhs, lower=True, overwrite_ab=True, check_finite=False)
+        return solveh_banded(lhs.band(np.float64), rhs, lower=True, overwrite_ab=True,
+                             check_finite=False)
     except LinAlgError:
-        return spsolve(lhs, rhs)
+        return spsolve(lhs.sparse(), rhs)
 
 
 def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
@@ -308,22 +429,22 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      w_twist)
     x = start.copy()
     damping = 1e-4
-    r, jac = system.build(x)
-    cost = float(r @ r)
+    local = system.local
+    cost, normal = float(np.sum(system.evaluate(x, jacobian=False) ** 2)), None
     for it in range(iterations):
-        normal = (jac.T @ jac).tocsc()
-        grad = jac.T @ r
-        diag = normal.diagonal()
+        if normal is None:             # x moved: the Jacobian, only at accepted points
+            r, jac = system.evaluate(x)
+            normal = _DampedNormal(jac, x.size)
+            grad = cn.transpose_times(*jac, r, np.empty(x.size))
         for _attempt in range(4):
             # Marquardt: damping scaled by the diagonal, so every variable is damped alike.
-            lhs = normal + identity(x.size, format="csc").multiply(damping * diag + 1e-9)
-            step = solve_banded_spd(lhs, -grad)
+            normal.shift = damping * normal.diagonal + 1e-9
+            step = solve_banded_spd(normal, -grad).reshape(len(x), -1)[:, local]
             trial = x + step.reshape(x.shape)
             trial[..., 2] = np.maximum(trial[..., 2], 0.05)
-            r_trial, jac_trial = system.build(trial)
-            trial_cost = float(r_trial @ r_trial)
+            trial_cost = float(np.sum(system.evaluate(trial, jacobian=False) ** 2))
             if trial_cost < cost:
-                x, r, jac, cost = trial, r_trial, jac_trial, trial_cost
+                x, cost, normal = trial, trial_cost, None
                 damping = max(damping * 0.3, 1e-7)
                 break
             damping *= 10.0
