@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 from numba import njit
+from scipy.sparse import csr_matrix, diags
 
 WEIGHT_NAMES = ("focal", "cx", "cy", "bone", "accel", "depth_accel", "lean", "lean_median",
                 "floor", "still", "twist", "pull", "level")
@@ -38,23 +39,10 @@ def _put(k, col, val, cols, vals, jac):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def evaluate(x, start, points, seen, pairs, lengths, twist_joints, neck, floor_rows,
-             floor_target, still_rows, up, weights, terms, local, r, indptr, cols, vals, jac):
-    """Fill residuals r (R,) and, if ``jac``, the Jacobian rows (``indptr`` (R + 1,)).
-
-    x, start (F, 17, 3) m; points (F, 17, 2) px; seen (S, 2) frame and joint of each seen
-    label; pairs (P, 2), lengths (P,) m; twist_joints (4,) the shoulder and hip lines;
-    floor_rows (Q, 2) frame and ankle joint, floor_target (Q,) m; still_rows (T, 2) frame
-    and ankle joint of a standing ankle's step to the next frame; up (3,); terms (3,) 0/1:
-    lean, twist, floor (the still steps only with it); local (51,) a frame's column order.
-    """
-    n = x.shape[0]
-    nv = x.shape[1] * 3
+def _reprojection(x, points, seen, s0, s1, weights, local, r, indptr, cols, vals, jac, row, k):
     f = weights[W_F]
-    row = 0
-    k = 0
-    # 2D reprojection
-    for s in range(seen.shape[0]):
+    nv = x.shape[1] * 3
+    for s in range(s0, s1):
         fr, jt = seen[s, 0], seen[s, 1]
         z = x[fr, jt, 2]
         zcol = fr * nv + local[jt * 3 + 2]
@@ -62,131 +50,264 @@ def evaluate(x, start, points, seen, pairs, lengths, twist_joints, neck, floor_r
             r[row] = f * x[fr, jt, axis] / z + weights[W_CX + axis] - points[fr, jt, axis]
             indptr[row] = k
             k = _put(k, fr * nv + local[jt * 3 + axis], f / z, cols, vals, jac)
-            k = _put(k, zcol, -f * x[fr, jt, axis] / z ** 2, cols, vals, jac)
+            k = _put(k, zcol, -f * x[fr, jt, axis] / (z * z), cols, vals, jac)
             row += 1
-    # rigid distances
+    return row, k
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _rigid(x, fr, pairs, lengths, weights, local, r, indptr, cols, vals, jac, row, k):
     w = weights[W_BONE]
-    for fr in range(n):
-        for p in range(pairs.shape[0]):
-            a, b = pairs[p, 0], pairs[p, 1]
-            d0 = x[fr, b, 0] - x[fr, a, 0]
-            d1 = x[fr, b, 1] - x[fr, a, 1]
-            d2 = x[fr, b, 2] - x[fr, a, 2]
-            length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            r[row] = w * (length - lengths[p])
-            indptr[row] = k
+    base = fr * x.shape[1] * 3
+    for p in range(pairs.shape[0]):
+        a, b = pairs[p, 0], pairs[p, 1]
+        d0 = x[fr, b, 0] - x[fr, a, 0]
+        d1 = x[fr, b, 1] - x[fr, a, 1]
+        d2 = x[fr, b, 2] - x[fr, a, 2]
+        length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        r[row] = w * (length - lengths[p])
+        indptr[row] = k
+        if jac:
             inv = w / max(length, 1e-9)
-            for axis, d in ((0, d0), (1, d1), (2, d2)):
-                k = _put(k, fr * nv + local[b * 3 + axis], d * inv, cols, vals, jac)
-                k = _put(k, fr * nv + local[a * 3 + axis], -d * inv, cols, vals, jac)
-            row += 1
-    # accelerations of the positions over the pelvis depth, then of the log depth
+            k = _put(k, base + local[b * 3], d0 * inv, cols, vals, jac)
+            k = _put(k, base + local[a * 3], -d0 * inv, cols, vals, jac)
+            k = _put(k, base + local[b * 3 + 1], d1 * inv, cols, vals, jac)
+            k = _put(k, base + local[a * 3 + 1], -d1 * inv, cols, vals, jac)
+            k = _put(k, base + local[b * 3 + 2], d2 * inv, cols, vals, jac)
+            k = _put(k, base + local[a * 3 + 2], -d2 * inv, cols, vals, jac)
+        else:
+            k += 6
+        row += 1
+    return row, k
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _accelerations(x, kk, weights, local, r, indptr, cols, vals, jac, row, k):
+    # Frames kk, kk + 1, kk + 2: each coordinate over its frame's pelvis depth, then the
+    # pelvis's log depth (its own coordinate over itself stays 1: zero, as numpy's).
+    nv = x.shape[1] * 3
     w = weights[W_ACCEL]
-    for kk in range(n - 2):
-        for jt in range(x.shape[1]):
-            for axis in range(3):
-                acc = (x[kk + 2, jt, axis] / x[kk + 2, 0, 2]
-                       - 2 * (x[kk + 1, jt, axis] / x[kk + 1, 0, 2])
-                       + x[kk, jt, axis] / x[kk, 0, 2])
-                r[row] = acc * w
-                indptr[row] = k
+    z0, z1, z2 = x[kk, 0, 2], x[kk + 1, 0, 2], x[kk + 2, 0, 2]
+    for jt in range(x.shape[1]):
+        for axis in range(3):
+            c = local[jt * 3 + axis]
+            r[row] = (x[kk + 2, jt, axis] / z2 - 2 * (x[kk + 1, jt, axis] / z1)
+                      + x[kk, jt, axis] / z0) * w
+            indptr[row] = k
+            if jac:
                 for shift in range(3):
                     fr = kk + shift
-                    z0 = x[fr, 0, 2]
-                    coef = _ACCEL_COEF[shift]
-                    k = _put(k, fr * nv + local[jt * 3 + axis], coef * w / z0, cols, vals, jac)
-                    k = _put(k, fr * nv + local[2], -coef * w * x[fr, jt, axis] / z0 ** 2,
-                             cols, vals, jac)
-                row += 1
-    w = weights[W_ACCEL] * weights[W_DEPTH]
-    for kk in range(n - 2):
-        r[row] = (math.log(x[kk + 2, 0, 2]) - 2 * math.log(x[kk + 1, 0, 2])
-                  + math.log(x[kk, 0, 2])) * w
+                    z = x[fr, 0, 2]
+                    coef = _ACCEL_COEF[shift] * w
+                    k = _put(k, fr * nv + c, coef / z, cols, vals, jac)
+                    k = _put(k, fr * nv + local[2], -coef * x[fr, jt, axis] / (z * z), cols,
+                             vals, jac)
+            else:
+                k += 6
+            row += 1
+    w = w * weights[W_DEPTH]
+    r[row] = (math.log(z2) - 2 * math.log(z1) + math.log(z0)) * w
+    indptr[row] = k
+    for shift in range(3):
+        fr = kk + shift
+        k = _put(k, fr * nv + local[2], _ACCEL_COEF[shift] * w / x[fr, 0, 2], cols, vals, jac)
+    return row + 1, k
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lean(x, fr, neck, weights, local, r, indptr, cols, vals, jac, row, k):
+    w = weights[W_LEAN]
+    base = fr * x.shape[1] * 3
+    r[row] = w * (x[fr, neck, 2] - x[fr, 0, 2] - weights[W_LEAN_MEDIAN])
+    indptr[row] = k
+    k = _put(k, base + local[neck * 3 + 2], w, cols, vals, jac)
+    k = _put(k, base + local[2], -w, cols, vals, jac)
+    return row + 1, k
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _twist(x, fr, twist_joints, weights, local, r, indptr, cols, vals, jac, row, k):
+    # The shoulder line's sine in depth minus the hip line's.
+    w = weights[W_TWIST]
+    base = fr * x.shape[1] * 3
+    total = 0.0
+    indptr[row] = k
+    for line in range(2):
+        a, b = twist_joints[2 * line], twist_joints[2 * line + 1]
+        sign = 1.0 - 2.0 * line
+        d0 = x[fr, a, 0] - x[fr, b, 0]
+        d1 = x[fr, a, 1] - x[fr, b, 1]
+        d2 = x[fr, a, 2] - x[fr, b, 2]
+        length = max(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), 1e-9)
+        sine = d2 / length
+        total += sign * sine
+        for axis in range(3):
+            d = d0 if axis == 0 else (d1 if axis == 1 else d2)
+            g = -(sine / length) * d / length + (1.0 / length if axis == 2 else 0.0)
+            g *= sign * w
+            k = _put(k, base + local[a * 3 + axis], g, cols, vals, jac)
+            k = _put(k, base + local[b * 3 + axis], -g, cols, vals, jac)
+    r[row] = w * total
+    return row + 1, k
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _floor(x, floor_rows, floor_target, q0, q1, up, weights, local, r, indptr, cols, vals, jac,
+           row, k):
+    # Standing ankles on the floor, and any ankle not under it.
+    w = weights[W_FLOOR]
+    nv = x.shape[1] * 3
+    for q in range(q0, q1):
+        fr, jt = floor_rows[q, 0], floor_rows[q, 1]
+        height = x[fr, jt, 0] * up[0] + x[fr, jt, 1] * up[1] + x[fr, jt, 2] * up[2]
+        r[row] = w * (height - weights[W_LEVEL] - floor_target[q])
         indptr[row] = k
-        for shift in range(3):
-            fr = kk + shift
-            k = _put(k, fr * nv + local[2], _ACCEL_COEF[shift] * w / x[fr, 0, 2], cols, vals, jac)
+        for axis in range(3):
+            k = _put(k, fr * nv + local[jt * 3 + axis], w * up[axis], cols, vals, jac)
         row += 1
-    if terms[0]:       # trunk lean in depth
-        w = weights[W_LEAN]
-        for fr in range(n):
-            r[row] = w * (x[fr, neck, 2] - x[fr, 0, 2] - weights[W_LEAN_MEDIAN])
+    return row, k
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _still(x, still_rows, q0, q1, weights, local, r, indptr, cols, vals, jac, row, k):
+    # A standing ankle's step from its frame to the next.
+    w = weights[W_STILL]
+    nv = x.shape[1] * 3
+    for q in range(q0, q1):
+        fr, jt = still_rows[q, 0], still_rows[q, 1]
+        for axis in range(3):
+            r[row] = (x[fr + 1, jt, axis] - x[fr, jt, axis]) * w
             indptr[row] = k
-            k = _put(k, fr * nv + local[neck * 3 + 2], w, cols, vals, jac)
-            k = _put(k, fr * nv + local[2], -w, cols, vals, jac)
+            k = _put(k, (fr + 1) * nv + local[jt * 3 + axis], w, cols, vals, jac)
+            k = _put(k, fr * nv + local[jt * 3 + axis], -w, cols, vals, jac)
             row += 1
-    if terms[1]:       # twist: the shoulder line's sine in depth minus the hip line's
-        w = weights[W_TWIST]
-        for fr in range(n):
-            total = 0.0
-            indptr[row] = k
-            for line in range(2):
-                a, b = twist_joints[2 * line], twist_joints[2 * line + 1]
-                sign = 1.0 - 2.0 * line
-                d0 = x[fr, a, 0] - x[fr, b, 0]
-                d1 = x[fr, a, 1] - x[fr, b, 1]
-                d2 = x[fr, a, 2] - x[fr, b, 2]
-                length = max(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), 1e-9)
-                sine = d2 / length
-                total += sign * sine
-                for axis, d in ((0, d0), (1, d1), (2, d2)):
-                    g = -(sine / length) * d / length + (1.0 / length if axis == 2 else 0.0)
-                    g *= sign * w
-                    k = _put(k, fr * nv + local[a * 3 + axis], g, cols, vals, jac)
-                    k = _put(k, fr * nv + local[b * 3 + axis], -g, cols, vals, jac)
-            r[row] = w * total
-            row += 1
-    if terms[2]:       # standing ankles on the floor, any ankle not under it; their steps
-        w = weights[W_FLOOR]
-        for q in range(floor_rows.shape[0]):
-            fr, jt = floor_rows[q, 0], floor_rows[q, 1]
-            height = x[fr, jt, 0] * up[0] + x[fr, jt, 1] * up[1] + x[fr, jt, 2] * up[2]
-            r[row] = w * (height - weights[W_LEVEL] - floor_target[q])
-            indptr[row] = k
-            for axis in range(3):
-                k = _put(k, fr * nv + local[jt * 3 + axis], w * up[axis], cols, vals, jac)
-            row += 1
-        w = weights[W_STILL]
-        for q in range(still_rows.shape[0]):
-            fr, jt = still_rows[q, 0], still_rows[q, 1]
-            for axis in range(3):
-                r[row] = (x[fr + 1, jt, axis] - x[fr, jt, axis]) * w
-                indptr[row] = k
-                k = _put(k, (fr + 1) * nv + local[jt * 3 + axis], w, cols, vals, jac)
-                k = _put(k, fr * nv + local[jt * 3 + axis], -w, cols, vals, jac)
-                row += 1
-    # pull to the start
+    return row, k
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _pull(x, start, fr, weights, local, r, indptr, cols, vals, jac, row, k):
     w = weights[W_PULL]
-    for fr in range(n):
-        for jt in range(x.shape[1]):
-            for axis in range(3):
-                r[row] = (x[fr, jt, axis] - start[fr, jt, axis]) * w
-                indptr[row] = k
-                k = _put(k, fr * nv + local[jt * 3 + axis], w, cols, vals, jac)
-                row += 1
+    base = fr * x.shape[1] * 3
+    for jt in range(x.shape[1]):
+        for axis in range(3):
+            r[row] = (x[fr, jt, axis] - start[fr, jt, axis]) * w
+            indptr[row] = k
+            k = _put(k, base + local[jt * 3 + axis], w, cols, vals, jac)
+            row += 1
+    return row, k
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, neck, floor_rows,
+             floor_ptr, floor_target, still_rows, still_ptr, up, weights, terms, local, r,
+             indptr, cols, vals, jac):
+    """Fill residuals r (R,) and, if ``jac``, the Jacobian rows; return (R, entries).
+
+    The rows come frame by frame (every term whose last frame is that one), so that
+    :func:`normal_band` adds into a window of the band.
+
+    x, start (F, 17, 3) m; points (F, 17, 2) px; seen (S, 2) frame and joint of each seen
+    label, by frame; pairs (P, 2), lengths (P,) m; twist_joints (4,) the shoulder and hip
+    lines; floor_rows (Q, 2) frame and ankle joint, by frame, floor_target (Q,) m;
+    still_rows (T, 2) frame and ankle joint of a standing ankle's step to the next frame;
+    ``*_ptr`` (F + 1,) each frame's first of those rows (still rows: by their next frame);
+    up (3,); terms (3,) 0/1: lean, twist, floor (the still steps only with it); local (51,)
+    a frame's column order. Without ``jac`` only r is filled (``cols``, ``vals`` may be
+    empty).
+    """
+    row, k = 0, 0
+    for fr in range(x.shape[0]):
+        row, k = _reprojection(x, points, seen, seen_ptr[fr], seen_ptr[fr + 1], weights, local,
+                               r, indptr, cols, vals, jac, row, k)
+        row, k = _rigid(x, fr, pairs, lengths, weights, local, r, indptr, cols, vals, jac, row,
+                        k)
+        if fr >= 2:
+            row, k = _accelerations(x, fr - 2, weights, local, r, indptr, cols, vals, jac, row,
+                                    k)
+        if terms[0]:
+            row, k = _lean(x, fr, neck, weights, local, r, indptr, cols, vals, jac, row, k)
+        if terms[1]:
+            row, k = _twist(x, fr, twist_joints, weights, local, r, indptr, cols, vals, jac,
+                            row, k)
+        if terms[2]:
+            row, k = _floor(x, floor_rows, floor_target, floor_ptr[fr], floor_ptr[fr + 1], up,
+                            weights, local, r, indptr, cols, vals, jac, row, k)
+            row, k = _still(x, still_rows, still_ptr[fr], still_ptr[fr + 1], weights, local, r,
+                            indptr, cols, vals, jac, row, k)
+        row, k = _pull(x, start, fr, weights, local, r, indptr, cols, vals, jac, row, k)
     indptr[row] = k
     return row, k
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def normal_band(indptr, cols, vals, band, diag):
-    """Add ``J^T J`` into band (V, k + 1), ``band[c, i - c]`` = entry (i, c), i >= c, and
-    its diagonal in double precision into diag (V,).
+def _merge(c, v, tc, tv, m):
+    # Add v to column c of a row's entries tc, tv (m of them); returns the new m.
+    for i in range(m):
+        if tc[i] == c:
+            tv[i] += v
+            return m
+    tc[m] = c
+    tv[m] = v
+    return m + 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def normal_band(indptr, cols, vals, scale, shear, pz, nv, band, diag, single):
+    """Add ``(J T)^T (J T)`` into band (V, k + 1), ``band[c, i - c]`` = entry (i, c) for
+    c <= i <= c + k, and the diagonal of ``J^T J`` in double precision into diag (V,);
+    but rows of a single entry (the pull) only into diag and single (V,), a diagonal
+    matrix that :func:`add_damping` adds as it adds the damping.
 
     ``band`` C-ordered is LAPACK's lower band storage ``(k + 1, V)`` in Fortran order.
-    A column repeated within a row (the pelvis depth of a pelvis-depth acceleration)
-    counts once per pair of entries, as the product of the summed Jacobian would.
+    T maps coordinates over the pelvis depth to positions, frame by frame (nv columns a
+    frame, its column ``pz`` the pelvis depth): ``dx_c = scale_c dy_c +
+    shear_c dz``, scale (V,) the pelvis depth (1 at ``pz``), shear (V,) ``x_c / z`` (0 at
+    ``pz``); scale 1 and shear 0 keep J. Entries of ``J T`` more than k apart are dropped:
+    with the pelvis depth's coordinates, an acceleration's depth entries cancel (to
+    rounding), and the half-bandwidth is 2 x 51 instead of 127.
     """
+    k = band.shape[1] - 1
+    oc, ov = np.empty(32, np.int64), np.empty(32)
+    tc, tv = np.empty(64, np.int64), np.empty(64)
     for row in range(indptr.shape[0] - 1):
+        if indptr[row + 1] - indptr[row] == 1:     # the pull: a diagonal, for add_damping
+            c, v = cols[indptr[row]], vals[indptr[row]]
+            diag[c] += v * v
+            single[c] += v * v
+            continue
+        m = 0
         for p in range(indptr[row], indptr[row + 1]):
-            cp, vp = cols[p], vals[p]
-            for q in range(indptr[row], indptr[row + 1]):
-                cq = cols[q]
-                if cq <= cp:
-                    product = vp * vals[q]
-                    band[cq, cp - cq] += product
-                    if cq == cp:
-                        diag[cp] += product
+            m = _merge(cols[p], vals[p], oc, ov, m)
+        for i in range(m):
+            c, v = oc[i], ov[i]
+            diag[c] += v * v
+            tc[i], tv[i] = c, v * scale[c]
+        t = m
+        for i in range(m):
+            if shear[oc[i]] != 0.0:
+                t = _merge(oc[i] - oc[i] % nv + pz, ov[i] * shear[oc[i]], tc, tv, t)
+        # every pair once, by entry (columns unsorted: a comparison of them would mispredict)
+        for i in range(t):
+            band[tc[i], 0] += tv[i] * tv[i]
+            for j in range(i + 1, t):
+                lo, hi = min(tc[i], tc[j]), max(tc[i], tc[j])
+                if hi - lo <= k:
+                    band[lo, hi - lo] += tv[i] * tv[j]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def add_damping(band, shift, scale, shear, pz, nv):
+    """Add ``T^T diag(shift) T`` (:func:`normal_band`'s T) into band (V, k + 1)."""
+    for base in range(0, shift.shape[0], nv):
+        zc = base + pz
+        for c in range(base, base + nv):
+            if c == zc:
+                band[c, 0] += shift[c]
+                continue
+            band[c, 0] += shift[c] * scale[c] * scale[c]
+            band[zc, 0] += shift[c] * shear[c] * shear[c]
+            lo, hi = min(c, zc), max(c, zc)
+            band[lo, hi - lo] += shift[c] * scale[c] * shear[c]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -213,14 +334,63 @@ def normal_times(indptr, cols, vals, shift, v, out):
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def half_bandwidth(indptr, cols):
-    """Return the largest distance between two columns of one row."""
-    k = 0
-    for row in range(indptr.shape[0] - 1):
-        lo, hi = 1 << 62, -1
-        for p in range(indptr[row], indptr[row + 1]):
-            lo = min(lo, cols[p])
-            hi = max(hi, cols[p])
-        k = max(k, hi - lo)
-    return k
+class DampedNormal:
+    """The damped normal matrix ``A = J^T J + diag(shift)`` of Jacobian rows, for
+    :func:`recon.mtp.positions.solve_banded_spd`; ``J^T J`` is never formed as a sparse matrix.
+
+    Its band is that of ``T^T A T`` (:func:`normal_band`), T the change
+    from each frame's coordinates over its pelvis depth (and the depth) to positions at
+    x: the accelerations couple no coordinate with another frame's pelvis depth there,
+    so the half-bandwidth is 2 x 51 instead of 127. ``A^{-1} = T (T^T A T)^{-1} T^T``.
+
+    jacobian : (indptr (R + 1,), cols, vals) rows of J (R, V), V = 51 F
+    x : ndarray (F, 17, 3), the positions, m
+    local : ndarray (51,), :func:`recon.mtp.positions.column_order`
+    """
+
+    def __init__(self, jacobian, x: np.ndarray, local: np.ndarray):
+        self.jacobian, self.n_vars = jacobian, x.size
+        n, self.nv, self.pz = len(x), len(local), int(local[2])
+        self.k = 2 * self.nv
+        positions = np.empty((n, self.nv))
+        positions[:, local] = x.reshape(n, -1)
+        depth = positions[:, self.pz:self.pz + 1]
+        self.scale = np.repeat(depth, self.nv, axis=1)
+        self.shear = positions / depth
+        self.scale[:, self.pz], self.shear[:, self.pz] = 1.0, 0.0
+        self._band32 = self._assemble(np.float32)
+        self.shift = np.zeros(self.n_vars)
+
+    def _assemble(self, dtype) -> np.ndarray:
+        band = np.zeros((self.n_vars, self.k + 1), dtype)
+        self.diagonal, self._single = np.zeros(self.n_vars), np.zeros(self.n_vars)
+        normal_band(*self.jacobian, self.scale.ravel(), self.shear.ravel(), self.pz,
+                       self.nv, band, self.diagonal, self._single)
+        return band
+
+    def band(self, dtype) -> np.ndarray:
+        """Return the lower band (k + 1, V) of ``T^T A T``, Fortran-ordered."""
+        band = self._band32.copy() if dtype == np.float32 else self._assemble(dtype)
+        add_damping(band, self.shift + self._single, self.scale.ravel(),
+                       self.shear.ravel(), self.pz, self.nv)
+        return band.T
+
+    def to_band(self, v: np.ndarray) -> np.ndarray:
+        """Return ``T^T v`` for v (V,)."""
+        v = v.reshape(self.scale.shape)
+        out = v * self.scale
+        out[:, self.pz] += np.sum(v * self.shear, axis=1)
+        return out.ravel()
+
+    def from_band(self, v: np.ndarray) -> np.ndarray:
+        """Return ``T v`` for v (V,)."""
+        v = v.reshape(self.scale.shape)
+        return (v * self.scale + self.shear * v[:, self.pz:self.pz + 1]).ravel()
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        return normal_times(*self.jacobian, self.shift, v, np.empty_like(v))
+
+    def sparse(self):
+        indptr, cols, vals = self.jacobian
+        jac = csr_matrix((vals, cols, indptr), shape=(len(indptr) - 1, self.n_vars))
+        return (jac.T @ jac + diags(self.shift)).tocsc()

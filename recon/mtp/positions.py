@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded, solveh_banded
-from scipy.sparse import coo_matrix, csc_matrix, csr_matrix, diags, issparse
+from scipy.sparse import coo_matrix, csc_matrix, issparse
 from scipy.sparse.linalg import spsolve
 
 from ..camera import Camera
@@ -248,11 +248,11 @@ class _System:
             offset += step.size
         return offset
 
-
     def _compiled_setup(self) -> None:
         """Arrange the problem's constants for :func:`compiled_normal.evaluate`."""
         self.local = column_order()
         self.seen = np.argwhere(self.visible).astype(np.int64)
+        self.seen_ptr = self._frame_pointers(self.seen[:, 0])
         self.twist_joints = np.array(TWIST_LINES, np.int64).ravel()
         self.on_floor = self.floor is not None and self.w_floor > 0
         up, level = self.floor if self.on_floor else (np.zeros(3), 0.0)
@@ -265,6 +265,11 @@ class _System:
         if self.on_floor and self.w_still > 0:
             fr, side = np.nonzero(self.still[1:] & self.still[:-1])
             self.still_rows = np.stack([fr, np.array(ANKLES)[side]], 1).astype(np.int64)
+        self.still_ptr = self._frame_pointers(self.still_rows[:, 0] + 1)
+
+    def _frame_pointers(self, frames: np.ndarray) -> np.ndarray:
+        """Return each frame's first index (F + 1,) into ``frames`` (sorted)."""
+        return np.searchsorted(frames, np.arange(self.n + 1)).astype(np.int64)
 
     def _floor_rows(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the (frame, ankle) (Q, 2) held to the floor at x, and their heights' targets."""
@@ -294,49 +299,16 @@ class _System:
         indptr = np.empty(rows + 1, np.int64)
         cols = np.empty(nnz if jacobian else 0, np.int64)
         vals = np.empty(nnz if jacobian else 0)
-        cn.evaluate(x, self.start, self.points, self.seen, self.pairs, self.lengths,
-                    self.twist_joints, NECK, floor_rows, floor_target, self.still_rows,
-                    self.up, self.weights, self.terms, self.local, r, indptr, cols, vals,
-                    jacobian)
+        cn.evaluate(x, self.start, self.points, self.seen, self.seen_ptr, self.pairs,
+                    self.lengths, self.twist_joints, NECK, floor_rows,
+                    self._frame_pointers(floor_rows[:, 0]), floor_target, self.still_rows,
+                    self.still_ptr, self.up, self.weights, self.terms, self.local, r, indptr,
+                    cols, vals, jacobian)
         return (r, (indptr, cols, vals)) if jacobian else r
 
 
-class _DampedNormal:
-    """The damped normal matrix ``J^T J + diag(shift)`` of Jacobian rows, for
-    :func:`solve_banded_spd`; ``J^T J`` is never formed as a sparse matrix.
-
-    jacobian : (indptr (R + 1,), cols, vals) rows of J (R, V)
-    """
-
-    def __init__(self, jacobian, n_vars: int):
-        self.jacobian, self.n_vars = jacobian, n_vars
-        self.k = int(cn.half_bandwidth(*jacobian[:2]))
-        self._band32 = np.zeros((n_vars, self.k + 1), np.float32)
-        self.diagonal = np.zeros(n_vars)
-        cn.normal_band(*jacobian, self._band32, self.diagonal)
-        self.shift = np.zeros(n_vars)
-
-    def band(self, dtype) -> np.ndarray:
-        """Return the lower band (k + 1, V) of the damped matrix, Fortran-ordered."""
-        if dtype == np.float32:
-            band = self._band32.copy()
-        else:
-            band = np.zeros((self.n_vars, self.k + 1), dtype)
-            cn.normal_band(*self.jacobian, band, np.zeros(self.n_vars))
-        band[:, 0] = self.diagonal + self.shift
-        return band.T
-
-    def matvec(self, v: np.ndarray) -> np.ndarray:
-        return cn.normal_times(*self.jacobian, self.shift, v, np.empty_like(v))
-
-    def sparse(self):
-        indptr, cols, vals = self.jacobian
-        jac = csr_matrix((vals, cols, indptr), shape=(len(indptr) - 1, self.n_vars))
-        return (jac.T @ jac + diags(self.shift)).tocsc()
-
-
 class _SparseLhs:
-    """A sparse symmetric matrix in the interface of :class:`_DampedNormal`."""
+    """A sparse symmetric matrix in the interface of :class:`compiled_normal.DampedNormal`."""
 
     def __init__(self, lhs):
         self.lhs = csc_matrix(lhs)
@@ -355,6 +327,11 @@ class _SparseLhs:
     def matvec(self, v: np.ndarray) -> np.ndarray:
         return self.lhs @ v
 
+    def to_band(self, v: np.ndarray) -> np.ndarray:
+        return v
+
+    from_band = to_band
+
     def sparse(self):
         return self.lhs
 
@@ -370,26 +347,26 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
     relative); a system where that fails is solved in double precision, and one that is
     not numerically positive definite by LU.
 
-    ``lhs`` is a scipy sparse matrix or a :class:`_DampedNormal`.
+    ``lhs`` is a scipy sparse matrix or a :class:`compiled_normal.DampedNormal` (which
+    hands the Cholesky ``T^T lhs T`` and maps vectors by T).
     """
     lhs = _SparseLhs(lhs) if issparse(lhs) else lhs
     scale = max(float(np.linalg.norm(rhs)), 1e-300)
     try:
         band = lhs.band(np.float32)
         factor = (cholesky_banded(band, lower=True, overwrite_ab=True, check_finite=False), True)
-        x = np.zeros_like(rhs)
+        x, residual = np.zeros_like(rhs), rhs
         for _ in range(1 + REFINE_ROUNDS):     # the solve, then its refinements
+            x += lhs.from_band(cho_solve_banded(factor, lhs.to_band(residual).astype(np.float32),
+                                                check_finite=False))
             residual = rhs - lhs.matvec(x)
             if np.linalg.norm(residual) <= REFINED_RESIDUAL * scale:
                 return x
-            x += cho_solve_banded(factor, residual.astype(np.float32), check_finite=False)
-        if np.linalg.norm(rhs - lhs.matvec(x)) <= REFINED_RESIDUAL * scale:
-            return x
     except LinAlgError:
         pass
     try:
-        return solveh_banded(lhs.band(np.float64), rhs, lower=True, overwrite_ab=True,
-                             check_finite=False)
+        return lhs.from_band(solveh_banded(lhs.band(np.float64), lhs.to_band(rhs), lower=True,
+                                           overwrite_ab=True, check_finite=False))
     except LinAlgError:
         return spsolve(lhs.sparse(), rhs)
 
@@ -434,7 +411,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     for it in range(iterations):
         if normal is None:             # x moved: the Jacobian, only at accepted points
             r, jac = system.evaluate(x)
-            normal = _DampedNormal(jac, x.size)
+            normal = cn.DampedNormal(jac, x, local)
             grad = cn.transpose_times(*jac, r, np.empty(x.size))
         for _attempt in range(4):
             # Marquardt: damping scaled by the diagonal, so every variable is damped alike.

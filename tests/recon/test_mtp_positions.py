@@ -3,7 +3,9 @@
 import numpy as np
 import scipy.sparse as sp
 
-from recon.mtp.positions import refine_positions, rigid_pairs
+from recon.mtp import compiled_normal as cn
+from recon.mtp.floor import ANKLES
+from recon.mtp.positions import _System, column_order, refine_positions, rigid_pairs
 from recon.mtp.sequence import iter_reconstruct
 from recon.skeleton import JOINTS
 
@@ -144,3 +146,137 @@ def test_banded_solve_stays_exact_where_single_precision_cannot_factor_well(monk
     rhs = np.random.default_rng(7).normal(size=300)
     x = positions.solve_banded_spd(lhs, rhs)
     assert not double and np.linalg.norm(lhs @ x - rhs) <= 1e-12 * np.linalg.norm(rhs)
+
+
+def _every_term(n: int = 14, seed: int = 36):
+    """Return a short clip's refinement problem with every term active, and its kwargs.
+
+    Labels unseen in a few frames; the trunk lean and the twist; standing ankles on a
+    floor (their steps held still), others more than 3 cm under it.
+    """
+    clip = make_clip(n, seed=seed, noise_px=1.0)
+    rng = np.random.default_rng(seed)
+    start = clip.positions + rng.normal(scale=0.02, size=clip.positions.shape)
+    points, confidence = clip.points_2d.copy(), clip.confidence.copy()
+    points[3:6, 7], confidence[3:6, 7] = np.nan, 0.0
+    still = np.zeros((n, 2), bool)
+    still[2:9, 0], still[5:8, 1] = True, True
+    up = np.array([0.0, -1.0, 0.0])                           # camera y points down
+    level = float(np.median(start[:, ANKLES] @ up)) + 0.03
+    kwargs = dict(w_smooth=0.5, w_bone=5.0, w_lean=1.0, floor=(up, level), still=still,
+                  w_floor=1.0, w_still=1.0, w_twist=2.0)
+    return clip, start, points, confidence, kwargs
+
+
+def _system(clip, start, points, confidence, kwargs) -> _System:
+    visible = (confidence > 0) & np.isfinite(points).all(axis=-1)
+    return _System(start, np.nan_to_num(points), visible, clip.camera, clip.skeleton,
+                   kwargs["w_smooth"], kwargs["w_bone"], kwargs["w_lean"], kwargs["floor"],
+                   kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"])
+
+
+def _reference_columns(system: _System, jac) -> np.ndarray:
+    """Return the dense Jacobian of :meth:`_System.build` with its columns in the
+    compiled kernels' order (:func:`column_order` within each frame)."""
+    jac = jac.toarray()
+    new = (np.arange(system.n)[:, None] * 3 * len(JOINTS) + column_order()[None, :]).ravel()
+    out = np.zeros_like(jac)
+    out[:, new] = jac
+    return out
+
+
+def test_compiled_residuals_and_jacobian_match_the_sparse_reference():
+    clip, start, points, confidence, kwargs = _every_term()
+    system = _system(clip, start, points, confidence, kwargs)
+    x = start + np.random.default_rng(1).normal(scale=0.01, size=start.shape)
+    r_ref, jac_ref = system.build(x)
+    r, (indptr, cols, vals) = system.evaluate(x)
+    floor_rows, _ = system._floor_rows(x)
+    assert 0 < len(floor_rows) and (~kwargs["still"]).sum() > 0 and len(system.still_rows)
+    assert r.shape == r_ref.shape
+    np.testing.assert_allclose(np.sort(r), np.sort(r_ref), rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose(system.evaluate(x, jacobian=False), r, rtol=0, atol=0)
+    jac = sp.csr_matrix((vals, cols, indptr), shape=(len(r), x.size)).toarray()
+    ref = _reference_columns(system, jac_ref)
+    np.testing.assert_allclose(jac.T @ jac, ref.T @ ref, rtol=1e-12, atol=1e-7)
+    np.testing.assert_allclose(jac.T @ r, ref.T @ r_ref, rtol=1e-12, atol=1e-7)
+    grad = cn.transpose_times(indptr, cols, vals, r, np.empty(x.size))
+    np.testing.assert_allclose(grad, ref.T @ r_ref, rtol=1e-12, atol=1e-7)
+
+
+def test_damped_normal_band_and_solve_match_the_dense_matrix(monkeypatch):
+    import recon.mtp.positions as positions
+    clip, start, points, confidence, kwargs = _every_term()
+    system = _system(clip, start, points, confidence, kwargs)
+    r, jac = system.evaluate(start)
+    normal = cn.DampedNormal(jac, start, system.local)
+    normal.shift = 1e-3 * normal.diagonal + 1e-9
+    dense = sp.csr_matrix((jac[2], jac[1], jac[0]), shape=(len(r), start.size)).toarray()
+    lhs = dense.T @ dense + np.diag(normal.shift)
+    np.testing.assert_allclose(normal.diagonal, np.diag(dense.T @ dense), rtol=1e-12)
+    v = np.random.default_rng(2).normal(size=start.size)
+    np.testing.assert_allclose(normal.matvec(v), lhs @ v, rtol=1e-12, atol=1e-6)
+    # the band is T^T lhs T, T = d(positions) / d(coordinates over the pelvis depth)
+    t = np.column_stack([normal.from_band(e) for e in np.eye(start.size)])
+    np.testing.assert_allclose(normal.to_band(v), t.T @ v, rtol=1e-12, atol=1e-9)
+    moved = t.T @ lhs @ t
+    k = normal.k
+    band = np.asarray(normal.band(np.float64))
+    for d in range(k + 1):
+        np.testing.assert_allclose(band[d, :start.size - d], np.diag(moved, -d),
+                                   rtol=1e-9, atol=1e-9 * np.abs(moved).max())
+    outside = np.tril(moved, -k - 1)        # what the band leaves out: rounding
+    assert np.abs(outside).max() < 1e-12 * np.abs(moved).max()
+    rhs = -(dense.T @ r)
+    expected = np.linalg.solve(lhs, rhs)
+    np.testing.assert_allclose(positions.solve_banded_spd(normal, rhs), expected, rtol=1e-8,
+                               atol=1e-12)
+    # the double-precision fallback solves the same system
+    def fail(*args, **kwargs):
+        raise positions.LinAlgError("not positive definite")
+    monkeypatch.setattr(positions, "cholesky_banded", fail)
+    np.testing.assert_allclose(positions.solve_banded_spd(normal, rhs), expected, rtol=1e-8,
+                               atol=1e-12)
+    monkeypatch.setattr(positions, "solveh_banded", fail)        # and LU, the last resort
+    np.testing.assert_allclose(positions.solve_banded_spd(normal, rhs), expected, rtol=1e-8,
+                               atol=1e-12)
+
+
+def _refine_reference(start, points, confidence, camera, skeleton, iterations=8, **kwargs):
+    """Return positions refined as before the compiled kernels: the Jacobian by scipy
+    (:meth:`_System.build`), the normal matrix by sparse products, every trial point's
+    Jacobian built."""
+    from recon.mtp.positions import solve_banded_spd
+    visible = (confidence > 0) & np.isfinite(points).all(axis=-1)
+    system = _System(start, np.nan_to_num(points), visible, camera, skeleton,
+                     kwargs["w_smooth"], kwargs["w_bone"], kwargs["w_lean"], kwargs["floor"],
+                     kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"])
+    x = start.copy()
+    damping = 1e-4
+    r, jac = system.build(x)
+    cost = float(r @ r)
+    for _ in range(iterations):
+        normal = (jac.T @ jac).tocsc()
+        grad = jac.T @ r
+        diag = normal.diagonal()
+        for _attempt in range(4):
+            lhs = normal + sp.identity(x.size, format="csc").multiply(damping * diag + 1e-9)
+            trial = x + solve_banded_spd(lhs, -grad).reshape(x.shape)
+            trial[..., 2] = np.maximum(trial[..., 2], 0.05)
+            r_trial, jac_trial = system.build(trial)
+            trial_cost = float(r_trial @ r_trial)
+            if trial_cost < cost:
+                x, r, jac, cost = trial, r_trial, jac_trial, trial_cost
+                damping = max(damping * 0.3, 1e-7)
+                break
+            damping *= 10.0
+    return x
+
+
+def test_refinement_matches_the_sparse_reference():
+    clip, start, points, confidence, kwargs = _every_term(n=40)
+    args = (start, points, confidence, clip.camera, clip.skeleton)
+    got = refine_positions(*args, **kwargs)
+    expected = _refine_reference(*args, **kwargs)
+    assert np.abs(got - start).max() > 0.01                 # it moved
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
