@@ -27,6 +27,7 @@ WEIGHT_NAMES = ("focal", "cx", "cy", "bone", "accel", "depth_accel", "lean", "le
 (W_F, W_CX, W_CY, W_BONE, W_ACCEL, W_DEPTH, W_LEAN, W_LEAN_MEDIAN, W_FLOOR, W_STILL, W_TWIST,
  W_PULL, W_LEVEL) = range(len(WEIGHT_NAMES))
 _ACCEL_COEF = (1.0, -2.0, 1.0)
+CANCELLED = 1e-9   # an entry of J T this much under its row's largest is rounding (normal_band)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -252,19 +253,35 @@ def _merge(c, v, tc, tv, m):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def normal_band(indptr, cols, vals, scale, shear, pz, nv, band, diag, single):
+def _drop_cancelled(tc, tv, t):
+    # Keep the entries above CANCELLED times the row's largest; returns how many.
+    largest = 0.0
+    for i in range(t):
+        largest = max(largest, abs(tv[i]))
+    m = 0
+    for i in range(t):
+        if abs(tv[i]) > CANCELLED * largest:
+            tc[m], tv[m] = tc[i], tv[i]
+            m += 1
+    return m
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def normal_band(indptr, cols, vals, scale, shear, depth_col, band, diag, single):
     """Add ``(J T)^T (J T)`` into band (V, k + 1), ``band[c, i - c]`` = entry (i, c) for
     c <= i <= c + k, and the diagonal of ``J^T J`` in double precision into diag (V,);
     but rows of a single entry (the pull) only into diag and single (V,), a diagonal
     matrix that :func:`add_damping` adds as it adds the damping.
 
     ``band`` C-ordered is LAPACK's lower band storage ``(k + 1, V)`` in Fortran order.
-    T maps coordinates over the pelvis depth to positions, frame by frame (nv columns a
-    frame, its column ``pz`` the pelvis depth): ``dx_c = scale_c dy_c +
-    shear_c dz``, scale (V,) the pelvis depth (1 at ``pz``), shear (V,) ``x_c / z`` (0 at
-    ``pz``); scale 1 and shear 0 keep J. Entries of ``J T`` more than k apart are dropped:
-    with the pelvis depth's coordinates, an acceleration's depth entries cancel (to
-    rounding), and the half-bandwidth is 2 x 51 instead of 127.
+    T maps coordinates over the pelvis depth to positions, frame by frame: ``dx_c =
+    scale_c dy_c + shear_c dz``, z the pelvis depth of c's frame (its column
+    ``depth_col[c]`` (V,)), scale (V,) that depth (1 at z itself), shear (V,) ``x_c / z``
+    (0 at z); scale 1 and shear 0 keep J. With the pelvis depth's coordinates an
+    acceleration's depth entries cancel, to rounding: entries of ``J T`` under
+    :data:`CANCELLED` times their row's largest are left out (two thirds of the
+    accelerations' products), and so are products more than k apart (the half-bandwidth
+    is 2 x 51 instead of 127).
     """
     k = band.shape[1] - 1
     oc, ov = np.empty(32, np.int64), np.empty(32)
@@ -285,7 +302,8 @@ def normal_band(indptr, cols, vals, scale, shear, pz, nv, band, diag, single):
         t = m
         for i in range(m):
             if shear[oc[i]] != 0.0:
-                t = _merge(oc[i] - oc[i] % nv + pz, ov[i] * shear[oc[i]], tc, tv, t)
+                t = _merge(depth_col[oc[i]], ov[i] * shear[oc[i]], tc, tv, t)
+        t = _drop_cancelled(tc, tv, t)
         # every pair once, by entry (columns unsorted: a comparison of them would mispredict)
         for i in range(t):
             band[tc[i], 0] += tv[i] * tv[i]
@@ -296,18 +314,17 @@ def normal_band(indptr, cols, vals, scale, shear, pz, nv, band, diag, single):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def add_damping(band, shift, scale, shear, pz, nv):
+def add_damping(band, shift, scale, shear, depth_col):
     """Add ``T^T diag(shift) T`` (:func:`normal_band`'s T) into band (V, k + 1)."""
-    for base in range(0, shift.shape[0], nv):
-        zc = base + pz
-        for c in range(base, base + nv):
-            if c == zc:
-                band[c, 0] += shift[c]
-                continue
-            band[c, 0] += shift[c] * scale[c] * scale[c]
-            band[zc, 0] += shift[c] * shear[c] * shear[c]
-            lo, hi = min(c, zc), max(c, zc)
-            band[lo, hi - lo] += shift[c] * scale[c] * shear[c]
+    for c in range(shift.shape[0]):
+        zc = depth_col[c]
+        if c == zc:
+            band[c, 0] += shift[c]
+            continue
+        band[c, 0] += shift[c] * scale[c] * scale[c]
+        band[zc, 0] += shift[c] * shear[c] * shear[c]
+        lo, hi = min(c, zc), max(c, zc)
+        band[lo, hi - lo] += shift[c] * scale[c] * shear[c]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -346,9 +363,10 @@ class DampedNormal:
     jacobian : (indptr (R + 1,), cols, vals) rows of J (R, V), V = 51 F
     x : ndarray (F, 17, 3), the positions, m
     local : ndarray (51,), :func:`recon.mtp.positions.column_order`
+    reuse : DampedNormal or None, a previous one whose band buffers this one takes over
     """
 
-    def __init__(self, jacobian, x: np.ndarray, local: np.ndarray):
+    def __init__(self, jacobian, x: np.ndarray, local: np.ndarray, reuse=None):
         self.jacobian, self.n_vars = jacobian, x.size
         n, self.nv, self.pz = len(x), len(local), int(local[2])
         self.k = 2 * self.nv
@@ -358,21 +376,32 @@ class DampedNormal:
         self.scale = np.repeat(depth, self.nv, axis=1)
         self.shear = positions / depth
         self.scale[:, self.pz], self.shear[:, self.pz] = 1.0, 0.0
-        self._band32 = self._assemble(np.float32)
+        self._depth_col = np.repeat(np.arange(n) * self.nv + self.pz, self.nv)
+        shape = (self.n_vars, self.k + 1)
+        if reuse is not None and reuse._template.shape == shape:   # fresh memory is slower
+            self._template, self._work = reuse._template, reuse._work
+        else:
+            self._template, self._work = np.empty(shape, np.float32), np.empty(shape, np.float32)
+        self._assemble(self._template)
         self.shift = np.zeros(self.n_vars)
 
-    def _assemble(self, dtype) -> np.ndarray:
-        band = np.zeros((self.n_vars, self.k + 1), dtype)
+    def _assemble(self, band: np.ndarray) -> np.ndarray:
+        band.fill(0.0)
         self.diagonal, self._single = np.zeros(self.n_vars), np.zeros(self.n_vars)
-        normal_band(*self.jacobian, self.scale.ravel(), self.shear.ravel(), self.pz,
-                       self.nv, band, self.diagonal, self._single)
+        normal_band(*self.jacobian, self.scale.ravel(), self.shear.ravel(), self._depth_col,
+                    band, self.diagonal, self._single)
         return band
 
     def band(self, dtype) -> np.ndarray:
-        """Return the lower band (k + 1, V) of ``T^T A T``, Fortran-ordered."""
-        band = self._band32.copy() if dtype == np.float32 else self._assemble(dtype)
-        add_damping(band, self.shift + self._single, self.scale.ravel(),
-                       self.shear.ravel(), self.pz, self.nv)
+        """Return the lower band (k + 1, V) of ``T^T A T``, Fortran-ordered; in single
+        precision it is this object's buffer, which the next call overwrites."""
+        if dtype == np.float32:
+            band = self._work
+            np.copyto(band, self._template)
+        else:
+            band = self._assemble(np.empty((self.n_vars, self.k + 1), dtype))
+        add_damping(band, self.shift + self._single, self.scale.ravel(), self.shear.ravel(),
+                    self._depth_col)
         return band.T
 
     def to_band(self, v: np.ndarray) -> np.ndarray:

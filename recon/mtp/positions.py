@@ -297,7 +297,7 @@ class _System:
                + 12 * twist + 3 * len(floor_rows) + 6 * len(self.still_rows) + x.size)
         r = np.empty(rows)
         indptr = np.empty(rows + 1, np.int64)
-        cols = np.empty(nnz if jacobian else 0, np.int64)
+        cols = np.empty(nnz if jacobian else 0, np.int32)
         vals = np.empty(nnz if jacobian else 0)
         cn.evaluate(x, self.start, self.points, self.seen, self.seen_ptr, self.pairs,
                     self.lengths, self.twist_joints, NECK, floor_rows,
@@ -407,12 +407,14 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     x = start.copy()
     damping = 1e-4
     local = system.local
-    cost, normal = float(np.sum(system.evaluate(x, jacobian=False) ** 2)), None
+    cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
+    normal, moved = None, True
     for it in range(iterations):
-        if normal is None:             # x moved: the Jacobian, only at accepted points
+        if moved:                      # the Jacobian only at accepted points
             r, jac = system.evaluate(x)
-            normal = cn.DampedNormal(jac, x, local)
+            normal = cn.DampedNormal(jac, x, local, reuse=normal)
             grad = cn.transpose_times(*jac, r, np.empty(x.size))
+            moved = False
         for _attempt in range(4):
             # Marquardt: damping scaled by the diagonal, so every variable is damped alike.
             normal.shift = damping * normal.diagonal + 1e-9
@@ -421,7 +423,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
             trial[..., 2] = np.maximum(trial[..., 2], 0.05)
             trial_cost = float(np.sum(system.evaluate(trial, jacobian=False) ** 2))
             if trial_cost < cost:
-                x, cost, normal = trial, trial_cost, None
+                x, cost, moved = trial, trial_cost, True
                 damping = max(damping * 0.3, 1e-7)
                 break
             damping *= 10.0
