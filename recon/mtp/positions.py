@@ -266,6 +266,7 @@ class _System:
             fr, side = np.nonzero(self.still[1:] & self.still[:-1])
             self.still_rows = np.stack([fr, np.array(ANKLES)[side]], 1).astype(np.int64)
         self.still_ptr = self._frame_pointers(self.still_rows[:, 0] + 1)
+        self._buffers = {}
 
     def _frame_pointers(self, frames: np.ndarray) -> np.ndarray:
         """Return each frame's first index (F + 1,) into ``frames`` (sorted)."""
@@ -286,25 +287,35 @@ class _System:
 
         The same residuals as :meth:`build` (in another order) by a compiled kernel; the
         Jacobian is ``(indptr (R + 1,), cols, vals)``, its columns in the frame blocks of
-        :func:`column_order`.
+        :func:`column_order`. The arrays are views of this system's buffers (fresh memory
+        costs as much as the kernel), which the next call of the same kind overwrites.
         """
         floor_rows, floor_target = self._floor_rows(x)
-        n, accel = self.n, max(self.n - 2, 0)
-        lean, twist = self.terms[0] * n, self.terms[1] * n
-        rows = (2 * len(self.seen) + n * len(self.pairs) + 52 * accel + lean + twist
-                + len(floor_rows) + 3 * len(self.still_rows) + x.size)
-        nnz = (4 * len(self.seen) + 6 * n * len(self.pairs) + 309 * accel + 2 * lean
-               + 12 * twist + 3 * len(floor_rows) + 6 * len(self.still_rows) + x.size)
-        r = np.empty(rows)
-        indptr = np.empty(rows + 1, np.int64)
-        cols = np.empty(nnz if jacobian else 0, np.int32)
-        vals = np.empty(nnz if jacobian else 0)
+        rows, nnz = self._sizes(len(floor_rows))
+        if jacobian not in self._buffers:      # room for every ankle on or under the floor
+            most_rows, most_nnz = self._sizes(2 * self.n)
+            self._buffers[jacobian] = (np.empty(most_rows), np.empty(most_rows + 1, np.int64),
+                                       np.empty(most_nnz if jacobian else 0, np.int32),
+                                       np.empty(most_nnz if jacobian else 0))
+        r, indptr, cols, vals = self._buffers[jacobian]
         cn.evaluate(x, self.start, self.points, self.seen, self.seen_ptr, self.pairs,
                     self.lengths, self.twist_joints, NECK, floor_rows,
                     self._frame_pointers(floor_rows[:, 0]), floor_target, self.still_rows,
                     self.still_ptr, self.up, self.weights, self.terms, self.local, r, indptr,
                     cols, vals, jacobian)
-        return (r, (indptr, cols, vals)) if jacobian else r
+        if not jacobian:
+            return r[:rows]
+        return r[:rows], (indptr[:rows + 1], cols[:nnz], vals[:nnz])
+
+    def _sizes(self, n_floor: int) -> tuple[int, int]:
+        """Return the rows and Jacobian entries of the residuals with n_floor floor rows."""
+        n, accel = self.n, max(self.n - 2, 0)
+        lean, twist = self.terms[0] * n, self.terms[1] * n
+        rows = (2 * len(self.seen) + n * len(self.pairs) + 52 * accel + lean + twist
+                + n_floor + 3 * len(self.still_rows) + n * 3 * N_J)
+        nnz = (4 * len(self.seen) + 6 * n * len(self.pairs) + 309 * accel + 2 * lean
+               + 12 * twist + 3 * n_floor + 6 * len(self.still_rows) + n * 3 * N_J)
+        return int(rows), int(nnz)
 
 
 class _SparseLhs:
