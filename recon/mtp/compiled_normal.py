@@ -6,9 +6,8 @@ sparse matrix by rows (``indptr``, ``cols``, ``vals``) instead of scipy's COO, a
 :func:`normal_band` adds ``J^T J`` into the banded lower triangle that the Cholesky takes,
 without the sparse product. ``tests/recon/test_mtp_positions.py`` compares the two.
 
-Variables (V = 51 F) are ordered frame by frame, a frame's 17 x 3 coordinates in the order
-``column_order`` gives (:func:`recon.mtp.positions.column_order`: the pelvis depth in the
-middle, as every acceleration of its frame touches it).
+Variables (V = 51 F) are ordered frame by frame, joint by joint, axis by axis: column
+``51 frame + 3 joint + axis``, as :meth:`recon.mtp.positions._System.var`.
 
 ``weights`` (13,): focal px, cx, cy, bone, acceleration, log-depth acceleration, lean,
 lean median m, floor, still, twist, pull, floor level m (:data:`WEIGHT_NAMES`).
@@ -26,6 +25,7 @@ WEIGHT_NAMES = ("focal", "cx", "cy", "bone", "accel", "depth_accel", "lean", "le
                 "floor", "still", "twist", "pull", "level")
 (W_F, W_CX, W_CY, W_BONE, W_ACCEL, W_DEPTH, W_LEAN, W_LEAN_MEDIAN, W_FLOOR, W_STILL, W_TWIST,
  W_PULL, W_LEVEL) = range(len(WEIGHT_NAMES))
+PELVIS_DEPTH = 2   # the pelvis depth's column in its frame's block (joint 0, axis 2)
 _ACCEL_COEF = (1.0, -2.0, 1.0)
 CANCELLED = 1e-9   # an entry of J T this much under its row's largest is rounding (normal_band)
 
@@ -40,24 +40,24 @@ def _put(k, col, val, cols, vals, jac):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _reprojection(x, points, seen, s0, s1, weights, local, r, indptr, cols, vals, jac, row, k):
+def _reprojection(x, points, seen, s0, s1, weights, r, indptr, cols, vals, jac, row, k):
     f = weights[W_F]
     nv = x.shape[1] * 3
     for s in range(s0, s1):
         fr, jt = seen[s, 0], seen[s, 1]
         z = x[fr, jt, 2]
-        zcol = fr * nv + local[jt * 3 + 2]
+        zcol = fr * nv + jt * 3 + 2
         for axis in range(2):
             r[row] = f * x[fr, jt, axis] / z + weights[W_CX + axis] - points[fr, jt, axis]
             indptr[row] = k
-            k = _put(k, fr * nv + local[jt * 3 + axis], f / z, cols, vals, jac)
+            k = _put(k, fr * nv + jt * 3 + axis, f / z, cols, vals, jac)
             k = _put(k, zcol, -f * x[fr, jt, axis] / (z * z), cols, vals, jac)
             row += 1
     return row, k
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _rigid(x, fr, pairs, lengths, weights, local, r, indptr, cols, vals, jac, row, k):
+def _rigid(x, fr, pairs, lengths, weights, r, indptr, cols, vals, jac, row, k):
     w = weights[W_BONE]
     base = fr * x.shape[1] * 3
     for p in range(pairs.shape[0]):
@@ -70,12 +70,12 @@ def _rigid(x, fr, pairs, lengths, weights, local, r, indptr, cols, vals, jac, ro
         indptr[row] = k
         if jac:
             inv = w / max(length, 1e-9)
-            k = _put(k, base + local[b * 3], d0 * inv, cols, vals, jac)
-            k = _put(k, base + local[a * 3], -d0 * inv, cols, vals, jac)
-            k = _put(k, base + local[b * 3 + 1], d1 * inv, cols, vals, jac)
-            k = _put(k, base + local[a * 3 + 1], -d1 * inv, cols, vals, jac)
-            k = _put(k, base + local[b * 3 + 2], d2 * inv, cols, vals, jac)
-            k = _put(k, base + local[a * 3 + 2], -d2 * inv, cols, vals, jac)
+            k = _put(k, base + b * 3, d0 * inv, cols, vals, jac)
+            k = _put(k, base + a * 3, -d0 * inv, cols, vals, jac)
+            k = _put(k, base + b * 3 + 1, d1 * inv, cols, vals, jac)
+            k = _put(k, base + a * 3 + 1, -d1 * inv, cols, vals, jac)
+            k = _put(k, base + b * 3 + 2, d2 * inv, cols, vals, jac)
+            k = _put(k, base + a * 3 + 2, -d2 * inv, cols, vals, jac)
         else:
             k += 6
         row += 1
@@ -83,7 +83,7 @@ def _rigid(x, fr, pairs, lengths, weights, local, r, indptr, cols, vals, jac, ro
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _accelerations(x, kk, weights, local, r, indptr, cols, vals, jac, row, k):
+def _accelerations(x, kk, weights, r, indptr, cols, vals, jac, row, k):
     # Frames kk, kk + 1, kk + 2: each coordinate over its frame's pelvis depth, then the
     # pelvis's log depth (its own coordinate over itself stays 1: zero, as numpy's).
     nv = x.shape[1] * 3
@@ -91,7 +91,7 @@ def _accelerations(x, kk, weights, local, r, indptr, cols, vals, jac, row, k):
     z0, z1, z2 = x[kk, 0, 2], x[kk + 1, 0, 2], x[kk + 2, 0, 2]
     for jt in range(x.shape[1]):
         for axis in range(3):
-            c = local[jt * 3 + axis]
+            c = jt * 3 + axis
             r[row] = (x[kk + 2, jt, axis] / z2 - 2 * (x[kk + 1, jt, axis] / z1)
                       + x[kk, jt, axis] / z0) * w
             indptr[row] = k
@@ -101,7 +101,7 @@ def _accelerations(x, kk, weights, local, r, indptr, cols, vals, jac, row, k):
                     z = x[fr, 0, 2]
                     coef = _ACCEL_COEF[shift] * w
                     k = _put(k, fr * nv + c, coef / z, cols, vals, jac)
-                    k = _put(k, fr * nv + local[2], -coef * x[fr, jt, axis] / (z * z), cols,
+                    k = _put(k, fr * nv + PELVIS_DEPTH, -coef * x[fr, jt, axis] / (z * z), cols,
                              vals, jac)
             else:
                 k += 6
@@ -111,23 +111,23 @@ def _accelerations(x, kk, weights, local, r, indptr, cols, vals, jac, row, k):
     indptr[row] = k
     for shift in range(3):
         fr = kk + shift
-        k = _put(k, fr * nv + local[2], _ACCEL_COEF[shift] * w / x[fr, 0, 2], cols, vals, jac)
+        k = _put(k, fr * nv + PELVIS_DEPTH, _ACCEL_COEF[shift] * w / x[fr, 0, 2], cols, vals, jac)
     return row + 1, k
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _lean(x, fr, neck, weights, local, r, indptr, cols, vals, jac, row, k):
+def _lean(x, fr, neck, weights, r, indptr, cols, vals, jac, row, k):
     w = weights[W_LEAN]
     base = fr * x.shape[1] * 3
     r[row] = w * (x[fr, neck, 2] - x[fr, 0, 2] - weights[W_LEAN_MEDIAN])
     indptr[row] = k
-    k = _put(k, base + local[neck * 3 + 2], w, cols, vals, jac)
-    k = _put(k, base + local[2], -w, cols, vals, jac)
+    k = _put(k, base + neck * 3 + 2, w, cols, vals, jac)
+    k = _put(k, base + PELVIS_DEPTH, -w, cols, vals, jac)
     return row + 1, k
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _twist(x, fr, twist_joints, weights, local, r, indptr, cols, vals, jac, row, k):
+def _twist(x, fr, twist_joints, weights, r, indptr, cols, vals, jac, row, k):
     # The shoulder line's sine in depth minus the hip line's.
     w = weights[W_TWIST]
     base = fr * x.shape[1] * 3
@@ -146,14 +146,14 @@ def _twist(x, fr, twist_joints, weights, local, r, indptr, cols, vals, jac, row,
             d = d0 if axis == 0 else (d1 if axis == 1 else d2)
             g = -(sine / length) * d / length + (1.0 / length if axis == 2 else 0.0)
             g *= sign * w
-            k = _put(k, base + local[a * 3 + axis], g, cols, vals, jac)
-            k = _put(k, base + local[b * 3 + axis], -g, cols, vals, jac)
+            k = _put(k, base + a * 3 + axis, g, cols, vals, jac)
+            k = _put(k, base + b * 3 + axis, -g, cols, vals, jac)
     r[row] = w * total
     return row + 1, k
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _floor(x, floor_rows, floor_target, q0, q1, up, weights, local, r, indptr, cols, vals, jac,
+def _floor(x, floor_rows, floor_target, q0, q1, up, weights, r, indptr, cols, vals, jac,
            row, k):
     # Standing ankles on the floor, and any ankle not under it.
     w = weights[W_FLOOR]
@@ -164,13 +164,13 @@ def _floor(x, floor_rows, floor_target, q0, q1, up, weights, local, r, indptr, c
         r[row] = w * (height - weights[W_LEVEL] - floor_target[q])
         indptr[row] = k
         for axis in range(3):
-            k = _put(k, fr * nv + local[jt * 3 + axis], w * up[axis], cols, vals, jac)
+            k = _put(k, fr * nv + jt * 3 + axis, w * up[axis], cols, vals, jac)
         row += 1
     return row, k
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _still(x, still_rows, q0, q1, weights, local, r, indptr, cols, vals, jac, row, k):
+def _still(x, still_rows, q0, q1, weights, r, indptr, cols, vals, jac, row, k):
     # A standing ankle's step from its frame to the next.
     w = weights[W_STILL]
     nv = x.shape[1] * 3
@@ -179,28 +179,28 @@ def _still(x, still_rows, q0, q1, weights, local, r, indptr, cols, vals, jac, ro
         for axis in range(3):
             r[row] = (x[fr + 1, jt, axis] - x[fr, jt, axis]) * w
             indptr[row] = k
-            k = _put(k, (fr + 1) * nv + local[jt * 3 + axis], w, cols, vals, jac)
-            k = _put(k, fr * nv + local[jt * 3 + axis], -w, cols, vals, jac)
+            k = _put(k, (fr + 1) * nv + jt * 3 + axis, w, cols, vals, jac)
+            k = _put(k, fr * nv + jt * 3 + axis, -w, cols, vals, jac)
             row += 1
     return row, k
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _pull(x, start, fr, weights, local, r, indptr, cols, vals, jac, row, k):
+def _pull(x, start, fr, weights, r, indptr, cols, vals, jac, row, k):
     w = weights[W_PULL]
     base = fr * x.shape[1] * 3
     for jt in range(x.shape[1]):
         for axis in range(3):
             r[row] = (x[fr, jt, axis] - start[fr, jt, axis]) * w
             indptr[row] = k
-            k = _put(k, base + local[jt * 3 + axis], w, cols, vals, jac)
+            k = _put(k, base + jt * 3 + axis, w, cols, vals, jac)
             row += 1
     return row, k
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, neck, floor_rows,
-             floor_ptr, floor_target, still_rows, still_ptr, up, weights, terms, local, r,
+             floor_ptr, floor_target, still_rows, still_ptr, up, weights, terms, r,
              indptr, cols, vals, jac):
     """Fill residuals r (R,) and, if ``jac``, the Jacobian rows; return (R, entries).
 
@@ -212,30 +212,29 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
     lines; floor_rows (Q, 2) frame and ankle joint, by frame, floor_target (Q,) m;
     still_rows (T, 2) frame and ankle joint of a standing ankle's step to the next frame;
     ``*_ptr`` (F + 1,) each frame's first of those rows (still rows: by their next frame);
-    up (3,); terms (3,) 0/1: lean, twist, floor (the still steps only with it); local (51,)
-    a frame's column order. Without ``jac`` only r is filled (``cols``, ``vals`` may be
-    empty).
+    up (3,); terms (3,) 0/1: lean, twist, floor (the still steps only with it). Without
+    ``jac`` only r is filled (``cols``, ``vals`` may be empty).
     """
     row, k = 0, 0
     for fr in range(x.shape[0]):
-        row, k = _reprojection(x, points, seen, seen_ptr[fr], seen_ptr[fr + 1], weights, local,
+        row, k = _reprojection(x, points, seen, seen_ptr[fr], seen_ptr[fr + 1], weights,
                                r, indptr, cols, vals, jac, row, k)
-        row, k = _rigid(x, fr, pairs, lengths, weights, local, r, indptr, cols, vals, jac, row,
+        row, k = _rigid(x, fr, pairs, lengths, weights, r, indptr, cols, vals, jac, row,
                         k)
         if fr >= 2:
-            row, k = _accelerations(x, fr - 2, weights, local, r, indptr, cols, vals, jac, row,
+            row, k = _accelerations(x, fr - 2, weights, r, indptr, cols, vals, jac, row,
                                     k)
         if terms[0]:
-            row, k = _lean(x, fr, neck, weights, local, r, indptr, cols, vals, jac, row, k)
+            row, k = _lean(x, fr, neck, weights, r, indptr, cols, vals, jac, row, k)
         if terms[1]:
-            row, k = _twist(x, fr, twist_joints, weights, local, r, indptr, cols, vals, jac,
+            row, k = _twist(x, fr, twist_joints, weights, r, indptr, cols, vals, jac,
                             row, k)
         if terms[2]:
             row, k = _floor(x, floor_rows, floor_target, floor_ptr[fr], floor_ptr[fr + 1], up,
-                            weights, local, r, indptr, cols, vals, jac, row, k)
-            row, k = _still(x, still_rows, still_ptr[fr], still_ptr[fr + 1], weights, local, r,
+                            weights, r, indptr, cols, vals, jac, row, k)
+            row, k = _still(x, still_rows, still_ptr[fr], still_ptr[fr + 1], weights, r,
                             indptr, cols, vals, jac, row, k)
-        row, k = _pull(x, start, fr, weights, local, r, indptr, cols, vals, jac, row, k)
+        row, k = _pull(x, start, fr, weights, r, indptr, cols, vals, jac, row, k)
     indptr[row] = k
     return row, k
 
@@ -280,8 +279,8 @@ def normal_band(indptr, cols, vals, scale, shear, depth_col, band, diag, single)
     (0 at z); scale 1 and shear 0 keep J. With the pelvis depth's coordinates an
     acceleration's depth entries cancel, to rounding: entries of ``J T`` under
     :data:`CANCELLED` times their row's largest are left out (two thirds of the
-    accelerations' products), and so are products more than k apart (the half-bandwidth
-    is 2 x 51 instead of 127).
+    accelerations' products), and then no product is more than k = 2 x 51 apart (in
+    positions, 150); any that were would be left out too.
     """
     k = band.shape[1] - 1
     oc, ov = np.empty(32, np.int64), np.empty(32)
@@ -355,23 +354,22 @@ class DampedNormal:
     """The damped normal matrix ``A = J^T J + diag(shift)`` of Jacobian rows, for
     :func:`recon.mtp.positions.solve_banded_spd`; ``J^T J`` is never formed as a sparse matrix.
 
-    Its band is that of ``T^T A T`` (:func:`normal_band`), T the change
-    from each frame's coordinates over its pelvis depth (and the depth) to positions at
-    x: the accelerations couple no coordinate with another frame's pelvis depth there,
-    so the half-bandwidth is 2 x 51 instead of 127. ``A^{-1} = T (T^T A T)^{-1} T^T``.
+    Its band is that of ``T^T A T`` (:func:`normal_band`), T the change from each frame's
+    coordinates over its pelvis depth (and the depth) to positions at x: every
+    acceleration of a frame touches its pelvis depth in positions (a half-bandwidth of
+    2 x 51 + 48 = 150), none in those coordinates (2 x 51 = 102; the Cholesky's cost goes
+    with its square). ``A^{-1} = T (T^T A T)^{-1} T^T``.
 
     jacobian : (indptr (R + 1,), cols, vals) rows of J (R, V), V = 51 F
     x : ndarray (F, 17, 3), the positions, m
-    local : ndarray (51,), :func:`recon.mtp.positions.column_order`
     reuse : DampedNormal or None, a previous one whose band buffers this one takes over
     """
 
-    def __init__(self, jacobian, x: np.ndarray, local: np.ndarray, reuse=None):
+    def __init__(self, jacobian, x: np.ndarray, reuse=None):
         self.jacobian, self.n_vars = jacobian, x.size
-        n, self.nv, self.pz = len(x), len(local), int(local[2])
+        n, self.nv, self.pz = len(x), x[0].size, PELVIS_DEPTH
         self.k = 2 * self.nv
-        positions = np.empty((n, self.nv))
-        positions[:, local] = x.reshape(n, -1)
+        positions = x.reshape(n, -1)
         depth = positions[:, self.pz:self.pz + 1]
         self.scale = np.repeat(depth, self.nv, axis=1)
         self.shear = positions / depth

@@ -60,20 +60,6 @@ TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
 
-def column_order() -> np.ndarray:
-    """Return the column (51,) of coordinate ``3 joint + axis`` within its frame's block.
-
-    Every acceleration of a frame touches its pelvis depth, and a frame's coordinates
-    couple with those of the frames two before and after: the pelvis depth in the middle
-    of the block makes the normal matrix's half-bandwidth 2 x 51 + 25 = 127, against
-    150 with it third.
-    """
-    local = np.arange(3 * N_J)
-    middle = 3 * N_J // 2
-    local[[2, middle]] = local[[middle, 2]]
-    return local
-
-
 def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     """Return joint pairs (P, 2) whose distance the skeleton keeps, and the distances (P,)."""
     pairs = [(PARENTS[j], j) for j in range(1, N_J)]
@@ -250,7 +236,6 @@ class _System:
 
     def _compiled_setup(self) -> None:
         """Arrange the problem's constants for :func:`compiled_normal.evaluate`."""
-        self.local = column_order()
         self.seen = np.argwhere(self.visible).astype(np.int64)
         self.seen_ptr = self._frame_pointers(self.seen[:, 0])
         self.twist_joints = np.array(TWIST_LINES, np.int64).ravel()
@@ -286,8 +271,8 @@ class _System:
         """Return residuals (R,) at x (F, 17, 3) and, if ``jacobian``, the Jacobian's rows.
 
         The same residuals as :meth:`build` (in another order) by a compiled kernel; the
-        Jacobian is ``(indptr (R + 1,), cols, vals)``, its columns in the frame blocks of
-        :func:`column_order`. The arrays are views of this system's buffers (fresh memory
+        Jacobian is ``(indptr (R + 1,), cols, vals)``, its columns those of :meth:`var`. The
+        arrays are views of this system's buffers (fresh memory
         costs as much as the kernel), which the next call of the same kind overwrites.
         """
         floor_rows, floor_target = self._floor_rows(x)
@@ -301,8 +286,8 @@ class _System:
         cn.evaluate(x, self.start, self.points, self.seen, self.seen_ptr, self.pairs,
                     self.lengths, self.twist_joints, NECK, floor_rows,
                     self._frame_pointers(floor_rows[:, 0]), floor_target, self.still_rows,
-                    self.still_ptr, self.up, self.weights, self.terms, self.local, r, indptr,
-                    cols, vals, jacobian)
+                    self.still_ptr, self.up, self.weights, self.terms, r, indptr, cols, vals,
+                    jacobian)
         if not jacobian:
             return r[:rows]
         return r[:rows], (indptr[:rows + 1], cols[:nnz], vals[:nnz])
@@ -417,20 +402,18 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      w_twist)
     x = start.copy()
     damping = 1e-4
-    local = system.local
     cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
     normal, moved = None, True
     for it in range(iterations):
         if moved:                      # the Jacobian only at accepted points
             r, jac = system.evaluate(x)
-            normal = cn.DampedNormal(jac, x, local, reuse=normal)
+            normal = cn.DampedNormal(jac, x, reuse=normal)
             grad = cn.transpose_times(*jac, r, np.empty(x.size))
             moved = False
         for _attempt in range(4):
             # Marquardt: damping scaled by the diagonal, so every variable is damped alike.
             normal.shift = damping * normal.diagonal + 1e-9
-            step = solve_banded_spd(normal, -grad).reshape(len(x), -1)[:, local]
-            trial = x + step.reshape(x.shape)
+            trial = x + solve_banded_spd(normal, -grad).reshape(x.shape)
             trial[..., 2] = np.maximum(trial[..., 2], 0.05)
             trial_cost = float(np.sum(system.evaluate(trial, jacobian=False) ** 2))
             if trial_cost < cost:

@@ -5,7 +5,7 @@ import scipy.sparse as sp
 
 from recon.mtp import compiled_normal as cn
 from recon.mtp.floor import ANKLES
-from recon.mtp.positions import _System, column_order, refine_positions, rigid_pairs
+from recon.mtp.positions import _System, refine_positions, rigid_pairs
 from recon.mtp.sequence import iter_reconstruct
 from recon.skeleton import JOINTS
 
@@ -175,16 +175,6 @@ def _system(clip, start, points, confidence, kwargs) -> _System:
                    kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"])
 
 
-def _reference_columns(system: _System, jac) -> np.ndarray:
-    """Return the dense Jacobian of :meth:`_System.build` with its columns in the
-    compiled kernels' order (:func:`column_order` within each frame)."""
-    jac = jac.toarray()
-    new = (np.arange(system.n)[:, None] * 3 * len(JOINTS) + column_order()[None, :]).ravel()
-    out = np.zeros_like(jac)
-    out[:, new] = jac
-    return out
-
-
 def test_compiled_residuals_and_jacobian_match_the_sparse_reference():
     clip, start, points, confidence, kwargs = _every_term()
     system = _system(clip, start, points, confidence, kwargs)
@@ -197,7 +187,7 @@ def test_compiled_residuals_and_jacobian_match_the_sparse_reference():
     np.testing.assert_allclose(np.sort(r), np.sort(r_ref), rtol=1e-12, atol=1e-10)
     np.testing.assert_allclose(system.evaluate(x, jacobian=False), r, rtol=0, atol=0)
     jac = sp.csr_matrix((vals, cols, indptr), shape=(len(r), x.size)).toarray()
-    ref = _reference_columns(system, jac_ref)
+    ref = jac_ref.toarray()
     np.testing.assert_allclose(jac.T @ jac, ref.T @ ref, rtol=1e-12, atol=1e-7)
     np.testing.assert_allclose(jac.T @ r, ref.T @ r_ref, rtol=1e-12, atol=1e-7)
     grad = cn.transpose_times(indptr, cols, vals, r, np.empty(x.size))
@@ -209,7 +199,7 @@ def test_damped_normal_band_and_solve_match_the_dense_matrix(monkeypatch):
     clip, start, points, confidence, kwargs = _every_term()
     system = _system(clip, start, points, confidence, kwargs)
     r, jac = system.evaluate(start)
-    normal = cn.DampedNormal(jac, start, system.local)
+    normal = cn.DampedNormal(jac, start)
     normal.shift = 1e-3 * normal.diagonal + 1e-9
     dense = sp.csr_matrix((jac[2], jac[1], jac[0]), shape=(len(r), start.size)).toarray()
     lhs = dense.T @ dense + np.diag(normal.shift)
