@@ -208,8 +208,7 @@ def search_rects(predicted, half, missing, reach_after, pairs, reach, width, hei
         bound = False
         for p in range(pairs.shape[0]):
             k = pairs[p, 1]
-            if (pairs[p, 0] == j and missing[k] == 0 and np.isfinite(reach[j, k])
-                    and np.isfinite(predicted[k, 0]) and np.isfinite(predicted[k, 1])):
+            if pairs[p, 0] == j and _bounds(k, j, predicted, missing, reach):
                 _put_rect(rects, count, predicted[k], reach[j, k], width, height)
                 count += 1
                 bound = True
@@ -221,6 +220,30 @@ def search_rects(predicted, half, missing, reach_after, pairs, reach, width, hei
             rects[count, a] = min(max(edge, 0), limits[a])
         count += 1
     return rects[:count]
+
+
+@njit(cache=True, nogil=True)
+def bound_by_bones(predicted, missing, pairs, reach):
+    """Return (J,) bool: the joint has a neighbour seen in the last frame whose bone
+    ``reach`` (J, J) bounds where it may be.
+
+    The assignment bars a blob farther than that reach from the neighbour's prediction
+    (:func:`tracking.identity_kernels.cost_matrix`), and :func:`search_rects` searches
+    the square of that half-size round it: the whole frame holds no blob beyond those
+    windows that such a joint could take.
+    """
+    bound = np.zeros(predicted.shape[0], np.bool_)
+    for p in range(pairs.shape[0]):
+        j, k = pairs[p, 0], pairs[p, 1]
+        bound[j] |= _bounds(k, j, predicted, missing, reach)
+    return bound
+
+
+@njit(cache=True, nogil=True)
+def _bounds(k, j, predicted, missing, reach):
+    """Return whether neighbour ``k``, seen in the last frame, bounds joint ``j``'s place."""
+    return (missing[k] == 0 and np.isfinite(reach[j, k]) and np.isfinite(predicted[k, 0])
+            and np.isfinite(predicted[k, 1]))
 
 
 @njit(cache=True, nogil=True)

@@ -327,3 +327,60 @@ def test_a_joint_lost_a_while_is_searched_within_its_bones_reach():
 
     assert motion.reach_after == 1
     assert not found_far(1) and found_far(2)
+
+
+def test_a_lost_label_with_no_tracked_neighbour_is_found_again_far_away(tmp_path):
+    from tracking.tracker import FALLBACK_AFTER, FALLBACK_EVERY
+
+    n = 40
+    t = np.arange(n, dtype=float)
+    a = np.stack([200 + 3 * t, 240 + 0 * t], axis=1)
+    c = np.stack([150 + 0 * t, 100 + 0 * t], axis=1)
+    c[15:] = (450.0, 380.0)  # shows again beyond any window round where it hid
+    visible = np.ones((n, 2), bool)
+    visible[10:15, 1] = False
+    colours = np.array([(30, 30, 230), (30, 230, 30)])
+    markers = MarkerSet(pair_markers().labels, ("a", "c"), ("red", "green"))  # no bones
+    write_disc_video(tmp_path / "far.mp4", np.stack([a, c], axis=1), colours, radius=6,
+                     visible=visible, seed=13)
+    result = track_video(tmp_path / "far.mp4", markers)
+    found = np.flatnonzero(result.flags[15:, 1] & TrackFlag.DETECTED)
+    assert found.size and found[0] <= FALLBACK_EVERY  # by the next full-frame search
+    assert result.flags[15 + found[0], 1] & TrackFlag.REACQUIRED
+    assert np.linalg.norm(result.points[15 + found[0]:, 1] - c[15 + found[0]:], axis=1).max() < 1
+    assert FALLBACK_AFTER <= FALLBACK_EVERY
+
+
+def test_a_lost_joint_with_a_tracked_neighbour_costs_no_full_frame_search(tmp_path,
+                                                                          monkeypatch):
+    from tracking.detect import LabelDetector
+
+    truth = figure_positions(MARKERS.joints, 40, seed=14)
+    visible = np.ones((40, 17), bool)
+    wrist = MARKERS.joints.index("l_wrist")
+    visible[10:30, wrist] = False  # its elbow stays in view
+    write_disc_video(tmp_path / "lost.mp4", truth, COLOURS, radius=5, visible=visible, seed=14)
+    searches = []
+    whole_frame = LabelDetector.detect_rest
+    monkeypatch.setattr(LabelDetector, "detect_rest",
+                        lambda self, *args: searches.append(1) or whole_frame(self, *args))
+    result = track_video(tmp_path / "lost.mp4")
+    assert not searches
+    assert (result.flags[30:, wrist] & TrackFlag.DETECTED).all()  # found when it shows
+    assert np.linalg.norm(result.points[30:, wrist] - truth[30:, wrist], axis=1).max() < 1
+
+
+def test_a_joint_is_bound_by_a_neighbour_seen_in_the_last_frame():
+    from tracking.motion_kernels import bound_by_bones
+
+    pairs = np.array([[0, 1], [1, 0], [1, 2], [2, 1]])
+    predicted = np.array([[10.0, 10.0], [20.0, 10.0], [30.0, 10.0]])
+    reach = np.full((3, 3), np.nan)
+    reach[0, 1] = reach[1, 0] = reach[1, 2] = reach[2, 1] = 15.0
+    missing = np.array([3, 0, 5])
+    assert bound_by_bones(predicted, missing, pairs, reach).tolist() == [True, False, True]
+    missing[1] = 1  # the middle joint hid too: nothing bounds the ends
+    assert bound_by_bones(predicted, missing, pairs, reach).tolist() == [False, False, False]
+    reach[0, 1] = np.nan  # a bone of unknown length bounds nothing
+    missing[1] = 0
+    assert bound_by_bones(predicted, missing, pairs, reach).tolist() == [False, False, True]
