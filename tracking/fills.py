@@ -140,26 +140,17 @@ def iter_fills(points: np.ndarray, valid: np.ndarray, max_gap: int = 10,
             fill = (body.short(j, before, after, span) if gap <= spline_gap
                     else body.long(j, before, after, span))
             if fill is not None:
-                positions, method, track = fill
-                yield GapFill(j, span, positions, method, _drift(track, span, before, after))
-
-
-def _drift(track: np.ndarray, span: np.ndarray, before: int, after: int) -> np.ndarray:
-    """Return (len(span),) px: how far the carried ``track`` (F, 2), NaN where unknown,
-    might stray over each frame of a gap, at the speed it had at the gap's ends."""
-    speeds = [np.linalg.norm(track[f] - track[g]) for f, g in ((before, before - 1),
-                                                               (after, after + 1))
-              if 0 <= g < len(track)]
-    speeds = [v for v in speeds if np.isfinite(v)]
-    speed = float(np.mean(speeds)) if speeds else UNKNOWN_SPEED_PX
-    return np.minimum(span - before, after - span) * speed
+                positions, method, carriers = fill
+                yield GapFill(j, span, positions, method,
+                              body.drift(j, carriers, span, before, after))
 
 
 class _Body:
     """The tracks and the skeleton, with one method per kind of fill.
 
-    Each returns (positions (len(span), 2), method, carried track (F, 2)) or None; the
-    carried track is what the fill interpolates, NaN where it is not known.
+    Each returns (positions (len(span), 2), method, carriers) or None; the carried track
+    (the joint less the mean of its carriers, or itself with none) is what the fill
+    interpolates.
     """
 
     def __init__(self, points: np.ndarray, valid: np.ndarray, parents: np.ndarray | None,
@@ -173,8 +164,7 @@ class _Body:
                               [before, after])
         if not donors:
             return None
-        return (rigid_blend(self.points, j, donors, before, after, span), method,
-                self._relative(j, donors))
+        return rigid_blend(self.points, j, donors, before, after, span), method, donors
 
     def short(self, j: int, before: int, after: int, span: np.ndarray):
         rigid = self._rigid(j, before, after, span, "rigid")
@@ -185,9 +175,9 @@ class _Body:
             if self._tracked(carrier, before, after):
                 both = np.flatnonzero(self.valid[:, j] & self.valid[:, carrier])
                 offset = _curve_through(both, p[:, j] - p[:, carrier], before, after, span)
-                return p[span, carrier] + offset, "carried", self._relative(j, [carrier])
+                return p[span, carrier] + offset, "carried", [carrier]
         own = _curve_through(np.flatnonzero(self.valid[:, j]), p[:, j], before, after, span)
-        return own, "own", self._relative(j, [])
+        return own, "own", []
 
     def long(self, j: int, before: int, after: int, span: np.ndarray):
         rigid = self._rigid(j, before, after, span, "rigid_long")
@@ -199,15 +189,23 @@ class _Body:
         p = self.points
         w = ((span - before) / (after - before))[:, None]
         offset = (p[before, j] - p[before, parent]) * (1 - w) + (p[after, j] - p[after, parent]) * w
-        return p[span, parent] + offset, "carried_long", self._relative(j, [parent])
+        return p[span, parent] + offset, "carried_long", [parent]
 
     def _tracked(self, k: int, start: int, stop: int) -> bool:
         return k >= 0 and bool(self.valid[start:stop + 1, k].all())
 
-    def _relative(self, j: int, carriers: list[int]) -> np.ndarray:
-        """Return (F, 2): joint ``j`` less the mean of ``carriers`` (none: itself), NaN
-        where any of them is not valid."""
-        p, valid = self.points, self.valid
-        known = valid[:, j] & valid[:, carriers].all(axis=1)
-        track = p[:, j] - p[:, carriers].mean(axis=1) if carriers else p[:, j]
-        return np.where(known[:, None], track, np.nan)
+    def drift(self, j: int, carriers: list[int], span: np.ndarray, before: int,
+              after: int) -> np.ndarray:
+        """Return (len(span),) px: how far the track of ``j`` carried by ``carriers`` (the
+        joint less their mean; none: itself) might stray over each frame of a gap, at the
+        speed it had at the gap's ends."""
+        ends = [(f, g) for f, g in ((before, before - 1), (after, after + 1))
+                if 0 <= g < len(self.valid) and self.valid[g, j]
+                and self.valid[g, carriers].all()]
+        speed = UNKNOWN_SPEED_PX
+        if ends:
+            p = self.points[np.ravel(ends)]
+            track = p[:, j] - p[:, carriers].mean(axis=1) if carriers else p[:, j]
+            step = track[0::2] - track[1::2]
+            speed = np.sqrt((step * step).sum(axis=1)).mean()  # as np.linalg.norm, np.mean
+        return np.minimum(span - before, after - span) * speed

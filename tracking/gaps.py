@@ -19,6 +19,7 @@ confidences measured per method and drift.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 SPIKE_PX = 12.0
 """A detection this far (plus half the local speed) from its neighbours' curve is a spike."""
@@ -200,8 +201,8 @@ def rigid_donors(points: np.ndarray, valid: np.ndarray, j: int, rigid: np.ndarra
     carry it: at least :data:`RIGID_DONORS`, spread apart at the frames ``ends``; else []."""
     if rigid is None or not rigid[j]:
         return []
-    donors = [k for k in np.flatnonzero(rigid)
-              if k != j and valid[start:stop + 1, k].all()]
+    group = np.flatnonzero(rigid)
+    donors = [k for k in group[valid[start:stop + 1, group].all(axis=0)] if k != j]
     if len(donors) < RIGID_DONORS:
         return []
     at_ends = points[ends][:, donors]
@@ -250,29 +251,35 @@ def _curve_through(frames: np.ndarray, track: np.ndarray, before: int, after: in
     return not_a_knot_spline(context.astype(float), track[context], span.astype(float))
 
 
+@njit(cache=True)
 def not_a_knot_spline(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Return (len(t), D): the not-a-knot cubic spline through knots ``x`` (N,), N >= 4,
     increasing, and values ``y`` (N, D), evaluated at ``t`` (T,) inside [x[0], x[-1]].
 
     The spline of ``scipy.interpolate.CubicSpline`` (its default end condition), solved
-    here as one small dense system: a fill has at most a few dozen knots, where scipy's
-    set-up costs more than the whole fill.
+    here as one small dense system, compiled: a fill has at most a few dozen knots, where
+    scipy's set-up (or numpy's, call by call) costs more than the whole fill.
     """
     n = len(x)
-    h = np.diff(x)
-    slope = np.diff(y, axis=0) / h[:, None]
+    h = x[1:] - x[:-1]
+    slope = (y[1:] - y[:-1]) / h.reshape(-1, 1)
     # Unknowns: second derivatives m (N, D). Rows 1..N-2: continuity of the first
     # derivative; rows 0 and N-1: a continuous third derivative at x[1] and x[-2].
     a = np.zeros((n, n))
     rhs = np.zeros((n, y.shape[1]))
-    i = np.arange(1, n - 1)
-    a[i, i - 1], a[i, i], a[i, i + 1] = h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:]
-    rhs[1:-1] = 6.0 * (slope[1:] - slope[:-1])
-    a[0, :3] = h[1], -(h[0] + h[1]), h[0]
-    a[-1, -3:] = h[-1], -(h[-2] + h[-1]), h[-2]
+    for i in range(1, n - 1):
+        a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
+        rhs[i] = 6.0 * (slope[i] - slope[i - 1])
+    a[0, 0], a[0, 1], a[0, 2] = h[1], -(h[0] + h[1]), h[0]
+    a[n - 1, n - 3], a[n - 1, n - 2], a[n - 1, n - 1] = h[n - 2], -(h[n - 3] + h[n - 2]), h[n - 3]
     m = np.linalg.solve(a, rhs)
-    k = np.clip(np.searchsorted(x, t, side="right") - 1, 0, n - 2)
-    hk = h[k][:, None]
-    left, right = (x[k + 1] - t)[:, None], (t - x[k])[:, None]
-    return ((m[k] * left ** 3 + m[k + 1] * right ** 3) / (6.0 * hk)
-            + (y[k] / hk - m[k] * hk / 6.0) * left + (y[k + 1] / hk - m[k + 1] * hk / 6.0) * right)
+    out = np.empty((len(t), y.shape[1]))
+    for i in range(len(t)):
+        k = min(max(np.searchsorted(x, t[i], side="right") - 1, 0), n - 2)
+        hk = h[k]
+        left, right = x[k + 1] - t[i], t[i] - x[k]
+        for d in range(y.shape[1]):
+            out[i, d] = ((m[k, d] * left ** 3 + m[k + 1, d] * right ** 3) / (6.0 * hk)
+                         + (y[k, d] / hk - m[k, d] * hk / 6.0) * left
+                         + (y[k + 1, d] / hk - m[k + 1, d] * hk / 6.0) * right)
+    return out
