@@ -26,7 +26,7 @@ import numpy as np
 from . import blob_kernels as kernels
 from .disc_fit import fit_disc_centre  # noqa: F401  (part of this module's interface)
 from .markers import MarkerSet
-from .mixed_kernels import labels_kept, measure_pieces
+from .mixed_kernels import split_mixed
 
 MIN_AREA_PX = 3
 """Smallest blob (pixels, after the opening) that counts as a label; noise is smaller."""
@@ -142,7 +142,7 @@ class LabelDetector:
 
     Holds frame-sized scratch arrays between calls (so it serves one thread). A blob of
     one colour is measured by the kernel; one where differently coloured labels touch is
-    measured per label here, on a small patch.
+    measured per label on a small patch round it (:func:`tracking.mixed_kernels.split_mixed`).
     """
 
     def __init__(self, markers: MarkerSet, min_area: int = MIN_AREA_PX):
@@ -208,14 +208,12 @@ class LabelDetector:
 
     def _blobs_of(self, frame: np.ndarray, rects: np.ndarray, again: bool = False) -> Blobs:
         labels, stats, boxes, masks = self._run_kernel(frame, rects, again)
-        mixed = labels < 0
-        if not mixed.any():  # contiguous centroids: one compiled signature downstream
+        if not (labels < 0).any():  # contiguous centroids: one compiled signature downstream
             return Blobs(np.ascontiguousarray(stats[:, :2]), stats[:, 2].copy(), labels, boxes,
                          masks)
-        whole = np.flatnonzero(~mixed)
-        plain = Blobs(stats[whole, :2], stats[whole, 2], labels[whole], boxes[whole], masks)
-        return Blobs.concatenate([plain] + [self._measure_mixed(frame, masks, boxes[k])
-                                            for k in np.flatnonzero(mixed)])
+        return Blobs(*split_mixed(frame, labels, stats, boxes, masks, PATCH_MARGIN, self._lut,
+                                  self._bounds, self._s_table, self._h_table, self._rim_floor,
+                                  self.min_area, self._hue_centres, FRINGE_SHARE, BLEND_SHARE))
 
     def detect_rest(self, frame: np.ndarray, found: Blobs) -> Blobs:
         """Return ``found`` and the blobs of the rest of the frame: what :meth:`detect_all`
@@ -263,26 +261,6 @@ class LabelDetector:
             self._stack = np.empty((shape[0] * shape[1], 2), np.int32)
             self._scratch_shape = shape
             self._stamp = 0
-
-    def _measure_mixed(self, frame: np.ndarray, masks: np.ndarray, box: np.ndarray) -> Blobs:
-        """Return the labels of one blob of several colours, each colour's pieces apart.
-
-        Where two colours meet, the blend of their edges can take a third hue: a piece
-        far smaller than the largest label of the blob, or one lying between two labels
-        whose hues enclose its own, is such a fringe, not a label.
-        """
-        x0, y0, w, h, offset = (int(v) for v in box)
-        filled = masks[offset:offset + w * h].reshape(h, w)
-        labels, stats, touching, regions, origin = measure_pieces(
-            frame, box[:4], filled, PATCH_MARGIN, self._lut, self._bounds, self._s_table,
-            self._h_table, self._rim_floor, self.min_area)
-        kept = np.flatnonzero(labels_kept(labels, stats[:, 2].copy(), touching, self._hue_centres,
-                                          FRINGE_SHARE, BLEND_SHARE))
-        ph, pw = regions.shape[1:]
-        boxes = np.zeros((len(kept), 5), np.int64)
-        boxes[:] = origin[0], origin[1], pw, ph, 0
-        boxes[:, 4] = np.arange(len(kept)) * ph * pw
-        return Blobs(stats[kept, :2], stats[kept, 2], labels[kept], boxes, regions[kept].ravel())
 
 
 def _checked_frame(frame: np.ndarray) -> np.ndarray:

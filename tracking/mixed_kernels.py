@@ -111,6 +111,62 @@ def measure_pieces(frame, box, filled, margin, lut, bounds, s_table, h_table, ri
 
 
 @njit(cache=True, nogil=True)
+def split_mixed(frame, labels, stats, boxes, masks, margin, lut, bounds, s_table, h_table,
+                rim_floor, min_area, hue_centres, fringe_share, blend_share):
+    """Return the blobs of one search with each blob of several colours split into its labels.
+
+    ``labels``, ``stats``, ``boxes`` and ``masks`` are what
+    :func:`tracking.blob_kernels.find_blobs` gave (label -1: several colours); the other
+    arguments are those of :func:`measure_pieces` and :func:`labels_kept`. The blobs of one
+    colour come first, in their order, then the labels kept of each mixed blob, in order.
+
+    Returns
+    -------
+    centroids : ndarray (N, 2), areas : ndarray (N,), labels : ndarray (N,) int64
+    boxes : ndarray (N, 5) int64, as ``boxes``; a split label's mask is its piece
+        (:func:`measure_pieces` ``regions``) on the patch round its blob
+    masks : ndarray (M,) uint8, ``masks`` followed by the split labels' masks
+    """
+    plain = np.flatnonzero(labels >= 0)
+    mixed = np.flatnonzero(labels < 0)
+    parts = []
+    total, used = len(plain), len(masks)
+    for k in mixed:
+        x0, y0, w, h, offset = boxes[k]
+        filled = masks[offset:offset + w * h].reshape(h, w)
+        part = measure_pieces(frame, boxes[k, :4], filled, margin, lut, bounds, s_table,
+                              h_table, rim_floor, min_area)
+        kept = np.flatnonzero(labels_kept(part[0], part[1][:, 2].copy(), part[2],
+                                          hue_centres, fringe_share, blend_share))
+        parts.append((part, kept))
+        total += len(kept)
+        used += len(kept) * part[3].shape[1] * part[3].shape[2]
+    out_centroids = np.empty((total, 2))
+    out_areas = np.empty(total)
+    out_labels = np.empty(total, np.int64)
+    out_boxes = np.empty((total, 5), np.int64)
+    out_masks = np.empty(used, np.uint8)
+    out_masks[:len(masks)] = masks
+    for i in range(len(plain)):
+        k = plain[i]
+        out_centroids[i, 0], out_centroids[i, 1], out_areas[i] = stats[k, 0], stats[k, 1], stats[k, 2]
+        out_labels[i] = labels[k]
+        out_boxes[i] = boxes[k]
+    row, used = len(plain), len(masks)
+    for (piece_labels, piece_stats, _, regions, origin), kept in parts:
+        ph, pw = regions.shape[1], regions.shape[2]
+        for k in kept:
+            out_centroids[row, 0], out_centroids[row, 1] = piece_stats[k, 0], piece_stats[k, 1]
+            out_areas[row], out_labels[row] = piece_stats[k, 2], piece_labels[k]
+            out_boxes[row, 0], out_boxes[row, 1] = origin[0], origin[1]
+            out_boxes[row, 2], out_boxes[row, 3], out_boxes[row, 4] = pw, ph, used
+            out_masks[used:used + ph * pw] = regions[k].ravel()
+            row += 1
+            used += ph * pw
+    return out_centroids, out_areas, out_labels, out_boxes, out_masks
+
+
+@njit(cache=True, nogil=True)
 def _flood(ids, inside, piece, number, i, j, queue):
     """Mark the 8-connected pixels of label ``ids[i, j]`` inside the blob; return how many."""
     ph, pw = ids.shape
