@@ -252,3 +252,29 @@ def _filled(piece, number, px0, py0, px1, py1):
         for j in range(fw):
             filled[i, j] = 1 - outside[i + 1, j + 1]
     return filled
+
+
+@njit(cache=True, nogil=True)
+def mask_roundness(mask):
+    """Return the ratio (0-1) of the smaller to the larger variance of the non-zero pixels
+    of ``mask`` (h, w), 0 for an empty mask; the moments as ``cv2.moments(mask, True)``
+    gives them."""
+    m00, m10, m01, m20, m11, m02 = 0, 0, 0, 0, 0, 0
+    for y in range(mask.shape[0]):
+        for x in range(mask.shape[1]):
+            if mask[y, x]:
+                m00 += 1
+                m10 += x
+                m01 += y
+                m20 += x * x
+                m11 += x * y
+                m02 += y * y
+    if m00 <= 0:
+        return 0.0
+    inv_m00 = 1.0 / m00
+    cx, cy = m10 * inv_m00, m01 * inv_m00
+    a = (m20 - m10 * cx) / m00
+    b = (m02 - m01 * cy) / m00
+    c = (m11 - m10 * cy) / m00
+    spread = np.hypot(a - b, 2 * c)
+    return (a + b - spread) / max(a + b + spread, 1e-12)

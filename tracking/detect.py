@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from . import blob_kernels as kernels
+from .blob_measure import mask_roundness
 from .disc_fit import fit_disc_centre  # noqa: F401  (part of this module's interface)
 from .markers import MarkerSet
 from .mixed_kernels import split_mixed
@@ -78,20 +79,14 @@ class Blobs:
 
     def mask(self, k: int) -> tuple[np.ndarray, tuple[int, int]]:
         """Return blob ``k``'s filled mask (h, w) uint8 and its top-left pixel (x0, y0)."""
-        x0, y0, w, h, offset = (int(v) for v in self.boxes[k])
+        x0, y0, w, h, offset = self.boxes[k].tolist()
         return self.masks[offset:offset + w * h].reshape(h, w), (x0, y0)
 
     def roundness(self, k: int) -> float:
         """Return the ratio (0-1) of the smaller to the larger variance of blob ``k``'s
         pixels: about 1 for a whole disc, 0.5 for a disc cut to three quarters, 0.28
         for a half disc."""
-        mask, _ = self.mask(k)
-        m = cv2.moments(np.ascontiguousarray(mask), binaryImage=True)
-        if m["m00"] <= 0:
-            return 0.0
-        a, b, c = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]
-        spread = np.hypot(a - b, 2 * c)
-        return float((a + b - spread) / max(a + b + spread, 1e-12))
+        return mask_roundness(self.mask(k)[0])
 
     def outline(self, k: int) -> np.ndarray:
         """Return the boundary pixels (M, 2) of blob ``k``, full-frame pixels, in contour order."""

@@ -141,6 +141,31 @@ def needs_closer_look(joints, blobs, free, centroids, areas, labels, usual_area,
     return closer
 
 
+@njit(cache=True, nogil=True)
+def gather_fragments(col, free, labels, centroids, areas, reach):
+    """Return the blobs making up one label: blob ``col`` and the free blobs of its colour
+    within ``reach`` px of it (which are taken: ``free`` cleared), as (indices (K,), total
+    area, x, y), the centroid area-weighted over them (``col``'s own where alone)."""
+    parts = np.empty(len(areas) + 1, np.int64)
+    parts[0] = col
+    n = 1
+    x, y = centroids[col, 0], centroids[col, 1]
+    for k in range(len(areas)):  # usually none
+        if free[k] and labels[k] == labels[col]:
+            if np.hypot(centroids[k, 0] - x, centroids[k, 1] - y) < reach:
+                parts[n] = k
+                n += 1
+                free[k] = False
+    area, sum_x, sum_y = 0.0, 0.0, 0.0
+    for i in range(n):
+        area += areas[parts[i]]
+        sum_x += centroids[parts[i], 0] * areas[parts[i]]
+        sum_y += centroids[parts[i], 1] * areas[parts[i]]
+    if n > 1:
+        x, y = sum_x / area, sum_y / area
+    return parts[:n], area, x, y
+
+
 MERGE_BOTH_SHARE = 0.75
 """A blob at least this share of two same-coloured labels' usual sizes together holds both."""
 

@@ -37,7 +37,8 @@ from .fills import fill_tracks
 from .gaps import reject_spikes
 from .identity import (BONE_WEIGHT, SPLIT_WINDOW, assign, bones, clean_bone_lengths,
                        directed_bones, initial_assignment, resolve_splits)
-from .identity_kernels import assign_frame, flag_merges, needs_closer_look, unambiguous_choice
+from .identity_kernels import (assign_frame, flag_merges, gather_fragments, needs_closer_look,
+                               unambiguous_choice)
 from .motion_kernels import bound_by_bones, search_rects
 from .motion_state import JointMotion
 from .markers import MarkerSet, load_markers
@@ -321,15 +322,8 @@ class FrameTracker:
         """Put joint ``j`` on blob ``col``, with the fragments of it that lie beside it."""
         usual = float(self.motion.area[j])
         radius = np.sqrt(max(usual, 1.0) / np.pi)
-        x, y = blobs.centroids[col]
-        parts = [int(col)]
-        for k in np.flatnonzero(free & (labels == labels[col])):  # usually none
-            if np.hypot(blobs.centroids[k, 0] - x, blobs.centroids[k, 1] - y) < 2 * radius:
-                parts.append(int(k))
-                free[k] = False
-        area = float(blobs.areas[parts].sum())
-        if len(parts) > 1:
-            x, y = (blobs.centroids[parts] * blobs.areas[parts, None]).sum(axis=0) / area
+        parts, area, x, y = gather_fragments(col, free, labels, blobs.centroids, blobs.areas,
+                                             2 * radius)
         found.points[j] = (x, y)
         found.areas[j] = area
         found.flags[j] = TrackFlag.DETECTED

@@ -63,3 +63,21 @@ def test_a_frame_full_of_colour_grows_the_output():
         cv2.rectangle(frame, (16 * x, 16 * y), (16 * x + 7, 16 * y + 7), colour, -1)
     blobs = DETECTOR.detect_all(frame)
     assert len(blobs) == 1200 and np.all(blobs.areas == 64)
+
+
+def test_mask_roundness_is_that_of_opencvs_moments():
+    import cv2
+
+    from tracking.blob_measure import mask_roundness
+
+    rng = np.random.default_rng(21)
+    for _ in range(300):
+        h, w = rng.integers(1, 30, 2)
+        mask = (rng.random((h, w)) < rng.random()).astype(np.uint8) * 255
+        m = cv2.moments(mask, binaryImage=True)
+        expected = 0.0
+        if m["m00"] > 0:
+            a, b, c = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]
+            spread = np.hypot(a - b, 2 * c)
+            expected = (a + b - spread) / max(a + b + spread, 1e-12)
+        assert mask_roundness(mask) == expected

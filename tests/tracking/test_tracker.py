@@ -384,3 +384,19 @@ def test_a_joint_is_bound_by_a_neighbour_seen_in_the_last_frame():
     reach[0, 1] = np.nan  # a bone of unknown length bounds nothing
     missing[1] = 0
     assert bound_by_bones(predicted, missing, pairs, reach).tolist() == [False, False, True]
+
+
+def test_fragments_of_a_label_are_gathered_with_it():
+    from tracking.identity_kernels import gather_fragments
+
+    centroids = np.array([[10.0, 10.0], [14.0, 10.0], [40.0, 10.0], [12.0, 12.0]])
+    areas = np.array([30.0, 10.0, 20.0, 5.0])
+    labels = np.array([0, 0, 0, 1])
+    free = np.array([False, True, True, True])
+    parts, area, x, y = gather_fragments(0, free, labels, centroids, areas, 8.0)
+    assert parts.tolist() == [0, 1] and area == 40.0  # not the far one, nor another colour
+    assert (x, y) == pytest.approx((11.0, 10.0))
+    assert free.tolist() == [False, False, True, True]
+    free[2] = False  # the blob given to a joint is taken
+    alone = gather_fragments(2, free, labels, centroids, areas, 8.0)
+    assert alone[0].tolist() == [2] and alone[1:] == (20.0, 40.0, 10.0)
