@@ -69,7 +69,11 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
             reached = max(reached, ends[i])
             for x in range(x0 + (-x0) % SEED_STEP, ends[i], SEED_STEP):
                 # Most seeds are background: test them first, and remember only the label
-                # pixels (the few that follow read the scratch arrays).
+                # pixels (the few that follow read the scratch arrays). Nearly all fail
+                # the loosest saturation bound, which needs no hue (walk.mp4: 144 of
+                # 3765 seeds a frame pass it; its window search takes 10 % less time).
+                if _saturation(frame, y, x, s_table) < bounds[0, 0]:
+                    continue
                 label = _label_of(frame, y, x, lut, bounds, s_table, h_table)
                 if label == 0 or state[y, x] >> STAMP_SHIFT == 2 * stamp + 1:
                     continue  # background, or already in a component
@@ -82,6 +86,14 @@ def find_blobs(frame, rects, lut, bounds, s_table, h_table, rim_floor, min_area,
                 if full:
                     return count, used, STATUS_FULL
     return count, used, STATUS_OK
+
+
+@njit(cache=True, nogil=True)
+def _saturation(frame, y, x, s_table):
+    """Return pixel (y, x)'s OpenCV 8-bit saturation (as :func:`tracking.pixel_kernels._hsv`)."""
+    b, g, r = np.int64(frame[y, x, 0]), np.int64(frame[y, x, 1]), np.int64(frame[y, x, 2])
+    v = max(b, g, r)
+    return ((v - min(b, g, r)) * s_table[v] + (1 << (HSV_SHIFT - 1))) >> HSV_SHIFT
 
 
 @njit(cache=True, nogil=True)
