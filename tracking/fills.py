@@ -31,6 +31,7 @@ right does the reconstructor more harm than a gap. ``benchmarks/track_fill_confi
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Iterator
 
@@ -157,6 +158,21 @@ class _Body:
                  rigid: np.ndarray | None):
         self.points, self.valid = points, valid
         self.parents, self.rigid = parents, rigid
+        self._rows = self._valid_rows = None
+
+    @property
+    def rows(self) -> list:
+        """Return ``points`` as nested lists of floats (read a few at a time by :meth:`drift`)."""
+        if self._rows is None:
+            self._rows = self.points.tolist()
+        return self._rows
+
+    @property
+    def valid_rows(self) -> list:
+        """Return ``valid`` as nested lists of bools."""
+        if self._valid_rows is None:
+            self._valid_rows = self.valid.tolist()
+        return self._valid_rows
 
     def _rigid(self, j: int, before: int, after: int, span: np.ndarray, method: str):
         """Return the fill from the joints rigid with ``j`` (see :func:`rigid_donors`), or None."""
@@ -199,13 +215,22 @@ class _Body:
         """Return (len(span),) px: how far the track of ``j`` carried by ``carriers`` (the
         joint less their mean; none: itself) might stray over each frame of a gap, at the
         speed it had at the gap's ends."""
-        ends = [(f, g) for f, g in ((before, before - 1), (after, after + 1))
-                if 0 <= g < len(self.valid) and self.valid[g, j]
-                and self.valid[g, carriers].all()]
-        speed = UNKNOWN_SPEED_PX
-        if ends:
-            p = self.points[np.ravel(ends)]
-            track = p[:, j] - p[:, carriers].mean(axis=1) if carriers else p[:, j]
-            step = track[0::2] - track[1::2]
-            speed = np.sqrt((step * step).sum(axis=1)).mean()  # as np.linalg.norm, np.mean
+        speeds = []
+        for f, g in ((before, before - 1), (after, after + 1)):
+            if 0 <= g < len(self.valid) and all(self.valid_rows[g][k] for k in [j] + carriers):
+                (fx, fy), (gx, gy) = self._carried(j, carriers, f), self._carried(j, carriers, g)
+                speeds.append(math.sqrt((fx - gx) * (fx - gx) + (fy - gy) * (fy - gy)))
+        speed = sum(speeds) / len(speeds) if speeds else UNKNOWN_SPEED_PX
         return np.minimum(span - before, after - span) * speed
+
+    def _carried(self, j: int, carriers: list[int], frame: int) -> tuple[float, float]:
+        """Return joint ``j`` less the mean of ``carriers`` (none: itself) at ``frame``, px.
+
+        In Python floats: a few values, each as numpy's mean and difference give it.
+        """
+        row = self.rows[frame]
+        x, y = row[j]
+        if carriers:
+            x -= sum(row[k][0] for k in carriers) / len(carriers)
+            y -= sum(row[k][1] for k in carriers) / len(carriers)
+        return x, y
