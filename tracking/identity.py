@@ -27,7 +27,7 @@ import itertools
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .identity_kernels import combination_costs
+from .identity_kernels import combination_costs, exchange_splits
 
 PARENT_OF: dict[str, str] = {
     "waist": "pelvis", "chest": "waist", "neck": "chest", "head": "neck",
@@ -297,33 +297,6 @@ def resolve_splits(points: np.ndarray, areas: np.ndarray, flags: np.ndarray,
     -------
     list of (j, k), the pairs exchanged
     """
-    found = np.isfinite(points[:, 0])
-    exchanged = []
-    for j, k in itertools.combinations(np.flatnonzero(found), 2):
-        if joint_label[j] != joint_label[k] or not (recently_merged[j] or recently_merged[k]):
-            continue
-        reference = np.where(found[:, None], points, predicted)
-        # A joint with no known bone counts 0 both ways: the other decides.
-        kept = np.nansum([_bone_misfit(j, points[j], k, reference, pairs, clean_length),
-                          _bone_misfit(k, points[k], j, reference, pairs, clean_length)])
-        swapped = np.nansum([_bone_misfit(j, points[k], k, reference, pairs, clean_length),
-                             _bone_misfit(k, points[j], j, reference, pairs, clean_length)])
-        if swapped + SPLIT_MARGIN_PX < kept:
-            for values in (points, areas, flags):
-                values[[j, k]] = values[[k, j]]
-            exchanged.append((int(j), int(k)))
-    return exchanged
-
-
-def _bone_misfit(j: int, position: np.ndarray, other: int, reference: np.ndarray,
-                 pairs: np.ndarray, clean_length: np.ndarray) -> float:
-    """Return the summed change (px) of joint j's bones (but the one to ``other``) were it
-    at ``position``; NaN where no bone of it is known."""
-    total, known = 0.0, False
-    for n in pairs[pairs[:, 0] == j, 1]:
-        length = clean_length[j, n]
-        if n == other or not np.isfinite(length) or not np.isfinite(reference[n, 0]):
-            continue
-        total += abs(float(np.hypot(*(position - reference[n]))) - length)
-        known = True
-    return total if known else float("nan")
+    exchanged = exchange_splits(points, areas, flags, joint_label, recently_merged, predicted,
+                                pairs, clean_length, SPLIT_MARGIN_PX)
+    return [(int(j), int(k)) for j, k in exchanged]

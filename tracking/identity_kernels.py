@@ -166,6 +166,67 @@ def gather_fragments(col, free, labels, centroids, areas, reach):
     return parts[:n], area, x, y
 
 
+@njit(cache=True, nogil=True)
+def exchange_splits(points, areas, flags, joint_label, recently_merged, predicted, pairs,
+                    clean_length, margin_px):
+    """Exchange, in place, the blobs of same-coloured joints that split the wrong way, as
+    :func:`tracking.identity.resolve_splits` documents; return the pairs exchanged (E, 2)
+    int64, in the order they were judged (j < k, by j then k).
+
+    An exchange must fit the bones better than keeping them by ``margin_px``.
+    """
+    n = points.shape[0]
+    found = np.empty(n, np.bool_)
+    for j in range(n):
+        found[j] = np.isfinite(points[j, 0])
+    exchanged = np.empty((n * n, 2), np.int64)
+    count = 0
+    reference = np.empty((n, 2))
+    for j in range(n):
+        for k in range(j + 1, n):
+            if not (found[j] and found[k]) or joint_label[j] != joint_label[k] or not (
+                    recently_merged[j] or recently_merged[k]):
+                continue
+            for i in range(n):  # this frame's positions (as exchanged so far), else predictions
+                source = points if found[i] else predicted
+                reference[i, 0], reference[i, 1] = source[i, 0], source[i, 1]
+            # A joint with no known bone counts 0 both ways: the other decides.
+            kept = (_zero_nan(_bone_misfit(j, points[j], k, reference, pairs, clean_length))
+                    + _zero_nan(_bone_misfit(k, points[k], j, reference, pairs, clean_length)))
+            swapped = (_zero_nan(_bone_misfit(j, points[k], k, reference, pairs, clean_length))
+                       + _zero_nan(_bone_misfit(k, points[j], j, reference, pairs, clean_length)))
+            if swapped + margin_px < kept:
+                for a in range(2):
+                    points[j, a], points[k, a] = points[k, a], points[j, a]
+                areas[j], areas[k] = areas[k], areas[j]
+                flags[j], flags[k] = flags[k], flags[j]
+                exchanged[count, 0], exchanged[count, 1] = j, k
+                count += 1
+    return exchanged[:count]
+
+
+@njit(cache=True, nogil=True)
+def _bone_misfit(j, position, other, reference, pairs, clean_length):
+    """Return the summed change (px) of joint j's bones (but the one to ``other``) were it
+    at ``position`` (2,); NaN where no bone of it is known."""
+    total, known = 0.0, False
+    for p in range(pairs.shape[0]):
+        nb = pairs[p, 1]
+        length = clean_length[j, nb]
+        if (pairs[p, 0] != j or nb == other or not np.isfinite(length)
+                or not np.isfinite(reference[nb, 0])):
+            continue
+        total += abs(np.hypot(position[0] - reference[nb, 0], position[1] - reference[nb, 1])
+                     - length)
+        known = True
+    return total if known else np.nan
+
+
+@njit(cache=True, nogil=True)
+def _zero_nan(value):
+    return 0.0 if np.isnan(value) else value
+
+
 MERGE_BOTH_SHARE = 0.75
 """A blob at least this share of two same-coloured labels' usual sizes together holds both."""
 
