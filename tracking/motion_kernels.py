@@ -240,6 +240,20 @@ def bound_by_bones(predicted, missing, pairs, reach):
 
 
 @njit(cache=True, nogil=True)
+def whole_frame_due(points, missing, after, every, predicted, pairs, reach):
+    """Return whether this frame needs a search of the whole frame: some joint not found in
+    it (``points`` (J, 2), NaN) has been missing ``after - 1`` frames, or that and a
+    multiple of ``every`` more, and no neighbour bounds where it may be
+    (:func:`bound_by_bones`)."""
+    bound = bound_by_bones(predicted, missing, pairs, reach)
+    for j in range(points.shape[0]):
+        if (not np.isfinite(points[j, 0]) and missing[j] % every == after - 1
+                and not bound[j]):
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def _bounds(k, j, predicted, missing, reach):
     """Return whether neighbour ``k``, seen in the last frame, bounds joint ``j``'s place."""
     return (missing[k] == 0 and np.isfinite(reach[j, k]) and np.isfinite(predicted[k, 0])

@@ -39,7 +39,7 @@ from .identity import (BONE_WEIGHT, SPLIT_WINDOW, assign, bones, clean_bone_leng
                        directed_bones, initial_assignment, resolve_splits)
 from .identity_kernels import (assign_frame, flag_merges, gather_fragments, needs_closer_look,
                                unambiguous_choice)
-from .motion_kernels import bound_by_bones, search_rects
+from .motion_kernels import search_rects, whole_frame_due
 from .motion_state import JointMotion
 from .markers import MarkerSet, load_markers
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
@@ -52,7 +52,7 @@ FALLBACK_EVERY = 6
 window grows with every frame it is missing; a label hidden behind the body is usually
 found again there. A joint with a neighbour seen in the last frame is not searched for
 over the whole frame: it is already searched within that bone's reach, and it may not be
-given a blob beyond it (:func:`tracking.motion_kernels.bound_by_bones`). On walk.mp4 this
+given a blob beyond it (:func:`tracking.motion_kernels.whole_frame_due`). On walk.mp4 this
 leaves 4 of 26 full-frame searches."""
 
 PARTIAL_SHARE = 0.75
@@ -184,10 +184,9 @@ class FrameTracker:
         predicted, half, gates, reach = motion.plan()
         blobs = self._window_blobs(frame, predicted, half, reach)
         found = self._assign(blobs, predicted, gates, reach)
-        lost = ~np.isfinite(found.points[:, 0])
-        due = lost & (motion.missing % FALLBACK_EVERY == FALLBACK_AFTER - 1)
-        if due.any() and not bound_by_bones(predicted, motion.missing, self.pairs,
-                                            reach)[due].all():
+        if whole_frame_due(found.points, motion.missing, FALLBACK_AFTER, FALLBACK_EVERY,
+                           predicted, self.pairs, reach):
+            lost = ~np.isfinite(found.points[:, 0])
             everywhere = self.detector.detect_rest(frame, blobs)
             again = self._assign(everywhere, predicted, gates, reach)
             again.flags[lost & np.isfinite(again.points[:, 0])] |= np.uint8(TrackFlag.REACQUIRED)

@@ -400,3 +400,20 @@ def test_fragments_of_a_label_are_gathered_with_it():
     free[2] = False  # the blob given to a joint is taken
     alone = gather_fragments(2, free, labels, centroids, areas, 8.0)
     assert alone[0].tolist() == [2] and alone[1:] == (20.0, 40.0, 10.0)
+
+
+def test_the_whole_frame_is_searched_for_a_lost_joint_nothing_bounds_when_it_is_due():
+    from tracking.motion_kernels import whole_frame_due
+
+    pairs = np.array([[0, 1], [1, 0]])
+    predicted = np.array([[10.0, 10.0], [20.0, 10.0]])
+    reach = np.full((2, 2), np.nan)
+    reach[0, 1] = reach[1, 0] = 15.0
+    points = np.array([[np.nan, np.nan], [21.0, 10.0]])  # joint 0 not found this frame
+
+    def due(missing):
+        return whole_frame_due(points, np.array(missing), 3, 6, predicted, pairs, reach)
+
+    assert due([2, 1]) and due([8, 1])  # missing 2, 8, 14 ... frames, its neighbour too
+    assert not due([3, 1]) and not due([7, 1])  # not on those frames
+    assert not due([2, 0])  # its neighbour was seen in the last frame: bound
