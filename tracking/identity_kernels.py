@@ -35,15 +35,31 @@ def cost_matrix(centroids, areas, blob_label, joint_label, predicted, bone_lengt
     """
     n_joints, n_blobs = predicted.shape[0], centroids.shape[0]
     costs = np.empty((n_joints, n_blobs))
+    # Each joint's bones (rows of ``pairs``, in their order): a few of the P per joint.
+    first = np.zeros(n_joints + 1, np.int64)
+    for p in range(pairs.shape[0]):
+        first[pairs[p, 0] + 1] += 1
+    for j in range(n_joints):
+        first[j + 1] += first[j]
+    own = np.empty(pairs.shape[0], np.int64)
+    filled = first[:n_joints].copy()
+    for p in range(pairs.shape[0]):
+        own[filled[pairs[p, 0]]] = p
+        filled[pairs[p, 0]] += 1
     for j in range(n_joints):
         for n in range(n_blobs):
+            shrink = typical_area[j] / max(areas[n], 1.0)
+            area_cost = area_cost_px * np.log2(max(shrink, 1.0))
+            if joint_label[j] != blob_label[n]:  # another colour: barred, whatever the rest
+                costs[j, n] = BARRED + area_cost
+                continue
             cx, cy = centroids[n, 0], centroids[n, 1]
             dx, dy = cx - predicted[j, 0], cy - predicted[j, 1]
             cost = np.sqrt(dx * dx + dy * dy)
             change, known, too_far = 0.0, 0, False
-            for p in range(pairs.shape[0]):
-                nb = pairs[p, 1]
-                if pairs[p, 0] != j or not np.isfinite(bone_length[j, nb]):
+            for i in range(first[j], first[j + 1]):
+                nb = pairs[own[i], 1]
+                if not np.isfinite(bone_length[j, nb]):
                     continue
                 ex, ey = cx - predicted[nb, 0], cy - predicted[nb, 1]
                 length = np.sqrt(ex * ex + ey * ey)
@@ -52,10 +68,9 @@ def cost_matrix(centroids, areas, blob_label, joint_label, predicted, bone_lengt
                 too_far |= anchored[nb] & (length > bone_reach[j, nb])  # False for NaN
             if known:
                 cost += bone_weight * change / known
-            if too_far or joint_label[j] != blob_label[n] or np.isnan(cost):
+            if too_far or np.isnan(cost):
                 cost = BARRED
-            shrink = typical_area[j] / max(areas[n], 1.0)
-            costs[j, n] = cost + area_cost_px * np.log2(max(shrink, 1.0))
+            costs[j, n] = cost + area_cost
     return costs
 
 
