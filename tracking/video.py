@@ -20,6 +20,12 @@ import numpy as np
 EXPECTED_SIZE = (640, 480)
 """(width, height) in pixels that the tracker and the reconstructor are built for."""
 
+DECODE_THREADS = 1
+"""Decoding threads per capture (FFmpeg's). One decodes a 640x480 frame of the sample videos
+in 0.37 ms of CPU against 0.44 ms with OpenCV's default of two (the same frames); the tracker
+decodes ahead in a thread of its own (:func:`iter_frames` ``prefetch``), and a second decoding
+thread would only take the other core from tracking."""
+
 _REENCODE_HINT = ("re-encode it, e.g. `ffmpeg -i {name} -c:v libx264 -pix_fmt yuv420p "
                   "fixed.mp4`, and track the new file")
 
@@ -50,7 +56,9 @@ class VideoInfo:
 def _open_capture(path: str) -> cv2.VideoCapture:
     if not os.path.isfile(path):
         raise VideoError(f"video {path} does not exist; check the path")
-    capture = cv2.VideoCapture(path)
+    capture = cv2.VideoCapture(path, cv2.CAP_ANY, [cv2.CAP_PROP_N_THREADS, DECODE_THREADS])
+    if not capture.isOpened():  # a backend that takes no thread count
+        capture = cv2.VideoCapture(path)
     if not capture.isOpened():
         capture.release()
         name = Path(path).name

@@ -39,6 +39,18 @@ def test_prefetch_gives_the_same_frames(tmp_path):
     assert all(np.array_equal(a, b) for a, b in zip(plain, ahead))
 
 
+@pytest.mark.parametrize("fourcc, suffix", [("MJPG", ".avi"), ("mp4v", ".mp4")])
+def test_frames_are_those_opencvs_default_capture_decodes(tmp_path, fourcc, suffix):
+    path = tmp_path / f"v{suffix}"
+    write_noise_video(path, n_frames=30, fourcc=fourcc)  # one decoding thread, not OpenCV's two
+    capture = cv2.VideoCapture(str(path))
+    for index, frame in iter_frames(path):
+        ok, expected = capture.read()
+        assert ok and np.array_equal(frame, expected), index
+    assert not capture.read()[0]
+    capture.release()
+
+
 def test_stopping_early_ends_the_decoder_thread(tmp_path):
     write_noise_video(tmp_path / "v.avi", n_frames=30)
     frames = iter_frames(tmp_path / "v.avi", prefetch=2)
