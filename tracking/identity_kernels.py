@@ -35,15 +35,31 @@ def cost_matrix(centroids, areas, blob_label, joint_label, predicted, bone_lengt
     """
     n_joints, n_blobs = predicted.shape[0], centroids.shape[0]
     costs = np.empty((n_joints, n_blobs))
+    # Each joint's bones (rows of ``pairs``, in their order): a few of the P per joint.
+    first = np.zeros(n_joints + 1, np.int64)
+    for p in range(pairs.shape[0]):
+        first[pairs[p, 0] + 1] += 1
+    for j in range(n_joints):
+        first[j + 1] += first[j]
+    own = np.empty(pairs.shape[0], np.int64)
+    filled = first[:n_joints].copy()
+    for p in range(pairs.shape[0]):
+        own[filled[pairs[p, 0]]] = p
+        filled[pairs[p, 0]] += 1
     for j in range(n_joints):
         for n in range(n_blobs):
+            shrink = typical_area[j] / max(areas[n], 1.0)
+            area_cost = area_cost_px * np.log2(max(shrink, 1.0))
+            if joint_label[j] != blob_label[n]:  # another colour: barred, whatever the rest
+                costs[j, n] = BARRED + area_cost
+                continue
             cx, cy = centroids[n, 0], centroids[n, 1]
             dx, dy = cx - predicted[j, 0], cy - predicted[j, 1]
             cost = np.sqrt(dx * dx + dy * dy)
             change, known, too_far = 0.0, 0, False
-            for p in range(pairs.shape[0]):
-                nb = pairs[p, 1]
-                if pairs[p, 0] != j or not np.isfinite(bone_length[j, nb]):
+            for i in range(first[j], first[j + 1]):
+                nb = pairs[own[i], 1]
+                if not np.isfinite(bone_length[j, nb]):
                     continue
                 ex, ey = cx - predicted[nb, 0], cy - predicted[nb, 1]
                 length = np.sqrt(ex * ex + ey * ey)
@@ -52,10 +68,9 @@ def cost_matrix(centroids, areas, blob_label, joint_label, predicted, bone_lengt
                 too_far |= anchored[nb] & (length > bone_reach[j, nb])  # False for NaN
             if known:
                 cost += bone_weight * change / known
-            if too_far or joint_label[j] != blob_label[n] or np.isnan(cost):
+            if too_far or np.isnan(cost):
                 cost = BARRED
-            shrink = typical_area[j] / max(areas[n], 1.0)
-            costs[j, n] = cost + area_cost_px * np.log2(max(shrink, 1.0))
+            costs[j, n] = cost + area_cost
     return costs
 
 
@@ -139,6 +154,92 @@ def needs_closer_look(joints, blobs, free, centroids, areas, labels, usual_area,
                 dx, dy = centroids[b, 0] - centroids[n, 0], centroids[b, 1] - centroids[n, 1]
                 closer[i] = np.sqrt(dx * dx + dy * dy) < reach
     return closer
+
+
+@njit(cache=True, nogil=True)
+def gather_fragments(col, free, labels, centroids, areas, reach):
+    """Return the blobs making up one label: blob ``col`` and the free blobs of its colour
+    within ``reach`` px of it (which are taken: ``free`` cleared), as (indices (K,), total
+    area, x, y), the centroid area-weighted over them (``col``'s own where alone)."""
+    parts = np.empty(len(areas) + 1, np.int64)
+    parts[0] = col
+    n = 1
+    x, y = centroids[col, 0], centroids[col, 1]
+    for k in range(len(areas)):  # usually none
+        if free[k] and labels[k] == labels[col]:
+            if np.hypot(centroids[k, 0] - x, centroids[k, 1] - y) < reach:
+                parts[n] = k
+                n += 1
+                free[k] = False
+    area, sum_x, sum_y = 0.0, 0.0, 0.0
+    for i in range(n):
+        area += areas[parts[i]]
+        sum_x += centroids[parts[i], 0] * areas[parts[i]]
+        sum_y += centroids[parts[i], 1] * areas[parts[i]]
+    if n > 1:
+        x, y = sum_x / area, sum_y / area
+    return parts[:n], area, x, y
+
+
+@njit(cache=True, nogil=True)
+def exchange_splits(points, areas, flags, joint_label, recently_merged, predicted, pairs,
+                    clean_length, margin_px):
+    """Exchange, in place, the blobs of same-coloured joints that split the wrong way, as
+    :func:`tracking.identity.resolve_splits` documents; return the pairs exchanged (E, 2)
+    int64, in the order they were judged (j < k, by j then k).
+
+    An exchange must fit the bones better than keeping them by ``margin_px``.
+    """
+    n = points.shape[0]
+    found = np.empty(n, np.bool_)
+    for j in range(n):
+        found[j] = np.isfinite(points[j, 0])
+    exchanged = np.empty((n * n, 2), np.int64)
+    count = 0
+    reference = np.empty((n, 2))
+    for j in range(n):
+        for k in range(j + 1, n):
+            if not (found[j] and found[k]) or joint_label[j] != joint_label[k] or not (
+                    recently_merged[j] or recently_merged[k]):
+                continue
+            for i in range(n):  # this frame's positions (as exchanged so far), else predictions
+                source = points if found[i] else predicted
+                reference[i, 0], reference[i, 1] = source[i, 0], source[i, 1]
+            # A joint with no known bone counts 0 both ways: the other decides.
+            kept = (_zero_nan(_bone_misfit(j, points[j], k, reference, pairs, clean_length))
+                    + _zero_nan(_bone_misfit(k, points[k], j, reference, pairs, clean_length)))
+            swapped = (_zero_nan(_bone_misfit(j, points[k], k, reference, pairs, clean_length))
+                       + _zero_nan(_bone_misfit(k, points[j], j, reference, pairs, clean_length)))
+            if swapped + margin_px < kept:
+                for a in range(2):
+                    points[j, a], points[k, a] = points[k, a], points[j, a]
+                areas[j], areas[k] = areas[k], areas[j]
+                flags[j], flags[k] = flags[k], flags[j]
+                exchanged[count, 0], exchanged[count, 1] = j, k
+                count += 1
+    return exchanged[:count]
+
+
+@njit(cache=True, nogil=True)
+def _bone_misfit(j, position, other, reference, pairs, clean_length):
+    """Return the summed change (px) of joint j's bones (but the one to ``other``) were it
+    at ``position`` (2,); NaN where no bone of it is known."""
+    total, known = 0.0, False
+    for p in range(pairs.shape[0]):
+        nb = pairs[p, 1]
+        length = clean_length[j, nb]
+        if (pairs[p, 0] != j or nb == other or not np.isfinite(length)
+                or not np.isfinite(reference[nb, 0])):
+            continue
+        total += abs(np.hypot(position[0] - reference[nb, 0], position[1] - reference[nb, 1])
+                     - length)
+        known = True
+    return total if known else np.nan
+
+
+@njit(cache=True, nogil=True)
+def _zero_nan(value):
+    return 0.0 if np.isnan(value) else value
 
 
 MERGE_BOTH_SHARE = 0.75
