@@ -4,8 +4,10 @@
 
 Without arguments it uses sample_videos/*.mp4, or, while there are none, a synthetic
 640x480 video (17 labels of the default set on a moving stick figure, 300 frames, mp4v).
-Decode-only is a bare ``cv2.VideoCapture.read`` loop over the same file. Each figure is the
-best of ``--repeats`` runs (the machine is shared; the best run is the least disturbed).
+Decode-only is a bare ``cv2.VideoCapture.read`` loop over the same file, the faster of
+OpenCV's default capture (two decoding threads here) and the tracker's one-thread capture
+(``tracking.video.DECODE_THREADS``), so that the baseline is the best decoding. Each figure
+is the best of ``--repeats`` runs (the machine is shared; the best run is the least disturbed).
 The target is tracking >= 1/2 of decode-only. Tracking decodes in a background thread
 (``tracking.tracker.PREFETCH_FRAMES`` frames ahead; ``--prefetch 0`` decodes in line), so on
 two cores decoding overlaps the tracking. CPU milliseconds per frame (all threads of the
@@ -34,11 +36,16 @@ from tracking.markers import load_markers  # noqa: E402
 from tracking.synthetic import figure_positions, write_disc_video  # noqa: E402
 import tracking.tracker  # noqa: E402
 from tracking.tracker import track_video  # noqa: E402
+from tracking.video import DECODE_THREADS  # noqa: E402
 
 
-def decode_only_fps(path: Path) -> tuple[float, float]:
-    """Return frames per second of decoding ``path`` and nothing else, and CPU ms per frame."""
-    capture = cv2.VideoCapture(str(path))
+def decode_only_fps(path: Path, threads: int | None = None) -> tuple[float, float]:
+    """Return frames per second of decoding ``path`` and nothing else, and CPU ms per frame.
+
+    ``threads``: FFmpeg's decoding threads (None: OpenCV's default, two here).
+    """
+    capture = (cv2.VideoCapture(str(path)) if threads is None else
+               cv2.VideoCapture(str(path), cv2.CAP_ANY, [cv2.CAP_PROP_N_THREADS, threads]))
     start, cpu, frames = time.perf_counter(), time.process_time(), 0
     while capture.read()[0]:
         frames += 1
@@ -95,8 +102,10 @@ def main() -> int:
         for path in videos:
             decode, track, decode_cpu, track_cpu, main_cpu = 0.0, 0.0, np.inf, np.inf, np.inf
             for _ in range(args.repeats):
-                fps, cpu = decode_only_fps(path)
-                decode, decode_cpu = max(decode, fps), min(decode_cpu, cpu)
+                # the faster of OpenCV's default capture and the tracker's one-thread one
+                for threads in (None, DECODE_THREADS):
+                    fps, cpu = decode_only_fps(path, threads)
+                    decode, decode_cpu = max(decode, fps), min(decode_cpu, cpu)
                 fps, cpu, own, frames = track_fps(path)
                 track, track_cpu = max(track, fps), min(track_cpu, cpu)
                 main_cpu = min(main_cpu, own)
