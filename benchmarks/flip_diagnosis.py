@@ -229,12 +229,8 @@ def branch_costs(start: np.ndarray, truth: np.ndarray, scene, camera, skeleton) 
     for limb in LIMBS:
         problem = limb_problem(start, rays, seen, skeleton, limb)
         chosen = viterbi2(problem.unary(), problem.step, problem.accel)
-        r, m, e = problem.joints
-        ideal = truth_states(problem, truth)
-        # where the truth is within the threshold of the image plane either branch will do
-        clear_m = np.abs(truth[:, m, 2] - truth[:, r, 2]) > THRESHOLD
-        clear_e = np.abs(truth[:, e, 2] - truth[:, m, 2]) > THRESHOLD
-        # the cheapest path that agrees with the truth wherever the truth is clear
+        # the cheapest path that agrees with the truth wherever the truth is clear (where it
+        # is within the threshold of the image plane either branch will do: _disagrees)
         mixed = viterbi2(problem.unary() + 1e6 * _disagrees(problem, truth), problem.step,
                          problem.accel)
         wrong = int((mixed != chosen).sum())

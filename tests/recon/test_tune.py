@@ -10,7 +10,7 @@ import pytest
 from recon import evaluate, tune
 from recon.mtp.weights import Weights, load_weights
 from recon.skeleton import JOINT_INDEX
-from recon.tune import (Case, TuneError, best_trial, iter_tune, make_cases, parameters_for,
+from recon.tune import (TuneError, best_trial, iter_tune, make_cases, parameters_for,
                         tuned_weights_text, write_tuned_weights)
 from tests.recon.test_evaluate import _generated_scene_parts
 
