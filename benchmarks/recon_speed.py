@@ -9,7 +9,7 @@ has ``--frames`` frames: the motion stays continuous, with real frame-to-frame
 steps at 20 fps. The first frame comes from the true 3D positions and is not
 timed; the time covers ``reconstruct`` (per-frame solve and filtering). The
 compiled kernels are loaded (or, on a fresh checkout, compiled) by a 10-frame
-warm-up that is timed apart ("first call").
+warm-up of each mode that is timed apart ("first call").
 
 ``--stages`` adds, per mode, the CPU time of each stage of ``reconstruct`` (the
 frame loop, the filter pass and its re-solve, mtp+'s whole-clip refinement and its
@@ -136,7 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     conditions = EvalConditions(noise_px=1.0, seed=0)
     scene = looped_scene(scene_from_bvh(args.clip, conditions), args.frames)
     warm = looped_scene(scene, 10)
-    wall, cpu = time_mode(warm, "mtp", conditions, 1)
+    wall = cpu = 0.0
+    for mode in args.modes.split(","):   # every mode's kernels (mtp+ has its own)
+        w, c = time_mode(warm, mode, conditions, 1)
+        wall, cpu = wall + w, cpu + c
     print(f"reconstruct speed, one core: {scene.name}, {scene.tracks.n_frames} frames "
           f"at {scene.tracks.fps:g} fps, 1 px noise, focal 20 % off, true first frame")
     print(f"first call (numba kernels loaded from the cache, or compiled): {wall:.2f} s wall, "
