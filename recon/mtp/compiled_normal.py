@@ -9,8 +9,9 @@ without the sparse product. ``tests/recon/test_mtp_positions.py`` compares the t
 Variables (V = 51 F) are ordered frame by frame, joint by joint, axis by axis: column
 ``51 frame + 3 joint + axis``, as :meth:`recon.mtp.positions._System.var`.
 
-``weights`` (13,): focal px, cx, cy, bone, acceleration, log-depth acceleration, lean,
-lean median m, floor, still, twist, pull, floor level m (:data:`WEIGHT_NAMES`).
+``weights`` (14,): focal px, cx, cy, bone, acceleration, log-depth acceleration, lean,
+lean median m, floor, still, twist, pull, floor level m, frame 0's pull
+(:data:`WEIGHT_NAMES`).
 """
 
 from __future__ import annotations
@@ -22,9 +23,9 @@ from numba import njit
 from scipy.sparse import csr_matrix, diags
 
 WEIGHT_NAMES = ("focal", "cx", "cy", "bone", "accel", "depth_accel", "lean", "lean_median",
-                "floor", "still", "twist", "pull", "level")
+                "floor", "still", "twist", "pull", "level", "first_pull")
 (W_F, W_CX, W_CY, W_BONE, W_ACCEL, W_DEPTH, W_LEAN, W_LEAN_MEDIAN, W_FLOOR, W_STILL, W_TWIST,
- W_PULL, W_LEVEL) = range(len(WEIGHT_NAMES))
+ W_PULL, W_LEVEL, W_FIRST_PULL) = range(len(WEIGHT_NAMES))
 PELVIS_DEPTH = 2   # the pelvis depth's column in its frame's block (joint 0, axis 2)
 _ACCEL_COEF = (1.0, -2.0, 1.0)
 CANCELLED = 1e-9   # an entry of J T this much under its row's largest is rounding (normal_band)
@@ -187,7 +188,7 @@ def _still(x, still_rows, q0, q1, weights, r, indptr, cols, vals, jac, row, k):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _pull(x, start, fr, weights, r, indptr, cols, vals, jac, row, k):
-    w = weights[W_PULL]
+    w = weights[W_FIRST_PULL] if fr == 0 else weights[W_PULL]
     base = fr * x.shape[1] * 3
     for jt in range(x.shape[1]):
         for axis in range(3):

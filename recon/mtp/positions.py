@@ -28,7 +28,11 @@ Jacobian, the sum of squares of
 * ``w_twist`` times the difference between the shoulder line's and the hip line's
   pointing in depth (sines, times :data:`TWIST_ARM_M`), px: the spine twists
   little, and the labels hardly see which shoulder is nearer;
-* a weak pull to the starting positions, which keeps unseen joints in place.
+* a weak pull to the starting positions, which keeps unseen joints in place, and
+  :data:`FIRST_PULL` times as strong at frame 0: the first frame is given (the operator's
+  pose, or auto-init's), and the branch choice already holds its branches
+  (:data:`recon.mtp.branches.FIXED`); a weak pull there let the accelerations carry a
+  knee the next frames put on the other branch back into frame 0.
 
 All residuals are in pixels (metres times focal / pelvis depth), so the weights are
 dimensionless.
@@ -48,6 +52,8 @@ from .floor import ANKLES
 
 N_J = len(JOINTS)
 PULL = 0.02
+FIRST_PULL = 300.0      # frame 0's pull, relative to the others' (30 measured the same: 49.3
+                        # against 49.2 mm; 1, as before, 49.9)
 NECK = JOINT_INDEX["neck"]
 BELOW_TOLERANCE_M = 0.03
 DEPTH_ACCEL = 12.0      # weight of the pelvis log depth's acceleration, relative to a joint's
@@ -148,12 +154,14 @@ class _System:
             offset = self._twist_terms(x, rows, cols, vals, res, offset)
         if self.floor is not None and self.w_floor > 0:
             offset = self._floor_terms(x, rows, cols, vals, res, offset)
-        # pull to the start
-        res.append(((x - self.start) * self.pull).ravel())
+        # pull to the start, held at frame 0
+        pull = np.full(x.shape, self.pull)
+        pull[0] *= FIRST_PULL
+        res.append(((x - self.start) * pull).ravel())
         rr = offset + np.arange(x.size)
         rows.append(rr)
         cols.append(np.arange(x.size))
-        vals.append(np.full(x.size, self.pull))
+        vals.append(pull.ravel())
         offset += x.size
         jac = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                          shape=(offset, x.size)).tocsr()
@@ -244,7 +252,8 @@ class _System:
         self.up = np.asarray(up, float)
         self.weights = np.array([self.f, self.c[0], self.c[1], self.w_bone, self.w_accel,
                                  DEPTH_ACCEL, self.w_lean, self.lean, self.w_floor,
-                                 self.w_still, self.w_twist, self.pull, level])
+                                 self.w_still, self.w_twist, self.pull, level,
+                                 self.pull * FIRST_PULL])
         self.terms = np.array([self.w_lean > 0, self.w_twist > 0, self.on_floor], np.int64)
         self.still_rows = np.zeros((0, 2), np.int64)
         if self.on_floor and self.w_still > 0:

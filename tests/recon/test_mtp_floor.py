@@ -77,10 +77,10 @@ def test_floor_pulls_standing_ankles_back_to_their_depth():
     assert res.mean() < 1.0
     # an ankle that does not stand is only kept off the floor, not pulled onto it
     far = truth.copy()
-    z = far[:, ankle, 2]
-    far[:, ankle] *= ((z + 0.4) / z)[:, None]                       # along the ray: under the floor
+    z = far[1:, ankle, 2]                                           # frame 0 given, held
+    far[1:, ankle] *= ((z + 0.4) / z)[:, None]                      # along the ray: under the floor
     moving = np.zeros((n, 2), bool)
-    below = lambda x: (x[:, ankle] @ up - level).min()
+    below = lambda x: (x[1:, ankle] @ up - level).min()
     loose = dict(w_bone=0.01, w_smooth=0.1)
     plain = refine_positions(far, *args, **loose)
     held = refine_positions(far, *args, **loose, floor=(up, level), still=moving, w_floor=1.0)

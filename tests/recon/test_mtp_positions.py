@@ -27,6 +27,23 @@ def test_refinement_removes_noise_and_keeps_bones():
     assert res.mean() < 1.0
 
 
+def test_refinement_holds_the_first_frame_that_later_frames_pull_away(monkeypatch):
+    clip = make_clip(20, seed=36, noise_px=0.5, amplitude_deg=2)
+    start = clip.positions.copy()
+    # frames 1-19 start with the left leg 20 cm farther along its labels' rays (the labels
+    # cannot tell), frame 0 as given
+    leg = [JOINTS.index(n) for n in ("l_knee", "l_ankle")]
+    z = start[1:, leg, 2]
+    start[1:, leg] *= ((z + 0.2) / z)[..., None]
+    args = (clip.points_2d, clip.confidence, clip.camera, clip.skeleton)
+    moved = lambda x: np.linalg.norm(x[0] - start[0], axis=-1).max()
+    held = refine_positions(start, *args, w_smooth=1.0)
+    assert moved(held) < 0.01
+    monkeypatch.setattr("recon.mtp.positions.FIRST_PULL", 1.0)
+    loose = refine_positions(start, *args, w_smooth=1.0)
+    assert moved(loose) > 3 * moved(held)
+
+
 def test_refinement_ignores_missing_labels():
     clip = make_clip(20, seed=32)
     pts, conf = clip.points_2d.copy(), clip.confidence.copy()
@@ -49,7 +66,9 @@ def test_mtp_plus_reseeds_a_frame_that_lost_its_labels():
     assert res["mtp+"] < 0.5 * res["mtp"]
 
 
-def test_lean_prior_holds_the_trunk_that_the_labels_hardly_see():
+def test_lean_prior_holds_the_trunk_that_the_labels_hardly_see(monkeypatch):
+    # the lean prior alone: frame 0 not held (a held true frame 0 anchors the lean too)
+    monkeypatch.setattr("recon.mtp.positions.FIRST_PULL", 1.0)
     clip = make_clip(40, seed=34, noise_px=1.0, amplitude_deg=1)   # a nearly constant lean
     rng = np.random.default_rng(34)
     start = clip.positions.copy()
