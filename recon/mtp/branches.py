@@ -47,7 +47,10 @@ W_ACCEL = 1.0           # ... times this
 LIMIT_SCALE = 0.1       # a limit exceeded by this (sine of the angle) costs one unit
 HIP_EXTENSION_SIN = np.sin(np.radians(30.0))
 SHOULDER_EXTENSION_SIN = np.sin(np.radians(45.0))  # upper arm behind the frontal plane
-HINGE_TOLERANCE_SIN = np.sin(np.radians(10.0))
+HINGE_TOLERANCE_SIN = np.sin(np.radians(0.0))   # a knee or elbow bent the wrong way costs from
+                        # 0 degrees on (10: seeds 0-2 53.9 mm, 39.4 % flips, auto 106.7 mm and
+                        # 56.4 %; 0: 51.9, 37.0 %, 103.9 and 48.1 %; seed 0: 10 / 5 / 2.5 / 0 /
+                        # -5 degrees 49.2 / 48.5 / 48.0 / 47.4 / 47.8 mm)
 PULL_M = 0.6            # distance from the per-frame solve that costs one unit
 PULL = {"leg": 0.0, "arm": 0.3}
 FIXED = 1e6             # the cost of leaving the given first frame's branch
