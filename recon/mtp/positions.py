@@ -52,8 +52,8 @@ from .floor import ANKLES
 
 N_J = len(JOINTS)
 PULL = 0.02
-FIRST_PULL = 300.0      # frame 0's pull, relative to the others' (30 measured the same: 49.3
-                        # against 49.2 mm; 1, as before, 49.9)
+FIRST_PULL = 300.0      # frame 0's pull, relative to the others' (eval seed 0, before the
+                        # hinge tolerance went to 0: 30 gave 49.3 mm, 300 49.2; 1, as before, 49.9)
 NECK = JOINT_INDEX["neck"]
 BELOW_TOLERANCE_M = 0.03
 DEPTH_ACCEL = 12.0      # weight of the pelvis log depth's acceleration, relative to a joint's
@@ -303,12 +303,14 @@ class _System:
 
     def _sizes(self, n_floor: int) -> tuple[int, int]:
         """Return the rows and Jacobian entries of the residuals with n_floor floor rows."""
-        n, accel = self.n, max(self.n - 2, 0)
+        n, accel, v = self.n, max(self.n - 2, 0), 3 * N_J
         lean, twist = self.terms[0] * n, self.terms[1] * n
-        rows = (2 * len(self.seen) + n * len(self.pairs) + 52 * accel + lean + twist
-                + n_floor + 3 * len(self.still_rows) + n * 3 * N_J)
-        nnz = (4 * len(self.seen) + 6 * n * len(self.pairs) + 309 * accel + 2 * lean
-               + 12 * twist + 3 * n_floor + 6 * len(self.still_rows) + n * 3 * N_J)
+        # an acceleration triple: v coordinates of 3 frames, each with its frame's pelvis
+        # depth (2 entries), and the pelvis log depth (3 entries)
+        rows = (2 * len(self.seen) + n * len(self.pairs) + (v + 1) * accel + lean + twist
+                + n_floor + 3 * len(self.still_rows) + n * v)
+        nnz = (4 * len(self.seen) + 6 * n * len(self.pairs) + (6 * v + 3) * accel + 2 * lean
+               + 12 * twist + 3 * n_floor + 6 * len(self.still_rows) + n * v)
         return int(rows), int(nnz)
 
 
