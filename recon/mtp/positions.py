@@ -45,6 +45,7 @@ from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded, solveh_
 from scipy.sparse import coo_matrix, csc_matrix, issparse
 from scipy.sparse.linalg import spsolve
 
+from ..blas import one_blas_thread
 from ..camera import Camera
 from ..skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, rest_positions
 from . import compiled_normal as cn
@@ -358,6 +359,12 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
     hands the Cholesky ``T^T lhs T`` and maps vectors by T).
     """
     lhs = _SparseLhs(lhs) if issparse(lhs) else lhs
+    with one_blas_thread():
+        return _solve_banded(lhs, rhs)
+
+
+def _solve_banded(lhs, rhs: np.ndarray) -> np.ndarray:
+    """Return :func:`solve_banded_spd`'s solution, ``lhs`` a band-providing matrix."""
     scale = max(float(np.linalg.norm(rhs)), 1e-300)
     try:
         band = lhs.band(np.float32)

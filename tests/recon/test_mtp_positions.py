@@ -167,6 +167,25 @@ def test_banded_solve_stays_exact_where_single_precision_cannot_factor_well(monk
     assert not double and np.linalg.norm(lhs @ x - rhs) <= 1e-12 * np.linalg.norm(rhs)
 
 
+def test_banded_solve_factors_on_one_blas_thread_and_gives_the_threads_back(monkeypatch):
+    from threadpoolctl import threadpool_info
+    import recon.mtp.positions as positions
+
+    def blas_threads():
+        return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+    seen = []
+    factor = positions.cholesky_banded
+    monkeypatch.setattr(positions, "cholesky_banded",
+                        lambda *a, **k: seen.append(blas_threads()) or factor(*a, **k))
+    before = blas_threads()
+    lhs = _banded_spd(300, 4, np.random.default_rng(8))
+    rhs = np.random.default_rng(9).normal(size=300)
+    np.testing.assert_allclose(lhs @ positions.solve_banded_spd(lhs, rhs), rhs, atol=1e-10)
+    assert seen and all(n == 1 for n in seen[0]), seen
+    assert blas_threads() == before
+
+
 def _every_term(n: int = 14, seed: int = 36):
     """Return a short clip's refinement problem with every term active, and its kwargs.
 
