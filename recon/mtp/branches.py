@@ -34,6 +34,7 @@ from scipy.ndimage import gaussian_filter1d
 from ..camera import Camera
 from ..kinematics import unit_vectors
 from ..skeleton import JOINT_INDEX as JI, Skeleton, rest_positions
+from . import compiled_paths as cp
 
 # (root of the limb, middle joint, end joint, kind)
 LIMBS = (("l_hip", "l_knee", "l_ankle", "leg"), ("r_hip", "r_knee", "r_ankle", "leg"),
@@ -110,7 +111,39 @@ def limit_penalty(root: np.ndarray, mid: np.ndarray, end: np.ndarray, axes, kind
 
 
 def viterbi(unary: np.ndarray, transition: np.ndarray) -> np.ndarray:
-    """Return the state path (F,) minimising unary (F, S) plus transition (F-1, S, S) costs."""
+    """Return the state path (F,) minimising unary (F, S) plus transition (F-1, S, S) costs.
+
+    Compiled (:func:`recon.mtp.compiled_paths.viterbi_path`); :func:`viterbi_reference`
+    is the same recursion in numpy.
+    """
+    unary = np.asarray(unary, float)
+    path = np.empty(unary.shape[0], np.int64)
+    cp.viterbi_path(unary, np.asarray(transition, float), path)
+    return path
+
+
+def viterbi2(unary: np.ndarray, step: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """Return the state path (F,) minimising unary, pairwise and triple-wise costs.
+
+    Parameters
+    ----------
+    unary : ndarray (F, S)
+    step : ndarray (F-1, S, S), cost of (state k, state k+1)
+    accel : ndarray (F-2, S, S, S), cost of (state k, k+1, k+2)
+
+    Compiled (:func:`recon.mtp.compiled_paths.viterbi2_path`); :func:`viterbi2_reference`
+    is the same recursion in numpy.
+    """
+    unary = np.asarray(unary, float)
+    if unary.shape[0] < 3:
+        return viterbi(unary, step)
+    path = np.empty(unary.shape[0], np.int64)
+    cp.viterbi2_path(unary, np.asarray(step, float), np.asarray(accel, float), path)
+    return path
+
+
+def viterbi_reference(unary: np.ndarray, transition: np.ndarray) -> np.ndarray:
+    """Return :func:`viterbi`'s path by numpy (the reference)."""
     n, s = unary.shape
     cost = unary[0].copy()
     back = np.zeros((n, s), dtype=int)
@@ -125,20 +158,12 @@ def viterbi(unary: np.ndarray, transition: np.ndarray) -> np.ndarray:
     return path
 
 
-def viterbi2(unary: np.ndarray, step: np.ndarray, accel: np.ndarray) -> np.ndarray:
-    """Return the state path (F,) minimising unary, pairwise and triple-wise costs.
-
-    Parameters
-    ----------
-    unary : ndarray (F, S)
-    step : ndarray (F-1, S, S), cost of (state k, state k+1)
-    accel : ndarray (F-2, S, S, S), cost of (state k, k+1, k+2)
-
-    The chain is run over pairs of consecutive states, S**2 of them.
-    """
+def viterbi2_reference(unary: np.ndarray, step: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """Return :func:`viterbi2`'s path by numpy (the reference): the chain is run over pairs
+    of consecutive states, S**2 of them."""
     n, s = unary.shape
     if n < 3:
-        return viterbi(unary, step)
+        return viterbi_reference(unary, step)
     cost = unary[0][:, None] + step[0] + unary[1][None, :]            # (i=s0, j=s1)
     back = np.zeros((n, s, s), dtype=int)
     for k in range(2, n):

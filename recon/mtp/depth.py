@@ -30,6 +30,7 @@ import numpy as np
 from ..camera import Camera
 from ..skeleton import Skeleton
 from .branches import seen_labels, smoothed_labels, viterbi
+from .compiled_paths import add_depth_votes
 from .positions import rigid_pairs
 
 MIN_LENGTH_M = 0.15
@@ -61,7 +62,11 @@ def _table() -> np.ndarray:
 
 
 def _lookup(table: np.ndarray, l: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Return the table's value at (l, u) (noise stds), bilinear; clipped to the grid."""
+    """Return the table's value at (l, u) (noise stds), bilinear; clipped to the grid.
+
+    The reference of :func:`recon.mtp.compiled_paths.add_depth_votes`, which
+    :func:`depth_scales` uses.
+    """
     top = table.shape[0] - 1.001
     a = np.clip(l / _TABLE_STEP, 0.0, top)
     b = np.clip(u / _TABLE_STEP, 0.0, top)
@@ -114,10 +119,8 @@ def depth_scales(positions: np.ndarray, points: np.ndarray, confidence: np.ndarr
     sigma = np.maximum(np.sqrt(2.0) * NOISE_PX,
                        np.maximum(image, frontal / SCALES[0]) / (_TABLE_MAX - 1.0))
     # a farther body (scale s) has its frontal lengths divided by s
-    votes = _lookup(_table(), (image / sigma)[:, None],
-                    (frontal / sigma)[:, None] / SCALES[None])               # (n, S)
     evidence = np.zeros((len(x), len(SCALES)))
-    np.add.at(evidence, f, votes)
+    add_depth_votes(_table(), _TABLE_STEP, f, image / sigma, frontal / sigma, SCALES, evidence)
     # Only ever farther: a body placed too far cannot fit its labels, so the solve does not
     # leave it there, and the likelihood's own bias is nearer (about the noise over a
     # bone's length: 3.5 % on a clean 6-frame walk at 4.5 m).

@@ -5,7 +5,8 @@ import numpy as np
 from recon.camera import CAMERA_FROM_UPRIGHT, Camera
 from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
 from recon.mtp.branches import (body_axes, choose_branches, limit_penalty, ray_sphere,
-                                 smoothed_labels, viterbi, viterbi2)
+                                 smoothed_labels, viterbi, viterbi2, viterbi2_reference,
+                                 viterbi_reference)
 from recon.skeleton import JOINT_INDEX as JI, JOINTS, default_skeleton
 
 from .mtp_synthetic import BASE_EULER
@@ -99,6 +100,20 @@ def test_second_order_viterbi_finds_the_cheapest_path():
     paths = np.array(np.meshgrid(*[range(s)] * n, indexing="ij")).reshape(n, -1).T
     best = min(paths, key=cost)
     assert tuple(viterbi2(unary, step, accel)) == tuple(best)
+
+
+def test_compiled_viterbis_agree_with_numpy_ties_and_all():
+    # integer costs make ties: both take the first of equal costs, as numpy's argmin
+    rng = np.random.default_rng(47)
+    for n in (1, 2, 3, 40):
+        unary = rng.integers(0, 3, (n, 4)).astype(float)
+        step = rng.integers(0, 3, (max(n - 1, 0), 4, 4)).astype(float)
+        accel = rng.integers(0, 3, (max(n - 2, 0), 4, 4, 4)).astype(float)
+        np.testing.assert_array_equal(viterbi(unary, step), viterbi_reference(unary, step))
+        np.testing.assert_array_equal(viterbi2(unary, step, accel),
+                                      viterbi2_reference(unary, step, accel))
+    unary, trans = rng.random((300, 7)), rng.random((299, 7, 7))
+    np.testing.assert_array_equal(viterbi(unary, trans), viterbi_reference(unary, trans))
 
 
 def _thigh_through_the_image_plane(n_frames: int = 40, fps: float = 20.0):

@@ -3,6 +3,7 @@
 import numpy as np
 
 from recon.mtp import depth
+from recon.mtp.compiled_paths import add_depth_votes
 from recon.mtp.depth import depth_scales
 from recon.mtp.positions import _System
 
@@ -102,3 +103,16 @@ def test_acceleration_jacobian_matches_finite_differences():
         xp[i] += eps
         numeric = (system.build(xp.reshape(x.shape))[0] - r)[rows] / eps
         np.testing.assert_allclose(numeric, jac[rows, i], atol=1e-4 * max(1.0, np.abs(jac).max()))
+
+
+def test_compiled_depth_votes_agree_with_numpy_bit_for_bit():
+    rng = np.random.default_rng(5)
+    frames = np.sort(rng.integers(0, 20, 300))
+    image, frontal = rng.uniform(-1.0, 90.0, 300), rng.uniform(0.0, 100.0, 300)
+    evidence = np.zeros((20, len(depth.SCALES)))
+    add_depth_votes(depth._table(), depth._TABLE_STEP, frames, image, frontal, depth.SCALES,
+                    evidence)
+    expected = np.zeros_like(evidence)
+    np.add.at(expected, frames, depth._lookup(depth._table(), image[:, None],
+                                              frontal[:, None] / depth.SCALES[None]))
+    np.testing.assert_array_equal(evidence, expected)
