@@ -58,7 +58,7 @@ def looped_scene(scene: Scene, n_frames: int) -> Scene:
                  scene.positions_truth[idx], scene.camera)
 
 
-STAGES = ("_solve_all", "_filter_pass", "filter_motion", "refine_frame", "_refine_clip",
+STAGES = ("_solve_all", "_filter_pass", "filter_motion", "refine_frames", "_refine_clip",
           "choose_branches", "refine_positions", "motion_from_positions", "motion_in_world",
           "build_report")
 """The functions of recon.reconstruct timed by --stages, in the order they run."""

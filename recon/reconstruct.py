@@ -29,7 +29,7 @@ from .mtp.filter import default_cutoff, filter_motion
 from .mtp.positions import refine_positions
 from .mtp.init import FirstFrame
 from .mtp.report import build_report
-from .mtp.sequence import iter_reconstruct, refine_frame
+from .mtp.sequence import REFINE_STEPS, iter_reconstruct, refine_frames
 from .mtp.solve import FrameFit, check_mode
 from .mtp.weights import DEFAULT_WEIGHTS, Weights
 from .skeleton import JOINT_INDEX, rest_positions
@@ -45,6 +45,7 @@ W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
 REFINE_SHARE = 0.9  # of the whole-clip refinement's progress steps, its Gauss-Newton steps
 W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
+CHUNK_FRAMES = 100  # frames re-solved per compiled call between cancel checks and progress
 
 
 class ReconstructionCancelled(Exception):
@@ -205,14 +206,29 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)
-    out = []
-    for k in range(n):
-        _check_cancel(cancel)
-        out.append(refine_frame(camera, first_frame.skeleton, weights, motion.root_positions[k],
-                                motion.local_rotations[k], tracks.points[k], tracks.confidence[k],
-                                steps=()))
+
+    def on_frame(k: int) -> None:
         if progress is not None:
             progress(done + solve_steps + (k + 1) * (n - solve_steps) // n - 1, total_steps)
+
+    return _refine_frames(camera, first_frame.skeleton, weights, motion.root_positions,
+                          motion.local_rotations, tracks, (), cancel, on_frame)
+
+
+def _refine_frames(camera: Camera, skeleton, weights: Weights, roots: np.ndarray,
+                   rotations: np.ndarray, tracks: Tracks, steps: tuple[float, ...], cancel,
+                   on_frame: Callable[[int], None]) -> list[FrameFit]:
+    """Return :func:`recon.mtp.sequence.refine_frames` of every frame, :data:`CHUNK_FRAMES`
+    at a time: ``cancel`` is checked before each chunk, ``on_frame(k)`` called after it for
+    each of its frames."""
+    out: list[FrameFit] = []
+    for k in range(0, len(roots), CHUNK_FRAMES):
+        _check_cancel(cancel)
+        end = min(k + CHUNK_FRAMES, len(roots))
+        out += refine_frames(camera, skeleton, weights, roots[k:end], rotations[k:end],
+                             tracks.points[k:end], tracks.confidence[k:end], steps)
+        for frame in range(k, end):
+            on_frame(frame)
     return out
 
 
@@ -228,14 +244,13 @@ def _filter_pass(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     rot = np.array([f.rotations for f in fits])
     valid = np.array([bool(f) for f in fits])
     root_f, rot_f = filter_motion(root, rot, tracks.fps, cutoff_hz, valid)
-    out = []
-    for k in range(len(fits)):
-        _check_cancel(cancel)
-        out.append(refine_frame(camera, first_frame.skeleton, weights, root_f[k], rot_f[k],
-                                tracks.points[k], tracks.confidence[k]))
+
+    def on_frame(k: int) -> None:
         if progress is not None:
             progress(done + k, total_steps)
-    return out
+
+    return _refine_frames(camera, first_frame.skeleton, weights, root_f, rot_f, tracks,
+                          REFINE_STEPS, cancel, on_frame)
 
 
 def reconstruct_steps(n_frames: int, mode: str, filter_passes: int = 1,

@@ -183,3 +183,38 @@ def first_pose(first_root: np.ndarray, first_rotations: np.ndarray, offsets: np.
     rk.pose_from_rotvecs(np.ascontiguousarray(first_rotations, dtype=float), _LIMITS, _AXIS_CODE,
                          local, euler)
     return fk_pose(Pose(root, euler, local), offsets)
+
+
+def refine_frames(roots: np.ndarray, rotations: np.ndarray, labels: np.ndarray,
+                  visible: np.ndarray, camera: np.ndarray, offsets: np.ndarray, weights: Weights,
+                  steps: tuple[float, ...], min_labels: int, message: str) -> list[FrameFit]:
+    """Return the FrameFits of F frames re-solved in one compiled pass (sequence.refine_frames).
+
+    roots (F, 3) m and rotations (F, 17, 3) rotation vectors: the poses to start from (and
+    the targets); labels (F, 17, 2) px, NaN where missing; visible (F, 17); camera (3,)
+    focal px, cx, cy; ``weights`` those of the re-solve itself. A frame with fewer than
+    ``min_labels`` labels is not solved: its FrameFit is not ok and says ``message``.
+    """
+    n = len(roots)
+    roots = np.array(roots, dtype=float)
+    local, euler = np.empty((n, N_JOINTS, 3, 3)), np.empty((n, N_JOINTS, 3))
+    rk.poses_from_rotvecs(np.ascontiguousarray(rotations, dtype=float), _LIMITS, _AXIS_CODE,
+                          local, euler)
+    glob, pos = np.empty((n, N_JOINTS, 3, 3)), np.empty((n, N_JOINTS, 3))
+    table = np.empty((n, len(FIT_TERM_NAMES), N_JOINTS))
+    residual, solved = np.empty((n, N_JOINTS)), np.empty(n, dtype=bool)
+    steps_arr, deltas = step_tables(tuple(steps))
+    sk.refine_frames_kernel(roots, euler, local, _readonly(offsets), _PARENTS,
+                            np.ascontiguousarray(labels, dtype=float),
+                            np.ascontiguousarray(visible, dtype=bool),
+                            np.ascontiguousarray(camera, dtype=float), int(min_labels),
+                            weights_vector(weights), steps_arr, deltas, *TOPOLOGY, TIE_TOLERANCE,
+                            glob, pos, table, residual, solved)
+    rotvecs, rotations_ok = np.empty((n, N_JOINTS, 3)), np.empty(n, dtype=bool)
+    rk.frames_rotvecs_into(local, rotvecs, rotations_ok)
+    for k in np.nonzero(~rotations_ok)[0]:
+        rotvecs[k] = scipy_rotvecs(local[k])   # as rotvecs_from_matrices
+    return [FrameFit(root=roots[k], rotations=rotvecs[k], positions=pos[k],
+                     residual_px=residual[k], terms=dict(zip(FIT_TERM_NAMES, table[k])),
+                     ok=bool(solved[k]), message="" if solved[k] else message)
+            for k in range(n)]

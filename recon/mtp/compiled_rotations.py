@@ -220,3 +220,20 @@ def pose_from_rotvecs(rotvecs: np.ndarray, limits: np.ndarray, axis_code: np.nda
     for j in range(rotvecs.shape[0]):
         matrix_from_rotvec(rotvecs[j], local[j])
     euler_within_limits_into(local, limits, axis_code, euler)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def poses_from_rotvecs(rotvecs: np.ndarray, limits: np.ndarray, axis_code: np.ndarray,
+                       local: np.ndarray, euler: np.ndarray) -> None:
+    """Write :func:`pose_from_rotvecs` of every frame: rotvecs (F, 17, 3) to local (F, 17, 3, 3)
+    and euler (F, 17, 3)."""
+    for k in range(rotvecs.shape[0]):
+        pose_from_rotvecs(rotvecs[k], limits, axis_code, local[k], euler[k])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def frames_rotvecs_into(local: np.ndarray, out: np.ndarray, ok: np.ndarray) -> None:
+    """Write :func:`rotvecs_into` of every frame, local (F, J, 3, 3) to out (F, J, 3); ok (F,)
+    says which frames' matrices were all rotations (the others are for scipy)."""
+    for k in range(local.shape[0]):
+        ok[k] = rotvecs_into(local[k], out[k])

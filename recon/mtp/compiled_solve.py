@@ -502,3 +502,40 @@ def fit_terms_into(table, translation_df):
         for t in range(n_terms):
             total += table[t, j]
         table[n_terms + 1, j] = total + table[n_terms, j]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def refine_frames_kernel(roots, euler, local, offsets, parents, labels, visible, cam, min_labels,
+                         wvec, steps, root_deltas, order, level_start, point_joint, via_child,
+                         paper_leaf, dof, limits, tolerance, glob, pos, table, residual, solved):
+    """Re-solve F frames in place, each against its own forward kinematics (sequence.refine_frame).
+
+    Per frame ``k``: forward kinematics of ``roots[k]`` (3,), ``local[k]`` (17, 3, 3) into
+    ``glob[k]``, ``pos[k]``; the targets are those positions less the root; with at least
+    ``min_labels`` of ``visible[k]`` the posture is solved over ``steps`` (and ``solved[k]``
+    set), else only its terms are made; then ``residual[k]`` (17,) px and the FrameFit
+    terms table ``table[k]`` (8, 17), translation DF 0.
+    """
+    targets = np.empty((local.shape[1], 3))
+    no_steps, no_deltas = steps[:0], root_deltas[:0]
+    for k in range(roots.shape[0]):
+        fk_into(roots[k], local[k], offsets, parents, glob[k], pos[k])
+        for j in range(local.shape[1]):
+            for a in range(3):
+                targets[j, a] = pos[k, j, a] - roots[k, a]
+        n_seen = 0
+        for j in range(visible.shape[1]):
+            n_seen += 1 if visible[k, j] else 0
+        solved[k] = n_seen >= min_labels
+        if solved[k]:
+            solve_posture_kernel(roots[k], euler[k], local[k], glob[k], pos[k], offsets, parents,
+                                 labels[k], visible[k], cam, roots[k], targets, True, wvec, False,
+                                 steps, root_deltas, order, level_start, point_joint, via_child,
+                                 paper_leaf, dof, limits, tolerance, table[k, :6])
+        else:
+            solve_posture_kernel(roots[k], euler[k], local[k], glob[k], pos[k], offsets, parents,
+                                 labels[k], visible[k], cam, roots[k], targets, True, wvec, False,
+                                 no_steps, no_deltas, order, level_start, point_joint, via_child,
+                                 paper_leaf, dof, limits, tolerance, table[k, :6])
+        residuals_into(pos[k], labels[k], visible[k], cam, residual[k])
+        fit_terms_into(table[k], 0.0)

@@ -261,3 +261,22 @@ def refine_frame(camera: Camera, skeleton: Skeleton, weights: Weights, root: np.
         return ops.frame_fit(pose, data, terms, 0.0, "too few labels to re-solve")
     terms = ops.solve_posture(pose, data, pull, skeleton.offsets, steps, False)
     return ops.frame_fit(pose, data, terms, 0.0)
+
+
+def refine_frames(camera: Camera, skeleton: Skeleton, weights: Weights, roots: np.ndarray,
+                  rotations: np.ndarray, points: np.ndarray, confidence: np.ndarray,
+                  steps: tuple[float, ...] = REFINE_STEPS) -> list[FrameFit]:
+    """Return :func:`refine_frame` of every frame, by the compiled engine in one pass.
+
+    roots (F, 3) m, rotations (F, 17, 3) rotation vectors, points (F, 17, 2) px,
+    confidence (F, 17): those of F frames. The FrameFits are those of ``refine_frame(...,
+    engine="compiled")`` frame by frame, bit for bit, without its Python overhead (the
+    half of its time on a 2,000-frame clip).
+    """
+    points = np.asarray(points, float)
+    visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
+    labels = np.where(visible[..., None], points, np.nan)
+    camera_px = np.array([camera.focal_px, camera.cx, camera.cy])
+    return compiled.refine_frames(roots, rotations, labels, visible, camera_px, skeleton.offsets,
+                                  refine_weights(weights), steps, MIN_LABELS,
+                                  "too few labels to re-solve")

@@ -13,7 +13,7 @@ from recon.mtp import compiled_rotations as rk
 from recon.mtp import compiled_solve as sk
 from recon.mtp.angles import euler_within_limits
 from recon.mtp.sequence import (ENGINES, RESEED_STEPS, InputError, first_pose, frame_data,
-                                iter_reconstruct, refine_frame)
+                                iter_reconstruct, refine_frame, refine_frames)
 from recon.mtp.weights import DEFAULT_WEIGHTS
 from recon.skeleton import JOINT_INDEX
 
@@ -184,6 +184,26 @@ def test_refine_frame_matches_numpy():
         fits = [refine_frame(clip.camera, clip.skeleton, DEFAULT_WEIGHTS, clip.root[3], rot,
                              clip.points_2d[3], conf, engine=engine) for engine in ENGINES]
         assert_fits_close(fits[:1], fits[1:])
+
+
+def test_refine_frames_is_refine_frame_bit_for_bit():
+    clip = make_clip(12, seed=16, noise_px=1.0)
+    rot = clip.rotations + np.random.default_rng(4).normal(scale=0.05, size=clip.rotations.shape)
+    pts, conf = clip.points_2d.copy(), clip.confidence.copy()
+    conf[4, 3:] = 0.0                        # too few labels: not re-solved
+    pts[7, 2] = np.nan
+    for steps in ((1.0, 0.5, 0.25), ()):
+        one = [refine_frame(clip.camera, clip.skeleton, DEFAULT_WEIGHTS, clip.root[k], rot[k],
+                            pts[k], conf[k], steps=steps) for k in range(len(pts))]
+        batch = refine_frames(clip.camera, clip.skeleton, DEFAULT_WEIGHTS, clip.root, rot, pts,
+                              conf, steps=steps)
+        assert not batch[4] and batch[4].message == one[4].message
+        for a, b in zip(one, batch):
+            assert (a.ok, a.message) == (b.ok, b.message) and a.terms.keys() == b.terms.keys()
+            for name in ("root", "rotations", "positions", "residual_px"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+            for name in a.terms:
+                np.testing.assert_array_equal(a.terms[name], b.terms[name])
 
 
 def test_unknown_engine_is_named():
