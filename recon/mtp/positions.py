@@ -62,6 +62,12 @@ DEPTH_ACCEL = 12.0      # weight of the pelvis log depth's acceleration, relativ
 TWIST_ARM_M = 0.2       # the twist residual is a depth at this distance from the spine
 REFINE_ROUNDS = 4       # refinements of a single-precision banded solve ...
 REFINED_RESIDUAL = 1e-12  # ... until its residual, relative to the right-hand side, is this
+STEP_RESIDUAL = 1e-5    # ... or this for a Gauss-Newton step: the first solve mostly is (5e-7 to
+                        # 3e-6 on 01_01); 1e-12 (two more solves and products a step) moved the
+                        # runs of eval --all-shared --seeds 3 by 0.16 mm at most, no mean row
+START_DAMPING = 1e-2    # Marquardt's damping of the first Gauss-Newton step, of the diagonal
+STEP_FRACTIONS = (1.0, 0.5, 0.25)  # a step that does not lower the cost is tried shorter (an
+                        # evaluation each) before the damping goes up (a factorization each)
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
@@ -343,16 +349,16 @@ class _SparseLhs:
         return self.lhs
 
 
-def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
+def solve_banded_spd(lhs, rhs: np.ndarray, tolerance: float = REFINED_RESIDUAL) -> np.ndarray:
     """Return the solution of the sparse symmetric positive definite system ``lhs x = rhs``.
 
     The variables are ordered frame by frame and couple at most two frames apart (the
     accelerations), so ``lhs`` is banded (half-bandwidth 2 x 51 here): a banded Cholesky
     costs about a tenth of a general sparse LU on a 2,000 frame clip. It is factored in
     single precision (half the time again) and the solution refined against ``lhs`` in
-    double precision until its residual is at double's rounding (:data:`REFINED_RESIDUAL`,
-    relative); a system where that fails is solved in double precision, and one that is
-    not numerically positive definite by LU.
+    double precision until its residual is ``tolerance`` times the right-hand side's (by
+    default :data:`REFINED_RESIDUAL`, double's rounding); a system where that fails is
+    solved in double precision, and one that is not numerically positive definite by LU.
 
     ``lhs`` is a scipy sparse matrix or a :class:`compiled_normal.DampedNormal` (which
     hands the Cholesky ``T^T lhs T`` and maps vectors by T).
@@ -367,7 +373,7 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
             x += lhs.from_band(cho_solve_banded(factor, lhs.to_band(residual).astype(np.float32),
                                                 check_finite=False))
             residual = rhs - lhs.matvec(x)
-            if np.linalg.norm(residual) <= REFINED_RESIDUAL * scale:
+            if np.linalg.norm(residual) <= tolerance * scale:
                 return x
     except LinAlgError:
         pass
@@ -376,6 +382,25 @@ def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
                                            overwrite_ab=True, check_finite=False))
     except LinAlgError:
         return spsolve(lhs.sparse(), rhs)
+
+
+def _shortened_step(system: _System, x: np.ndarray, step: np.ndarray,
+                    cost: float) -> tuple[np.ndarray, float]:
+    """Return the first of ``x + a step`` (a in :data:`STEP_FRACTIONS`, depths kept 5 cm in
+    front of the camera) that costs less than ``cost``, and its cost; else the last one tried.
+
+    A Gauss-Newton step that overshoots mostly points the right way: shortening it costs
+    an evaluation where more damping costs a factorization (eval --all-shared --seeds 3,
+    mtp+, against damping alone from 1e-4: true first frame 51.9 to 51.3 mm, flips 37.0
+    to 36.3 %; auto-init 103.9 to 100.6 mm; factorizations on 01_01 x2000 14 to 8).
+    """
+    for fraction in STEP_FRACTIONS:
+        trial = x + fraction * step
+        trial[..., 2] = np.maximum(trial[..., 2], 0.05)
+        trial_cost = float(np.sum(system.evaluate(trial, jacobian=False) ** 2))
+        if trial_cost < cost:
+            break
+    return trial, trial_cost
 
 
 def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
@@ -412,7 +437,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      None if still is None else np.asarray(still, bool), w_floor, w_still,
                      w_twist)
     x = start.copy()
-    damping = 1e-4
+    damping = START_DAMPING
     cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
     normal, moved = None, True
     for it in range(iterations):
@@ -424,9 +449,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
         for _attempt in range(4):
             # Marquardt: damping scaled by the diagonal, so every variable is damped alike.
             normal.shift = damping * normal.diagonal + 1e-9
-            trial = x + solve_banded_spd(normal, -grad).reshape(x.shape)
-            trial[..., 2] = np.maximum(trial[..., 2], 0.05)
-            trial_cost = float(np.sum(system.evaluate(trial, jacobian=False) ** 2))
+            step = solve_banded_spd(normal, -grad, STEP_RESIDUAL).reshape(x.shape)
+            trial, trial_cost = _shortened_step(system, x, step, cost)
             if trial_cost < cost:
                 x, cost, moved = trial, trial_cost, True
                 damping = max(damping * 0.3, 1e-7)

@@ -254,14 +254,14 @@ def test_damped_normal_band_and_solve_match_the_dense_matrix(monkeypatch):
 def _refine_reference(start, points, confidence, camera, skeleton, iterations=8, **kwargs):
     """Return positions refined as before the compiled kernels: the Jacobian by scipy
     (:meth:`_System.build`), the normal matrix by sparse products, every trial point's
-    Jacobian built."""
-    from recon.mtp.positions import solve_banded_spd
+    Jacobian built, the steps solved to double's rounding."""
+    from recon.mtp.positions import START_DAMPING, STEP_FRACTIONS, solve_banded_spd
     visible = (confidence > 0) & np.isfinite(points).all(axis=-1)
     system = _System(start, np.nan_to_num(points), visible, camera, skeleton,
                      kwargs["w_smooth"], kwargs["w_bone"], kwargs["w_lean"], kwargs["floor"],
                      kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"])
     x = start.copy()
-    damping = 1e-4
+    damping = START_DAMPING
     r, jac = system.build(x)
     cost = float(r @ r)
     for _ in range(iterations):
@@ -270,10 +270,14 @@ def _refine_reference(start, points, confidence, camera, skeleton, iterations=8,
         diag = normal.diagonal()
         for _attempt in range(4):
             lhs = normal + sp.identity(x.size, format="csc").multiply(damping * diag + 1e-9)
-            trial = x + solve_banded_spd(lhs, -grad).reshape(x.shape)
-            trial[..., 2] = np.maximum(trial[..., 2], 0.05)
-            r_trial, jac_trial = system.build(trial)
-            trial_cost = float(r_trial @ r_trial)
+            step = solve_banded_spd(lhs, -grad).reshape(x.shape)
+            for fraction in STEP_FRACTIONS:      # shortened before more damping
+                trial = x + fraction * step
+                trial[..., 2] = np.maximum(trial[..., 2], 0.05)
+                r_trial, jac_trial = system.build(trial)
+                trial_cost = float(r_trial @ r_trial)
+                if trial_cost < cost:
+                    break
             if trial_cost < cost:
                 x, r, jac, cost = trial, r_trial, jac_trial, trial_cost
                 damping = max(damping * 0.3, 1e-7)
@@ -282,10 +286,14 @@ def _refine_reference(start, points, confidence, camera, skeleton, iterations=8,
     return x
 
 
-def test_refinement_matches_the_sparse_reference():
+def test_refinement_matches_the_sparse_reference(monkeypatch):
+    import recon.mtp.positions as positions
     clip, start, points, confidence, kwargs = _every_term(n=40)
     args = (start, points, confidence, clip.camera, clip.skeleton)
-    got = refine_positions(*args, **kwargs)
     expected = _refine_reference(*args, **kwargs)
+    got = refine_positions(*args, **kwargs)
     assert np.abs(got - start).max() > 0.01                 # it moved
-    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
+    # its steps solved to 1e-5 (positions.STEP_RESIDUAL): within 10 um of exact ones
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-5)
+    monkeypatch.setattr(positions, "STEP_RESIDUAL", positions.REFINED_RESIDUAL)
+    np.testing.assert_allclose(refine_positions(*args, **kwargs), expected, rtol=0, atol=1e-9)
