@@ -68,6 +68,10 @@ STEP_RESIDUAL = 1e-5    # ... or this for a Gauss-Newton step: the first solve m
 START_DAMPING = 1e-2    # Marquardt's damping of the first Gauss-Newton step, of the diagonal
 STEP_FRACTIONS = (1.0, 0.5, 0.25)  # a step that does not lower the cost is tried shorter (an
                         # evaluation each) before the damping goes up (a factorization each)
+GAUSS_NEWTON_STEPS = 7  # eval --all-shared --seeds 3, mtp+: 6 / 7 / 8 steps give true first
+                        # frame 51.8 / 51.4 / 51.3 mm, auto-init 101.3 / 100.8 / 100.6 mm; each
+                        # step is a factorization, 0.07-0.09 ms per frame (0.48 of refine_positions'
+                        # 0.57 at 7 on 01_01 x2000)
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
@@ -409,7 +413,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      floor: tuple[np.ndarray, float] | None = None,
                      still: np.ndarray | None = None, w_floor: float = 0.0,
                      w_still: float = 0.0, w_twist: float = 0.0,
-                     iterations: int = 8, on_step=None) -> np.ndarray:
+                     iterations: int = GAUSS_NEWTON_STEPS, on_step=None) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -426,7 +430,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     w_twist : weight of the shoulder line's twist in depth from the hip line's
     w_floor, w_still : weights of a standing ankle's height and displacement, m against
         1 px at the pelvis depth
-    iterations : Gauss-Newton steps
+    iterations : Gauss-Newton steps (:data:`GAUSS_NEWTON_STEPS`)
     on_step : callable(step, iterations) or None, called after each Gauss-Newton step
         (progress; it may raise to stop the refinement)
     """

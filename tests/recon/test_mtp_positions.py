@@ -251,11 +251,13 @@ def test_damped_normal_band_and_solve_match_the_dense_matrix(monkeypatch):
                                atol=1e-12)
 
 
-def _refine_reference(start, points, confidence, camera, skeleton, iterations=8, **kwargs):
+def _refine_reference(start, points, confidence, camera, skeleton, iterations=None, **kwargs):
     """Return positions refined as before the compiled kernels: the Jacobian by scipy
     (:meth:`_System.build`), the normal matrix by sparse products, every trial point's
     Jacobian built, the steps solved to double's rounding."""
-    from recon.mtp.positions import START_DAMPING, STEP_FRACTIONS, solve_banded_spd
+    from recon.mtp.positions import (GAUSS_NEWTON_STEPS, START_DAMPING, STEP_FRACTIONS,
+                                     solve_banded_spd)
+    iterations = GAUSS_NEWTON_STEPS if iterations is None else iterations
     visible = (confidence > 0) & np.isfinite(points).all(axis=-1)
     system = _System(start, np.nan_to_num(points), visible, camera, skeleton,
                      kwargs["w_smooth"], kwargs["w_bone"], kwargs["w_lean"], kwargs["floor"],
