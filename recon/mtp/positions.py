@@ -69,9 +69,9 @@ START_DAMPING = 1e-2    # Marquardt's damping of the first Gauss-Newton step, of
 STEP_FRACTIONS = (1.0, 0.5, 0.25)  # a step that does not lower the cost is tried shorter (an
                         # evaluation each) before the damping goes up (a factorization each)
 GAUSS_NEWTON_STEPS = 7  # eval --all-shared --seeds 3, mtp+: 6 / 7 / 8 steps give true first
-                        # frame 51.8 / 51.4 / 51.3 mm, auto-init 101.3 / 100.8 / 100.6 mm; each
-                        # step is a factorization, 0.07-0.09 ms per frame (0.48 of refine_positions'
-                        # 0.57 at 7 on 01_01 x2000)
+                        # frame 51.8 / 51.4 / 51.3 mm, auto-init 101.3 / 100.8 / 100.6 mm; a step
+                        # is one factorization on 01_01 x2000 (refine_positions 0.57 ms per frame
+                        # at 8 steps, 0.48 at 7)
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
