@@ -63,6 +63,16 @@ DEPTH_ACCEL = 12.0      # weight of the pelvis log depth's acceleration, relativ
 TWIST_ARM_M = 0.2       # the twist residual is a depth at this distance from the spine
 REFINE_ROUNDS = 4       # refinements of a single-precision banded solve ...
 REFINED_RESIDUAL = 1e-12  # ... until its residual, relative to the right-hand side, is this
+STEP_RESIDUAL = 1e-5    # ... or this for a Gauss-Newton step: the first solve mostly is (5e-7 to
+                        # 3e-6 on 01_01); 1e-12 (two more solves and products a step) moved the
+                        # runs of eval --all-shared --seeds 3 by 0.16 mm at most, no mean row
+START_DAMPING = 1e-2    # Marquardt's damping of the first Gauss-Newton step, of the diagonal
+STEP_FRACTIONS = (1.0, 0.5, 0.25)  # a step that does not lower the cost is tried shorter (an
+                        # evaluation each) before the damping goes up (a factorization each)
+GAUSS_NEWTON_STEPS = 7  # eval --all-shared --seeds 3, mtp+: 6 / 7 / 8 steps give true first
+                        # frame 51.8 / 51.4 / 51.3 mm, auto-init 101.3 / 100.8 / 100.6 mm; a step
+                        # is one factorization on 01_01 x2000 (refine_positions 0.57 ms per frame
+                        # at 8 steps, 0.48 at 7)
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
@@ -344,26 +354,26 @@ class _SparseLhs:
         return self.lhs
 
 
-def solve_banded_spd(lhs, rhs: np.ndarray) -> np.ndarray:
+def solve_banded_spd(lhs, rhs: np.ndarray, tolerance: float = REFINED_RESIDUAL) -> np.ndarray:
     """Return the solution of the sparse symmetric positive definite system ``lhs x = rhs``.
 
     The variables are ordered frame by frame and couple at most two frames apart (the
     accelerations), so ``lhs`` is banded (half-bandwidth 2 x 51 here): a banded Cholesky
     costs about a tenth of a general sparse LU on a 2,000 frame clip. It is factored in
     single precision (half the time again) and the solution refined against ``lhs`` in
-    double precision until its residual is at double's rounding (:data:`REFINED_RESIDUAL`,
-    relative); a system where that fails is solved in double precision, and one that is
-    not numerically positive definite by LU.
+    double precision until its residual is ``tolerance`` times the right-hand side's (by
+    default :data:`REFINED_RESIDUAL`, double's rounding); a system where that fails is
+    solved in double precision, and one that is not numerically positive definite by LU.
 
     ``lhs`` is a scipy sparse matrix or a :class:`compiled_normal.DampedNormal` (which
     hands the Cholesky ``T^T lhs T`` and maps vectors by T).
     """
     lhs = _SparseLhs(lhs) if issparse(lhs) else lhs
     with one_blas_thread():
-        return _solve_banded(lhs, rhs)
+        return _solve_banded(lhs, rhs, tolerance)
 
 
-def _solve_banded(lhs, rhs: np.ndarray) -> np.ndarray:
+def _solve_banded(lhs, rhs: np.ndarray, tolerance: float) -> np.ndarray:
     """Return :func:`solve_banded_spd`'s solution, ``lhs`` a band-providing matrix."""
     scale = max(float(np.linalg.norm(rhs)), 1e-300)
     try:
@@ -374,7 +384,7 @@ def _solve_banded(lhs, rhs: np.ndarray) -> np.ndarray:
             x += lhs.from_band(cho_solve_banded(factor, lhs.to_band(residual).astype(np.float32),
                                                 check_finite=False))
             residual = rhs - lhs.matvec(x)
-            if np.linalg.norm(residual) <= REFINED_RESIDUAL * scale:
+            if np.linalg.norm(residual) <= tolerance * scale:
                 return x
     except LinAlgError:
         pass
@@ -385,13 +395,32 @@ def _solve_banded(lhs, rhs: np.ndarray) -> np.ndarray:
         return spsolve(lhs.sparse(), rhs)
 
 
+def _shortened_step(system: _System, x: np.ndarray, step: np.ndarray,
+                    cost: float) -> tuple[np.ndarray, float]:
+    """Return the first of ``x + a step`` (a in :data:`STEP_FRACTIONS`, depths kept 5 cm in
+    front of the camera) that costs less than ``cost``, and its cost; else the last one tried.
+
+    A Gauss-Newton step that overshoots mostly points the right way: shortening it costs
+    an evaluation where more damping costs a factorization (eval --all-shared --seeds 3,
+    mtp+, against damping alone from 1e-4: true first frame 51.9 to 51.3 mm, flips 37.0
+    to 36.3 %; auto-init 103.9 to 100.6 mm; factorizations on 01_01 x2000 14 to 8).
+    """
+    for fraction in STEP_FRACTIONS:
+        trial = x + fraction * step
+        trial[..., 2] = np.maximum(trial[..., 2], 0.05)
+        trial_cost = float(np.sum(system.evaluate(trial, jacobian=False) ** 2))
+        if trial_cost < cost:
+            break
+    return trial, trial_cost
+
+
 def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
                      camera: Camera, skeleton: Skeleton, *, w_smooth: float = 1.0,
                      w_bone: float = 10.0, w_lean: float = 0.0,
                      floor: tuple[np.ndarray, float] | None = None,
                      still: np.ndarray | None = None, w_floor: float = 0.0,
                      w_still: float = 0.0, w_twist: float = 0.0,
-                     iterations: int = 8, on_step=None) -> np.ndarray:
+                     iterations: int = GAUSS_NEWTON_STEPS, on_step=None) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -408,7 +437,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     w_twist : weight of the shoulder line's twist in depth from the hip line's
     w_floor, w_still : weights of a standing ankle's height and displacement, m against
         1 px at the pelvis depth
-    iterations : Gauss-Newton steps
+    iterations : Gauss-Newton steps (:data:`GAUSS_NEWTON_STEPS`)
     on_step : callable(step, iterations) or None, called after each Gauss-Newton step
         (progress; it may raise to stop the refinement)
     """
@@ -419,7 +448,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      None if still is None else np.asarray(still, bool), w_floor, w_still,
                      w_twist)
     x = start.copy()
-    damping = 1e-4
+    damping = START_DAMPING
     cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
     normal, moved = None, True
     for it in range(iterations):
@@ -431,9 +460,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
         for _attempt in range(4):
             # Marquardt: damping scaled by the diagonal, so every variable is damped alike.
             normal.shift = damping * normal.diagonal + 1e-9
-            trial = x + solve_banded_spd(normal, -grad).reshape(x.shape)
-            trial[..., 2] = np.maximum(trial[..., 2], 0.05)
-            trial_cost = float(np.sum(system.evaluate(trial, jacobian=False) ** 2))
+            step = solve_banded_spd(normal, -grad, STEP_RESIDUAL).reshape(x.shape)
+            trial, trial_cost = _shortened_step(system, x, step, cost)
             if trial_cost < cost:
                 x, cost, moved = trial, trial_cost, True
                 damping = max(damping * 0.3, 1e-7)
