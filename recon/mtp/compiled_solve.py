@@ -527,15 +527,11 @@ def refine_frames_kernel(roots, euler, local, offsets, parents, labels, visible,
         for j in range(visible.shape[1]):
             n_seen += 1 if visible[k, j] else 0
         solved[k] = n_seen >= min_labels
-        if solved[k]:
-            solve_posture_kernel(roots[k], euler[k], local[k], glob[k], pos[k], offsets, parents,
-                                 labels[k], visible[k], cam, roots[k], targets, True, wvec, False,
-                                 steps, root_deltas, order, level_start, point_joint, via_child,
-                                 paper_leaf, dof, limits, tolerance, table[k, :6])
-        else:
-            solve_posture_kernel(roots[k], euler[k], local[k], glob[k], pos[k], offsets, parents,
-                                 labels[k], visible[k], cam, roots[k], targets, True, wvec, False,
-                                 no_steps, no_deltas, order, level_start, point_joint, via_child,
-                                 paper_leaf, dof, limits, tolerance, table[k, :6])
+        # too few labels: no search steps, the terms of the pose as it is
+        run, deltas = (steps, root_deltas) if solved[k] else (no_steps, no_deltas)
+        solve_posture_kernel(roots[k], euler[k], local[k], glob[k], pos[k], offsets, parents,
+                             labels[k], visible[k], cam, roots[k], targets, True, wvec, False,
+                             run, deltas, order, level_start, point_joint, via_child,
+                             paper_leaf, dof, limits, tolerance, table[k, :6])
         residuals_into(pos[k], labels[k], visible[k], cam, residual[k])
         fit_terms_into(table[k], 0.0)
