@@ -168,7 +168,7 @@ def test_banded_solve_stays_exact_where_single_precision_cannot_factor_well(monk
 
 
 def test_banded_solve_factors_on_one_blas_thread_and_gives_the_threads_back(monkeypatch):
-    from threadpoolctl import threadpool_info
+    from threadpoolctl import threadpool_info, threadpool_limits
     import recon.mtp.positions as positions
 
     def blas_threads():
@@ -178,12 +178,16 @@ def test_banded_solve_factors_on_one_blas_thread_and_gives_the_threads_back(monk
     factor = positions.cholesky_banded
     monkeypatch.setattr(positions, "cholesky_banded",
                         lambda *a, **k: seen.append(blas_threads()) or factor(*a, **k))
-    before = blas_threads()
     lhs = _banded_spd(300, 4, np.random.default_rng(8))
     rhs = np.random.default_rng(9).normal(size=300)
-    np.testing.assert_allclose(lhs @ positions.solve_banded_spd(lhs, rhs), rhs, atol=1e-10)
+    # two threads first, so that the limit shows on a one-core machine too
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = blas_threads()
+        np.testing.assert_allclose(lhs @ positions.solve_banded_spd(lhs, rhs), rhs, atol=1e-10)
+        after = blas_threads()
+    assert 2 in before, before      # (a BLAS built single-threaded stays at 1)
     assert seen and all(n == 1 for n in seen[0]), seen
-    assert blas_threads() == before
+    assert after == before
 
 
 def _every_term(n: int = 14, seed: int = 36):
