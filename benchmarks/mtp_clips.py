@@ -24,7 +24,7 @@ from recon import metrics  # noqa: E402
 from recon.bvh import read_bvh  # noqa: E402
 from recon.camera import Camera, look_at  # noqa: E402
 from recon.mtp.init import first_frame_from_3d  # noqa: E402
-from recon.mtp.proportions import auto_init_with_proportions  # noqa: E402
+from recon.auto_probe import probe_auto_init  # noqa: E402
 from recon.reconstruct import reconstruct  # noqa: E402
 from recon.retarget import retarget  # noqa: E402
 from recon.mtp.weights import DEFAULT_WEIGHTS  # noqa: E402
@@ -80,8 +80,7 @@ def main() -> None:
         for mode in args.modes.split(","):
             t0 = time.perf_counter()
             if args.auto:
-                first = auto_init_with_proportions(tracks.points, tracks.confidence, cam,
-                                                   1.75, tracks.fps)[0]
+                first = probe_auto_init(tracks, cam, 1.75)[0]
             else:
                 first = first_frame_from_3d(pos[0], tracks.points[0], cam)
             rec = reconstruct(tracks, first_frame=first, focal_px=cam.focal_px, mode=mode,

@@ -192,12 +192,11 @@ def auto_init_height(scene: Scene, height: float) -> float:
 def first_frame_for(init: str, scene: Scene, camera: Camera, height: float):
     """Return the FirstFrame of ``init``: from the true 3D frame 0, or ``auto_init``."""
     from .mtp.init import first_frame_from_3d
-    from .mtp.proportions import auto_init_with_proportions
+    from .auto_probe import probe_auto_init
     tracks = scene.tracks
     if init == "true":
         return first_frame_from_3d(scene.positions_truth[0], tracks.points[0], camera)
-    return auto_init_with_proportions(tracks.points, tracks.confidence, camera,
-                                      auto_init_height(scene, height), tracks.fps)[0]
+    return probe_auto_init(tracks, camera, auto_init_height(scene, height))[0]
 
 
 def _reconstruct(tracks: Tracks, **kwargs):

@@ -90,23 +90,27 @@ def add_solver_arguments(p) -> None:
                    help="write 3D joint positions per frame (camera coordinates, metres)")
 
 
-def first_frame_from_args(args: argparse.Namespace, tracks, camera):
-    """Return the FirstFrame chosen by the options; raise if none was given."""
-    return first_frame_and_proportions(args, tracks, camera)[0]
-
-
-def first_frame_and_proportions(args: argparse.Namespace, tracks, camera):
+def first_frame_and_proportions(args: argparse.Namespace, tracks, camera, weights=None):
     """Return (FirstFrame, Proportions or None): the options' first frame, and with
-    --auto-init the body proportions estimated from the whole track."""
+    --auto-init the body proportions estimated from the whole track (the turn from the
+    camera chosen by probing, :mod:`recon.auto_probe`, with a progress bar)."""
+    from recon.auto_probe import iter_probe_auto_init
     from recon.mtp.init import first_frame_from_3d, first_frame_from_pose_file
-    from recon.mtp.proportions import auto_init_with_proportions
     if args.first_frame is not None:
         return first_frame_from_pose_file(args.first_frame), None
     if args.first_frame_3d is not None:
         return first_frame_from_3d(args.first_frame_3d, tracks.points[0], camera), None
     if args.auto_init:
-        return auto_init_with_proportions(tracks.points, tracks.confidence, camera,
-                                          args.height, tracks.fps)
+        steps = iter_probe_auto_init(tracks, camera, args.height, weights=weights)
+        with tqdm(desc="auto-init", unit="probe", file=sys.stderr) as bar:
+            while True:
+                try:
+                    done, total = next(steps)
+                except StopIteration as finished:
+                    first, proportions, _ = finished.value
+                    return first, proportions
+                bar.total = total
+                bar.update(done - bar.n)
     raise ReconstructOptionError("no first frame given: add --first-frame POSE.json, "
                                  "--first-frame-3d FILE or --auto-init")
 
@@ -159,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
     bvh_writer()   # fail before the work, not after it
     camera = Camera.default(tracks.width, tracks.height, focal_px=args.focal_px)
     weights = load_weights(args.weights) if args.weights is not None else None
-    first, proportions = first_frame_and_proportions(args, tracks, camera)
+    first, proportions = first_frame_and_proportions(args, tracks, camera, weights)
     if proportions is not None:
         print(f"monocap reconstruct: auto-init {proportions.summary()}, scaled to "
               f"{proportions.height} m (the report's first_frame.proportions lists them)",

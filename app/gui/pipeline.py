@@ -146,19 +146,31 @@ class Pipeline:
         return job
 
     # --- first frame -----------------------------------------------------------------
-    def auto_pose(self, tracks: Tracks, camera: Camera,
-                  height: float) -> tuple[Pose, tuple[str, ...]]:
-        """Return the first-frame posture solved from the labels (``--auto-init``).
+    def auto_pose_job(self, tracks: Tracks, camera: Camera, height: float) -> Job:
+        """Return a job that solves the first-frame posture from the labels (``--auto-init``).
 
-        Also returns the limbs whose front/back choice was uncertain ("l_arm",
-        "r_leg", ...), for the operator to check.
+        Its result is (Pose, the limbs whose front/back choice was uncertain: "l_arm",
+        "r_leg", ...) for the operator to check, or None if cancelled. Sized from the whole
+        track, not the default proportions (those left chest and shoulders off their labels,
+        a squat: 4.6 px mean, 23 px max residual); the turn from the camera is chosen by
+        reconstructing the clip's start from each (:mod:`recon.auto_probe`).
         """
-        from recon.mtp.proportions import auto_init_with_proportions
-        # Sized from the whole track, not the default proportions: those left chest and
-        # shoulders off their labels (a squat: 4.6 px mean, 23 px max residual).
-        first, _ = auto_init_with_proportions(tracks.points, tracks.confidence, camera,
-                                              height, tracks.fps)
-        return pose_from_first_frame(first), tuple(first.ambiguous_limbs)
+        def job(cancel: threading.Event):
+            from recon.auto_probe import iter_probe_auto_init
+            from recon.reconstruct import ReconstructionCancelled
+            yield Progress(0, 1, "measuring the body over the track and solving frame 0")
+            steps = iter_probe_auto_init(tracks, camera, height, cancel=cancel)
+            try:
+                while True:
+                    done, total = next(steps)
+                    yield Progress(done, total, f"which way the subject turns: {done - 1} of "
+                                                f"{total - 1} starts tried")
+            except StopIteration as finished:
+                first = finished.value[0]
+            except ReconstructionCancelled:
+                return None
+            return pose_from_first_frame(first), tuple(first.ambiguous_limbs)
+        return job
 
     def pose_from_3d(self, path: str | os.PathLike, points_2d_frame0: np.ndarray,
                      camera: Camera) -> Pose:

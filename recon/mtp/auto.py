@@ -18,7 +18,10 @@
    (hips and shoulders widened to match), each of the three is tracked with the MTP
    over the first :data:`TURN_LOOKAHEAD_FRAMES` frames, and a turned one replaces the
    facing one only if it follows the labels clearly better (a squat's knees come
-   forward along the facing, which the wrong turn cannot follow).
+   forward along the facing, which the wrong turn cannot follow). This test is weak
+   (the per-frame tracker loses fast limbs whichever way the subject turns);
+   :mod:`recon.auto_probe` checks the turn again by reconstructing the clip's start
+   from this pose and from :func:`turned_first_frame` at other turns.
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ TURN_LOOKAHEAD_FRAMES = 200
 TURN_MIN_FRAMES = 20          # shorter clips keep the facing pose
 TURN_GAIN = 0.8               # a turned pose must track with at most this of the mean residual
 TURN_MARGIN_PX = 0.5          # ... and at least this much lower
+MAX_WIDEN_DEG = 45.0          # a turned pose's hips and shoulders widened as for this turn at most
 _LIMITS = limits_array()
 
 
@@ -224,6 +228,55 @@ def _track_residual(pose: Pose, points, confidence, camera, skeleton, weights) -
     return float(res.mean()) if res.size else np.inf
 
 
+def _frame0(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera):
+    """Return (points, confidence, frame 0's labels (17, 2) NaN where unseen, the solve's
+    data arguments) after checking that frame 0 has enough labels."""
+    points = np.asarray(points_2d, float)
+    conf = np.asarray(confidence, float)
+    if points.ndim != 3 or points.shape[1:] != (17, 2) or conf.shape != points.shape[:2]:
+        raise FirstFrameError(f"auto-init needs points (F, 17, 2) and confidence (F, 17), "
+                              f"got {points.shape} and {conf.shape}")
+    seen = (conf[0] > 0) & np.isfinite(points[0]).all(axis=1)
+    if seen.sum() < 8 or not seen[0]:
+        missing = [n for n, s in zip(JOINTS, seen) if not s]
+        raise FirstFrameError(f"auto-init needs the pelvis and at least 8 labels in frame 0; "
+                              f"missing: {missing}. Give --first-frame or --first-frame-3d")
+    labels = np.where(seen[:, None], points[0], np.nan)
+    return points, conf, labels, (camera, points[0], conf[0])
+
+
+def _turned_pose(labels, data_args, points, conf, camera, skeleton, yaw: float, depth: float,
+                 seed: int) -> tuple[Pose, list[str]]:
+    """Return frame 0's pose (and its ambiguous limbs) with the torso solved from ``yaw``."""
+    torso = _base_pose(labels, camera, skeleton, yaw, depth)
+    torso = _solve_torso(torso, data_args, skeleton, DEFAULT_WEIGHTS, yaws=(0.0,))
+    return _complete_pose(torso, data_args, points, conf, camera, skeleton, DEFAULT_WEIGHTS,
+                          np.random.default_rng(seed))
+
+
+def turned_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
+                       skeleton: Skeleton, turn_deg: float, height: float = 1.75,
+                       seed: int = 0) -> FirstFrame:
+    """Return frame 0 solved with the torso turned ``turn_deg`` from facing the camera.
+
+    Facing the camera or away is told by the left and right labels; the turn is from
+    there, about the vertical (facing the camera, a positive turn takes the subject's left
+    farther from it). The hips and shoulders are
+    widened by ``1 / cos(turn)`` (at most as for :data:`MAX_WIDEN_DEG`): a subject who stays
+    turned shows them narrower the whole clip, and proportions measured from the labels
+    take that width for the real one. Arguments as for :func:`solve_first_frame`, with
+    ``skeleton`` the subject's (unwidened) bone lengths.
+    """
+    points, conf, labels, data_args = _frame0(points_2d, confidence, camera)
+    sized = widened(skeleton, 1.0 / np.cos(np.radians(min(abs(turn_deg), MAX_WIDEN_DEG))))
+    pose, ambiguous = _turned_pose(labels, data_args, points, conf, camera, sized,
+                                   _facing_yaw(labels) + turn_deg,
+                                   _depth_guess(labels, camera, height), seed)
+    return FirstFrame(sized, pose.root, rotvecs_from_matrices(pose.local), tuple(ambiguous),
+                      source=f"auto-init, height {height} m, turned {turn_deg:+.0f} degrees "
+                             f"from the camera", turned_deg=float(turn_deg))
+
+
 def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
                       height: float = 1.75, seed: int = 0, skeleton=None) -> FirstFrame:
     """Return the automatically solved FirstFrame (see the module docstring).
@@ -238,20 +291,9 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
     skeleton : Skeleton or None, the subject's bone lengths if known (else the default
         proportions at ``height``)
     """
-    points = np.asarray(points_2d, float)
-    conf = np.asarray(confidence, float)
-    if points.ndim != 3 or points.shape[1:] != (17, 2) or conf.shape != points.shape[:2]:
-        raise FirstFrameError(f"auto-init needs points (F, 17, 2) and confidence (F, 17), "
-                              f"got {points.shape} and {conf.shape}")
-    seen = (conf[0] > 0) & np.isfinite(points[0]).all(axis=1)
-    if seen.sum() < 8 or not seen[0]:
-        missing = [n for n, s in zip(JOINTS, seen) if not s]
-        raise FirstFrameError(f"auto-init needs the pelvis and at least 8 labels in frame 0; "
-                              f"missing: {missing}. Give --first-frame or --first-frame-3d")
+    points, conf, labels, data_args = _frame0(points_2d, confidence, camera)
     skeleton = default_skeleton(height) if skeleton is None else skeleton
     weights = DEFAULT_WEIGHTS
-    labels = np.where(seen[:, None], points[0], np.nan)
-    data_args = (camera, points[0], conf[0])
     facing = _facing_yaw(labels)
     depth = _depth_guess(labels, camera, height)
     base = _base_pose(labels, camera, skeleton, facing, depth)
@@ -263,10 +305,8 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
         best = facing_score = _track_residual(pose, points, conf, camera, skeleton, weights)
         wide = widened(skeleton, 1.0 / np.cos(np.radians(TURN_DEG)))
         for turn in (-TURN_DEG, TURN_DEG):
-            torso = _base_pose(labels, camera, wide, facing + turn, depth)
-            torso = _solve_torso(torso, data_args, wide, weights, yaws=(0.0,))
-            option = _complete_pose(torso, data_args, points, conf, camera, wide, weights,
-                                    np.random.default_rng(seed))
+            option = _turned_pose(labels, data_args, points, conf, camera, wide, facing + turn,
+                                  depth, seed)
             score = _track_residual(option[0], points, conf, camera, wide, weights)
             if score < min(TURN_GAIN * best, best - TURN_MARGIN_PX):
                 (pose, ambiguous), skeleton, best, turned = option, wide, score, turn

@@ -91,9 +91,14 @@ class FakePipeline(Pipeline):
             return str(out_path)
         return job
 
-    def auto_pose(self, tracks, camera, height):
+    def auto_pose_job(self, tracks, camera, height):
         self.calls.append("auto_pose")
-        return default_pose(height).with_angles(JOINTS.index("l_elbow"), [0, -45, 0]), ("l_arm",)
+
+        def job(cancel):
+            yield Progress(1, 1, "solved")
+            return (default_pose(height).with_angles(JOINTS.index("l_elbow"), [0, -45, 0]),
+                    ("l_arm",))
+        return job
 
     def write_pose_file(self, path, pose):
         self.calls.append("write_pose_file")

@@ -179,9 +179,21 @@ def test_auto_pose_solves_the_first_frame_from_the_labels():
     pose = walking_poses(1)[0]
     labels = np.repeat(CAMERA.project(pose.positions())[None], 5, axis=0)
     tracks = Tracks(labels, np.ones((5, 17)), 640, 480, 20.0)
-    solved, ambiguous = Pipeline().auto_pose(tracks, CAMERA, 1.75)
+    (solved, ambiguous), steps = run_job(Pipeline().auto_pose_job(tracks, CAMERA, 1.75))
     assert np.linalg.norm(solved.projected(CAMERA) - labels[0], axis=1).mean() < 3.0
     assert set(ambiguous) <= {"l_arm", "r_arm", "l_leg", "r_leg"}
+    assert steps and steps[-1].done <= steps[-1].total
+
+
+def test_auto_pose_probes_the_turns_and_can_be_cancelled():
+    poses = walking_poses(30)
+    labels = np.array([CAMERA.project(p.positions()) for p in poses])
+    tracks = Tracks(labels, np.ones((30, 17)), 640, 480, 20.0)
+    (solved, _), steps = run_job(Pipeline().auto_pose_job(tracks, CAMERA, 1.75))
+    from recon.auto_probe import PROBE_TURNS_DEG
+    assert [s.done for s in steps[1:]] == list(range(1, len(PROBE_TURNS_DEG) + 2))
+    assert np.linalg.norm(solved.projected(CAMERA) - labels[0], axis=1).mean() < 3.0
+    assert cancel_after_first_step(Pipeline().auto_pose_job(tracks, CAMERA, 1.75)) is None
 
 
 def test_default_mode_is_the_command_lines(tmp_path):

@@ -8,7 +8,7 @@ import numpy as np
 
 from recon.camera import CAMERA_FROM_UPRIGHT, Camera
 from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
-from recon.skeleton import DOF_AXES, JOINTS, default_skeleton, limits_array
+from recon.skeleton import DOF_AXES, JOINT_INDEX, JOINTS, default_skeleton, limits_array
 
 # A relaxed standing posture: arms down and a little forward, knees and elbows slightly bent.
 BASE_EULER = {
@@ -74,3 +74,21 @@ def mpjpe_mm(estimate: np.ndarray, truth: np.ndarray) -> float:
     e = estimate - estimate[:, :1]
     g = truth - truth[:, :1]
     return float(np.linalg.norm(e - g, axis=-1).mean() * 1000)
+
+
+def turned_squat(turn_deg: float, n_frames: int = 40):
+    """Return (camera, skeleton, positions): a squat by a subject turned from the camera."""
+    depth = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n_frames) / n_frames)     # 0 -> 1 -> 0
+    euler = np.zeros((n_frames, len(JOINTS), 3))
+    for name, value in BASE_EULER.items():
+        euler[:, JOINT_INDEX[name]] = value
+    for side in ("l", "r"):
+        euler[:, JOINT_INDEX[f"{side}_hip"], 0] = -10.0 - 80.0 * depth          # thighs forward
+        euler[:, JOINT_INDEX[f"{side}_knee"], 0] = 10.0 + 100.0 * depth
+    euler[:, JOINT_INDEX["waist"], 0] = 30.0 * depth                          # leaning forward
+    local = matrices_from_euler(euler)
+    local[:, 0] = CAMERA_FROM_UPRIGHT @ matrices_from_euler(np.array([0.0, turn_deg, 0.0]))
+    skeleton = default_skeleton(1.75)
+    root = np.stack([np.zeros(n_frames), 0.35 * depth, np.full(n_frames, 3.5)], axis=1)
+    positions = forward_kinematics(skeleton, root, rotvecs_from_matrices(local))
+    return Camera.default(focal_px=554.3), skeleton, positions

@@ -189,10 +189,10 @@ def test_real_synth_and_reconstructor_plug_in():
 
 
 def test_auto_init_is_sized_from_the_track_at_the_given_or_the_true_height(monkeypatch):
-    from recon.mtp import proportions
+    from recon import auto_probe
     asked = []
-    monkeypatch.setattr(proportions, "auto_init_with_proportions",
-                        lambda points, conf, camera, height, fps: asked.append(height) or ("ff", None))
+    monkeypatch.setattr(auto_probe, "probe_auto_init",
+                        lambda tracks, camera, height: asked.append(height) or ("ff", None, []))
     parts = _generated_scene_parts()
     truth = default_skeleton(1.62)
     scene = Scene("s", parts.tracks, parts.points_clean, parts.positions_camera, parts.camera,

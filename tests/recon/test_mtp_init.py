@@ -10,7 +10,7 @@ from recon.mtp.init import (FirstFrameError, auto_init, first_frame_from_3d,
                             first_frame_from_pose_file, write_pose_file)
 from recon.skeleton import JOINTS
 
-from .mtp_synthetic import make_clip
+from .mtp_synthetic import make_clip, turned_squat
 
 
 def test_pose_file_round_trip(tmp_path):
@@ -77,34 +77,11 @@ def test_auto_init_needs_labels():
         auto_init(clip.points_2d, conf, clip.camera)
 
 
-def _turned_squat(turn_deg: float, n_frames: int = 40):
-    """Return (camera, skeleton, positions): a squat by a subject turned from the camera."""
-    from recon.camera import CAMERA_FROM_UPRIGHT
-    from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
-    from recon.skeleton import JOINT_INDEX, default_skeleton
-
-    from .mtp_synthetic import BASE_EULER
-    depth = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n_frames) / n_frames)     # 0 -> 1 -> 0
-    euler = np.zeros((n_frames, len(JOINTS), 3))
-    for name, value in BASE_EULER.items():
-        euler[:, JOINT_INDEX[name]] = value
-    for side in ("l", "r"):
-        euler[:, JOINT_INDEX[f"{side}_hip"], 0] = -10.0 - 80.0 * depth          # thighs forward
-        euler[:, JOINT_INDEX[f"{side}_knee"], 0] = 10.0 + 100.0 * depth
-    euler[:, JOINT_INDEX["waist"], 0] = 30.0 * depth                          # leaning forward
-    local = matrices_from_euler(euler)
-    local[:, 0] = CAMERA_FROM_UPRIGHT @ matrices_from_euler(np.array([0.0, turn_deg, 0.0]))
-    skeleton = default_skeleton(1.75)
-    root = np.stack([np.zeros(n_frames), 0.35 * depth, np.full(n_frames, 3.5)], axis=1)
-    positions = forward_kinematics(skeleton, root, rotvecs_from_matrices(local))
-    return Camera.default(focal_px=554.3), skeleton, positions
-
-
 @pytest.mark.parametrize("turn", [-30.0, 30.0])
 def test_auto_init_finds_which_way_a_subject_who_stays_turned_faces(turn):
     from recon.mtp.auto import widened
     from recon.skeleton import JOINT_INDEX
-    camera, skeleton, positions = _turned_squat(turn)
+    camera, skeleton, positions = turned_squat(turn)
     points = camera.project(positions)
     # proportions measured from this clip see the hips and shoulders cos(turn) as wide
     narrow = widened(skeleton, np.cos(np.radians(turn)))

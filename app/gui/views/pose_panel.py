@@ -14,7 +14,6 @@ from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayo
 from recon.camera import CAMERA_FROM_UPRIGHT
 from recon.skeleton import JOINTS, default_skeleton
 
-from ..pipeline import Progress
 from ..posing import (Pose, angle_bounds, default_pose, drag_joint, fit_to_labels,
                       place_on_labels)
 from ..workspace import Workspace
@@ -226,14 +225,8 @@ class PosePanel(QWidget):
         if tracks is None:
             self.workspace.error.emit("track the video first: the automatic pose needs the labels")
             return False
-        pipeline, camera, height = self.workspace.pipeline, self.workspace.camera, \
-            self.height_spin.value()
-
-        def job(cancel):
-            yield Progress(0, 1, "measuring the body over the track and solving frame 0")
-            result = pipeline.auto_pose(tracks, camera, height)
-            yield Progress(1, 1, "solved")
-            return result
+        job = self.workspace.pipeline.auto_pose_job(tracks, self.workspace.camera,
+                                                    self.height_spin.value())
         return self.workspace.runner.run(job, self.auto_controls, self._on_auto_pose,
                                          "Auto pose")
 

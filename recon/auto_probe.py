@@ -1,0 +1,128 @@
+"""Auto-init checked by reconstruction: which way the subject turns, told by mtp+.
+
+A torso turned by +a or -a from the camera projects alike in frame 0, and auto-init
+(:mod:`recon.mtp.auto`) settles the sign by tracking the clip's start with the paper's
+per-frame MTP. That test is weak: the per-frame tracker loses fast limbs whichever way
+the subject turns, and its residual hardly follows the turn. Off the subject's front the
+wrong sign was common, and a wrong sign costs the whole clip (2026-12-23, ``monocap eval
+--all-shared --modes mtp+ --inits auto --azimuth 45``: stretches 292 mm, 02_01 walk 252 mm,
+their 2D residual 5.0 and 5.4 px).
+
+mtp+ itself is the better judge: with the right turn it follows the labels to about the
+label noise, with a wrong one it cannot. So :func:`probe_auto_init` reconstructs
+(mode "mtp+") the clip's first :data:`PROBE_FRAMES` frames from auto-init's own first frame
+and from frame 0 solved again turned by each of :data:`PROBE_TURNS_DEG` from the facing
+(:func:`recon.mtp.auto.turned_first_frame`), and keeps the first frame whose reconstruction
+lies closest to the labels: the mean distance (px) between the projected joints and the
+labels, weighted by the labels' confidence. Each probe costs a reconstruction of
+:data:`PROBE_FRAMES` frames (about 0.25 s).
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, replace
+from typing import Iterator
+
+import numpy as np
+
+from .camera import Camera
+from .mtp.auto import TURN_MIN_FRAMES, turned_first_frame
+from .mtp.init import FirstFrame
+from .mtp.proportions import Proportions, auto_init_with_proportions
+from .reconstruct import reconstruct
+from .tracks import Tracks
+
+PROBE_FRAMES = 100
+"""Frames reconstructed per probe (the clip's start)."""
+PROBE_TURNS_DEG = (-60.0, -45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0, 60.0)
+"""Turns from the facing (degrees) whose first frames are probed besides auto-init's own."""
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One probed first frame.
+
+    Attributes
+    ----------
+    turn_deg : float or None, its turn from the facing; None for auto-init's own
+    residual_px : float, mean label residual of its mtp+ reconstruction, px
+    """
+
+    turn_deg: float | None
+    residual_px: float
+
+
+def label_residual_px(positions: np.ndarray, tracks: Tracks, camera: Camera) -> float:
+    """Return the confidence-weighted mean distance (px) between projected joints and labels.
+
+    positions : ndarray (F, 17, 3), camera coordinates, metres; tracks : the labels of
+    those F frames; camera : the reconstructor's camera. NaN joints and unseen labels
+    do not count; inf if nothing counts.
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gaps = np.linalg.norm(camera.project(positions) - tracks.points, axis=2)
+    weight = np.where(np.isfinite(gaps), tracks.confidence, 0.0)
+    total = float(weight.sum())
+    return float(np.nansum(gaps * weight) / total) if total > 0 else float("inf")
+
+
+def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *,
+                         weights=None, cancel: threading.Event | None = None
+                         ) -> Iterator[tuple[int, int]]:
+    """Auto-init with the turn chosen by probing (see the module docstring), as a generator.
+
+    Yields (done, total) after auto-init and after each probe; returns (by
+    ``StopIteration.value``) ``(FirstFrame, Proportions, probes)``, probes a list of
+    :class:`Probe`, auto-init's own first. A clip shorter than
+    :data:`recon.mtp.auto.TURN_MIN_FRAMES` keeps auto-init's first frame unprobed.
+
+    Parameters
+    ----------
+    tracks : Tracks, the whole clip's labels (px)
+    camera : Camera, the reconstructor's camera (its focal length is used)
+    height : float, body height, metres
+    weights : Weights or None, the DF weights the probes reconstruct with
+    cancel : threading.Event; when set, raises
+        :class:`recon.reconstruct.ReconstructionCancelled`
+    """
+    total = 1 + len(PROBE_TURNS_DEG)
+    first, sized = auto_init_with_proportions(tracks.points, tracks.confidence, camera,
+                                              height, tracks.fps)
+    yield 1, total
+    if tracks.n_frames < TURN_MIN_FRAMES:
+        return first, sized, []
+    n = min(PROBE_FRAMES, tracks.n_frames)
+    start = Tracks(tracks.points[:n], tracks.confidence[:n], tracks.width, tracks.height,
+                   tracks.fps)
+    probes: list[Probe] = []
+    best, best_residual = first, np.inf
+    for i, turn in enumerate((None,) + PROBE_TURNS_DEG):
+        candidate = first if turn is None else turned_first_frame(
+            tracks.points, tracks.confidence, camera, sized.skeleton, turn, height)
+        rec = reconstruct(start, first_frame=candidate, focal_px=camera.focal_px,
+                          weights=weights, mode="mtp+", cancel=cancel)
+        residual = label_residual_px(rec.positions_camera, start, camera)
+        probes.append(Probe(turn, residual))
+        if residual < best_residual:
+            best, best_residual = candidate, residual
+        if i > 0:
+            yield i + 1, total
+    if best is first:
+        return first, sized, probes
+    note = (f"{best.source} (mtp+ over the first {n} frames follows the labels to "
+            f"{best_residual:.2f} px, from auto-init's own first frame to "
+            f"{probes[0].residual_px:.2f} px); {sized.summary()}")
+    return replace(best, source=note), sized, probes
+
+
+def probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *, weights=None,
+                    cancel: threading.Event | None = None
+                    ) -> tuple[FirstFrame, Proportions, list[Probe]]:
+    """Return :func:`iter_probe_auto_init`'s result, run to the end."""
+    steps = iter_probe_auto_init(tracks, camera, height, weights=weights, cancel=cancel)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value

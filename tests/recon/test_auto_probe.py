@@ -1,0 +1,64 @@
+"""Auto-init's turn from the camera chosen by reconstructing the clip's start (recon.auto_probe)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from recon import auto_probe
+from recon.camera import Camera
+from recon.mtp.auto import turned_first_frame, widened
+from recon.mtp.proportions import default_proportions
+from recon.skeleton import JOINT_INDEX
+from recon.tracks import Tracks
+
+from .mtp_synthetic import turned_squat
+
+
+def test_label_residual_is_the_confidence_weighted_mean_distance():
+    camera = Camera.default(focal_px=500.0)
+    positions = np.zeros((2, 17, 3))
+    positions[..., 2] = 4.0
+    points = camera.project(positions)
+    points[0, 0, 0] += 3.0                       # 3 px off at full confidence
+    points[1, 1, 1] += 10.0                      # 10 px off at confidence 0.5
+    confidence = np.ones((2, 17))
+    confidence[1, 1] = 0.5
+    confidence[1, 2] = 0.0                       # unseen: does not count
+    points[1, 2] = np.nan
+    positions[0, 3] = np.nan                     # no prediction: does not count
+    tracks = Tracks(points, confidence, 640, 480, 20.0)
+    weight = confidence.sum() - 0.0 - 1.0        # frame 0 joint 3 left out
+    assert auto_probe.label_residual_px(positions, tracks, camera) == pytest.approx(
+        (3.0 + 0.5 * 10.0) / weight)
+    tracks = Tracks(points, np.zeros((2, 17)), 640, 480, 20.0)
+    assert auto_probe.label_residual_px(positions, tracks, camera) == np.inf
+
+
+@pytest.mark.parametrize("turn", [-45.0, 45.0])
+def test_probe_finds_the_turn_when_auto_init_took_its_mirror(turn, monkeypatch):
+    camera, skeleton, positions = turned_squat(turn)
+    points = camera.project(positions)
+    confidence = np.ones(points.shape[:2])
+    # proportions measured from this clip see the hips and shoulders cos(turn) as wide
+    narrow = widened(skeleton, np.cos(np.radians(turn)))
+    mirrored = turned_first_frame(points, confidence, camera, narrow, -turn)
+    sized = dataclasses.replace(default_proportions(1.75, len(points), "test"), skeleton=narrow)
+    monkeypatch.setattr(auto_probe, "auto_init_with_proportions", lambda *args: (mirrored, sized))
+    first, _, probes = auto_probe.probe_auto_init(Tracks(points, confidence, 640, 480, 20.0),
+                                                  camera)
+    hips = lambda p: p[JOINT_INDEX["l_hip"]] - p[JOINT_INDEX["r_hip"]]     # noqa: E731
+    assert np.sign(hips(first.positions())[2]) == np.sign(hips(positions[0])[2])
+    assert first.turned_deg == pytest.approx(turn, abs=15.0)
+    assert [p.turn_deg for p in probes] == [None, *auto_probe.PROBE_TURNS_DEG]
+    chosen = min(p.residual_px for p in probes)
+    assert chosen < 0.6 * probes[0].residual_px
+    assert "follows the labels" in first.source and "proportions" in first.source
+
+
+def test_a_short_clip_keeps_auto_init_unprobed(monkeypatch):
+    camera, skeleton, positions = turned_squat(30.0, n_frames=10)
+    points = camera.project(positions)
+    first, sized, probes = auto_probe.probe_auto_init(
+        Tracks(points, np.ones(points.shape[:2]), 640, 480, 20.0), camera)
+    assert probes == [] and first.turned_deg == 0.0
