@@ -7,6 +7,8 @@ the readable reference; the kernels (:mod:`.compiled_solve`,
 :mod:`.compiled_rotations`) repeat their arithmetic in the same order and agree with
 them to rounding (``tests/recon/test_compiled.py`` compares the two on generated
 motions; on the 459 frames of 01_01 every mode's positions agree to 4e-15 m).
+:func:`refine_frames` and :func:`solve_frames` run a frame loop in one kernel call: the
+FrameFits of the per-frame calls, bit for bit, without their Python.
 """
 
 from __future__ import annotations
@@ -210,11 +212,59 @@ def refine_frames(roots: np.ndarray, rotations: np.ndarray, labels: np.ndarray,
                             np.ascontiguousarray(camera, dtype=float), int(min_labels),
                             weights_vector(weights), steps_arr, deltas, *TOPOLOGY, TIE_TOLERANCE,
                             glob, pos, table, residual, solved)
-    rotvecs, rotations_ok = np.empty((n, N_JOINTS, 3)), np.empty(n, dtype=bool)
-    rk.frames_rotvecs_into(local, rotvecs, rotations_ok)
-    for k in np.nonzero(~rotations_ok)[0]:
-        rotvecs[k] = scipy_rotvecs(local[k])   # as rotvecs_from_matrices
+    rotvecs = frames_rotvecs(local)
     return [FrameFit(root=roots[k], rotations=rotvecs[k], positions=pos[k],
                      residual_px=residual[k], terms=dict(zip(FIT_TERM_NAMES, table[k])),
                      ok=bool(solved[k]), message="" if solved[k] else message)
             for k in range(n)]
+
+
+def frames_rotvecs(local: np.ndarray) -> np.ndarray:
+    """Return rotation vectors (F, 17, 3) of local matrices (F, 17, 3, 3), as scipy's."""
+    rotvecs, rotations_ok = np.empty(local.shape[:-1]), np.empty(len(local), dtype=bool)
+    rk.frames_rotvecs_into(np.ascontiguousarray(local), rotvecs, rotations_ok)
+    for k in np.nonzero(~rotations_ok)[0]:
+        rotvecs[k] = scipy_rotvecs(local[k])   # as rotvecs_from_matrices
+    return rotvecs
+
+
+def solve_frames(prev: Pose, depths: list[float], labels: np.ndarray, visible: np.ndarray,
+                 camera: np.ndarray, offsets: np.ndarray, weights: Weights, mode: str, *,
+                 min_labels: int, reseed_px: float, coarse_steps: tuple[float, ...],
+                 reseed_steps: tuple[tuple[float, ...], tuple[float, ...]],
+                 reseed_depth_step: float, few_labels: str, diverged: str) -> tuple[list, Pose]:
+    """Return the FrameFits of M frames solved one after the other from ``prev``, and the last
+    Pose, in one compiled pass (sequence.FrameSolver.step without velocity prediction).
+
+    depths : the pelvis depths (m) of the frames before (the depth trend's history)
+    labels (M, 17, 2) px, NaN where missing; visible (M, 17); camera (3,) focal px, cx, cy;
+    ``few_labels`` the message of a frame with fewer than ``min_labels`` labels (formatted
+    with their number), ``diverged`` that of a frame whose solve diverged.
+    """
+    n = len(labels) + 1
+    root, euler, local = np.empty((n, 3)), np.empty((n, N_JOINTS, 3)), np.empty((n, N_JOINTS, 3, 3))
+    root[0], euler[0], local[0] = prev.root, prev.euler, prev.local
+    pos, table = np.empty((n, N_JOINTS, 3)), np.empty((n, len(FIT_TERM_NAMES), N_JOINTS))
+    residual, status = np.empty((n, N_JOINTS)), np.zeros(n, np.int64)
+    all_depths = np.concatenate([np.asarray(depths, dtype=float), np.empty(n - 1)])
+    visible = np.ascontiguousarray(visible, dtype=bool)
+    settings = (int(min_labels), float(reseed_px), float(weights.w_depth_trend),
+                float(MAX_DEPTH_STEP), float(reseed_depth_step), TREND_FRAMES, float(TREND_GAIN))
+    sk.solve_frames_kernel(np.ascontiguousarray(labels, dtype=float), visible, camera,
+                           _readonly(offsets), _PARENTS, weights_vector(weights),
+                           (mode != "independent", mode != "independent", mode == "mtp+"),
+                           settings, step_tables(tuple(coarse_steps)),
+                           tuple(step_tables(tuple(s)) for s in reseed_steps),
+                           (depth_grids(float(MAX_DEPTH_STEP)), depth_grids(float(reseed_depth_step))),
+                           _BONES, TOPOLOGY, TIE_TOLERANCE, all_depths, len(depths), root, euler,
+                           local, pos, table, residual, status)
+    rotvecs = frames_rotvecs(local[1:])
+    seen = visible.sum(axis=1)
+    messages = [""] * (n - 1)
+    for k in np.nonzero(status[1:])[0]:
+        messages[k] = diverged if status[k + 1] == sk.FRAME_DIVERGED else few_labels.format(seen[k])
+    fits = [FrameFit(root=root[k + 1], rotations=rotvecs[k], positions=pos[k + 1],
+                     residual_px=residual[k + 1], terms=dict(zip(FIT_TERM_NAMES, table[k + 1])),
+                     ok=not messages[k], message=messages[k])
+            for k in range(n - 1)]
+    return fits, fk_pose(Pose(root[-1].copy(), euler[-1].copy(), local[-1].copy()), offsets)

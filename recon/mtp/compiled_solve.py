@@ -535,3 +535,178 @@ def refine_frames_kernel(roots, euler, local, offsets, parents, labels, visible,
                              paper_leaf, dof, limits, tolerance, table[k, :6])
         residuals_into(pos[k], labels[k], visible[k], cam, residual[k])
         fit_terms_into(table[k], 0.0)
+
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _copy_pose(root, euler, local, to_root, to_euler, to_local):
+    for j in range(local.shape[0]):
+        for a in range(3):
+            to_euler[j, a] = euler[j, a]
+        _copy_matrix(local[j], to_local[j])
+    for a in range(3):
+        to_root[a] = root[a]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _nansum_residuals(pos, labels, visible, cam, scratch):
+    # np.nansum of solve.residuals: the NaNs as 0, in numpy's pairwise order.
+    residuals_into(pos, labels, visible, cam, scratch)
+    for j in range(scratch.shape[0]):
+        scratch[j] = _nan_to_zero(scratch[j])
+    return pairwise_sum(scratch, scratch.shape[0])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _posture(pos, root, out):
+    for j in range(pos.shape[0]):
+        for a in range(3):
+            out[j, a] = pos[j, a] - root[a]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _depth_trend(depths, n, trend_frames, gain):
+    # compiled.depth_trend of depths[:n]: NaN for none (too few frames).
+    if n <= trend_frames:
+        return math.nan
+    r0, r1, r2, r3 = depths[n - 4], depths[n - 3], depths[n - 2], depths[n - 1]
+    return r3 + gain * ((((r1 - r0) + (r2 - r1)) + (r3 - r2)) / 3)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _labels_lost(pos, labels, visible, cam, reseed_px):
+    # Whether np.nanmax of solve.residuals is above reseed_px (all NaN: not).
+    res = np.empty(pos.shape[0])
+    residuals_into(pos, labels, visible, cam, res)
+    worst = math.nan
+    for j in range(res.shape[0]):
+        if not math.isnan(res[j]) and (math.isnan(worst) or res[j] > worst):
+            worst = res[j]
+    return worst > reseed_px
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _wide_search(wide, labels, visible, cam, offsets, parents, wvec, reseeds, max_step,
+                 depth_grid, bones, topo, tolerance):
+    """Search the pose ``wide`` (root, euler, local, glob, pos) again in place, without
+    predictors: depth and posture, once per (steps, root_deltas) of ``reseeds``; return the
+    last translation DF (sequence.FrameSolver._reseed_if_lost)."""
+    root, euler, local, glob, pos = wide
+    order, level_start, point_joint, via_child, paper_leaf, dof, limits = topo
+    posture, free_root = np.empty((pos.shape[0], 3)), np.empty(3)
+    no_targets, terms = np.zeros((pos.shape[0], 3)), np.empty((6, pos.shape[0]))
+    tdf = 0.0
+    for steps, deltas in reseeds:
+        _posture(pos, root, posture)
+        tdf = translate_kernel(labels, visible, cam, posture, root.copy(), False, 0.0, 0.0,
+                               max_step, depth_grid[0], depth_grid[1], bones, root)
+        for a in range(3):
+            free_root[a] = root[a]
+        solve_posture_kernel(root, euler, local, glob, pos, offsets, parents, labels, visible,
+                             cam, free_root, no_targets, False, wvec, False, steps, deltas, order,
+                             level_start, point_joint, via_child, paper_leaf, dof, limits,
+                             tolerance, terms)
+    return tdf
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _frame_terms(pose, offsets, parents, labels, visible, cam, droot, targets, has_targets,
+                 wvec, topo, tolerance, terms):
+    # The DF terms (6, 17) of a pose as it is: solve_posture with no search steps, on copies.
+    root, euler, local, glob, pos = pose
+    order, level_start, point_joint, via_child, paper_leaf, dof, limits = topo
+    solve_posture_kernel(root.copy(), euler.copy(), local.copy(), glob.copy(), pos.copy(),
+                         offsets, parents, labels, visible, cam, droot, targets, has_targets,
+                         wvec, False, np.empty(0), np.empty((0, 27, 3, 3)), order, level_start,
+                         point_joint, via_child, paper_leaf, dof, limits, tolerance, terms)
+
+
+FRAME_OK, FRAME_FEW_LABELS, FRAME_DIVERGED = 0, 1, 2   # solve_frames_kernel's status codes
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _finite_in_front(root, pos):
+    for j in range(pos.shape[0]):
+        for a in range(3):
+            if not math.isfinite(pos[j, a]):
+                return False
+    return root[2] > 0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def solve_frames_kernel(labels, visible, cam, offsets, parents, wvec, modes, settings, coarse,
+                        reseeds, depth_grids, bones, topo, tolerance, depths, n_depths, root,
+                        euler, local, pos, table, residual, status):
+    """Solve frames 1..M one after the other from frame 0 (sequence.FrameSolver.step, no
+    velocity prediction); write each one's FrameFit arrays.
+
+    labels (M, 17, 2) px, NaN where missing, and visible (M, 17): frames 1..M. root (M + 1, 3),
+    euler (M + 1, 17, 3), local (M + 1, 17, 3, 3): row 0 the previous pose (given), rows 1..M
+    the solved ones, with pos (M + 1, 17, 3), the terms tables (M + 1, 8, 17) (FrameFit's,
+    ``fit_terms_into``), residual (M + 1, 17) px and status (M + 1,) (``FRAME_*``).
+    ``modes`` (targets and depth trend: not "independent"; lookahead and re-seeding:
+    "mtp+"); ``settings`` (min labels, re-seed px, depth trend weight, depth step, re-seed
+    depth step, trend frames, trend gain); ``coarse`` and each of ``reseeds``: (steps (S,),
+    root_deltas (S, 27, 3, 3)); ``depth_grids``: (units, counts) of the depth step and of
+    the re-seed's (compiled.depth_grids). depths (N + M,): the pelvis depths of the N =
+    ``n_depths`` frames before, the solved ones written after them.
+    """
+    has_targets, use_trend, plus = modes
+    min_labels, reseed_px, w_trend, max_step, reseed_step, trend_frames, trend_gain = settings
+    order, level_start, point_joint, via_child, paper_leaf, dof, limits = topo
+    n_j = local.shape[1]
+    glob, targets, droot = np.empty((n_j, 3, 3)), np.empty((n_j, 3)), np.empty(3)
+    wide = (np.empty(3), np.empty((n_j, 3)), np.empty((n_j, 3, 3)), np.empty((n_j, 3, 3)),
+            np.empty((n_j, 3)))
+    res = np.empty(n_j)
+    for i in range(1, root.shape[0]):
+        lab, vis, terms = labels[i - 1], visible[i - 1], table[i, :6]
+        pose = (root[i], euler[i], local[i], glob, pos[i])
+        _copy_pose(root[i - 1], euler[i - 1], local[i - 1], root[i], euler[i], local[i])
+        fk_into(root[i], local[i], offsets, parents, glob, pos[i])
+        _posture(pos[i], root[i], targets)     # the predictors' targets, and the posture
+        for a in range(3):
+            droot[a] = root[i, a]
+        n_seen = 0
+        for j in range(n_j):
+            n_seen += 1 if vis[j] else 0
+        tdf, status[i] = 0.0, FRAME_OK
+        if n_seen < min_labels:
+            _frame_terms(pose, offsets, parents, lab, vis, cam, droot, targets, has_targets,
+                         wvec, topo, tolerance, terms)
+            status[i] = FRAME_FEW_LABELS
+        else:
+            trend = _depth_trend(depths, n_depths + i - 1, trend_frames, trend_gain)
+            has_trend = use_trend and not math.isnan(trend)
+            tdf = translate_kernel(lab, vis, cam, targets, root[i - 1], has_trend,
+                                   trend if has_trend else 0.0, w_trend, max_step,
+                                   depth_grids[0][0], depth_grids[0][1], bones, root[i])
+            for a in range(3):
+                droot[a] = root[i, a]
+            solve_posture_kernel(root[i], euler[i], local[i], glob, pos[i], offsets, parents,
+                                 lab, vis, cam, droot, targets, has_targets, wvec, plus,
+                                 coarse[0], coarse[1], order, level_start, point_joint,
+                                 via_child, paper_leaf, dof, limits, tolerance, terms)
+            if plus and _labels_lost(pos[i], lab, vis, cam, reseed_px):
+                _copy_pose(root[i], euler[i], local[i], wide[0], wide[1], wide[2])
+                wide[3][:], wide[4][:] = glob, pos[i]
+                wide_tdf = _wide_search(wide, lab, vis, cam, offsets, parents, wvec, reseeds,
+                                        reseed_step, depth_grids[1], bones, topo, tolerance)
+                if (_nansum_residuals(wide[4], lab, vis, cam, res)
+                        < 0.7 * _nansum_residuals(pos[i], lab, vis, cam, res)):
+                    for a in range(3):
+                        droot[a] = wide[0][a]
+                    _frame_terms(wide, offsets, parents, lab, vis, cam, droot, targets,
+                                 has_targets, wvec, topo, tolerance, terms)
+                    _copy_pose(wide[0], wide[1], wide[2], root[i], euler[i], local[i])
+                    glob[:], pos[i][:] = wide[3], wide[4]
+                    tdf = wide_tdf
+            if not _finite_in_front(root[i], pos[i]):
+                _copy_pose(root[i - 1], euler[i - 1], local[i - 1], root[i], euler[i], local[i])
+                fk_into(root[i], local[i], offsets, parents, glob, pos[i])
+                _frame_terms(pose, offsets, parents, lab, vis, cam, droot, targets, has_targets,
+                             wvec, topo, tolerance, terms)
+                tdf, status[i] = 0.0, FRAME_DIVERGED
+        residuals_into(pos[i], lab, vis, cam, residual[i])
+        fit_terms_into(table[i], tdf)
+        depths[n_depths + i - 1] = root[i, 2]

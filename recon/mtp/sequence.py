@@ -31,6 +31,9 @@ MIN_LABELS = 4
 RESEED_PX = 8.0
 RESEED_DEPTH_STEP = 0.3
 RESEED_STEPS = (32.0, 16.0, 8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
+BATCH_FRAMES = 100  # frames the compiled engine solves per call (iter_reconstruct)
+FEW_LABELS = "only {} labels seen; the posture follows the trend"
+DIVERGED = "the solve diverged; the previous posture is kept"
 _LIMITS = limits_array()
 
 
@@ -93,9 +96,21 @@ def check_inputs(points_2d: np.ndarray, confidence: np.ndarray, first_root: np.n
 def frame_data(camera: Camera, points: np.ndarray, confidence: np.ndarray, root: np.ndarray,
                targets: np.ndarray | None) -> FrameData:
     """Return the FrameData of one frame; labels with confidence 0 or NaN are missing."""
-    visible = (confidence > 0) & np.isfinite(points).all(axis=1)
-    labels = np.where(visible[:, None], points, np.nan)
+    labels, visible = labels_seen(points, confidence)
     return FrameData(labels, visible, camera.focal_px, camera.cx, camera.cy, root, targets)
+
+
+def labels_seen(points: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the labels (..., 17, 2) px, NaN where missing, and which are seen (..., 17),
+    of points (..., 17, 2) and confidences (..., 17): a label of confidence 0 or NaN is not."""
+    points = np.asarray(points, float)
+    visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
+    return np.where(visible[..., None], points, np.nan), visible
+
+
+def _camera_px(camera: Camera) -> np.ndarray:
+    """Return the compiled kernels' camera (3,): focal px, cx, cy."""
+    return np.array([camera.focal_px, camera.cx, camera.cy])
 
 
 def _relative_rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -147,14 +162,34 @@ class FrameSolver:
         data = frame_data(self.camera, points, confidence, pose.root.copy(), targets)
         n_seen = int(data.visible.sum())
         if n_seen < MIN_LABELS:
-            return self._keep(pose, data, f"only {n_seen} labels seen; the posture follows the trend")
+            return self._keep(pose, data, FEW_LABELS.format(n_seen))
         terms, tdf, data = self._solve(pose, data, prev, COARSE_STEPS, plus)
         if plus:
             pose, terms, tdf, data = self._reseed_if_lost(pose, terms, tdf, data, prev)
         if not np.all(np.isfinite(pose.positions)) or pose.root[2] <= 0:
             return self._keep(predict_pose(prev, None, 0.0, self.offsets, self.ops.fk_pose), data,
-                              "the solve diverged; the previous posture is kept")
+                              DIVERGED)
         return self._accept(pose, data, terms, tdf)
+
+    def steps(self, points: np.ndarray, confidence: np.ndarray) -> list[FrameFit]:
+        """Return :meth:`step` of each of the next frames, labels (M, 17, 2) and confidences (M, 17).
+
+        The compiled engine solves them in one call (the same FrameFits, without the
+        per-frame Python); with velocity prediction ("mtp+", ``velocity_gain`` > 0) they
+        are solved one by one.
+        """
+        if self.ops is not ENGINES["compiled"] or (self.mode == "mtp+"
+                                                   and self.weights.velocity_gain > 0):
+            return [self.step(p, c) for p, c in zip(points, confidence)]
+        labels, visible = labels_seen(points, confidence)
+        fits, last = compiled.solve_frames(
+            self.history[-1], self.depths, labels, visible, _camera_px(self.camera), self.offsets,
+            self.weights, self.mode, min_labels=MIN_LABELS, reseed_px=RESEED_PX,
+            coarse_steps=COARSE_STEPS, reseed_steps=(RESEED_STEPS, RESEED_STEPS[3:]),
+            reseed_depth_step=RESEED_DEPTH_STEP, few_labels=FEW_LABELS, diverged=DIVERGED)
+        self.history = [last]    # the frame before it only serves velocity prediction
+        self.depths += [float(f.root[2]) for f in fits]
+        return fits
 
     def _solve(self, pose: Pose, data: FrameData, prev: Pose, steps: tuple[float, ...],
                plus: bool) -> tuple[dict, float, FrameData]:
@@ -223,15 +258,23 @@ def iter_reconstruct(points_2d: np.ndarray, confidence: np.ndarray, *, camera: C
     weights : Weights, default :data:`recon.mtp.weights.DEFAULT_WEIGHTS`
     mode : "independent", "mtp" (the paper) or "mtp+"
     cancel : threading.Event; when set, the generator stops before the next frame
-    engine : "compiled" (numba kernels) or "numpy" (the reference); they agree to rounding
+    engine : "compiled" (numba kernels) or "numpy" (the reference); they agree to rounding.
+        The compiled engine solves :data:`BATCH_FRAMES` frames a call
+        (:meth:`FrameSolver.steps`) and yields them one by one; a cancel is seen before
+        each frame either way.
     """
     pts, conf, root, rot = check_inputs(points_2d, confidence, first_root, first_rotations)
     solver = FrameSolver(camera, skeleton, weights or DEFAULT_WEIGHTS, mode, engine)
     yield 0, solver.start(solver.ops.first_pose(root, rot, skeleton.offsets), pts[0], conf[0])
-    for k in range(1, pts.shape[0]):
+    batch = BATCH_FRAMES if engine == "compiled" else 1
+    for start in range(1, pts.shape[0], batch):
         if cancel is not None and cancel.is_set():
             return
-        yield k, solver.step(pts[k], conf[k])
+        end = min(start + batch, pts.shape[0])
+        for k, fit in enumerate(solver.steps(pts[start:end], conf[start:end]), start):
+            if cancel is not None and cancel.is_set():
+                return
+            yield k, fit
 
 
 REFINE_STEPS = (1.0, 0.5, 0.25)
@@ -273,10 +316,7 @@ def refine_frames(camera: Camera, skeleton: Skeleton, weights: Weights, roots: n
     engine="compiled")`` frame by frame, bit for bit, without its Python overhead (the
     half of its time on a 2,000-frame clip).
     """
-    points = np.asarray(points, float)
-    visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
-    labels = np.where(visible[..., None], points, np.nan)
-    camera_px = np.array([camera.focal_px, camera.cx, camera.cy])
-    return compiled.refine_frames(roots, rotations, labels, visible, camera_px, skeleton.offsets,
-                                  refine_weights(weights), steps, MIN_LABELS,
+    labels, visible = labels_seen(points, confidence)
+    return compiled.refine_frames(roots, rotations, labels, visible, _camera_px(camera),
+                                  skeleton.offsets, refine_weights(weights), steps, MIN_LABELS,
                                   "too few labels to re-solve")

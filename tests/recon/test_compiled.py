@@ -12,8 +12,9 @@ from recon.mtp import compiled, solve, translate
 from recon.mtp import compiled_rotations as rk
 from recon.mtp import compiled_solve as sk
 from recon.mtp.angles import euler_within_limits
-from recon.mtp.sequence import (ENGINES, RESEED_STEPS, InputError, first_pose, frame_data,
-                                iter_reconstruct, refine_frame, refine_frames)
+from recon.mtp.sequence import (ENGINES, FEW_LABELS, RESEED_STEPS, FrameSolver, InputError,
+                                first_pose, frame_data, iter_reconstruct, refine_frame,
+                                refine_frames)
 from recon.mtp.weights import DEFAULT_WEIGHTS
 from recon.skeleton import JOINT_INDEX
 
@@ -198,12 +199,57 @@ def test_refine_frames_is_refine_frame_bit_for_bit():
         batch = refine_frames(clip.camera, clip.skeleton, DEFAULT_WEIGHTS, clip.root, rot, pts,
                               conf, steps=steps)
         assert not batch[4] and batch[4].message == one[4].message
-        for a, b in zip(one, batch):
-            assert (a.ok, a.message) == (b.ok, b.message) and a.terms.keys() == b.terms.keys()
-            for name in ("root", "rotations", "positions", "residual_px"):
-                np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-            for name in a.terms:
-                np.testing.assert_array_equal(a.terms[name], b.terms[name])
+        assert_fits_equal(one, batch)
+
+
+def assert_fits_equal(fits_a, fits_b):
+    assert len(fits_a) == len(fits_b)
+    for a, b in zip(fits_a, fits_b):
+        assert (a.ok, a.message) == (b.ok, b.message) and a.terms.keys() == b.terms.keys()
+        for name in ("root", "rotations", "positions", "residual_px"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        for name in a.terms:
+            np.testing.assert_array_equal(a.terms[name], b.terms[name])
+
+
+def _solved_both_ways(clip, mode, points, confidence, first_root, batch):
+    """Return the FrameFits of frames 1.. by FrameSolver.step one by one and by its
+    compiled ``steps``, ``batch`` frames a call."""
+    fits = []
+    for batched in (False, True):
+        solver = FrameSolver(clip.camera, clip.skeleton, DEFAULT_WEIGHTS, mode)
+        solver.start(compiled.first_pose(first_root, clip.rotations[0], clip.skeleton.offsets),
+                     points[0], confidence[0])
+        out = []
+        for k in range(1, len(points), batch if batched else 1):
+            if batched:
+                out += solver.steps(points[k:k + batch], confidence[k:k + batch])
+            else:
+                out.append(solver.step(points[k], confidence[k]))
+        fits.append(out)
+    return fits
+
+
+@pytest.mark.parametrize("mode", ["independent", "mtp", "mtp+"])
+def test_compiled_frame_loop_is_step_bit_for_bit(mode):
+    clip = make_clip(40, seed=13, noise_px=1.5, amplitude_deg=35)
+    pts, conf = clip.points_2d.copy(), clip.confidence.copy()
+    pts[10:15, JOINT_INDEX["r_wrist"]], conf[10:15, JOINT_INDEX["r_wrist"]] = np.nan, 0.0
+    conf[18:20, [JOINT_INDEX["l_knee"], 0]] = 0.0    # the pelvis unseen: its previous ray
+    pts[22], conf[22] = np.nan, 0.0                 # too few labels
+    conf[23, 3:] = 0.0                              # ... one too few
+    for k in range(25, 33):                         # jumps that make mtp+ re-seed
+        pts[k, JOINT_INDEX["l_elbow"] + k % 4] += 30.0 * (-1) ** k
+    one, batch = _solved_both_ways(clip, mode, pts, conf, clip.root[0], 7)
+    assert not batch[21] and batch[22].message == one[22].message == FEW_LABELS.format(3)
+    assert_fits_equal(one, batch)
+    # A pelvis so far away that its depth overflows: every solve diverges.
+    far = clip.root[0] * [1.0, 1.0, 1.7e308 / clip.root[0, 2]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        one, batch = _solved_both_ways(clip, mode, pts[:5], conf[:5], far, 3)
+    assert "diverged" in batch[2].message
+    assert_fits_equal(one, batch)
 
 
 def test_unknown_engine_is_named():
