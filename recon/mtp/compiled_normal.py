@@ -363,7 +363,7 @@ class DampedNormal:
 
     jacobian : (indptr (R + 1,), cols, vals) rows of J (R, V), V = 51 F
     x : ndarray (F, 17, 3), the positions, m
-    reuse : DampedNormal or None, a previous one whose band buffers this one takes over
+    reuse : DampedNormal or None, a previous one whose band buffer this one takes over
     """
 
     def __init__(self, jacobian, x: np.ndarray, reuse=None):
@@ -377,11 +377,12 @@ class DampedNormal:
         self.scale[:, self.pz], self.shear[:, self.pz] = 1.0, 0.0
         self._depth_col = np.repeat(np.arange(n) * self.nv + self.pz, self.nv)
         shape = (self.n_vars, self.k + 1)
-        if reuse is not None and reuse._template.shape == shape:   # fresh memory is slower
-            self._template, self._work = reuse._template, reuse._work
+        if reuse is not None and reuse._band.shape == shape:   # fresh memory is slower
+            self._band = reuse._band
         else:
-            self._template, self._work = np.empty(shape, np.float32), np.empty(shape, np.float32)
-        self._assemble(self._template)
+            self._band = np.empty(shape, np.float32)
+        self._assemble(self._band)
+        self._fresh = True          # the band holds J^T J (a factorization overwrites it)
         self.shift = np.zeros(self.n_vars)
 
     def _assemble(self, band: np.ndarray) -> np.ndarray:
@@ -393,10 +394,16 @@ class DampedNormal:
 
     def band(self, dtype) -> np.ndarray:
         """Return the lower band (k + 1, V) of ``T^T A T``, Fortran-ordered; in single
-        precision it is this object's buffer, which the next call overwrites."""
+        precision it is this object's buffer, which the next call overwrites.
+
+        The first single-precision band is the one assembled with the Jacobian; a later
+        one (a step tried again with more damping, after a factorization overwrote the
+        buffer) is assembled again, the same sums in the same order: a retry is rarer
+        than a copy of the band would be costly (40 MB on a 2,000-frame clip).
+        """
         if dtype == np.float32:
-            band = self._work
-            np.copyto(band, self._template)
+            band = self._band if self._fresh else self._assemble(self._band)
+            self._fresh = False
         else:
             band = self._assemble(np.empty((self.n_vars, self.k + 1), dtype))
         add_damping(band, self.shift + self._single, self.scale.ravel(), self.shear.ravel(),

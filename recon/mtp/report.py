@@ -67,18 +67,16 @@ def _frame_entries(fits: list, raw_fits: list) -> list[dict]:
     if not fits:
         return []
     terms = list(raw_fits[0].terms)
-    df = _nums(np.array([[r.terms[t] for t in terms] for r in raw_fits]))   # (F, T, 17)
-    residual = _nums(np.array([f.residual_px for f in fits]))               # (F, 17)
-    entries = []
-    for k, (final, raw) in enumerate(zip(fits, raw_fits)):
-        per_term = df[k]
-        entries.append({
-            "frame": k, "ok": bool(raw) and bool(final),
-            "message": "; ".join(m for m in (raw.message, final.message) if m),
-            "residual_px": dict(zip(JOINTS, residual[k])),
-            "df": {name: dict(zip(terms, column)) for name, column
-                   in zip(JOINTS, zip(*per_term))}})
-    return entries
+    df = np.array([[r.terms[t] for t in terms] for r in raw_fits]).transpose(0, 2, 1)
+    # Flat lists read in order: zip takes len(terms) values a joint, len(JOINTS) a frame.
+    # (Nested lists would be 36,000 more objects for the garbage collector to go through.)
+    df_values = iter(_nums(df.ravel()))                                       # (F, 17, T)
+    residuals = iter(_nums(np.array([f.residual_px for f in fits]).ravel()))  # (F, 17)
+    return [{"frame": k, "ok": bool(raw) and bool(final),
+             "message": "; ".join(m for m in (raw.message, final.message) if m),
+             "residual_px": dict(zip(JOINTS, residuals)),
+             "df": {name: dict(zip(terms, df_values)) for name in JOINTS}}
+            for k, (final, raw) in enumerate(zip(fits, raw_fits))]
 
 
 def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame, fps: float,

@@ -322,3 +322,15 @@ def test_refinement_matches_the_sparse_reference(monkeypatch):
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-5)
     monkeypatch.setattr(positions, "STEP_RESIDUAL", positions.REFINED_RESIDUAL)
     np.testing.assert_allclose(refine_positions(*args, **kwargs), expected, rtol=0, atol=1e-9)
+
+
+def test_damped_normal_band_is_assembled_again_after_a_factorization():
+    clip, start, points, confidence, kwargs = _every_term()
+    system = _system(clip, start, points, confidence, kwargs)
+    normal = cn.DampedNormal(system.evaluate(start)[1], start)
+    normal.shift = 1e-3 * normal.diagonal + 1e-9
+    first = normal.band(np.float32).copy()
+    normal.band(np.float32)[:] = 7.0          # as a factorization overwrites it
+    np.testing.assert_array_equal(normal.band(np.float32), first)
+    np.testing.assert_allclose(normal.band(np.float64), first, rtol=1e-6,
+                               atol=1e-6 * np.abs(first).max())
