@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from . import compiled_rotations
 from .skeleton import JOINTS, PARENTS, Skeleton
 
 EULER_ORDER = "ZXY"
@@ -38,10 +39,18 @@ def matrices_from_rotvecs(rotvecs: np.ndarray) -> np.ndarray:
 
 
 def rotvecs_from_matrices(matrices: np.ndarray) -> np.ndarray:
-    """Return rotation vectors (..., 3), radians, from rotation matrices (..., 3, 3)."""
+    """Return rotation vectors (..., 3), radians, from rotation matrices (..., 3, 3).
+
+    scipy's ``Rotation.from_matrix(...).as_rotvec()``, by its arithmetic in a compiled
+    kernel (the same values bit for bit, a tenth of the time); matrices that are not all
+    rotations to 1e-12 go to scipy, which orthogonalises (or rejects) them.
+    """
     m = np.asarray(matrices, dtype=float)
-    flat = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_rotvec()
-    return flat.reshape(m.shape[:-2] + (3,))
+    flat = np.ascontiguousarray(m.reshape(-1, 3, 3))
+    out = np.empty((flat.shape[0], 3))
+    if not compiled_rotations.rotvecs_into(flat, out):
+        out = Rotation.from_matrix(flat).as_rotvec()
+    return out.reshape(m.shape[:-2] + (3,))
 
 
 def matrices_from_euler(angles_deg: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@ Every function here takes and returns what its namesake in :mod:`recon.mtp.solve
 :mod:`recon.mtp.translate` or :mod:`recon.mtp.sequence` does, so the frame loop swaps
 one set for the other (:data:`recon.mtp.sequence.ENGINES`). The numpy functions stay
 the readable reference; the kernels (:mod:`.compiled_solve`,
-:mod:`.compiled_rotations`) repeat their arithmetic in the same order and agree with
+:mod:`recon.compiled_rotations`) repeat their arithmetic in the same order and agree with
 them to rounding (``tests/recon/test_compiled.py`` compares the two on generated
 motions; on the 459 frames of 01_01 every mode's positions agree to 4e-15 m).
 :func:`refine_frames` and :func:`solve_frames` run a frame loop in one kernel call: the
@@ -20,7 +20,7 @@ import numpy as np
 from ..kinematics import matrices_from_euler
 from ..kinematics import rotvecs_from_matrices as scipy_rotvecs
 from ..skeleton import DOF_AXES, JOINTS, PARENTS, limits_array
-from . import compiled_rotations as rk
+from .. import compiled_rotations as rk
 from . import compiled_solve as sk
 from .deviation import TERM_NAMES, FrameData
 from .solve import MOVES, TIE_TOLERANCE, FrameFit, Pose
@@ -255,7 +255,8 @@ def solve_frames(prev: Pose, depths: list[float], labels: np.ndarray, visible: n
                            (mode != "independent", mode != "independent", mode == "mtp+"),
                            settings, step_tables(tuple(coarse_steps)),
                            tuple(step_tables(tuple(s)) for s in reseed_steps),
-                           (depth_grids(float(MAX_DEPTH_STEP)), depth_grids(float(reseed_depth_step))),
+                           (depth_grids(float(MAX_DEPTH_STEP)),
+                            depth_grids(float(reseed_depth_step))),
                            _BONES, TOPOLOGY, TIE_TOLERANCE, all_depths, len(depths), root, euler,
                            local, pos, table, residual, status)
     rotvecs = frames_rotvecs(local[1:])

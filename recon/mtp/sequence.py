@@ -172,7 +172,7 @@ class FrameSolver:
         return self._accept(pose, data, terms, tdf)
 
     def steps(self, points: np.ndarray, confidence: np.ndarray) -> list[FrameFit]:
-        """Return :meth:`step` of each of the next frames, labels (M, 17, 2) and confidences (M, 17).
+        """Return :meth:`step` of each of the next M frames: labels (M, 17, 2), confidences (M, 17).
 
         The compiled engine solves them in one call (the same FrameFits, without the
         per-frame Python); with velocity prediction ("mtp+", ``velocity_gain`` > 0) they

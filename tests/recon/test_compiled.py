@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from recon.kinematics import matrices_from_euler, matrices_from_rotvecs, rotvecs_from_matrices
 from recon.mtp import compiled, solve, translate
-from recon.mtp import compiled_rotations as rk
+from recon import compiled_rotations as rk
 from recon.mtp import compiled_solve as sk
 from recon.mtp.angles import euler_within_limits
 from recon.mtp.sequence import (ENGINES, FEW_LABELS, RESEED_STEPS, FrameSolver, InputError,

@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from recon.camera import Camera, look_at, project_points
 from recon.kinematics import (euler_from_matrices, forward_kinematics, matrices_from_euler,
-                              matrices_from_rotvecs)
+                              matrices_from_rotvecs, rotvecs_from_matrices)
 from recon.skeleton import (JOINT_INDEX, JOINTS, PARENTS, default_skeleton, rest_positions,
                             skeleton_from_positions)
 from recon.tracks import Tracks, TracksError, read_tracks, write_tracks
@@ -64,6 +64,23 @@ def test_euler_convention_is_scipy_intrinsic_zxy():
     assert np.allclose(matrices_from_euler(angles), ref)
     assert np.allclose(euler_from_matrices(ref), angles)
     assert np.allclose(matrices_from_rotvecs(np.zeros(3)), np.eye(3))
+
+
+def test_rotvecs_from_matrices_is_scipy_bit_for_bit():
+    rng = np.random.default_rng(5)
+    rv = Rotation.random(3000, random_state=6).as_rotvec()
+    unit = rv / np.linalg.norm(rv, axis=1, keepdims=True)
+    rv[:500] *= 10.0 ** rng.uniform(-12, -2, (500, 1))                   # small angles
+    rv[500:1000] = unit[500:1000] * (np.pi - 10.0 ** rng.uniform(-12, -1, (500, 1)))
+    mats = np.concatenate([matrices_from_rotvecs(rv), matrices_from_euler(np.column_stack(
+        [rng.choice([-90.0, 90.0], 42), rng.uniform(-180, 180, (42, 2))])), np.eye(3)[None]])
+    ref = Rotation.from_matrix(mats).as_rotvec()
+    np.testing.assert_array_equal(rotvecs_from_matrices(mats), ref)
+    np.testing.assert_array_equal(rotvecs_from_matrices(mats.reshape(-1, 17, 3, 3)),
+                                  ref.reshape(-1, 17, 3))
+    # Not quite rotations: scipy orthogonalises them.
+    off = mats[:17] * (1 + 1e-9)
+    np.testing.assert_array_equal(rotvecs_from_matrices(off), Rotation.from_matrix(off).as_rotvec())
 
 
 def test_projection_by_hand():
