@@ -267,11 +267,16 @@ def _drop_cancelled(tc, tv, t):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def normal_band(indptr, cols, vals, scale, shear, depth_col, band, diag, single):
-    """Add ``(J T)^T (J T)`` into band (V, k + 1), ``band[c, i - c]`` = entry (i, c) for
-    c <= i <= c + k, and the diagonal of ``J^T J`` in double precision into diag (V,);
+def normal_band(indptr, cols, vals, scale, shear, depth_col, block, band, diag, single):
+    """Write ``(J T)^T (J T)`` into band (V, k + 1), ``band[c, i - c]`` = entry (i, c) for
+    c <= i <= c + k, and add the diagonal of ``J^T J`` in double precision into diag (V,);
     but rows of a single entry (the pull) only into diag and single (V,), a diagonal
     matrix that :func:`add_damping` adds as it adds the damping.
+
+    The rows of J come by frame (a row's last column is in the frame of its last
+    variables, :func:`evaluate`), ``block`` variables a frame: band's rows of a frame
+    are zeroed as its first row comes (while they are in the cache; a fill of the whole
+    band before costs a pass over its memory), so band may hold anything.
 
     ``band`` C-ordered is LAPACK's lower band storage ``(k + 1, V)`` in Fortran order.
     T maps coordinates over the pelvis depth to positions, frame by frame: ``dx_c =
@@ -286,7 +291,12 @@ def normal_band(indptr, cols, vals, scale, shear, depth_col, band, diag, single)
     k = band.shape[1] - 1
     oc, ov = np.empty(32, np.int64), np.empty(32)
     tc, tv = np.empty(64, np.int64), np.empty(64)
+    zeroed = 0                                     # band rows zeroed so far
     for row in range(indptr.shape[0] - 1):
+        last = 0
+        for p in range(indptr[row], indptr[row + 1]):
+            last = max(last, cols[p])
+        zeroed = _zero_rows(band, zeroed, min((last // block + 1) * block, band.shape[0]))
         if indptr[row + 1] - indptr[row] == 1:     # the pull: a diagonal, for add_damping
             c, v = cols[indptr[row]], vals[indptr[row]]
             diag[c] += v * v
@@ -311,6 +321,16 @@ def normal_band(indptr, cols, vals, scale, shear, depth_col, band, diag, single)
                 lo, hi = min(tc[i], tc[j]), max(tc[i], tc[j])
                 if hi - lo <= k:
                     band[lo, hi - lo] += tv[i] * tv[j]
+    _zero_rows(band, zeroed, band.shape[0])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _zero_rows(band, start, end):
+    # Zero band rows start..end - 1; returns how many rows are zeroed now.
+    for c in range(start, end):
+        for d in range(band.shape[1]):
+            band[c, d] = 0.0
+    return max(start, end)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -386,10 +406,9 @@ class DampedNormal:
         self.shift = np.zeros(self.n_vars)
 
     def _assemble(self, band: np.ndarray) -> np.ndarray:
-        band.fill(0.0)
         self.diagonal, self._single = np.zeros(self.n_vars), np.zeros(self.n_vars)
         normal_band(*self.jacobian, self.scale.ravel(), self.shear.ravel(), self._depth_col,
-                    band, self.diagonal, self._single)
+                    self.nv, band, self.diagonal, self._single)
         return band
 
     def band(self, dtype) -> np.ndarray:
