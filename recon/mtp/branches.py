@@ -242,13 +242,19 @@ def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Sk
     pull = PULL[kind] * dist / PULL_M ** 2
     step = (np.sum((mid_s[1:, None] - mid_s[:-1, :, None]) ** 2, axis=-1)
             + np.sum((end_s[1:, None] - end_s[:-1, :, None]) ** 2, axis=-1)) / STEP_M ** 2
-    accel = W_ACCEL * (_accelerations(mid_s) + _accelerations(end_s)) / ACCEL_M ** 2
+    accel = np.empty((max(len(x) - 2, 0), 4, 4, 4))
+    cp.limb_accelerations(mid_s, end_s, float(W_ACCEL), float(ACCEL_M ** 2), accel)
     return LimbProblem((r, m, e), mid_s, end_s, limits, pull, W_STEP * step, accel,
                        np.argmin(dist, axis=1))
 
 
-def _accelerations(x: np.ndarray) -> np.ndarray:
-    """Return squared second differences (F-2, S, S, S) of candidate positions x (F, S, 3)."""
+def accelerations_reference(x: np.ndarray) -> np.ndarray:
+    """Return squared second differences (F-2, S, S, S) of candidate positions x (F, S, 3).
+
+    The readable reference of :func:`recon.mtp.compiled_paths.limb_accelerations`, which
+    :func:`limb_problem` calls: ``W_ACCEL * (A(mids) + A(ends)) / ACCEL_M ** 2`` in one
+    pass, bit for bit, without the arrays of 64 triples per frame between.
+    """
     a = x[:-2, :, None, None] - 2.0 * x[1:-1, None, :, None] + x[2:, None, None, :]
     return np.sum(a ** 2, axis=-1)
 

@@ -1,8 +1,9 @@
-"""Compiled (numba) kernels of mtp+'s whole-clip path searches: the Viterbi recursions and
-the depth votes.
+"""Compiled (numba) kernels of mtp+'s whole-clip path searches: the Viterbi recursions, the
+branch choice's acceleration costs and the depth votes.
 
 The readable references are :func:`recon.mtp.branches.viterbi_reference`,
-:func:`recon.mtp.branches.viterbi2_reference` and the numpy lines of
+:func:`recon.mtp.branches.viterbi2_reference`,
+:func:`recon.mtp.branches.accelerations_reference` and the numpy lines of
 :func:`recon.mtp.depth.depth_scales`; these kernels do the same arithmetic in the same
 order one state at a time (the same sums, numpy's ``argmin``: the first of equal costs,
 a NaN before any number), so they agree bit for bit (``tests/recon/test_mtp_branches.py``,
@@ -105,3 +106,27 @@ def add_depth_votes(table, table_step, frames, image, frontal, scales, evidence)
                                        + fa * (1 - fb) * table[i + 1, j]
                                        + (1 - fa) * fb * table[i, j + 1]
                                        + fa * fb * table[i + 1, j + 1])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _squared_acceleration(x, k, a, b, c):
+    # |x[k, a] - 2 x[k + 1, b] + x[k + 2, c]|^2, summed over the axes in numpy's order.
+    total = 0.0
+    for axis in range(3):
+        d = (x[k, a, axis] - 2.0 * x[k + 1, b, axis]) + x[k + 2, c, axis]
+        total += d * d
+    return total
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def limb_accelerations(mids, ends, weight, unit_sq, out):
+    """Write ``weight * (A(mids) + A(ends)) / unit_sq`` into out (F - 2, S, S, S), A the
+    squared second differences of candidate positions (F, S, 3) over three frames' states
+    (the numpy lines of :func:`recon.mtp.branches.limb_problem`, element by element)."""
+    s = mids.shape[1]
+    for k in range(mids.shape[0] - 2):
+        for a in range(s):
+            for b in range(s):
+                for c in range(s):
+                    out[k, a, b, c] = weight * (_squared_acceleration(mids, k, a, b, c)
+                                                + _squared_acceleration(ends, k, a, b, c)) / unit_sq

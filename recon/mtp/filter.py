@@ -57,12 +57,19 @@ def lowpass(values: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
 
 
 def continuous_quaternions(rotvecs: np.ndarray) -> np.ndarray:
-    """Return quaternions (F, J, 4) (x, y, z, w) of rotvecs (F, J, 3), sign-continuous in F."""
+    """Return quaternions (F, J, 4) (x, y, z, w) of rotvecs (F, J, 3), sign-continuous in F.
+
+    Frame k is negated when its dot product with frame k - 1, as that one came out, is
+    negative: the dot products of the quaternions as given (negating one negates its dot
+    product, exactly), each frame's sign that of the previous times the dot's, and +1
+    again after a dot of 0 (or NaN), which negates nothing.
+    """
     f, j = rotvecs.shape[:2]
     q = Rotation.from_rotvec(rotvecs.reshape(-1, 3)).as_quat().reshape(f, j, 4)
-    for k in range(1, f):
-        flip = (q[k] * q[k - 1]).sum(-1) < 0
-        q[k, flip] *= -1
+    dot = (q[1:] * q[:-1]).sum(-1)                               # (F - 1, J)
+    negatives = np.cumsum(dot < 0, axis=0)
+    restart = np.maximum.accumulate(np.where((dot < 0) | (dot > 0), 0, negatives), axis=0)
+    q[1:] *= np.where((negatives - restart) % 2 == 1, -1.0, 1.0)[..., None]
     return q
 
 

@@ -33,6 +33,22 @@ def test_quaternions_are_sign_continuous():
     assert np.all((q[1:, 0] * q[:-1, 0]).sum(-1) > 0.9)
 
 
+def _continuous_one_by_one(rotvecs):
+    # The reference: each frame against the previous one as it came out.
+    q = Rotation.from_rotvec(rotvecs.reshape(-1, 3)).as_quat().reshape(rotvecs.shape[:2] + (4,))
+    for k in range(1, len(q)):
+        q[k, (q[k] * q[k - 1]).sum(-1) < 0] *= -1
+    return q
+
+
+def test_quaternions_are_those_of_the_frame_by_frame_flips_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        rv = rng.normal(scale=2.0, size=(300, 17, 3))      # a flip in half the frames
+        rv[rng.integers(0, 300, 10), rng.integers(0, 17, 10)] = np.nan   # NaN dots: no flip
+        np.testing.assert_array_equal(continuous_quaternions(rv), _continuous_one_by_one(rv))
+
+
 def test_filter_fills_gaps_and_keeps_limits():
     rng = np.random.default_rng(1)
     n = 60

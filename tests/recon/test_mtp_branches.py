@@ -4,9 +4,11 @@ import numpy as np
 
 from recon.camera import CAMERA_FROM_UPRIGHT, Camera
 from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
-from recon.mtp.branches import (body_axes, choose_branches, limit_penalty, ray_sphere,
-                                 smoothed_labels, viterbi, viterbi2, viterbi2_reference,
-                                 viterbi_reference)
+from recon.mtp import branches
+from recon.mtp.branches import (accelerations_reference, body_axes, choose_branches,
+                                 limit_penalty, ray_sphere, smoothed_labels, viterbi, viterbi2,
+                                 viterbi2_reference, viterbi_reference)
+from recon.mtp.compiled_paths import limb_accelerations
 from recon.skeleton import JOINT_INDEX as JI, JOINTS, default_skeleton
 
 from .mtp_synthetic import BASE_EULER
@@ -128,6 +130,17 @@ def _thigh_through_the_image_plane(n_frames: int = 40, fps: float = 20.0):
     euler[:, JI["l_hip"], 0] = np.linspace(-35.0, 25.0, n_frames)
     euler[:, JI["l_knee"], 0] = 5.0
     return _posed_clip(euler)
+
+
+def test_compiled_accelerations_are_numpy_bit_for_bit():
+    rng = np.random.default_rng(7)
+    mids, ends = rng.normal(size=(2, 300, 4, 3)) * 0.3 + [0.1, 0.2, 3.0]
+    unit_sq = branches.ACCEL_M ** 2
+    expected = branches.W_ACCEL * (accelerations_reference(mids)
+                                   + accelerations_reference(ends)) / unit_sq
+    out = np.empty((298, 4, 4, 4))
+    limb_accelerations(mids, ends, branches.W_ACCEL, unit_sq, out)
+    np.testing.assert_array_equal(out, expected)
 
 
 def test_a_thigh_that_crosses_the_image_plane_is_not_bounced_back():
