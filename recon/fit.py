@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from .kinematics import rotvecs_from_matrices, unit_vectors
 from .motion import Motion
@@ -227,30 +228,41 @@ def _bend_directions(u: np.ndarray, w: np.ndarray, b_fb: np.ndarray,
     s = np.linalg.norm(w, axis=-1)
     blend = _STRAIGHT_SIN * np.clip(1.0 - s / _STRAIGHT_SIN, 0.0, 1.0) ** 2
     side = np.cross(u, b_fb)
-    out = []
+    out = np.empty_like(w)
+    # A sequential pass (each frame needs the previous twist), compiled: numpy's per-call
+    # cost on 3-vectors would make it 20 times slower, and Python's floats 10 times.
+    _carry_twist(np.ascontiguousarray(w, float), np.ascontiguousarray(b_fb, float),
+                 np.ascontiguousarray(side, float), blend, s, along > _HYPER_COS, _HYPER_DOT, out)
+    return unit_vectors(out)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _carry_twist(w, b_fb, side, blend, size, may_flip, hyper_dot, out):
+    # The frames of _bend_directions in turn: out (F, 3) the unnormalised bend directions.
     twist = 0.0
-    # A sequential pass (each frame needs the previous twist) in plain floats: numpy's
-    # per-call cost on 3-vectors would make it 20 times slower.
-    rows = zip(w.tolist(), b_fb.tolist(), side.tolist(), blend.tolist(), s.tolist(),
-               (along > _HYPER_COS).tolist())
-    for f, (wf, bf, sf, k, size, may_flip) in enumerate(rows):
+    for f in range(w.shape[0]):
+        wf, bf, sf, k = w[f], b_fb[f], side[f], blend[f]
         c, d = math.cos(twist), math.sin(twist)
         r0, r1, r2 = c * bf[0] + d * sf[0], c * bf[1] + d * sf[1], c * bf[2] + d * sf[2]
         n0, n1, n2 = wf[0] + k * r0, wf[1] + k * r1, wf[2] + k * r2
         h0, h1, h2 = k * r0 - wf[0], k * r1 - wf[1], k * r2 - wf[2]
         if f == 0:
-            flip = wf[0] * r0 + wf[1] * r1 + wf[2] * r2 < _HYPER_DOT * size
+            flip = wf[0] * r0 + wf[1] * r1 + wf[2] * r2 < hyper_dot * size[f]
         else:
-            norm_h = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2) or 1e-12
-            norm_n = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) or 1e-12
+            norm_h = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+            norm_n = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+            norm_h = norm_h if norm_h != 0.0 else 1e-12     # Python's "or 1e-12"
+            norm_n = norm_n if norm_n != 0.0 else 1e-12
             cos_h = (h0 * r0 + h1 * r1 + h2 * r2) / norm_h
             cos_n = (n0 * r0 + n1 * r1 + n2 * r2) / norm_n
             flip = cos_h > cos_n
-        x0, x1, x2 = (h0, h1, h2) if flip and may_flip else (n0, n1, n2)
-        out.append((x0, x1, x2))
+        if flip and may_flip[f]:
+            x0, x1, x2 = h0, h1, h2
+        else:
+            x0, x1, x2 = n0, n1, n2
+        out[f, 0], out[f, 1], out[f, 2] = x0, x1, x2
         twist = math.atan2(x0 * sf[0] + x1 * sf[1] + x2 * sf[2],
                            x0 * bf[0] + x1 * bf[1] + x2 * bf[2])
-    return unit_vectors(np.array(out))
 
 
 def _axis_rotations(axis: int, angle: np.ndarray) -> np.ndarray:

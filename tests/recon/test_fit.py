@@ -1,11 +1,15 @@
 """Fitting our skeleton to 3D positions: exact on generated motions, continuous, fast paths."""
 
+import math
+
 import numpy as np
 import pytest
 
+from recon import fit
 from recon.fit import (FitError, continuous_rotvecs, fit_errors, motion_from_positions,
                        skeleton_for_positions)
-from recon.kinematics import forward_kinematics, matrices_from_euler, matrices_from_rotvecs
+from recon.kinematics import (forward_kinematics, matrices_from_euler, matrices_from_rotvecs,
+                              unit_vectors)
 from recon.skeleton import (DOF_AXES, JOINT_INDEX, Skeleton, SkeletonError, default_skeleton,
                             limits_array)
 
@@ -115,3 +119,43 @@ def test_straight_and_hyperextended_limbs_keep_their_twist():
         turn = np.linalg.norm(np.diff(motion.local_rotations[:, JOINT_INDEX[joint]], axis=0),
                               axis=-1)
         assert turn.max() < np.radians(10), joint
+
+
+def _bend_directions_in_python(u, w, b_fb, along):
+    # The reference: fit._bend_directions's pass over the frames in Python floats.
+    s = np.linalg.norm(w, axis=-1)
+    blend = fit._STRAIGHT_SIN * np.clip(1.0 - s / fit._STRAIGHT_SIN, 0.0, 1.0) ** 2
+    side = np.cross(u, b_fb)
+    out, twist = [], 0.0
+    rows = zip(w.tolist(), b_fb.tolist(), side.tolist(), blend.tolist(), s.tolist(),
+               (along > fit._HYPER_COS).tolist())
+    for f, (wf, bf, sf, k, size, may_flip) in enumerate(rows):
+        c, d = math.cos(twist), math.sin(twist)
+        r = [c * bf[i] + d * sf[i] for i in range(3)]
+        n = [wf[i] + k * r[i] for i in range(3)]
+        h = [k * r[i] - wf[i] for i in range(3)]
+        if f == 0:
+            flip = wf[0] * r[0] + wf[1] * r[1] + wf[2] * r[2] < fit._HYPER_DOT * size
+        else:
+            norm_h = math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]) or 1e-12
+            norm_n = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) or 1e-12
+            flip = ((h[0] * r[0] + h[1] * r[1] + h[2] * r[2]) / norm_h
+                    > (n[0] * r[0] + n[1] * r[1] + n[2] * r[2]) / norm_n)
+        x = h if flip and may_flip else n
+        out.append(x)
+        twist = math.atan2(x[0] * sf[0] + x[1] * sf[1] + x[2] * sf[2],
+                           x[0] * bf[0] + x[1] * bf[1] + x[2] * bf[2])
+    return unit_vectors(np.array(out))
+
+
+def test_compiled_bend_directions_are_the_python_pass_bit_for_bit():
+    rng = np.random.default_rng(9)
+    u = unit_vectors(rng.normal(size=(400, 3)))
+    lower = unit_vectors(rng.normal(size=(400, 3)) + u * 6.0 * rng.random((400, 1)))
+    lower[::7] = u[::7]                         # straight: the carried twist
+    lower[3::7] = -unit_vectors(lower[3::7])    # bent back
+    along = np.sum(lower * u, axis=-1)
+    w = lower - along[:, None] * u
+    b_fb = unit_vectors(np.cross(u, rng.normal(size=(400, 3))))
+    np.testing.assert_array_equal(fit._bend_directions(u, w, b_fb, along),
+                                  _bend_directions_in_python(u, w, b_fb, along))
