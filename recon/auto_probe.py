@@ -68,8 +68,8 @@ def label_residual_px(positions: np.ndarray, tracks: Tracks, camera: Camera) -> 
 
 
 def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *,
-                         weights=None, cancel: threading.Event | None = None
-                         ) -> Iterator[tuple[int, int]]:
+                         weights=None, min_confidence: float = 0.0,
+                         cancel: threading.Event | None = None) -> Iterator[tuple[int, int]]:
     """Auto-init with the turn chosen by probing (see the module docstring), as a generator.
 
     Yields (done, total) after auto-init and after each probe; returns (by
@@ -83,6 +83,8 @@ def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *
     camera : Camera, the reconstructor's camera (its focal length is used)
     height : float, body height, metres
     weights : Weights or None, the DF weights the probes reconstruct with
+    min_confidence : float, labels below it are left out of the probes and their residual,
+        as :func:`recon.reconstruct.reconstruct` leaves them out (the tracker's gap fills)
     cancel : threading.Event; when set, raises
         :class:`recon.reconstruct.ReconstructionCancelled`
     """
@@ -94,7 +96,7 @@ def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *
         return first, sized, []
     n = min(PROBE_FRAMES, tracks.n_frames)
     start = Tracks(tracks.points[:n], tracks.confidence[:n], tracks.width, tracks.height,
-                   tracks.fps)
+                   tracks.fps).without_below(min_confidence)
     probes: list[Probe] = []
     best, best_residual = first, np.inf
     for i, turn in enumerate((None,) + PROBE_TURNS_DEG):
@@ -117,10 +119,11 @@ def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *
 
 
 def probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *, weights=None,
-                    cancel: threading.Event | None = None
+                    min_confidence: float = 0.0, cancel: threading.Event | None = None
                     ) -> tuple[FirstFrame, Proportions, list[Probe]]:
     """Return :func:`iter_probe_auto_init`'s result, run to the end."""
-    steps = iter_probe_auto_init(tracks, camera, height, weights=weights, cancel=cancel)
+    steps = iter_probe_auto_init(tracks, camera, height, weights=weights,
+                                 min_confidence=min_confidence, cancel=cancel)
     while True:
         try:
             next(steps)

@@ -101,7 +101,8 @@ def first_frame_and_proportions(args: argparse.Namespace, tracks, camera, weight
     if args.first_frame_3d is not None:
         return first_frame_from_3d(args.first_frame_3d, tracks.points[0], camera), None
     if args.auto_init:
-        steps = iter_probe_auto_init(tracks, camera, args.height, weights=weights)
+        steps = iter_probe_auto_init(tracks, camera, args.height, weights=weights,
+                                     min_confidence=args.min_confidence)
         with tqdm(desc="auto-init", unit="probe", file=sys.stderr) as bar:
             while True:
                 try:

@@ -159,7 +159,8 @@ class Pipeline:
             from recon.auto_probe import iter_probe_auto_init
             from recon.reconstruct import ReconstructionCancelled
             yield Progress(0, 1, "measuring the body over the track and solving frame 0")
-            steps = iter_probe_auto_init(tracks, camera, height, cancel=cancel)
+            steps = iter_probe_auto_init(tracks, camera, height, cancel=cancel,
+                                         min_confidence=DEFAULT_MIN_CONFIDENCE)
             try:
                 while True:
                     done, total = next(steps)
