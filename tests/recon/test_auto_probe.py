@@ -62,3 +62,24 @@ def test_a_short_clip_keeps_auto_init_unprobed(monkeypatch):
     first, sized, probes = auto_probe.probe_auto_init(
         Tracks(points, np.ones(points.shape[:2]), 640, 480, 20.0), camera)
     assert probes == [] and first.turned_deg == 0.0
+
+
+def test_probes_leave_out_labels_below_the_minimum_confidence(monkeypatch):
+    camera, _, positions = turned_squat(30.0, n_frames=24)
+    points = camera.project(positions)
+    confidence = np.ones(points.shape[:2])
+    gap = slice(12, 20)                         # after the frames auto-init looks ahead to
+    hidden, unseen = points.copy(), confidence.copy()
+    hidden[gap, JOINT_INDEX["l_wrist"]] = np.nan
+    unseen[gap, JOINT_INDEX["l_wrist"]] = 0.0
+    filled, fill = points.copy(), confidence.copy()
+    filled[gap, JOINT_INDEX["l_wrist"]] += 80.0      # the gap filled badly, at confidence 0.5
+    fill[gap, JOINT_INDEX["l_wrist"]] = 0.5
+    own = auto_probe.auto_init_with_proportions(hidden, unseen, camera, 1.75, 20.0)
+    monkeypatch.setattr(auto_probe, "auto_init_with_proportions", lambda *args: own)
+    probe = lambda pts, conf, **kw: [p.residual_px for p in auto_probe.probe_auto_init(  # noqa: E731
+        Tracks(pts, conf, 640, 480, 20.0), camera, **kw)[2]]
+    left_out, none, used = (probe(filled, fill, min_confidence=0.95), probe(hidden, unseen),
+                            probe(filled, fill))
+    assert left_out == pytest.approx(none)
+    assert max(used) > max(none) + 0.5
