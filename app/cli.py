@@ -10,6 +10,8 @@ import argparse
 import importlib
 import sys
 
+from .first_run import first_run_note
+
 # Subcommands in the order `monocap --help` lists them.
 COMMANDS = ("run", "synth", "render", "calibrate", "track", "reconstruct", "eval", "tune", "gui")
 
@@ -36,10 +38,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+COMPILING_COMMANDS = ("run", "track", "reconstruct", "eval", "tune", "gui")
+"""Commands that use the compiled kernels (see :mod:`app.first_run`)."""
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the process exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command in COMPILING_COMMANDS:
+        note = first_run_note()
+        if note:
+            print(f"monocap {args.command}: {note}", file=sys.stderr)
     try:
         return int(args.run(args) or 0)
     except KeyboardInterrupt:
