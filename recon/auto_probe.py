@@ -14,8 +14,9 @@ label noise, with a wrong one it cannot. So :func:`probe_auto_init` reconstructs
 and from frame 0 solved again turned by each of :data:`PROBE_TURNS_DEG` from the facing
 (:func:`recon.mtp.auto.turned_first_frame`), and keeps the first frame whose reconstruction
 lies closest to the labels: the mean distance (px) between the projected joints and the
-labels, weighted by the labels' confidence. Each probe costs a reconstruction of
-:data:`PROBE_FRAMES` frames (about 0.25 s).
+labels, weighted by the labels' confidence. Each probe costs a frame-0 solve and a
+reconstruction of :data:`PROBE_FRAMES` frames (the kick sample: 1.3 s of CPU for the ten,
+auto-init alone 0.26 s).
 """
 
 from __future__ import annotations
