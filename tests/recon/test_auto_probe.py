@@ -28,7 +28,7 @@ def test_label_residual_is_the_confidence_weighted_mean_distance():
     points[1, 2] = np.nan
     positions[0, 3] = np.nan                     # no prediction: does not count
     tracks = Tracks(points, confidence, 640, 480, 20.0)
-    weight = confidence.sum() - 0.0 - 1.0        # frame 0 joint 3 left out
+    weight = confidence.sum() - 1.0              # frame 0 joint 3 has no prediction
     assert auto_probe.label_residual_px(positions, tracks, camera) == pytest.approx(
         (3.0 + 0.5 * 10.0) / weight)
     tracks = Tracks(points, np.zeros((2, 17)), 640, 480, 20.0)
