@@ -8,7 +8,10 @@ the first candidate within ``solve.TIE_TOLERANCE`` of the best), one joint and o
 candidate at a time instead of in batches. They differ from numpy only in rounding:
 numpy's ``arctan2`` is vectorised, its 3x3 products go through BLAS (fused
 multiply-adds) and the orientation angle here is Cephes' atan (:func:`abs_atan2`),
-so single values differ in the last bits. A search could only choose differently
+so single values differ in the last bits. The searches score a step's candidates side by
+side (:func:`candidate_costs`: loops over the candidates that the compiler vectorizes,
+branch-free, each candidate's operations those of :func:`candidate_cost` in its order, so
+the same bits; about twice as fast). A search could only choose differently
 where two candidates' DFs are within rounding of each other but not within the tie
 tolerance, which random inputs practically never meet.
 
@@ -70,17 +73,17 @@ def _copy_matrix(src, dst):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _euler_entries(cx, sx, cy, sy, cz, sz):
+    # R = Rz @ Rx @ Ry, written out as in kinematics.matrices_from_euler: its 9 entries by rows.
+    return (cz * cy - sz * sx * sy, -sz * cx, cz * sy + sz * sx * cy,
+            sz * cy + cz * sx * sy, cz * cx, sz * sy - cz * sx * cy,
+            -cx * sy, sx, cx * cy)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _euler_matrix(cx, sx, cy, sy, cz, sz, out):
-    # R = Rz @ Rx @ Ry, written out as in kinematics.matrices_from_euler.
-    out[0, 0] = cz * cy - sz * sx * sy
-    out[0, 1] = -sz * cx
-    out[0, 2] = cz * sy + sz * sx * cy
-    out[1, 0] = sz * cy + cz * sx * sy
-    out[1, 1] = cz * cx
-    out[1, 2] = sz * sy - cz * sx * cy
-    out[2, 0] = -cx * sy
-    out[2, 1] = sx
-    out[2, 2] = cx * cy
+    (out[0, 0], out[0, 1], out[0, 2], out[1, 0], out[1, 1], out[1, 2], out[2, 0], out[2, 1],
+     out[2, 2]) = _euler_entries(cx, sx, cy, sy, cz, sz)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -154,6 +157,19 @@ def point_data(r, j, n, point_joint, labels, visible, targets, has_targets, pw, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _atan_series(t):
+    # Cephes' atan of a reduced argument t (|t| <= 0.66): t + t z P(z) / Q(z), z = t^2.
+    z = t * t
+    p = ((((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z
+           - 7.500855792314704667340e1) * z - 1.228866684490136173410e2) * z
+         - 6.485021904942025371773e1)
+    q = (((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z
+           + 4.328810604912902668951e2) * z + 4.853903996359136964868e2) * z
+         + 1.945506571482613964425e2)
+    return t * (z * p / q) + t
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def abs_atan2(y, x):
     """Return |atan2(y, x)|, radians, within 2 ulp of libm's: Cephes' atan, twice as fast.
 
@@ -170,14 +186,7 @@ def abs_atan2(y, x):
         base, flag = 0.0, 0
     else:
         base, flag, t = math.pi / 4, 2, (t - 1.0) / (t + 1.0)
-    z = t * t
-    p = ((((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z
-           - 7.500855792314704667340e1) * z - 1.228866684490136173410e2) * z
-         - 6.485021904942025371773e1)
-    q = (((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z
-           + 4.328810604912902668951e2) * z + 4.853903996359136964868e2) * z
-         + 1.945506571482613964425e2)
-    r = t * (z * p / q) + t
+    r = _atan_series(t)
     if flag == 2:
         r += 0.5 * 6.123233995736765886130e-17
     elif flag == 1:
@@ -189,7 +198,11 @@ def abs_atan2(y, x):
 @njit(cache=True, nogil=True, error_model="numpy")
 def candidate_cost(g, xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol, do_pred, cam, droot,
                    pts_target, ppm):
-    """Return the DF of one candidate: joint at ``xj``, its LCS ``g`` (deviation.fast_deviation)."""
+    """Return the DF of one candidate: joint at ``xj``, its LCS ``g`` (deviation.fast_deviation).
+
+    The readable form, one candidate at a time; the searches score a step's candidates
+    together by :func:`candidate_costs`, the same arithmetic bit for bit (tested).
+    """
     total_pos = 0.0
     total_ol = 0.0
     total_pred = 0.0
@@ -220,6 +233,109 @@ def candidate_cost(g, xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol, do_p
     if do_pred:
         total = total + ppm * total_pred
     return total
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def abs_atan2_lane(y, x):
+    """Return :func:`abs_atan2` bit for bit, without branches: every path is computed and
+    the lane's own chosen (selects), so that a loop over candidates vectorizes."""
+    ay, ax = abs(y), abs(x)
+    t0 = ay / ax
+    big = t0 > 2.41421356237309504880           # tan(3 pi / 8)
+    small = t0 <= 0.66
+    t_big, t_mid = -(1.0 / t0), (t0 - 1.0) / (t0 + 1.0)
+    t = t_big if big else (t0 if small else t_mid)
+    base = math.pi / 2 if big else (0.0 if small else math.pi / 4)
+    r = _atan_series(t)
+    r_big, r_mid = r + 6.123233995736765886130e-17, r + 0.5 * 6.123233995736765886130e-17
+    r = r_big if big else (r if small else r_mid)
+    angle = base + r
+    angle = math.pi - angle if x < 0.0 else angle
+    zero = math.pi if math.copysign(1.0, x) < 0.0 else 0.0
+    return zero if (ay == 0.0 and ax == 0.0) else angle
+
+
+CANDIDATE_ROWS = 8   # rows of candidate_costs' work array
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def candidate_costs(gs, m_count, xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol, do_pred,
+                    cam, droot, pts_target, ppm, work, costs):
+    """Write the DFs of candidates 0..m_count - 1 into costs (M,): :func:`candidate_cost` of
+    each, bit for bit, the candidates side by side (the loops over them vectorize).
+
+    gs (9, M): each candidate's LCS ``g`` by columns, row ``3 a + b`` holding ``g[a, b]``;
+    work (:data:`CANDIDATE_ROWS`, M) scratch. The other arguments are candidate_cost's.
+    """
+    f, cx, cy = cam[0], cam[1], cam[2]
+    tp, tol, tpr = work[0], work[1], work[2]
+    xs, ys, zs, us, vs = work[3], work[4], work[5], work[6], work[7]
+    for m in range(m_count):
+        tp[m], tol[m], tpr[m] = 0.0, 0.0, 0.0
+    x0, x1, x2 = xj[0], xj[1], xj[2]
+    for p in range(n):
+        v0, v1, v2 = vecs[p, 0], vecs[p, 1], vecs[p, 2]
+        lu, lv = pts_label[p, 0], pts_label[p, 1]
+        w_pos = pw[T_POS, p] + pw[T_LEAF, p]
+        for m in range(m_count):
+            x = x0 + ((gs[0, m] * v0 + gs[1, m] * v1) + gs[2, m] * v2)
+            y = x1 + ((gs[3, m] * v0 + gs[4, m] * v1) + gs[5, m] * v2)
+            z = x2 + ((gs[6, m] * v0 + gs[7, m] * v1) + gs[8, m] * v2)
+            zc = z if not z < 1e-6 else 1e-6     # _project
+            t = f / zc
+            u, v = x * t + cx, y * t + cy
+            du, dv = lu - u, lv - v
+            tp[m] += math.sqrt(du * du + dv * dv) * w_pos
+            xs[m], ys[m], zs[m], us[m], vs[m] = x, y, z, u, v
+        w_ori, w_len = pw[T_ORI, p], pw[T_LEN, p]
+        if do_ol and (w_ori != 0.0 or w_len != 0.0):
+            ix, iy, img_len = pts_img[p, 0], pts_img[p, 1], pts_img[p, 2]
+            o0, o1 = own_proj[0], own_proj[1]
+            for m in range(m_count):
+                qx, qy = us[m] - o0, vs[m] - o1
+                prj_len = math.sqrt(qx * qx + qy * qy)
+                angle = abs_atan2_lane(ix * qy - iy * qx, ix * qx + iy * qy)
+                tol[m] += angle * img_len * w_ori + abs(img_len - prj_len) * w_len
+        w3, wz = pw[T_3D, p], pw[T_Z, p]
+        if do_pred and (w3 != 0.0 or wz != 0.0):
+            d0, d1, d2 = droot[0], droot[1], droot[2]
+            g0, g1, g2 = pts_target[p, 0], pts_target[p, 1], pts_target[p, 2]
+            for m in range(m_count):
+                r0, r1, r2 = (xs[m] - d0) - g0, (ys[m] - d1) - g1, (zs[m] - d2) - g2
+                tpr[m] += math.sqrt((r0 * r0 + r1 * r1) + r2 * r2) * w3 + abs(r2) * wz
+    for m in range(m_count):
+        total = tp[m]
+        if do_ol:
+            total = total + tol[m]
+        if do_pred:
+            total = total + ppm * tpr[m]
+        costs[m] = total
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def candidate_frames(pglob, trig, m_count, gs):
+    """Write the LCS ``pglob @ R`` of candidates 0..m_count - 1 into the columns of gs (9, M)
+    (:func:`candidate_costs`' layout), R the Euler matrix of the candidate's cosines and
+    sines ``trig[:, c]`` (6, M: cos x, sin x, cos y, sin y, cos z, sin z).
+
+    :func:`_euler_matrix` then :func:`_matmul3` of each, bit for bit, in one loop over the
+    candidates that vectorizes.
+    """
+    a00, a01, a02 = pglob[0, 0], pglob[0, 1], pglob[0, 2]
+    a10, a11, a12 = pglob[1, 0], pglob[1, 1], pglob[1, 2]
+    a20, a21, a22 = pglob[2, 0], pglob[2, 1], pglob[2, 2]
+    for c in range(m_count):
+        b00, b01, b02, b10, b11, b12, b20, b21, b22 = _euler_entries(
+            trig[0, c], trig[1, c], trig[2, c], trig[3, c], trig[4, c], trig[5, c])
+        gs[0, c] = (a00 * b00 + a01 * b10) + a02 * b20
+        gs[1, c] = (a00 * b01 + a01 * b11) + a02 * b21
+        gs[2, c] = (a00 * b02 + a01 * b12) + a02 * b22
+        gs[3, c] = (a10 * b00 + a11 * b10) + a12 * b20
+        gs[4, c] = (a10 * b01 + a11 * b11) + a12 * b21
+        gs[5, c] = (a10 * b02 + a11 * b12) + a12 * b22
+        gs[6, c] = (a20 * b00 + a21 * b10) + a22 * b20
+        gs[7, c] = (a20 * b01 + a21 * b11) + a22 * b21
+        gs[8, c] = (a20 * b02 + a21 * b12) + a22 * b22
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -310,8 +426,8 @@ def search_limited(r, j, steps, euler, local, pglob, xj, vecs, n, pts_label, pts
                    do_ol, do_pred, cam, droot, pts_target, ppm, dof, limits, tolerance):
     """Pattern search of a limited joint's Euler angles, in place (solve._candidates, limits)."""
     vals, cos_v, sin_v = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    g = np.empty((3, 3))
-    mats, costs, moves = np.empty((27, 3, 3)), np.empty(27), np.empty((27, 3), np.int64)
+    trig, costs, moves = np.empty((6, 27)), np.empty(27), np.empty((27, 3), np.int64)
+    gs, work = np.empty((9, 27)), np.empty((CANDIDATE_ROWS, 27))
     e = np.empty(3)
     for a in range(3):
         e[a] = euler[j, a]
@@ -323,17 +439,19 @@ def search_limited(r, j, steps, euler, local, pglob, xj, vecs, n, pts_label, pts
         for ix in range(3 if dof[r, 0] != 0.0 else 1):
             for iy in range(3 if dof[r, 1] != 0.0 else 1):
                 for iz in range(3 if dof[r, 2] != 0.0 else 1):
-                    _euler_matrix(cos_v[0, ix], sin_v[0, ix], cos_v[1, iy], sin_v[1, iy],
-                                  cos_v[2, iz], sin_v[2, iz], mats[m])
-                    _matmul3(pglob, mats[m], g)
-                    costs[m] = candidate_cost(g, xj, vecs, n, pts_label, pts_img, own_proj, pw,
-                                              do_ol, do_pred, cam, droot, pts_target, ppm)
+                    trig[0, m], trig[1, m] = cos_v[0, ix], sin_v[0, ix]
+                    trig[2, m], trig[3, m] = cos_v[1, iy], sin_v[1, iy]
+                    trig[4, m], trig[5, m] = cos_v[2, iz], sin_v[2, iz]
                     moves[m, 0], moves[m, 1], moves[m, 2] = ix, iy, iz
                     m += 1
+        candidate_frames(pglob, trig, m, gs)
+        candidate_costs(gs, m, xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol, do_pred,
+                        cam, droot, pts_target, ppm, work, costs)
         best = first_minimum(costs, m, tolerance)
         for a in range(3):
             e[a] = vals[a, moves[best, a]]
-        _copy_matrix(mats[best], local[j])
+        _euler_matrix(trig[0, best], trig[1, best], trig[2, best], trig[3, best], trig[4, best],
+                      trig[5, best], local[j])
     for a in range(3):
         euler[j, a] = e[a]
 
@@ -344,11 +462,15 @@ def search_free(steps_deltas, local, xj, vecs, n, pts_label, pts_img, own_proj, 
     """Search of the root's free rotation: 27 small rotations composed onto it, per step."""
     n_moves = steps_deltas.shape[1]
     mats, costs = np.empty((n_moves, 3, 3)), np.empty(n_moves)
+    gs, work = np.empty((9, n_moves)), np.empty((CANDIDATE_ROWS, n_moves))
     for s in range(steps_deltas.shape[0]):
         for m in range(n_moves):
             _matmul3(local[0], steps_deltas[s, m], mats[m])
-            costs[m] = candidate_cost(mats[m], xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol,
-                                      do_pred, cam, droot, pts_target, ppm)
+            for a in range(3):
+                for b in range(3):
+                    gs[3 * a + b, m] = mats[m, a, b]
+        candidate_costs(gs, n_moves, xj, vecs, n, pts_label, pts_img, own_proj, pw, do_ol,
+                        do_pred, cam, droot, pts_target, ppm, work, costs)
         _copy_matrix(mats[first_minimum(costs, n_moves, tolerance)], local[0])
 
 

@@ -91,6 +91,64 @@ def test_abs_atan2_within_two_ulp_of_libm():
     assert np.all(np.abs(fast - ref) <= 2 * np.spacing(np.maximum(ref, 1e-300)))
 
 
+
+def _bits_equal(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return bool(np.all((a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))))
+
+
+def test_abs_atan2_lane_is_abs_atan2_bit_for_bit():
+    rng = np.random.default_rng(7)
+    y = rng.normal(size=4000) * 10.0 ** rng.uniform(-8, 8, 4000)
+    x = rng.normal(size=4000) * 10.0 ** rng.uniform(-8, 8, 4000)
+    y[:400] = x[:400] * rng.choice([2.41421356237309504880, 0.66, 1.0, -1.0, 1e-9], 400)
+    special = np.array([0.0, -0.0, 1.0, -1.0, np.inf, -np.inf, np.nan])
+    y = np.concatenate([y, np.repeat(special, len(special))])
+    x = np.concatenate([x, np.tile(special, len(special))])
+    lane = [sk.abs_atan2_lane(a, b) for a, b in zip(y, x)]
+    assert _bits_equal(lane, [sk.abs_atan2(a, b) for a, b in zip(y, x)])
+
+
+def test_candidate_costs_are_candidate_cost_bit_for_bit():
+    rng = np.random.default_rng(8)
+    cam = np.array([500.0, 320.0, 240.0])
+    for trial in range(300):
+        m_count, n = int(rng.choice([1, 3, 27])), int(rng.integers(1, 7))
+        mats = rng.normal(size=(m_count, 3, 3))
+        if trial % 5 == 0:
+            mats[0] = np.nan                                      # a NaN candidate
+        xj = rng.normal(size=3) + [0.0, 0.0, 3.0]
+        if trial % 7 == 0:
+            xj[2] = -1.0                                          # behind the camera
+        vecs, labels = rng.normal(size=(6, 3)) * 0.3, rng.normal(size=(6, 2)) * 100 + 300
+        img = rng.normal(size=(6, 3)) * 50
+        img[:, 2] = np.hypot(img[:, 0], img[:, 1])
+        pw = rng.uniform(size=(6, 6)) * (rng.uniform(size=(6, 6)) > 0.3)   # some weights 0
+        own, droot, targets = rng.normal(size=2) * 100, rng.normal(size=3), rng.normal(size=(6, 3))
+        do_ol, do_pred = bool(trial % 2), bool(trial // 2 % 2)
+        gs = np.ascontiguousarray(mats.reshape(m_count, 9).T)
+        costs = np.empty(m_count)
+        sk.candidate_costs(gs, m_count, xj, vecs, n, labels, img, own, pw, do_ol, do_pred, cam,
+                           droot, targets, 7.0, np.empty((sk.CANDIDATE_ROWS, m_count)), costs)
+        ref = [sk.candidate_cost(g, xj, vecs, n, labels, img, own, pw, do_ol, do_pred, cam, droot,
+                                 targets, 7.0) for g in mats]
+        assert _bits_equal(costs, ref), trial
+
+
+def test_candidate_frames_are_euler_matrix_then_matmul3_bit_for_bit():
+    rng = np.random.default_rng(9)
+    for m_count in (1, 3, 27):
+        pglob = rng.normal(size=(3, 3))
+        angles = rng.uniform(-np.pi, np.pi, (3, m_count))
+        trig = np.ascontiguousarray(np.stack([np.cos(angles), np.sin(angles)], 1).reshape(6, -1))
+        gs = np.empty((9, m_count))
+        sk.candidate_frames(pglob, trig, m_count, gs)
+        for c in range(m_count):
+            local, g = np.empty((3, 3)), np.empty((3, 3))
+            sk._euler_matrix(*trig[:, c], local)
+            sk._matmul3(pglob, local, g)
+            assert _bits_equal(gs[:, c], g.ravel()), (m_count, c)
+
 def test_first_minimum_ties_and_nan():
     cost = np.array([[2.0, 1.0, 1.0 + 1e-13, 3.0],
                      [1.0, 1.0, 0.5, 0.5 * (1 + 1e-11)],
