@@ -50,6 +50,10 @@ class SynthError(ValueError):
     """Inputs that cannot be synthesized; the message says what to change."""
 
 
+class CameraInPathError(SynthError):
+    """The subject comes within :data:`MIN_DEPTH_M` of the camera, or behind it."""
+
+
 @dataclass(frozen=True)
 class SynthResult:
     """A synthesized clip: what the reconstructor sees, and the truth.
@@ -267,7 +271,7 @@ def synthesize(bvh_path: str | os.PathLike, fps: float = 20.0, distance: float |
     cam_points = camera.camera_points_from_world(world)
     if np.any(cam_points[..., 2] < MIN_DEPTH_M):
         frame = int(np.flatnonzero((cam_points[..., 2] < MIN_DEPTH_M).any(axis=1))[0])
-        raise SynthError(f"{bvh_path}: at frame {frame} the subject is behind or within "
+        raise CameraInPathError(f"{bvh_path}: at frame {frame} the subject is behind or within "
                          f"{MIN_DEPTH_M} m of the camera; increase --distance or leave it "
                          "out for the automatic distance")
     clean = camera.project(cam_points)

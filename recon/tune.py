@@ -111,6 +111,19 @@ def parameters_for(mode: str) -> tuple[str, ...]:
     return ("w_orientation", "w_length", "w_refine_prior")
 
 
+def check_parameters(names: Sequence[str] | None, mode: str) -> tuple[str, ...]:
+    """Return ``names`` checked against the weights ``mode`` may search (all of them if None)."""
+    allowed = parameters_for(mode)
+    if names is None:
+        return allowed
+    names = tuple(names)
+    bad = [n for n in names if n not in allowed]
+    if bad or not names:
+        raise TuneError(f"cannot tune {', '.join(bad) or 'nothing'} in mode {mode}; "
+                        f"choose from {', '.join(allowed)}")
+    return names
+
+
 def random_conditions(rng: np.random.Generator, fps: float = 20.0) -> EvalConditions:
     """Return a camera, focal, focal error and noise level drawn for one tuning case."""
     return EvalConditions(
@@ -118,6 +131,41 @@ def random_conditions(rng: np.random.Generator, fps: float = 20.0) -> EvalCondit
         elevation=float(rng.uniform(0.0, 20.0)), focal_px=float(rng.uniform(450.0, 700.0)),
         focal_error=float(rng.uniform(-0.2, 0.2)), noise_px=float(rng.uniform(0.5, 1.5)),
         seed=int(rng.integers(2 ** 31)), modes=("mtp",), inits=("true",))
+
+
+CAMERA_DRAWS = 100
+"""Cameras drawn for a case before giving up."""
+MAX_OUT_OF_VIEW = 0.01
+"""A case's window may have at most this fraction of its labels outside the image."""
+
+
+def _draw_case(clip, rng: np.random.Generator, fps: float, window: int,
+               skip_frames: int) -> tuple[EvalConditions, Scene]:
+    """Return random conditions and a random window of the clip's scene under them.
+
+    A camera is drawn again when the subject walks into it (within 0.1 m or behind it)
+    or out of the picture in the window (more than :data:`MAX_OUT_OF_VIEW` of its labels
+    outside the image): a walk of several metres leaves a near camera's view, and the
+    frames without labels then decide the score whatever the weights. The last of
+    :data:`CAMERA_DRAWS` draws is kept even if its subject leaves the picture.
+    """
+    from .synth import CameraInPathError
+    for attempt in range(CAMERA_DRAWS):
+        last = attempt == CAMERA_DRAWS - 1
+        conditions = random_conditions(rng, fps)
+        try:
+            scene = scene_from_bvh(clip, conditions)
+        except CameraInPathError:
+            if last:
+                raise
+            continue
+        first = min(skip_frames, max(scene.tracks.n_frames - window, 0))
+        last_start = max(scene.tracks.n_frames - window, first)
+        start = int(rng.integers(first, last_start + 1))
+        part = scene.window(start, start + window)
+        if part.out_of_view() <= MAX_OUT_OF_VIEW or last:
+            return conditions, part
+    raise AssertionError("unreachable")
 
 
 def make_cases(clips: Sequence[str | Path], *, cases_per_clip: int = 1, window: int = 40,
@@ -141,12 +189,7 @@ def make_cases(clips: Sequence[str | Path], *, cases_per_clip: int = 1, window: 
         for _ in range(cases_per_clip):
             if cancel is not None and cancel.is_set():
                 return cases
-            conditions = random_conditions(rng, fps)
-            scene = scene_from_bvh(clip, conditions)
-            first = min(skip_frames, max(scene.tracks.n_frames - window, 0))
-            last_start = max(scene.tracks.n_frames - window, first)
-            start = int(rng.integers(first, last_start + 1))
-            part = scene.window(start, start + window)
+            conditions, part = _draw_case(clip, rng, fps, window, skip_frames)
             # The true first frame does not depend on the weights: fit it once.
             camera = recon_camera(part, conditions)
             first = evaluate.first_frame_for("true", part, camera, conditions.height)
@@ -231,7 +274,8 @@ def _coordinate_phase(attempt, best: dict, steps: np.ndarray, first_index: int, 
 
 
 def iter_tune(cases: Sequence[Case], start, *, mode: str = "mtp+", trials: int = 30,
-              seed: int = 0, cancel: threading.Event | None = None) -> Iterator[Trial]:
+              seed: int = 0, names: Sequence[str] | None = None,
+              cancel: threading.Event | None = None) -> Iterator[Trial]:
     """Yield every :class:`Trial`, the starting weights first, searching to lower the score.
 
     Parameters
@@ -241,11 +285,13 @@ def iter_tune(cases: Sequence[Case], start, *, mode: str = "mtp+", trials: int =
     mode : str, the reconstructor mode the weights are tuned for
     trials : int, trials after the start: half random, half coordinate refinement
     seed : int, seeds the random phase
+    names : weight names to search (default :func:`parameters_for` ``mode``); the
+        others keep their values in ``start``
     cancel : threading.Event, optional: stops after the current trial
     """
     if not cases:
         raise TuneError("no tuning cases: give at least one clip")
-    names = parameters_for(mode)
+    names = check_parameters(names, mode)
     rng = np.random.default_rng(seed)
     steps = _steps(names)
     best = {"x": _encode(start, names), "score": math.inf}

@@ -13,8 +13,8 @@ from tqdm import tqdm
 
 from app.commands.eval import add_clip_arguments, load_weights_arg, resolve_clips
 from recon.evaluate import MODES
-from recon.tune import (FLIP_PENALTY_MM, JITTER_PENALTY_MM, best_trial, iter_tune, make_cases,
-                        parameters_for, write_tuned_weights)
+from recon.tune import (FLIP_PENALTY_MM, JITTER_PENALTY_MM, best_trial, check_parameters,
+                        iter_tune, make_cases, write_tuned_weights)
 
 DESCRIPTION = f"""\
 Synthesizes random windows of the clips under random cameras (azimuth, elevation,
@@ -40,6 +40,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--window", type=int, default=40, help="frames per tuning window (40)")
     p.add_argument("--cases-per-clip", type=int, default=1, help="windows per clip (1)")
     p.add_argument("--fps", type=float, default=20.0, help="resample the clips to this rate (20)")
+    p.add_argument("--params", metavar="NAMES",
+                   help="comma-separated weights to search (default: every weight of the mode "
+                        "but w_position); the others keep their start values")
     p.add_argument("--start", type=Path, metavar="WEIGHTS.toml",
                    help="weights to start from (default: the shipped ones)")
     p.set_defaults(run=run)
@@ -62,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the search and write the best weights."""
     if args.trials < 0:
         raise ValueError(f"--trials must be 0 or more, got {args.trials}")
+    names = check_parameters(None if args.params is None else
+                             [n.strip() for n in args.params.split(",") if n.strip()], args.mode)
     clips = resolve_clips(args)
     start = _start_weights(args.start)
     cancel = threading.Event()
@@ -71,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         trials = []
         with tqdm(total=args.trials + 1, desc="tune", unit="trial", file=sys.stderr) as bar:
             for trial in iter_tune(cases, start, mode=args.mode, trials=args.trials,
-                                   seed=args.seed, cancel=cancel):
+                                   seed=args.seed, names=names, cancel=cancel):
                 trials.append(trial)
                 bar.set_postfix_str(f"best {trial.best_score:.1f} mm")
                 bar.update()
@@ -85,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         "Monocap DF weights found by `monocap tune` (see recon/tune.py).",
         f"command: {command}",
         f"date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC",
-        f"mode: {args.mode}; tuned: {', '.join(parameters_for(args.mode))}",
+        f"mode: {args.mode}; tuned: {', '.join(names)}",
         f"cases: {len(cases)} windows of {args.window} frames at {args.fps:g} fps, "
         f"{args.cases_per_clip} per clip, random cameras and 0.5-1.5 px noise",
         f"clips: {clip_names}",

@@ -99,6 +99,67 @@ def test_the_paper_mode_leaves_the_mtp_plus_knobs_alone(stand_in):
     assert "velocity_gain" not in parameters_for("mtp")
 
 
+def test_only_the_named_weights_are_searched(stand_in):
+    cases = make_cases(["a.bvh"], cases_per_clip=1, window=12, seed=0)
+    start = Weights().replace(w_3d=0.1, w_z=0.5, velocity_gain=0.3)
+    trials = list(iter_tune(cases, start, mode="mtp+", trials=12, seed=1, names=["w_3d"]))
+    assert {t.weights.w_z for t in trials} == {0.5}
+    assert {t.weights.velocity_gain for t in trials} == {0.3}
+    assert len({t.weights.w_3d for t in trials}) > 3
+    with pytest.raises(TuneError, match="velocity_gain.*mode mtp"):
+        list(iter_tune(cases, start, mode="mtp", names=["w_3d", "velocity_gain"]))
+
+
+def test_a_camera_the_walker_runs_into_is_drawn_again(stand_in, monkeypatch):
+    from recon.synth import CameraInPathError, SynthError
+    real = evaluate._synthesize
+    calls = []
+
+    def sometimes_too_near(path, **kwargs):
+        calls.append(kwargs)
+        if len(calls) == 1:
+            raise CameraInPathError(f"{path}: at frame 7 the subject is behind or within 0.1 m "
+                                    "of the camera; increase --distance")
+        return real(path, **kwargs)
+
+    monkeypatch.setattr(evaluate, "_synthesize", sometimes_too_near)
+    cases = make_cases(["a.bvh"], cases_per_clip=1, window=10, seed=3)
+    assert len(cases) == 1 and len(calls) == 2 and calls[0] != calls[1]
+    # Another error is not retried; a clip no camera can film gives up after CAMERA_DRAWS.
+    for error, draws in ((SynthError("bad clip"), 1),
+                         (CameraInPathError("behind or within 0.1 m"), tune.CAMERA_DRAWS)):
+        calls.clear()
+        message = str(error)
+
+        def failing(path, error=error, **kwargs):
+            calls.append(kwargs)
+            raise error
+
+        monkeypatch.setattr(evaluate, "_synthesize", failing)
+        with pytest.raises(SynthError, match=message):
+            make_cases(["a.bvh"], cases_per_clip=1, window=10, seed=3)
+        assert len(calls) == draws
+
+
+def test_a_camera_the_subject_walks_out_of_is_drawn_again(stand_in, monkeypatch):
+    real = evaluate._synthesize
+    calls = []
+
+    def out_of_view_first(path, **kwargs):
+        calls.append(kwargs)
+        parts = real(path, **kwargs)
+        if len(calls) > 1:
+            return parts
+        clean = parts.points_clean.copy()
+        clean[:, :, 0] += np.linspace(0.0, 900.0, len(clean))[:, None]   # walks off the right
+        return SimpleNamespace(**{**vars(parts), "points_clean": clean})
+
+    monkeypatch.setattr(evaluate, "_synthesize", out_of_view_first)
+    cases = make_cases(["a.bvh"], cases_per_clip=1, window=20, seed=3)
+    assert len(calls) == 2 and cases[0].scene.out_of_view() <= tune.MAX_OUT_OF_VIEW
+    assert calls[0]["azimuth"] != calls[1]["azimuth"]
+
+
 def test_cancel_stops_the_search(stand_in):
     cases = make_cases(["a.bvh"], cases_per_clip=1, window=8, seed=0)
     cancel = __import__("threading").Event()
