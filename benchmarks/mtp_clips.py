@@ -80,7 +80,7 @@ def main() -> None:
         for mode in args.modes.split(","):
             t0 = time.perf_counter()
             if args.auto:
-                first = probe_auto_init(tracks, cam, 1.75)[0]
+                first = probe_auto_init(tracks, cam)[0]
             else:
                 first = first_frame_from_3d(pos[0], tracks.points[0], cam)
             rec = reconstruct(tracks, first_frame=first, focal_px=cam.focal_px, mode=mode,

@@ -34,6 +34,8 @@ from .mtp.proportions import Proportions, auto_init_with_proportions
 from .reconstruct import reconstruct
 from .tracks import Tracks
 
+GUESSED_HEIGHT = 1.75
+"""Body height (m) auto-init takes when none is told."""
 PROBE_FRAMES = 100
 """Frames reconstructed per probe (the clip's start)."""
 PROBE_TURNS_DEG = (-60.0, -45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0, 60.0)
@@ -54,6 +56,17 @@ class Probe:
     residual_px: float
 
 
+def chosen_probe(probes: list[Probe]) -> Probe | None:
+    """Return the probe that replaced auto-init's own first frame, or None if none did.
+
+    The first of the lowest residuals wins, as in :func:`iter_probe_auto_init`.
+    """
+    if not probes:
+        return None
+    best = min(probes, key=lambda p: p.residual_px)
+    return None if best is probes[0] else best
+
+
 def label_residual_px(positions: np.ndarray, tracks: Tracks, camera: Camera) -> float:
     """Return the confidence-weighted mean distance (px) between projected joints and labels.
 
@@ -68,7 +81,7 @@ def label_residual_px(positions: np.ndarray, tracks: Tracks, camera: Camera) -> 
     return float(np.nansum(gaps * weight) / total) if total > 0 else float("inf")
 
 
-def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *,
+def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float | None = None, *,
                          weights=None, min_confidence: float = 0.0,
                          cancel: threading.Event | None = None) -> Iterator[tuple[int, int]]:
     """Auto-init with the turn chosen by probing (see the module docstring), as a generator.
@@ -82,7 +95,9 @@ def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *
     ----------
     tracks : Tracks, the whole clip's labels (px)
     camera : Camera, the reconstructor's camera (its focal length is used)
-    height : float, body height, metres
+    height : float, body height, metres; None for :data:`GUESSED_HEIGHT`, marked as
+        guessed (``FirstFrame.height_guessed``: mtp+ may shrink the body where the clip's
+        jumps say it is smaller, :mod:`recon.mtp.gravity`)
     weights : Weights or None, the DF weights the probes reconstruct with
     min_confidence : float, labels below it are left out of the probes and their residual,
         as :func:`recon.reconstruct.reconstruct` leaves them out (the tracker's gap fills)
@@ -90,11 +105,13 @@ def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *
         :class:`recon.reconstruct.ReconstructionCancelled`
     """
     total = 1 + len(PROBE_TURNS_DEG)
+    guessed = height is None
+    height = GUESSED_HEIGHT if guessed else float(height)
     first, sized = auto_init_with_proportions(tracks.points, tracks.confidence, camera,
                                               height, tracks.fps)
     yield 1, total
     if tracks.n_frames < TURN_MIN_FRAMES:
-        return first, sized, []
+        return replace(first, height_guessed=guessed), sized, []
     n = min(PROBE_FRAMES, tracks.n_frames)
     start = Tracks(tracks.points[:n], tracks.confidence[:n], tracks.width, tracks.height,
                    tracks.fps).without_below(min_confidence)
@@ -112,14 +129,14 @@ def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *
         if i > 0:
             yield i + 1, total
     if best is first:
-        return first, sized, probes
+        return replace(first, height_guessed=guessed), sized, probes
     note = (f"{best.source} (mtp+ over the first {n} frames follows the labels to "
             f"{best_residual:.2f} px, from auto-init's own first frame to "
             f"{probes[0].residual_px:.2f} px); {sized.summary()}")
-    return replace(best, source=note), sized, probes
+    return replace(best, source=note, height_guessed=guessed), sized, probes
 
 
-def probe_auto_init(tracks: Tracks, camera: Camera, height: float = 1.75, *, weights=None,
+def probe_auto_init(tracks: Tracks, camera: Camera, height: float | None = None, *, weights=None,
                     min_confidence: float = 0.0, cancel: threading.Event | None = None
                     ) -> tuple[FirstFrame, Proportions, list[Probe]]:
     """Return :func:`iter_probe_auto_init`'s result, run to the end."""

@@ -66,7 +66,8 @@ class EvalConditions:
 
     ``None`` for a camera option means the synthesizer's default. The reconstructor
     gets ``recon_focal_px`` if given, else the true focal times ``1 + focal_error``.
-    ``height`` is the body height auto-init is told, metres; 0 for the truth's.
+    ``height`` is the body height auto-init is told, metres; 0 for the truth's; None for
+    none (auto-init guesses 1.75 m, and mtp+ may shrink it by the clip's free fall).
     """
 
     fps: float = 20.0
@@ -79,7 +80,7 @@ class EvalConditions:
     noise_px: float = 1.0
     drop_rate: float = 0.0
     seed: int = 0
-    height: float = 1.75
+    height: float | None = None
     modes: tuple[str, ...] = MODES
     inits: tuple[str, ...] = INITS
     filter_passes: int | None = None
@@ -96,7 +97,7 @@ class EvalConditions:
                                   f"choose from {', '.join(INITS)}")
         if not self.fps > 0:
             raise EvaluationError(f"fps must be positive, got {self.fps}")
-        if not (self.height == 0 or 0.5 < self.height < 2.5):
+        if not (self.height is None or self.height == 0 or 0.5 < self.height < 2.5):
             raise EvaluationError(f"auto-init height must be 0.5-2.5 m, or 0 for the truth's "
                                   f"own height; got {self.height}")
         if not -0.9 < self.focal_error < 10:
@@ -138,6 +139,13 @@ class Scene:
     camera: Camera
     truth_skeleton: Skeleton | None = None
 
+    def out_of_view(self) -> float:
+        """Return the fraction of the true labels (F x 17) outside the image."""
+        p, t = self.points_clean, self.tracks
+        inside = ((p[..., 0] >= 0) & (p[..., 0] < t.width)
+                  & (p[..., 1] >= 0) & (p[..., 1] < t.height))
+        return float(1.0 - inside.mean())
+
     def window(self, start: int, stop: int) -> "Scene":
         """Return the frames ``start:stop`` as a scene of their own."""
         t = self.tracks
@@ -151,7 +159,8 @@ class RunResult:
     """The metrics of one reconstruction of one clip (see :func:`recon.metrics.summarize`).
 
     ``focal_px`` is (true, assumed by the reconstructor); ``failed_frames`` counts
-    the frames the reconstructor reported it could not fit.
+    the frames the reconstructor reported it could not fit; ``out_of_view`` is the
+    fraction of the true labels outside the image (:meth:`Scene.out_of_view`).
     """
 
     clip: str
@@ -161,6 +170,7 @@ class RunResult:
     seconds: float
     failed_frames: int = 0
     focal_px: tuple[float, float] = (float("nan"), float("nan"))
+    out_of_view: float = 0.0
 
 
 def _synthesize(bvh_path, **kwargs):
@@ -178,8 +188,11 @@ def scene_from_bvh(bvh_path: str | Path, conditions: EvalConditions) -> Scene:
                  None if motion is None else motion.skeleton)
 
 
-def auto_init_height(scene: Scene, height: float) -> float:
-    """Return the body height (m) auto-init is told: ``height``, or the truth's if it is 0."""
+def auto_init_height(scene: Scene, height: float | None) -> float | None:
+    """Return the body height (m) auto-init is told: ``height``, or the truth's if it is 0
+    (None: none is told)."""
+    if height is None:
+        return None
     if height > 0:
         return float(height)
     if scene.truth_skeleton is None:
@@ -189,7 +202,7 @@ def auto_init_height(scene: Scene, height: float) -> float:
     return float(scene.truth_skeleton.height / default_skeleton(1.0).height)
 
 
-def first_frame_for(init: str, scene: Scene, camera: Camera, height: float):
+def first_frame_for(init: str, scene: Scene, camera: Camera, height: float | None):
     """Return the FirstFrame of ``init``: from the true 3D frame 0, or ``auto_init``."""
     from .mtp.init import first_frame_from_3d
     from .auto_probe import probe_auto_init
@@ -242,7 +255,7 @@ def run_once(scene: Scene, mode: str, init: str, conditions: EvalConditions, *,
     summary = metrics.summarize(pred, scene.positions_truth, scene.tracks.fps,
                                 points_pred=points_pred, points_ref=scene.points_clean)
     return RunResult(scene.name, mode, init, summary, seconds, _failed_frames(rec),
-                     (float(scene.camera.focal_px), float(camera.focal_px)))
+                     (float(scene.camera.focal_px), float(camera.focal_px)), scene.out_of_view())
 
 
 def _failed_frames(rec) -> int:
@@ -373,7 +386,7 @@ def results_to_json(results: list[RunResult], conditions: EvalConditions, clips:
     """Return all numbers of an evaluation as JSON-ready data."""
     def row(r: RunResult) -> dict:
         return {"clip": r.clip, "mode": r.mode, "init": r.init, "seconds": r.seconds,
-                "failed_frames": r.failed_frames,
+                "failed_frames": r.failed_frames, "out_of_view": r.out_of_view,
                 "focal_px_true": _json_number(r.focal_px[0]),
                 "focal_px_recon": _json_number(r.focal_px[1]),
                 "metrics": {k: _json_number(v) for k, v in r.metrics.items()},

@@ -13,7 +13,7 @@ Motion is turned into a Y-up world by :func:`world_from_camera`.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -25,6 +25,7 @@ from .fit import motion_from_positions
 from .mtp.branches import LABEL_SMOOTHING, choose_branches, seen_labels, smoothed_labels
 from .mtp.depth import moved_in_depth
 from .mtp.floor import floor_plane, standing
+from .mtp.gravity import MIN_SHRINK, free_fall_scale
 from .mtp.filter import default_cutoff, filter_motion
 from .mtp.positions import refine_positions
 from .mtp.init import FirstFrame
@@ -63,6 +64,11 @@ class Reconstruction:
     fits : list of FrameFit, the final per-frame fits
     report : dict, JSON-ready (see :mod:`recon.mtp.report`)
     world_from_camera : ndarray (3, 3), rotation applied to go to the Y-up world
+    size_scale : float, the factor the free fall applied to a guessed body size
+        (:mod:`recon.mtp.gravity`; 1.0 when it did not)
+    free_fall_ratio : float, mtp+ only: how much faster than g the centre of mass fell in
+        the clip's jumps at the size it was given (:func:`recon.mtp.gravity.free_fall_scale`;
+        well below 1 without jumps, NaN in the other modes)
     """
 
     motion: Motion
@@ -70,6 +76,8 @@ class Reconstruction:
     fits: list = field(repr=False)
     report: dict = field(repr=False)
     world_from_camera: np.ndarray = field(repr=False, default_factory=lambda: CAMERA_FROM_UPRIGHT)
+    size_scale: float = 1.0
+    free_fall_ratio: float = float("nan")
 
 
 def _pitch_about_x(angle_rad: float) -> np.ndarray:
@@ -306,9 +314,35 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
                             n * (1 + filter_passes), total_steps)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions, still=still)
+    scale, ratio = 1.0, float("nan")
+    if mode == "mtp+":
+        ratio = free_fall_scale(positions, rotation.T @ np.array([0.0, 1.0, 0.0]), still,
+                                tracks.fps)
+        if first_frame.height_guessed and ratio > MIN_SHRINK:
+            fits, first_frame, scale = _shrunk(fits, first_frame, ratio)
+            positions = positions * scale
     motion = motion_in_world(first_frame.skeleton, np.array([f.root for f in fits]),
                              np.array([f.rotations for f in fits]), tracks.fps, rotation)
     report = build_report(fits, raw, mode=mode, weights=weights, first_frame=first_frame,
                           fps=tracks.fps, filter_passes=filter_passes, cutoff_hz=cutoff,
                           focal_px=camera.focal_px, min_confidence=min_confidence)
-    return Reconstruction(motion, positions, fits, report, rotation)
+    report["first_frame"].update(size_scale=scale,
+                                 free_fall_ratio=None if np.isnan(ratio) else ratio)
+    return Reconstruction(motion, positions, fits, report, rotation, scale, ratio)
+
+
+def _shrunk(fits: list[FrameFit], first_frame: FirstFrame, ratio: float):
+    """Return (fits, first_frame, scale): shrunk about the camera by 1 / ``ratio``.
+
+    Scaling about the camera's centre leaves every projection, and so every label
+    residual, as it was (:mod:`recon.mtp.gravity`).
+    """
+    scale = 1.0 / ratio
+    fits = [replace(f, root=f.root * scale, positions=f.positions * scale) for f in fits]
+    height = first_frame.skeleton.height
+    note = (f"; free fall: the centre of mass fell at {ratio:.2f} g in the jumps, so the "
+            f"body was scaled by {scale:.3f} (ankle to head {height:.2f} to "
+            f"{height * scale:.2f} m)")
+    first_frame = replace(first_frame, skeleton=first_frame.skeleton.scaled(scale),
+                          root=first_frame.root * scale, source=first_frame.source + note)
+    return fits, first_frame, scale

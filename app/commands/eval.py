@@ -91,8 +91,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--inits", type=lambda s: _names(s, INITS, "init"), default=INITS,
                    help="comma-separated first-frame inits: true (the true 3D first frame), "
                         "auto (--auto-init) (true,auto)")
-    p.add_argument("--height", type=float, default=1.75,
-                   help="body height for auto-init, m (1.75); 0: each clip's true height, "
+    p.add_argument("--height", type=float, default=None,
+                   help="body height for auto-init, m (default: 1.75 as a guess, which mtp+ "
+                        "shrinks where the clip's jumps fall faster than gravity, as "
+                        "monocap reconstruct without --height); 0: each clip's true height, "
                         "as an operator who measured the subject would give")
     p.add_argument("--weights", type=Path, help="DF weights TOML (default: the shipped ones)")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write all numbers here")
@@ -158,6 +160,10 @@ def run(args: argparse.Namespace) -> int:
                 bar.update()
                 if len(results) % per_clip == 0:
                     title = f"\n{result.clip} ({result.metrics['frames']:.0f} frames)"
+                    if result.out_of_view > 0:
+                        title += (f": {100 * result.out_of_view:.1f} % of its labels outside the "
+                                  "picture (the camera loses the subject there; move it back "
+                                  "with --distance)")
                     tqdm.write(format_table(title, results[-per_clip:]), file=sys.stdout)
     finally:
         cancel.set()

@@ -20,7 +20,8 @@ The first frame must be given one of three ways: --first-frame POSE.json (a pose
 the GUI saves it), --first-frame-3d FILE (JSON {"joints": [...17 names...], "positions":
 [[x, y, z], ...]} in camera coordinates, metres), or --auto-init (solved from the labels
 for a person --height metres tall, the body proportions measured from the whole track;
-the report's first_frame.proportions lists them).
+the report's first_frame.proportions lists them). Without --height the body is taken as
+1.75 m tall, and mode mtp+ shrinks it where the clip's jumps fall faster than gravity.
 
 Modes: "independent" (each frame on its own, no predictors), "mtp" (the paper),
 "mtp+" (ours: the paper's per-frame solve, lost frames re-seeded by a wide search, then
@@ -69,7 +70,9 @@ def add_first_frame_arguments(p) -> None:
 
 def add_solver_arguments(p) -> None:
     """Add the options of the solve and of the BVH (shared with ``monocap run``)."""
-    p.add_argument("--height", type=float, default=1.75, help="body height for --auto-init, m")
+    p.add_argument("--height", type=float, default=None,
+                   help="body height for --auto-init, m (default: 1.75, and with mode mtp+ the "
+                        "body is shrunk where the clip's jumps fall faster than gravity)")
     p.add_argument("--focal-px", type=float, help="focal length, px (default: 60 degree FOV)")
     p.add_argument("--weights", type=Path, metavar="W.toml", help="DF weights (default: shipped)")
     p.add_argument("--mode", choices=MODES, default=DEFAULT_MODE,
@@ -94,7 +97,7 @@ def first_frame_and_proportions(args: argparse.Namespace, tracks, camera, weight
     """Return (FirstFrame, Proportions or None): the options' first frame, and with
     --auto-init the body proportions estimated from the whole track (the turn from the
     camera chosen by probing, :mod:`recon.auto_probe`, with a progress bar)."""
-    from recon.auto_probe import iter_probe_auto_init
+    from recon.auto_probe import chosen_probe, iter_probe_auto_init
     from recon.mtp.init import first_frame_from_3d, first_frame_from_pose_file
     if args.first_frame is not None:
         return first_frame_from_pose_file(args.first_frame), None
@@ -108,10 +111,13 @@ def first_frame_and_proportions(args: argparse.Namespace, tracks, camera, weight
                 try:
                     done, total = next(steps)
                 except StopIteration as finished:
-                    first, proportions, _ = finished.value
-                    return first, proportions
+                    first, proportions, probes = finished.value
+                    break
                 bar.total = total
                 bar.update(done - bar.n)
+        if first.turned_deg or chosen_probe(probes) is not None:
+            print(f"monocap reconstruct: {first.source.split(';')[0]}", file=sys.stderr)
+        return first, proportions
     raise ReconstructOptionError("no first frame given: add --first-frame POSE.json, "
                                  "--first-frame-3d FILE or --auto-init")
 
@@ -155,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
     from recon.reconstruct import reconstruct, reconstruct_steps
     from recon.tracks import read_tracks
     from recon.atomic import write_text_atomic
+    from recon.mtp.gravity import TOLD_SIZE_WARNING
 
     tracks = read_tracks(args.tracks)
     if args.filter_passes < 0:
@@ -169,8 +176,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"monocap reconstruct: auto-init {proportions.summary()}, scaled to "
               f"{proportions.height} m (the report's first_frame.proportions lists them)",
               file=sys.stderr)
-    if first.turned_deg:
-        print(f"monocap reconstruct: {first.source.split(';')[0]}", file=sys.stderr)
     if first.ambiguous_limbs:
         print(f"monocap reconstruct: auto-init found these limbs ambiguous in frame 0: "
               f"{', '.join(first.ambiguous_limbs)}", file=sys.stderr)
@@ -193,6 +198,16 @@ def run(args: argparse.Namespace) -> int:
     if proportions is not None:
         # Beside the first frame's source: which bone lengths auto-init used, and why.
         result.report["first_frame"]["proportions"] = proportions.as_dict()
+        if result.size_scale != 1.0:
+            print(f"monocap reconstruct: the jumps fall faster than gravity for a body "
+                  f"{proportions.height} m tall: scaled by {result.size_scale:.3f}, to about "
+                  f"{proportions.height * result.size_scale:.2f} m (give --height to keep a "
+                  "measured height)", file=sys.stderr)
+    if result.size_scale == 1.0 and result.free_fall_ratio > TOLD_SIZE_WARNING:
+        print(f"monocap reconstruct: warning: in the clip's jumps the body falls at "
+              f"{result.free_fall_ratio:.2f} g at the size it was given, and nothing falls "
+              f"faster than g: the subject is probably about {1 / result.free_fall_ratio:.0%} "
+              f"of that size (check --height or the first frame's skeleton)", file=sys.stderr)
     if args.report is not None:
         write_text_atomic(args.report, json.dumps(result.report) + "\n")
     if args.positions_out is not None:

@@ -16,7 +16,8 @@ reconstruction can be re-run or posed in the GUI without tracking again; a repor
 fit goes to OUT.report.json.
 
 The first frame is solved from the labels (--auto-init, the default here, for a person
---height metres tall) unless a pose file (--first-frame, as the GUI saves it) or 3D positions
+--height metres tall; without --height 1.75 m, shrunk by mode mtp+ where the clip's jumps
+fall faster than gravity) unless a pose file (--first-frame, as the GUI saves it) or 3D positions
 (--first-frame-3d) are given."""
 
 

@@ -14,7 +14,9 @@ File format (JSON)::
      "calibration_points": {"pelvis": [321.0, 240.0], ...},
      "pose": {"offsets": [[...17 x 3...]], "root_position": [x, y, z],
               "euler_deg": [[...17 x 3...]]},
-     "pose_path": ..., "focal_px": null, "mode": "mtp+",
+     "pose_path": ..., "height_measured": false,       # false: the body height is a guess,
+                                                       # which mtp+ may shrink by the free fall
+     "focal_px": null, "mode": "mtp+",
      "filter_passes": null, "cutoff_hz": null,         # null: the reconstructor's default
      "reconstruction_path": ..., "report_path": ..., "bvh_path": ...,
      "bvh_units": "cm", "bvh_names": "conventional", "current_frame": 0}
@@ -54,6 +56,7 @@ class Project:
     calibration_points: dict = field(default_factory=dict)
     pose: Pose | None = None
     pose_path: str | None = None
+    height_measured: bool = False
     focal_px: float | None = None
     mode: str | None = None
     filter_passes: int | None = None

@@ -68,6 +68,9 @@ class FirstFrame:
     source : str, how it was made
     turned_deg : float, auto-init only: how far it took the subject as turned from the
         camera for the whole clip (0: facing it; see :mod:`recon.mtp.auto`)
+    height_guessed : bool, auto-init only: the skeleton's size is a default, not told, so
+        "mtp+" may shrink it where the clip's jumps fall faster than gravity
+        (:mod:`recon.mtp.gravity`)
     """
 
     skeleton: Skeleton
@@ -76,6 +79,7 @@ class FirstFrame:
     ambiguous_limbs: tuple[str, ...] = ()
     source: str = ""
     turned_deg: float = 0.0
+    height_guessed: bool = False
 
     def __post_init__(self) -> None:
         root = np.array(self.root, dtype=float)

@@ -7,8 +7,12 @@ Schema (``schema_version`` 1)::
       "focal_px": 554.3, "filter_passes": 1, "cutoff_hz": 5.0, "min_confidence": 0.95,
       "joints": [17 names],
       "first_frame": {"source": "...", "ambiguous_limbs": ["l_leg", ...],
-                      "proportions": {...}},   # --auto-init only: the bone lengths measured
+                      "proportions": {...},    # --auto-init only: the bone lengths measured
                                                # from the track (recon.mtp.proportions)
+                      "size_scale": 1.0,       # the factor the clip's free fall applied
+                                               # to a guessed size (recon.mtp.gravity)
+                      "free_fall_ratio": 0.4}, # mtp+: the jumps' fall over g at the size
+                                               # given (null in the other modes)
       "summary": {"frames", "failed_frames", "residual_mean_px", "residual_max_px",
                   "flagged_frames"},
       "flagged_frames": [{"frame": 41, "residual_max_px": 9.1, "jump_px": 7.9}, ...],

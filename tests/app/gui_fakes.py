@@ -100,16 +100,21 @@ class FakePipeline(Pipeline):
                     ("l_arm",))
         return job
 
+    def pose_from_3d(self, path, points_2d_frame0, camera):
+        self.calls.append("pose_from_3d")
+        return default_pose(1.6)
+
     def write_pose_file(self, path, pose):
         self.calls.append("write_pose_file")
         Path(path).write_text(json.dumps(pose.to_dict()))
         return str(path)
 
     def reconstruct_job(self, tracks_path, pose, focal_px, mode, out_path, report_path,
-                        **options):
+                        height_guessed=False, **options):
         def job(cancel: threading.Event):
             self.calls.append("reconstruct")
-            self.options = dict(options, mode=mode, focal_px=focal_px)
+            self.options = dict(options, mode=mode, focal_px=focal_px,
+                                height_guessed=height_guessed)
             for k in range(N_FRAMES):
                 if cancel.is_set():
                     return None

@@ -26,6 +26,19 @@ def test_eval_prints_a_table_per_clip_and_the_mean(monkeypatch, tmp_path, capsys
     assert all(r["metrics"]["mpjpe_mm"] > 0 for r in data["runs"])
 
 
+def test_eval_says_when_the_camera_loses_the_subject(monkeypatch, tmp_path, capsys):
+    stand = StandIns(monkeypatch)
+    clean = stand.parts.points_clean
+    clean[-6:, :, 0] += 1000.0                  # the last 6 of 24 frames: out on the right
+    clip = tmp_path / "a.bvh"
+    clip.write_text("HIERARCHY\n")
+    out = tmp_path / "eval.json"
+    assert cli.main(["eval", str(clip), "--modes", "mtp", "--inits", "true",
+                     "--json", str(out)]) == 0
+    assert "a (24 frames): 25.0 % of its labels outside the picture" in capsys.readouterr().out
+    assert json.loads(out.read_text())["runs"][0]["out_of_view"] == pytest.approx(0.25)
+
+
 def test_eval_needs_clips_and_says_so(capsys):
     assert cli.main(["eval"]) == 2
     assert "--all-shared" in capsys.readouterr().err

@@ -208,3 +208,24 @@ def test_default_mode_is_the_command_lines(tmp_path):
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["mode"] == DEFAULT_MODE == "mtp+"
     assert np.nanmean(np.linalg.norm(review.positions_camera - truth, axis=2)) < 0.03
+
+
+def test_reconstruction_of_a_guessed_height_may_be_resized_by_the_free_fall(tmp_path,
+                                                                            monkeypatch):
+    import recon.reconstruct as module
+    poses = walking_poses(6)
+    truth = np.array([p.positions() for p in poses])
+    write_tracks(tmp_path / "tracks.csv",
+                 Tracks(CAMERA.project(truth), np.ones((6, 17)), 640, 480, 20.0))
+    real, seen = module.reconstruct, []
+
+    def recording(tracks, **kwargs):
+        seen.append(kwargs["first_frame"].height_guessed)
+        return real(tracks, **kwargs)
+
+    monkeypatch.setattr(module, "reconstruct", recording)
+    for guessed in (True, False):
+        run_job(Pipeline().reconstruct_job(str(tmp_path / "tracks.csv"), poses[0], None, None,
+                                           tmp_path / "rec.npz", tmp_path / "report.json",
+                                           height_guessed=guessed))
+    assert seen == [True, False]

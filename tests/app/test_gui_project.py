@@ -18,7 +18,8 @@ def test_project_round_trip_keeps_every_field_and_relative_paths(tmp_path):
     pose = default_pose(1.6).with_angles(6, [0, -30, 0])
     project = Project(video_path=str(video), tracks_path=str(tmp_path / "clip.monocap" / "t.csv"),
                       calibration_points={"pelvis": (10.5, 20.25)}, pose=pose, focal_px=600.0,
-                      mode="mtp", bvh_units="m", bvh_names="monocap", current_frame=7)
+                      mode="mtp", bvh_units="m", bvh_names="monocap", current_frame=7,
+                      height_measured=True)
     path = tmp_path / "clip.monocap.json"
     write_project(path, project)
     data = json.loads(path.read_text())
@@ -29,6 +30,11 @@ def test_project_round_trip_keeps_every_field_and_relative_paths(tmp_path):
     assert again.calibration_points == {"pelvis": (10.5, 20.25)}
     assert np.allclose(again.pose.euler_deg, pose.euler_deg)
     assert (again.focal_px, again.mode, again.bvh_units, again.current_frame) == (600.0, "mtp", "m", 7)
+    assert again.height_measured is True
+    # A project written before the field existed reads as a guessed height.
+    del data["height_measured"]
+    path.write_text(json.dumps(data))
+    assert read_project(path).height_measured is False
 
 
 def test_moved_project_still_finds_its_video(tmp_path):

@@ -1,5 +1,8 @@
 """Each view built alone on a plain project model, driven as an operator would."""
 
+import json
+import os
+
 import numpy as np
 import pytest
 
@@ -183,7 +186,7 @@ def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, 
         panel.controls.start_button.click()
     assert model.project.reconstruction_path.endswith("reconstruction.npz")
     assert workspace.pipeline.options == {"mode": "mtp", "focal_px": None, "filter_passes": 2,
-                                          "cutoff_hz": None}
+                                          "cutoff_hz": None, "height_guessed": True}
     x, y = panel.plots.mean_curve.getData()
     assert len(x) == 12 and np.allclose(y, np.abs(np.sin(np.arange(12))))
     assert list(panel.plots.failed.getData()[0]) == [3]
@@ -192,6 +195,58 @@ def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, 
     assert "reconstruct again" not in panel.summary.text()
     model.update(pose=default_pose().with_angles(JOINT_INDEX["l_knee"], [30, 0, 0]))
     assert "reconstruct again" in panel.summary.text()
+
+
+def test_a_typed_body_height_is_taken_as_measured_and_not_shrunk(qtbot, workspace, model,
+                                                                  tmp_path):
+    write_tracks(tmp_path / "t.csv", tracks_of_pose(default_pose(), workspace.camera))
+    model.update(tracks_path=str(tmp_path / "t.csv"), pose=default_pose())
+    panel = PosePanel(workspace)
+    qtbot.addWidget(panel)
+    assert not panel.height_measured_box.isChecked() and not model.project.height_measured
+    panel.height_spin.setValue(1.62)                   # as the operator types it
+    assert panel.height_measured_box.isChecked()
+    assert read_project(model.path).height_measured
+    assert model.project.pose.skeleton.height == pytest.approx(
+        default_pose(1.62).skeleton.height)
+    rec = ReconstructPanel(workspace)
+    qtbot.addWidget(rec)
+    with qtbot.waitSignal(workspace.review_changed, timeout=5000):
+        rec.controls.start_button.click()
+    assert workspace.pipeline.options["height_guessed"] is False
+    panel.height_measured_box.setChecked(False)        # "I only guessed it"
+    assert not model.project.height_measured
+    assert panel.auto_pose()                           # a solved pose keeps the guess
+    qtbot.waitUntil(lambda: "uncertain" in panel.status.text(), timeout=5000)
+    assert not model.project.height_measured
+    assert panel.pose_from_3d("frame0.json")           # a 3D first frame has its own size
+    assert model.project.height_measured and panel.height_measured_box.isChecked()
+
+
+def test_reconstruct_panel_says_what_the_free_fall_did_from_the_report(qtbot, workspace, model,
+                                                                        tmp_path):
+    write_tracks(tmp_path / "t.csv", tracks_of_pose(default_pose(), workspace.camera))
+    model.update(tracks_path=str(tmp_path / "t.csv"), pose=default_pose(2.0))
+    panel = ReconstructPanel(workspace)
+    qtbot.addWidget(panel)
+    with qtbot.waitSignal(workspace.review_changed, timeout=5000):
+        panel.controls.start_button.click()
+    # The stand-in's report is {}: a posed 2.0 m body against its 1.75 m motion says nothing.
+    assert "scaled by" not in panel.summary.text() and "falls at" not in panel.summary.text()
+    report = model.project.report_path
+    cases = (({"size_scale": 0.875, "free_fall_ratio": 1.14}, "scaled by 0.88; tick 'measured'"),
+             ({"size_scale": 1.0, "free_fall_ratio": 1.3},
+              "falls at 1.30 g at the size you gave, and nothing falls faster than g: the "
+              "subject is probably about 77% of that height"),
+             ({"size_scale": 1.0, "free_fall_ratio": 1.1}, None),
+             ({"size_scale": 1.0, "free_fall_ratio": None}, None))
+    for k, (first, said) in enumerate(cases):
+        with open(report, "w") as f:
+            json.dump({"first_frame": first}, f)
+        os.utime(report, (1000.0 + k, 1000.0 + k))     # a new file, as after a new run
+        panel._show_review()
+        text = panel.summary.text()
+        assert (said in text) if said else ("scaled by" not in text and "falls at" not in text)
 
 
 def test_reconstruct_panel_asks_for_the_missing_step(qtbot, workspace):

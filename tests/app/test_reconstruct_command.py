@@ -78,3 +78,76 @@ def test_min_confidence_out_of_range_is_a_clear_error(tmp_path, monkeypatch, cap
     err = capsys.readouterr().err
     assert "--min-confidence" in err and "[0, 1]" in err
     assert not (tmp_path / "o.bvh").exists()
+
+
+def test_a_probe_that_replaces_auto_inits_frame_is_told_even_at_turn_zero(tmp_path, monkeypatch,
+                                                                          capsys):
+    """The turn-0 probe's first frame has turned_deg 0; the message must still say so."""
+    import dataclasses
+    import recon.auto_probe as auto_probe
+    from recon.auto_probe import Probe
+    clip = _scene(tmp_path)
+    monkeypatch.setattr(command, "bvh_writer", lambda: lambda *a, **k: None)
+    real = auto_probe.iter_probe_auto_init
+
+    def probing(*args, residuals, **kwargs):
+        first, sized, _ = yield from real(*args, **kwargs)
+        probes = [Probe(None, residuals[0]), Probe(0.0, residuals[1])]
+        note = "auto-init, turned +0 degrees (mtp+ over the first 12 frames ...)"
+        chosen = residuals[1] < residuals[0]
+        return (dataclasses.replace(first, source=note + "; rest") if chosen else first,
+                sized, probes)
+
+    for residuals, told in (((2.0, 1.0), True), ((1.0, 2.0), False)):
+        monkeypatch.setattr(auto_probe, "iter_probe_auto_init",
+                            lambda *a, r=residuals, **k: probing(*a, residuals=r, **k))
+        code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
+                         "--auto-init", "--focal-px", str(clip.camera.focal_px), "--mode", "mtp"])
+        err = capsys.readouterr().err
+        assert code == 0
+        assert ("turned +0 degrees (mtp+ over the first 12 frames" in err) == told
+
+
+def test_a_body_shrunk_by_its_free_fall_is_told_and_reported(tmp_path, monkeypatch, capsys):
+    import dataclasses
+    import recon.reconstruct as module
+    clip = _scene(tmp_path)
+    monkeypatch.setattr(command, "bvh_writer", lambda: lambda *a, **k: None)
+    real = module.reconstruct
+    seen = []
+
+    def shrinking(tracks, **kwargs):
+        seen.append(kwargs["first_frame"].height_guessed)
+        return dataclasses.replace(real(tracks, **kwargs), size_scale=0.9)
+
+    monkeypatch.setattr(module, "reconstruct", shrinking)
+    code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
+                     "--auto-init", "--focal-px", str(clip.camera.focal_px), "--mode", "mtp",
+                     "--report", str(tmp_path / "r.json")])
+    assert code == 0 and seen == [True]
+    assert "scaled by 0.900, to about 1.57 m (give --height" in capsys.readouterr().err
+    first = json.loads((tmp_path / "r.json").read_text())["first_frame"]
+    assert "proportions" in first and first["size_scale"] == 1.0   # mode mtp: never scaled
+    # A told height is not a guess.
+    code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
+                     "--auto-init", "--height", "1.6", "--focal-px", str(clip.camera.focal_px),
+                     "--mode", "mtp"])
+    assert code == 0 and seen == [True, False]
+
+
+def test_a_told_size_that_the_jumps_contradict_is_warned_about(tmp_path, monkeypatch, capsys):
+    import dataclasses
+    import recon.reconstruct as module
+    clip = _scene(tmp_path)
+    monkeypatch.setattr(command, "bvh_writer", lambda: lambda *a, **k: None)
+    real = module.reconstruct
+    for ratio, warned in ((1.3, True), (1.1, False)):
+        monkeypatch.setattr(module, "reconstruct", lambda tracks, r=ratio, **kw: dataclasses.replace(
+            real(tracks, **kw), free_fall_ratio=r))
+        code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
+                         "--first-frame-3d", str(tmp_path / "f.json"), "--focal-px",
+                         str(clip.camera.focal_px)])
+        err = capsys.readouterr().err
+        assert code == 0
+        assert ("falls at 1.30 g at the size it was given" in err
+                and "about 77% of that size" in err) == warned

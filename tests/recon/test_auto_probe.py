@@ -98,3 +98,13 @@ def test_probes_leave_out_labels_below_the_minimum_confidence(monkeypatch):
                             probe(filled, fill))
     assert left_out == pytest.approx(none)
     assert max(used) > max(none) + 0.5
+
+
+def test_chosen_probe_is_the_lowest_residual_unless_auto_inits_own_is_as_low():
+    from recon.auto_probe import Probe, chosen_probe
+    own = Probe(None, 1.0)
+    assert chosen_probe([]) is None
+    assert chosen_probe([own, Probe(-15.0, 1.5)]) is None
+    assert chosen_probe([own, Probe(0.0, 1.0)]) is None
+    lower = [own, Probe(-15.0, 0.9), Probe(0.0, 0.4), Probe(15.0, 0.4)]
+    assert chosen_probe(lower) is lower[2]

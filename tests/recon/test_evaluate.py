@@ -78,7 +78,7 @@ def test_the_reconstructor_gets_the_wrong_focal_and_never_the_true_pose(monkeypa
         assert call["focal_px"] == pytest.approx(1.2 * 554.3)
         init, camera, height = call["first_frame"]
         assert np.array_equal(camera.camera_from_world, np.eye(4))
-        assert camera.focal_px == pytest.approx(1.2 * 554.3) and height == 1.75
+        assert camera.focal_px == pytest.approx(1.2 * 554.3) and height is None
     assert [c["first_frame"][0] for c in stand.calls] == ["true", "auto"]
     assert stand.synth_kwargs == {"fps": 20.0, "noise_px": 1.0, "drop_rate": 0.0, "seed": 0}
 

@@ -7,9 +7,9 @@ import time
 import numpy as np
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QKeySequence
-from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QGridLayout,
-                               QGroupBox, QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout,
-                               QWidget)
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout,
+                               QGridLayout, QGroupBox, QHBoxLayout, QLabel, QPushButton, QSlider,
+                               QVBoxLayout, QWidget)
 
 from recon.camera import CAMERA_FROM_UPRIGHT
 from recon.skeleton import JOINTS, default_skeleton
@@ -43,6 +43,9 @@ class PosePanel(QWidget):
         self.spins: list[QDoubleSpinBox] = []
         self.root_spins = [self._spin(-20, 20, 0.01, " m") for _ in range(3)]
         self.height_spin = self._spin(1.0, 2.3, 0.01, " m")
+        # Unticked, the height is a guess that mtp+ may shrink by the clip's free fall (as
+        # `monocap run` without --height); typing a height, or a 3D first frame, ticks it.
+        self.height_measured_box = QCheckBox("measured")
         self.place_button = QPushButton("Place on labels")
         self.fit_button = QPushButton("Fit limbs to labels")
         # The auto pose measures the body over the whole track and solves frame 0 (up to a
@@ -62,7 +65,10 @@ class PosePanel(QWidget):
                                      "from a JSON file or a truth file",
                 self.reset_button: "Back to a T-pose facing the camera",
                 self.write_button: "Write pose.json for `monocap reconstruct --first-frame`",
-                self.undo_button: "Take back the last change (Ctrl+Z)"}
+                self.undo_button: "Take back the last change (Ctrl+Z)",
+                self.height_measured_box: "Tick if you know the subject's height. Unticked, "
+                                          "mode mtp+ shrinks the body where the clip's jumps "
+                                          "fall faster than gravity"}
         for button, tip in tips.items():
             button.setToolTip(tip)
         self._undo: list[Pose] = []
@@ -106,7 +112,10 @@ class PosePanel(QWidget):
             row.addWidget(spin)
         form = QFormLayout()
         form.addRow("Joint", self.joint_box)
-        form.addRow("Body height", self.height_spin)
+        height_row = QHBoxLayout()
+        height_row.addWidget(self.height_spin, 1)
+        height_row.addWidget(self.height_measured_box)
+        form.addRow("Body height", height_row)
         buttons = QGridLayout()
         for i, b in enumerate((self.place_button, self.fit_button, self.from_3d_button,
                                self.reset_button, self.write_button, self.undo_button)):
@@ -135,6 +144,8 @@ class PosePanel(QWidget):
         for spin in self.root_spins:
             spin.valueChanged.connect(self._on_root)
         self.height_spin.valueChanged.connect(self._on_height)
+        self.height_measured_box.toggled.connect(
+            lambda ticked: self.workspace.model.update(height_measured=bool(ticked)))
         self.place_button.clicked.connect(self.place_on_labels)
         self.fit_button.clicked.connect(self.fit_to_labels)
         self.auto_controls.start_clicked.connect(self.auto_pose)
@@ -240,10 +251,14 @@ class PosePanel(QWidget):
         self.status.setText(f"Pose solved from the labels; {check} in the side view below.")
 
     def pose_from_3d(self, path: str) -> bool:
-        """Take the first frame from 3D joint positions in a JSON file (see the pipeline)."""
-        return self._pose_from_labels("the 3D first frame", lambda pose, camera, tracks:
+        """Take the first frame from 3D joint positions in a JSON file (see the pipeline);
+        its size is then measured, not guessed."""
+        done = self._pose_from_labels("the 3D first frame", lambda pose, camera, tracks:
                                       self.workspace.pipeline.pose_from_3d(
                                           path, tracks.points[0], camera))
+        if done:
+            self.height_measured_box.setChecked(True)
+        return done
 
     def _ask_3d_file(self) -> None:
         path, _ = QFileDialog.getOpenFileName(self, "3D positions of frame 0", "",
@@ -311,6 +326,7 @@ class PosePanel(QWidget):
             self.set_pose(self.pose().with_root(position))
 
     def _on_height(self, height: float) -> None:
+        self.height_measured_box.setChecked(True)    # the operator typed it: taken as told
         pose = self.pose()
         current = pose.skeleton.height
         if abs(current - default_skeleton(height).height) > 1e-6:
@@ -318,7 +334,7 @@ class PosePanel(QWidget):
             self.set_pose(Pose(pose.offsets * scale, pose.root_position, pose.euler_deg))
 
     def _on_model_changed(self, names: set) -> None:
-        if names & {"pose", "pose_path", "focal_px"}:
+        if names & {"pose", "pose_path", "focal_px", "height_measured"}:
             self._refresh()
 
     def _refresh(self) -> None:
@@ -351,6 +367,9 @@ class PosePanel(QWidget):
         self.height_spin.blockSignals(True)
         self.height_spin.setValue(_body_height(pose))
         self.height_spin.blockSignals(False)
+        self.height_measured_box.blockSignals(True)
+        self.height_measured_box.setChecked(self.workspace.model.project.height_measured)
+        self.height_measured_box.blockSignals(False)
 
 
 def world_from_camera_points(points_camera: np.ndarray) -> np.ndarray:

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QFormLayout, QLabel, QSpinBox,
                                QVBoxLayout, QWidget)
+
+from recon.mtp.gravity import TOLD_SIZE_WARNING
 
 from ...commands.reconstruct import DEFAULT_MODE
 from ..workspace import Workspace
@@ -23,6 +26,7 @@ class ReconstructPanel(QWidget):
     def __init__(self, workspace: Workspace, parent: QWidget | None = None):
         super().__init__(parent)
         self.workspace = workspace
+        self._report_read: tuple = (None, {})   # ((report path, mtime), its first_frame)
         self.mode_box = QComboBox()
         for mode in ("",) + MODES:
             self.mode_box.addItem(_MODE_TEXT[mode], mode)
@@ -92,6 +96,7 @@ class ReconstructPanel(QWidget):
         job = self.workspace.pipeline.reconstruct_job(
             project.tracks_path, project.pose, project.focal_px, project.mode,
             folder / "reconstruction.npz", folder / "report.json",
+            height_guessed=not project.height_measured,
             filter_passes=project.filter_passes, cutoff_hz=project.cutoff_hz)
         self.workspace.runner.run(job, self.controls, self._on_result, "Reconstruction")
 
@@ -136,9 +141,39 @@ class ReconstructPanel(QWidget):
             return
         failed = int((~review.ok).sum())
         text = f"{review.motion.n_frames} frames reconstructed; {failed} could not be fitted."
+        first = self._report_first_frame()
+        scale, ratio = first.get("size_scale"), first.get("free_fall_ratio")
+        if isinstance(scale, (int, float)) and scale != 1.0:
+            text += (f" The clip's jumps fell faster than gravity for the posed body: it was "
+                     f"scaled by {scale:.2f}; tick 'measured' by the body height on the Pose "
+                     "tab to keep the height you gave.")
+        elif isinstance(ratio, (int, float)) and ratio > TOLD_SIZE_WARNING:
+            text += (f" In the clip's jumps the body falls at {ratio:.2f} g at the size you "
+                     f"gave, and nothing falls faster than g: the subject is probably about "
+                     f"{1 / ratio:.0%} of that height (the Pose tab's body height).")
         if self._is_stale():
             text += " The tracks or the first-frame pose changed since: reconstruct again."
         self.summary.setText(text)
+
+    def _report_first_frame(self) -> dict:
+        """The report's ``first_frame`` entry ({} without a report).
+
+        A long clip's report is megabytes and the summary is shown on every change of
+        the project, so it is read again only when the file changed.
+        """
+        path = self.workspace.model.project.report_path
+        try:
+            key = (path, os.path.getmtime(path))
+        except (OSError, TypeError):
+            return {}
+        if self._report_read[0] != key:
+            try:
+                with open(path, encoding="utf-8") as f:
+                    first = json.load(f).get("first_frame")
+            except (OSError, ValueError, AttributeError):
+                first = None
+            self._report_read = (key, first if isinstance(first, dict) else {})
+        return self._report_read[1]
 
     def _is_stale(self) -> bool:
         """True if the tracks or the pose are newer than the reconstruction on disk."""
