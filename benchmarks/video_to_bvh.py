@@ -30,6 +30,7 @@ import numpy as np
 
 from recon.camera import Camera
 from recon.metrics import summarize
+from recon.mtp import pose_prior
 from recon.skeleton import JOINTS
 from tracking.render_accuracy import FILL_TOLERANCE_PX, track_accuracy
 
@@ -60,6 +61,15 @@ def camera_of(truth: dict) -> Camera:
                   cx=c["cx"], cy=c["cy"])
 
 
+def held_out_arguments(truth: dict) -> list[str]:
+    """Return the options that keep the video's source clip out of the pose prior, if the
+    shipped prior was fitted to it (else the video is scored with a prior that saw it)."""
+    clip = Path(str(truth.get("source", ""))).stem
+    if pose_prior.held_out_prior(clip) is None:
+        return []
+    return ["--pose-prior-without", clip]
+
+
 def run_one(video: Path, truth: dict, init: str, workdir: Path) -> tuple[dict, float]:
     """Run ``monocap run`` on ``video``; return its metrics and the wall time (s)."""
     stem = f"{video.stem}_{init}"
@@ -71,6 +81,7 @@ def run_one(video: Path, truth: dict, init: str, workdir: Path) -> tuple[dict, f
         first.write_text(json.dumps({"joints": truth["joints"],
                                      "positions": truth["positions_camera"][0]}))
         cmd += ["--first-frame-3d", str(first)]
+    cmd += held_out_arguments(truth)
     start = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     seconds = time.perf_counter() - start

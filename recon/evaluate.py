@@ -20,6 +20,7 @@ against the noise-free projections of the truth.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -30,6 +31,7 @@ from typing import Iterator
 import numpy as np
 
 from . import metrics
+from .mtp import pose_prior
 from .camera import Camera
 from .skeleton import Skeleton, default_skeleton
 from .tracks import Tracks
@@ -60,6 +62,25 @@ class EvaluationError(ValueError):
     """An evaluation that cannot run as asked; the message says what to change."""
 
 
+POSE_PRIORS = ("held-out", "shipped", "none")
+"""Which pose prior the branch choice uses (:mod:`recon.mtp.pose_prior`): "held-out" the
+shipped one fitted without the clip evaluated, where it was fitted to it (else the
+shipped one); "shipped" the one fitted to every clip; "none" none."""
+
+
+def prior_context(clip: str, choice: str = "held-out"):
+    """Return the context in which clip ``clip`` (a BVH stem, or a window of one as
+    :meth:`Scene.window` names it) is reconstructed with the pose prior ``choice`` of
+    :data:`POSE_PRIORS`."""
+    if choice == "none":
+        return pose_prior.using_prior(None)
+    if choice == "held-out":
+        held = pose_prior.held_out_prior(clip.split("[")[0])
+        if held is not None:
+            return pose_prior.using_prior(held)
+    return contextlib.nullcontext()
+
+
 @dataclass(frozen=True)
 class EvalConditions:
     """How clips are synthesized and reconstructed for an evaluation.
@@ -68,6 +89,7 @@ class EvalConditions:
     gets ``recon_focal_px`` if given, else the true focal times ``1 + focal_error``.
     ``height`` is the body height auto-init is told, metres; 0 for the truth's; None for
     none (auto-init guesses 1.75 m, and mtp+ may shrink it by the clip's free fall).
+    ``pose_prior`` is one of :data:`POSE_PRIORS` (:func:`prior_context`).
     """
 
     fps: float = 20.0
@@ -85,8 +107,12 @@ class EvalConditions:
     inits: tuple[str, ...] = INITS
     filter_passes: int | None = None
     cutoff_hz: float | None = None
+    pose_prior: str = "held-out"
 
     def __post_init__(self) -> None:
+        if self.pose_prior not in POSE_PRIORS:
+            raise EvaluationError(f"unknown pose prior {self.pose_prior!r}; choose from "
+                                  f"{', '.join(POSE_PRIORS)}")
         bad = [m for m in self.modes if m not in MODES]
         if bad or not self.modes:
             raise EvaluationError(f"unknown reconstruction mode(s) {bad or self.modes}; "
@@ -202,14 +228,17 @@ def auto_init_height(scene: Scene, height: float | None) -> float | None:
     return float(scene.truth_skeleton.height / default_skeleton(1.0).height)
 
 
-def first_frame_for(init: str, scene: Scene, camera: Camera, height: float | None):
-    """Return the FirstFrame of ``init``: from the true 3D frame 0, or ``auto_init``."""
+def first_frame_for(init: str, scene: Scene, camera: Camera, height: float | None,
+                    prior: str = "held-out"):
+    """Return the FirstFrame of ``init``: from the true 3D frame 0, or ``auto_init``
+    (whose probes reconstruct with the pose prior ``prior``, :func:`prior_context`)."""
     from .mtp.init import first_frame_from_3d
     from .auto_probe import probe_auto_init
     tracks = scene.tracks
     if init == "true":
         return first_frame_from_3d(scene.positions_truth[0], tracks.points[0], camera)
-    return probe_auto_init(tracks, camera, auto_init_height(scene, height))[0]
+    with prior_context(scene.name, prior):
+        return probe_auto_init(tracks, camera, auto_init_height(scene, height))[0]
 
 
 def _reconstruct(tracks: Tracks, **kwargs):
@@ -241,13 +270,15 @@ def run_once(scene: Scene, mode: str, init: str, conditions: EvalConditions, *,
     camera = recon_camera(scene, conditions)
     start = time.perf_counter()
     if first_frame is None:
-        first_frame = first_frame_for(init, scene, camera, conditions.height)
+        first_frame = first_frame_for(init, scene, camera, conditions.height,
+                                      conditions.pose_prior)
     extra = {k: v for k, v in (("filter_passes", conditions.filter_passes),
                                ("cutoff_hz", conditions.cutoff_hz)) if v is not None}
     if weights is not None:
         extra["weights"] = weights
-    rec = _reconstruct(scene.tracks, first_frame=first_frame, focal_px=camera.focal_px,
-                       mode=mode, cancel=cancel, **extra)
+    with prior_context(scene.name, conditions.pose_prior):
+        rec = _reconstruct(scene.tracks, first_frame=first_frame, focal_px=camera.focal_px,
+                           mode=mode, cancel=cancel, **extra)
     seconds = time.perf_counter() - start
     pred = np.asarray(rec.positions_camera, dtype=float)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -285,7 +316,9 @@ def iter_evaluate(clips: list[str | Path], conditions: EvalConditions, *, weight
                 if cancel is not None and cancel.is_set():
                     return
                 if init not in first_frames:
-                    first_frames[init] = first_frame_for(init, scene, camera, conditions.height)
+                    first_frames[init] = first_frame_for(init, scene, camera,
+                                                         conditions.height,
+                                                         conditions.pose_prior)
                 yield run_once(scene, mode, init, conditions, weights=weights,
                                first_frame=first_frames[init], cancel=cancel)
 

@@ -15,8 +15,8 @@ from tqdm import tqdm
 
 from app.commands.synth import add_camera_arguments
 from recon.atomic import write_text_atomic
-from recon.evaluate import (INITS, MODES, EvalConditions, EvaluationError, format_table,
-                            iter_evaluate, mean_rows, results_to_json)
+from recon.evaluate import (INITS, MODES, POSE_PRIORS, EvalConditions, EvaluationError,
+                            format_table, iter_evaluate, mean_rows, results_to_json)
 
 SHARED_MOCAP = Path(__file__).resolve().parents[3] / "shared" / "mocap"
 """../shared/mocap beside the repository: the project's mocap clips."""
@@ -96,6 +96,11 @@ def add_parser(subparsers) -> None:
                         "shrinks where the clip's jumps fall faster than gravity, as "
                         "monocap reconstruct without --height); 0: each clip's true height, "
                         "as an operator who measured the subject would give")
+    p.add_argument("--pose-prior", choices=POSE_PRIORS, default="held-out",
+                   help="the branch choice's prior of natural limb postures: held-out (default) "
+                        "the shipped one fitted without the clip evaluated where it was fitted "
+                        "to it, so that a clip is never scored with a prior that saw it; "
+                        "shipped: the one fitted to every shared clip; none")
     p.add_argument("--weights", type=Path, help="DF weights TOML (default: the shipped ones)")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write all numbers here")
     p.set_defaults(run=run)
@@ -107,7 +112,8 @@ def conditions_from_args(args: argparse.Namespace) -> EvalConditions:
         fps=args.fps, distance=args.distance, azimuth=args.azimuth, elevation=args.elevation,
         focal_px=args.focal_px, recon_focal_px=args.recon_focal_px,
         focal_error=args.focal_error, noise_px=args.noise_px, drop_rate=args.drop_rate,
-        seed=args.seed, height=args.height, modes=tuple(args.modes), inits=tuple(args.inits))
+        seed=args.seed, height=args.height, modes=tuple(args.modes), inits=tuple(args.inits),
+        pose_prior=args.pose_prior)
 
 
 def load_weights_arg(path: Path | None):

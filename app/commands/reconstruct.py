@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import sys
@@ -91,6 +92,14 @@ def add_solver_arguments(p) -> None:
                         "writer's default preset)")
     p.add_argument("--positions-out", type=Path, metavar="POS.csv",
                    help="write 3D joint positions per frame (camera coordinates, metres)")
+    prior = p.add_mutually_exclusive_group()
+    prior.add_argument("--no-pose-prior", action="store_true",
+                       help="choose mtp+'s limb branches without the prior of natural limb "
+                            "postures (recon/mtp/pose_prior.py)")
+    prior.add_argument("--pose-prior-without", metavar="CLIP",
+                       help="use the pose prior fitted without the mocap clip CLIP (a BVH "
+                            "file's name without .bvh): for measuring on a video rendered "
+                            "from that clip (benchmarks/video_to_bvh.py)")
 
 
 def first_frame_and_proportions(args: argparse.Namespace, tracks, camera, weights=None):
@@ -154,8 +163,30 @@ def _write_bvh(path: Path, motion, units: str, names: str | None) -> None:
         write(path, motion, units=units, names=names)
 
 
+def pose_prior_context(args: argparse.Namespace):
+    """Return the context in which the options' pose prior is the one in use."""
+    from recon.mtp import pose_prior
+    if getattr(args, "no_pose_prior", False):
+        return pose_prior.using_prior(None)
+    name = getattr(args, "pose_prior_without", None)
+    if name is None:
+        return contextlib.nullcontext()
+    held = pose_prior.held_out_prior(name)
+    if held is None:
+        _, clips = pose_prior.read_prior(pose_prior.PRIOR_PATH)
+        raise ReconstructOptionError(f"--pose-prior-without {name}: the shipped pose prior "
+                                     f"was not fitted to a clip of that name; its clips are "
+                                     f"{', '.join(clips)}")
+    return pose_prior.using_prior(held)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Reconstruct and write the outputs."""
+    """Reconstruct and write the outputs (with the options' pose prior)."""
+    with pose_prior_context(args):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from recon.camera import Camera
     from recon.mtp.weights import load_weights
     from recon.reconstruct import reconstruct, reconstruct_steps

@@ -35,6 +35,7 @@ from ..camera import Camera
 from ..kinematics import unit_vectors
 from ..skeleton import JOINT_INDEX as JI, Skeleton, rest_positions
 from . import compiled_paths as cp
+from . import pose_prior
 
 # (root of the limb, middle joint, end joint, kind)
 LIMBS = (("l_hip", "l_knee", "l_ankle", "leg"), ("r_hip", "r_knee", "r_ankle", "leg"),
@@ -108,6 +109,25 @@ def limit_penalty(root: np.ndarray, mid: np.ndarray, end: np.ndarray, axes, kind
     wrong = np.maximum(-np.sum(bend * front, axis=-1) - HINGE_TOLERANCE_SIN, 0.0)
     backwards = np.maximum(-np.sum(u * forward, axis=-1) - SHOULDER_EXTENSION_SIN, 0.0)
     return (ARM_WEIGHT * wrong ** 2 + backwards ** 2) / LIMIT_SCALE ** 2
+
+
+W_PRIOR = 0.1          # cost per unit of log density below the limb's best state
+PRIOR_CAP = 50.0        # log-density difference beyond which the prior says no more
+
+
+def prior_penalty(root: np.ndarray, mid: np.ndarray, end: np.ndarray, axes, kind: str,
+                  side: float) -> np.ndarray:
+    """Return the pose prior's cost (F, S) of each state (:mod:`recon.mtp.pose_prior`).
+
+    ``W_PRIOR`` times the state's log density below the frame's most likely state,
+    capped at ``PRIOR_CAP``; zeros when no prior is in use.
+    """
+    mixtures = pose_prior.active_prior()
+    if mixtures is None or W_PRIOR <= 0:
+        return np.zeros(np.broadcast_shapes(root.shape, mid.shape)[:-1])
+    logp = mixtures[kind].logpdf(pose_prior.limb_features(root, mid, end, axes, side))
+    below = logp.max(axis=-1, keepdims=True) - logp
+    return W_PRIOR * np.minimum(below, PRIOR_CAP)
 
 
 def viterbi(unary: np.ndarray, transition: np.ndarray) -> np.ndarray:
@@ -236,6 +256,7 @@ def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Sk
     axes = tuple(a[:, None] for a in body_axes(x, kind))
     side = 1.0 if root_name.startswith("l_") else -1.0
     limits = limit_penalty(x[:, None, r], mid_s, end_s, axes, kind, side)
+    limits = limits + prior_penalty(x[:, None, r], mid_s, end_s, axes, kind, side)
     dist = (np.sum((mid_s - x[:, None, m]) ** 2, axis=-1)
             + np.sum((end_s - x[:, None, e]) ** 2, axis=-1))
     # where the limits say nothing, the per-frame solve's branch is kept

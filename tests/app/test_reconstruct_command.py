@@ -151,3 +151,23 @@ def test_a_told_size_that_the_jumps_contradict_is_warned_about(tmp_path, monkeyp
         assert code == 0
         assert ("falls at 1.30 g at the size it was given" in err
                 and "about 77% of that size" in err) == warned
+
+
+def test_the_pose_prior_options_choose_the_prior_the_solve_uses(tmp_path, monkeypatch, capsys):
+    from recon.mtp import pose_prior
+    _scene(tmp_path)
+    monkeypatch.setattr(command, "bvh_writer", lambda: lambda *a, **k: None)
+    seen = []
+    real = command._run
+    monkeypatch.setattr(command, "_run", lambda args: seen.append(pose_prior.active_prior())
+                        or real(args))
+    base = ["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
+            "--first-frame-3d", str(tmp_path / "f.json")]
+    _, clips = pose_prior.read_prior(pose_prior.PRIOR_PATH)
+    assert cli.main(base) == 0
+    assert cli.main(base + ["--no-pose-prior"]) == 0
+    assert cli.main(base + ["--pose-prior-without", clips[0]]) == 0
+    assert seen == [pose_prior.shipped_prior(), None, pose_prior.held_out_prior(clips[0])]
+    assert cli.main(base + ["--pose-prior-without", "no_such_clip"]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_clip" in err and clips[0] in err

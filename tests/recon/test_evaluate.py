@@ -55,7 +55,7 @@ class StandIns:
         self.synth_kwargs = kwargs
         return self.parts
 
-    def first_frame(self, init, scene, camera, height):
+    def first_frame(self, init, scene, camera, height, prior="held-out"):
         return (init, camera, height)
 
     def reconstruct(self, tracks, *, first_frame, focal_px, mode, cancel=None, **kwargs):

@@ -42,7 +42,7 @@ def stand_in(monkeypatch):
         return SimpleNamespace(positions_camera=pred, fits=[True] * tracks.n_frames)
 
     monkeypatch.setattr(evaluate, "_synthesize", synthesize)
-    monkeypatch.setattr(evaluate, "first_frame_for", lambda init, scene, camera, height: None)
+    monkeypatch.setattr(evaluate, "first_frame_for", lambda init, scene, camera, height, prior="held-out": None)
     monkeypatch.setattr(evaluate, "_reconstruct", reconstruct)
     return seen
 
