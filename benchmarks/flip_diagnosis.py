@@ -66,7 +66,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from recon import metrics  # noqa: E402
-from recon.evaluate import EvalConditions, first_frame_for, recon_camera, scene_from_bvh  # noqa: E402
+from recon.evaluate import (EvalConditions, first_frame_for, prior_context, recon_camera,  # noqa: E402
+                            scene_from_bvh)
 from recon.fit import motion_from_positions  # noqa: E402
 from recon.mtp.depth import moved_in_depth  # noqa: E402
 from recon.mtp.branches import (LABEL_SMOOTHING, LIMBS, limb_problem, limb_rays,  # noqa: E402
@@ -248,6 +249,12 @@ def lean_error(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
 
 
 def diagnose(clip: Path, conditions: EvalConditions, cache: Path | None) -> dict:
+    """Print one clip's diagnosis (the clip held out of the pose prior, as eval does)."""
+    with prior_context(Path(clip).stem, conditions.pose_prior):
+        return _diagnose(clip, conditions, cache)
+
+
+def _diagnose(clip: Path, conditions: EvalConditions, cache: Path | None) -> dict:
     scene = scene_from_bvh(clip, conditions)
     camera, first, fits = solved_stage(scene, conditions, cache)
     truth = scene.positions_truth
