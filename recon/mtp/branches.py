@@ -112,7 +112,8 @@ def limit_penalty(root: np.ndarray, mid: np.ndarray, end: np.ndarray, axes, kind
 
 
 W_PRIOR = 0.1          # cost per unit of log density below the limb's best state
-PRIOR_CAP = 50.0        # log-density difference beyond which the prior says no more
+PRIOR_CAP = 20.0        # log-density difference beyond which the prior says no more (50: seeds
+                        # 0-2 true 50.1, auto 88.9 mm; 20: 49.8, 87.9)
 
 
 def prior_penalty(root: np.ndarray, mid: np.ndarray, end: np.ndarray, axes, kind: str,
