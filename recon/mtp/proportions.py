@@ -30,7 +30,8 @@ depth 0) are measured in the frames where the subject faces the camera or away
 
 Known limits: weak perspective (a limb swung towards the camera looks longer than
 the pelvis depth makes it, about +7 % on a shin in the tests); a bone never parallel
-to the image is underestimated (the shared 14_14 clips' shins: -17 %); a subject
+to the image is underestimated (the shared 14_14 clips' shins: -17 %; a shin is therefore
+raised to :data:`MIN_SHIN_OVER_THIGH` times the thigh where it measures shorter); a subject
 never seen from the front keeps the default torso directions.
 """
 
@@ -212,6 +213,29 @@ def _group_lengths(samples: np.ndarray, defaults: np.ndarray) -> tuple[np.ndarra
     return lengths, stats
 
 
+MIN_SHIN_OVER_THIGH = 0.9
+"""A measured shin shorter than this times the thigh is raised to it. Each measurement is a
+lower bound, and a shin that never lies parallel to the image (knees kept bent towards the
+camera) is measured short: the shared 14_14 clips' shins by 17 %, which the scaling to the body
+height then passed on to every other bone. People's shins are about as long as their thighs
+(Winter's segment lengths: 0.246 and 0.245 of the body height; the shared mocap 0.95-1.23)."""
+
+
+def _shin_floor(lengths: np.ndarray, stats: list) -> tuple[np.ndarray, list]:
+    """Return lengths (17,) with the shins at least :data:`MIN_SHIN_OVER_THIGH` x the thighs,
+    and the stats with the shin's source saying so."""
+    knee, ankles = JOINT_INDEX["l_knee"], [JOINT_INDEX["l_ankle"], JOINT_INDEX["r_ankle"]]
+    floor = MIN_SHIN_OVER_THIGH * lengths[knee]
+    if lengths[ankles[0]] >= floor:
+        return lengths, stats
+    out = lengths.copy()
+    out[ankles] = floor
+    note = (f"measured {lengths[ankles[0]]:.3f} m, raised to {MIN_SHIN_OVER_THIGH} x the thigh "
+            "(a shin never parallel to the image is measured short)")
+    return out, [(g, n, sp, note if g == "shin" and src == "measured" else src)
+                 for g, n, sp, src in stats]
+
+
 TORSO_BONES: tuple[str, ...] = ("waist", "chest", "neck", "head", "l_shoulder", "l_hip")
 """Bones whose rest offset (not only length) is measured, in frames facing the camera
 (the right shoulder and hip mirror the left ones); limbs keep the default directions."""
@@ -341,6 +365,7 @@ def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: 
     for _ in range(ROUNDS):
         scales = frame_scales(projected, lengths, camera.focal_px, half)
         lengths, stats = _group_lengths(projected * scales[:, None], defaults)
+        lengths, stats = _shin_floor(lengths, stats)
         lengths = _to_height(lengths, height)
     torso, n_frontal, torso_note = torso_offsets(points_2d, confidence, camera, scales)
     skeleton = _skeleton(lengths, torso, height)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from recon.kinematics import forward_kinematics
-from recon.mtp.proportions import (BONE_GROUPS, ProportionsError, estimate_proportions,
-                                   projected_bone_lengths)
+from recon.mtp.proportions import (BONE_GROUPS, MIN_SHIN_OVER_THIGH, ProportionsError,
+                                   estimate_proportions, projected_bone_lengths)
 from recon.skeleton import JOINT_INDEX, Skeleton, default_skeleton, rest_positions
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -212,3 +212,27 @@ def test_a_subject_too_small_to_measure_gets_the_default_proportions(monkeypatch
     data = json.loads(json.dumps(sized.as_dict(), allow_nan=False))
     assert all(b["source"].startswith("default: ") and b["spread"] is None
                for b in data["bones"].values())
+
+
+def test_a_shin_never_parallel_to_the_image_is_raised_to_the_thighs_floor(subject):
+    points, conf, camera, height = _observe(subject)
+    # the shins' labels drawn 25 % nearer the knees in every frame: as a shin kept tilted
+    # 40 degrees out of the image looks (the shared 14_14 clips' bent knees)
+    short = points.copy()
+    for knee, ankle in (("l_knee", "l_ankle"), ("r_knee", "r_ankle")):
+        k, a = JOINT_INDEX[knee], JOINT_INDEX[ankle]
+        short[:, a] = points[:, k] + 0.75 * (points[:, a] - points[:, k])
+    est = estimate_proportions(short, conf, camera, height)
+    lengths = est.skeleton.bone_lengths
+    shin, thigh = lengths[JOINT_INDEX["l_ankle"]], lengths[JOINT_INDEX["l_knee"]]
+    assert shin == pytest.approx(MIN_SHIN_OVER_THIGH * thigh)
+    source = {b.group: b.source for b in est.bones}["shin"]
+    assert "raised" in source and "thigh" in source
+    # the floor brings the shin back towards the subject's, and the other bones with it
+    errors = _group_errors_mm(est.skeleton, subject)
+    true_shin = subject.bone_lengths[JOINT_INDEX["l_ankle"]]
+    assert abs(shin - true_shin) < 0.12 * true_shin
+    assert errors["thigh"] < 25.0 and errors["upper_arm"] < 25.0
+    # where the shins are seen whole, nothing is raised
+    whole = estimate_proportions(points, conf, camera, height)
+    assert {b.group: b.source for b in whole.bones}["shin"] == "measured"
