@@ -22,6 +22,7 @@ evaluation on those same clips must leave each clip out of its own prior
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -206,25 +207,33 @@ def fit_prior(clips_positions: list[np.ndarray], limbs, body_axes, *,
             for kind, s in samples.items()}
 
 
-_ACTIVE: list[dict[str, Mixture] | None] = []
+_LOCAL = threading.local()
+
+
+def _stack() -> list:
+    if not hasattr(_LOCAL, "stack"):
+        _LOCAL.stack = []
+    return _LOCAL.stack
 
 
 class using_prior:
-    """Context manager: the branch choice uses ``mixtures`` (None: no prior) inside it."""
+    """Context manager: in this thread, the branch choice uses ``mixtures`` (None: no prior)."""
 
     def __init__(self, mixtures: dict[str, Mixture] | None) -> None:
         self.mixtures = mixtures
 
     def __enter__(self):
-        _ACTIVE.append(self.mixtures)
+        _stack().append(self.mixtures)
         return self.mixtures
 
     def __exit__(self, *exc) -> None:
-        _ACTIVE.pop()
+        _stack().pop()
 
 
 def active_prior() -> dict[str, Mixture] | None:
-    """Return the mixtures in use: the innermost :class:`using_prior`'s, else the shipped."""
-    if _ACTIVE:
-        return _ACTIVE[-1]
+    """Return the mixtures in use in this thread: the innermost :class:`using_prior`'s, else
+    the shipped ones (None if the file is missing)."""
+    stack = _stack()
+    if stack:
+        return stack[-1]
     return shipped_prior() if PRIOR_PATH.is_file() else None

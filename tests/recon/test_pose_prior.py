@@ -121,3 +121,14 @@ def test_a_window_of_a_clip_is_held_out_too():
     _, clips = pose_prior.read_prior(pose_prior.PRIOR_PATH)
     with prior_context(f"{clips[1]}[40:240]", "held-out"):
         assert pose_prior.active_prior() is pose_prior.held_out_prior(clips[1])
+
+
+def test_a_prior_set_in_one_thread_does_not_leak_into_another():
+    import threading
+    seen = []
+    with using_prior(None):
+        worker = threading.Thread(target=lambda: seen.append(pose_prior.active_prior()))
+        worker.start()
+        worker.join()
+        assert pose_prior.active_prior() is None
+    assert seen == [pose_prior.shipped_prior()]
