@@ -23,7 +23,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from recon.mtp import pose_prior  # noqa: E402
-from recon.mtp.branches import LIMBS, body_axes  # noqa: E402
 from recon.synth import synthesize  # noqa: E402
 
 MOCAP = ROOT.parent / "shared" / "mocap"
@@ -42,11 +41,10 @@ def main(argv: list[str] | None = None) -> int:
     positions = {c.stem: np.asarray(synthesize(c, fps=args.fps).positions_camera) for c in clips}
     for name, x in positions.items():
         print(f"{name:38s} {len(x):6d} frames")
-    sets = {"all": pose_prior.fit_prior(list(positions.values()), LIMBS, body_axes,
-                                        components=args.components)}
+    sets = {"all": pose_prior.fit_prior(list(positions.values()), components=args.components)}
     for name in positions:
         sets[name] = pose_prior.fit_prior([x for n, x in positions.items() if n != name],
-                                          LIMBS, body_axes, components=args.components)
+                                          components=args.components)
         print(f"fitted without {name}")
     tmp = args.output.with_name(args.output.stem + ".partial.npz")
     pose_prior.save_prior(tmp, sets, list(positions))

@@ -188,18 +188,16 @@ def held_out_prior(clip: str) -> dict[str, Mixture] | None:
     return _shipped()[0].get(clip) if clip != "all" else None
 
 
-def fit_prior(clips_positions: list[np.ndarray], limbs, body_axes, *,
-              components: int = COMPONENTS, seed: int = 0) -> dict[str, Mixture]:
-    """Return a mixture per limb kind fitted to joint positions of clips, each (F, 17, 3).
-
-    ``limbs`` are :data:`recon.mtp.branches.LIMBS` and ``body_axes`` its function (passed
-    in, as this module does not import the branch choice that uses it).
-    """
+def fit_prior(clips_positions: list[np.ndarray], *, components: int = COMPONENTS,
+              seed: int = 0) -> dict[str, Mixture]:
+    """Return a mixture per limb kind fitted to joint positions of clips, each (F, 17, 3),
+    the limbs and body axes being those of the branch choice (:mod:`recon.mtp.branches`)."""
     from ..skeleton import JOINT_INDEX as JI
+    from .branches import LIMBS, body_axes      # here: the branch choice imports this module
     samples: dict[str, list[np.ndarray]] = {kind: [] for kind in KINDS}
     for x in clips_positions:
         x = np.asarray(x, dtype=float)
-        for root, mid, end, kind in limbs:
+        for root, mid, end, kind in LIMBS:
             side = 1.0 if root.startswith("l_") else -1.0
             samples[kind].append(limb_features(x[:, JI[root]], x[:, JI[mid]], x[:, JI[end]],
                                                body_axes(x, kind), side))

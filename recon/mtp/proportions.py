@@ -230,8 +230,8 @@ def _shin_floor(lengths: np.ndarray, stats: list) -> tuple[np.ndarray, list]:
         return lengths, stats
     out = lengths.copy()
     out[ankles] = floor
-    note = (f"measured {lengths[ankles[0]]:.3f} m, raised to {MIN_SHIN_OVER_THIGH} x the thigh "
-            "(a shin never parallel to the image is measured short)")
+    note = (f"measured {lengths[ankles[0]] / lengths[knee]:.2f} x the thigh, raised to "
+            f"{MIN_SHIN_OVER_THIGH} x (a shin never parallel to the image is measured short)")
     return out, [(g, n, sp, note if g == "shin" and src == "measured" else src)
                  for g, n, sp, src in stats]
 

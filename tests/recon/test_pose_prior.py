@@ -52,7 +52,7 @@ def test_limb_features_mirror_left_onto_right():
 def _forward_knee_prior():
     """A prior fitted to legs whose thighs swing in front of the body (the _high_knees clip)."""
     _, _, x = _high_knees(200)
-    return pose_prior.fit_prior([x], branches.LIMBS, branches.body_axes, components=3)
+    return pose_prior.fit_prior([x], components=3)
 
 
 def test_branch_states_behind_cost_more_under_a_forward_prior():
