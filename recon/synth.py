@@ -271,9 +271,9 @@ def synthesize(bvh_path: str | os.PathLike, fps: float = 20.0, distance: float |
     cam_points = camera.camera_points_from_world(world)
     if np.any(cam_points[..., 2] < MIN_DEPTH_M):
         frame = int(np.flatnonzero((cam_points[..., 2] < MIN_DEPTH_M).any(axis=1))[0])
-        raise CameraInPathError(f"{bvh_path}: at frame {frame} the subject is behind or within "
-                         f"{MIN_DEPTH_M} m of the camera; increase --distance or leave it "
-                         "out for the automatic distance")
+        raise CameraInPathError(f"{bvh_path}: at frame {frame} the subject is behind or "
+                                f"within {MIN_DEPTH_M} m of the camera; increase --distance or "
+                                "leave it out for the automatic distance")
     clean = camera.project(cam_points)
     tracks = _observe(clean, camera, fps, noise_px, drop_rate, seed)
     centre = camera.camera_from_world[:3, :3].T @ -camera.camera_from_world[:3, 3]

@@ -66,7 +66,8 @@ class Mixture:
         pair = precision[:, iu[0], iu[1]] * np.where(iu[0] == iu[1], 1.0, 2.0)
         pm = np.einsum("kij,kj->ki", precision, self.means)
         const = np.einsum("ki,ki->k", pm, self.means)
-        coeffs = np.concatenate([pair, -2.0 * pm, const[:, None]], axis=1).T  # (F, K)
+        # (Q, K): Q = D (D + 1) / 2 + D + 1 quadratic features, 28 for D = 6
+        coeffs = np.concatenate([pair, -2.0 * pm, const[:, None]], axis=1).T
         object.__setattr__(self, "_coeffs", np.ascontiguousarray(coeffs))
         object.__setattr__(self, "_log_norm", norm)
         object.__setattr__(self, "_pairs", iu)
