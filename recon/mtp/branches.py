@@ -239,6 +239,11 @@ class LimbProblem:
         return unary
 
 
+def _ray_or_start(rays: np.ndarray, seen: np.ndarray, x: np.ndarray, joint: int) -> np.ndarray:
+    """Return the rays (F, 3) of one joint: through its label where seen, else through x."""
+    return np.where(seen[:, joint, None], rays[:, joint], unit_vectors(x[:, joint]))
+
+
 def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton,
                  limb: tuple[str, str, str, str]) -> LimbProblem:
     """Return the branch problem of one limb of :data:`LIMBS` around positions x (F, 17, 3)."""
@@ -247,11 +252,12 @@ def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Sk
     r, m, e = JI[root_name], JI[mid_name], JI[end_name]
     len_upper = float(np.linalg.norm(rest[m] - rest[r]))
     len_lower = float(np.linalg.norm(rest[e] - rest[m]))
-    mids = ray_sphere(rays[:, m], x[:, r], len_upper)                  # (F, 2, 3)
-    mids = np.where(seen[:, m, None, None], mids, x[:, None, m])
-    ends = ray_sphere(rays[:, e, None], mids, len_lower)               # (F, 2, 2, 3)
-    ends = np.where(seen[:, e, None, None, None], ends,
-                    mids[:, :, None] + (x[:, e] - x[:, m])[:, None, None])
+    # A hidden label keeps its two branches: its ray is taken through the starting
+    # position instead, so that the path can still cross to the other side (with the
+    # start's position as the only candidate, a limb that was mirrored when its label
+    # went missing stayed mirrored after it came back).
+    mids = ray_sphere(_ray_or_start(rays, seen, x, m), x[:, r], len_upper)   # (F, 2, 3)
+    ends = ray_sphere(_ray_or_start(rays, seen, x, e)[:, None], mids, len_lower)  # (F, 2, 2, 3)
     mid_s = np.repeat(mids, 2, axis=1)                                 # (F, 4, 3)
     end_s = ends.reshape(len(x), 4, 3)
     axes = tuple(a[:, None] for a in body_axes(x, kind))

@@ -83,6 +83,29 @@ def test_a_persisting_wrong_branch_is_put_back():
     assert err(out) < 0.1 * err(start)
 
 
+def test_a_wrong_branch_taken_while_the_label_is_hidden_is_put_back():
+    """The knee's and ankle's labels are missing for a while, and the start (the per-frame
+    solve, following its trend) took the other branch meanwhile and kept it after. A hidden
+    label's joint keeps its two branches (its ray through the start's position), so the path
+    can cross back where the limb comes near the image plane, as the truth does."""
+    camera, skeleton, truth = _high_knees()
+    frames = np.arange(8, 40)
+    start = _other_branch(truth, camera, frames)
+    points, confidence = camera.project(truth), np.ones(truth.shape[:2])
+    hidden = np.arange(10, 22)
+    for joint in ("l_knee", "l_ankle"):
+        points[hidden, JI[joint]] = np.nan
+        confidence[hidden, JI[joint]] = 0.0
+    knee = JI["l_knee"]
+    depth_sign = lambda x: np.sign(x[:, knee, 2] - x[:, JI["l_hip"], 2])
+    clear = np.abs(truth[:, knee, 2] - truth[:, JI["l_hip"], 2]) > 0.05
+    with using_prior(None):
+        out = choose_branches(start, points, confidence, camera, skeleton)
+    wrong = (depth_sign(out) != depth_sign(truth)) & clear
+    assert (depth_sign(start) != depth_sign(truth))[clear].sum() >= 10
+    assert not wrong.any()
+
+
 def test_viterbi_finds_the_cheapest_path():
     rng = np.random.default_rng(41)
     unary = rng.random((5, 3))
