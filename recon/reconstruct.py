@@ -27,6 +27,7 @@ from .mtp.depth import moved_in_depth
 from .mtp.floor import floor_plane, standing
 from .mtp.gravity import MIN_SHRINK, free_fall_scale
 from .mtp.filter import default_cutoff, filter_motion
+from .mtp.facing import choose_facing
 from .mtp.positions import refine_positions
 from .mtp.init import FirstFrame
 from .mtp.report import build_report
@@ -208,6 +209,9 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     start = moved_in_depth(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
+    # A torso turn that came out mirrored is turned back where the walk says so.
+    start, _ = choose_facing(start, tracks.points, tracks.confidence, camera, tracks.fps,
+                             hold_first=not first_frame.solved_from_labels)
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
                                     on_step)

@@ -274,7 +274,8 @@ def turned_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Ca
                                    _depth_guess(labels, camera, height), seed)
     return FirstFrame(sized, pose.root, rotvecs_from_matrices(pose.local), tuple(ambiguous),
                       source=f"auto-init, height {height} m, turned {turn_deg:+.0f} degrees "
-                             f"from the camera", turned_deg=float(turn_deg))
+                             f"from the camera", turned_deg=float(turn_deg),
+                      solved_from_labels=True)
 
 
 def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
@@ -315,4 +316,5 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
                           f"camera (over the first {frames} frames it tracks the labels to "
                           f"{score:.2f} px, facing the camera to {facing_score:.2f} px)")
     return FirstFrame(skeleton, pose.root, rotvecs_from_matrices(pose.local),
-                      tuple(ambiguous), source=source, turned_deg=turned)
+                      tuple(ambiguous), source=source, turned_deg=turned,
+                      solved_from_labels=True)

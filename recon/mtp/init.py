@@ -71,6 +71,9 @@ class FirstFrame:
     height_guessed : bool, auto-init only: the skeleton's size is a default, not told, so
         "mtp+" may shrink it where the clip's jumps fall faster than gravity
         (:mod:`recon.mtp.gravity`)
+    solved_from_labels : bool, auto-init only: the posture was solved from frame 0's labels,
+        so its turn is a guess that "mtp+"'s walk check may overrule
+        (:mod:`recon.mtp.facing`)
     """
 
     skeleton: Skeleton
@@ -80,6 +83,7 @@ class FirstFrame:
     source: str = ""
     turned_deg: float = 0.0
     height_guessed: bool = False
+    solved_from_labels: bool = False
 
     def __post_init__(self) -> None:
         root = np.array(self.root, dtype=float)

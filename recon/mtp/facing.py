@@ -1,0 +1,174 @@
+"""The torso's turn over the whole clip ("mtp+"): mirrored or not, by the way the subject walks.
+
+A torso turned ``a`` degrees from the image plane about its spine and one turned ``-a``
+project alike: the labels of the shoulders and hips fix where they are across the
+image, not which of them is nearer. The per-frame solve follows the turn of the
+previous frame, so a turn that passes through the image plane (both candidates meet
+there) may come out mirrored, and stays mirrored: a walk towards the camera reads as
+a walk with the body turned 50-110 degrees off its path (``benchmarks/video_to_bvh.py``,
+the walking videos).
+
+People walk forwards. Where the pelvis moves over the floor at walking speed along a
+straight path (in a turn the travel leads the facing), the torso state whose facing (the
+hips' forward, :func:`recon.mtp.branches.body_axes`) lies closer to the direction of
+travel is cheaper (:func:`walking_cost`). Two states per frame, the solve's and the
+other, chosen by a first-order :func:`recon.mtp.branches.viterbi`:
+
+* a change of state between frames costs the jump of the shoulders and hips it makes,
+  so the path changes where the two candidates meet;
+* the other state costs a little per frame (:data:`W_KEEP`), so that only a walk that
+  says so clearly turns the torso, and it is ruled out more than
+  :data:`WALK_REACH_S` from any walking frame: with nothing to tell the turn, the
+  solve's own jumps would decide (a jog in place went wrong that way);
+* frame 0 keeps its state when the operator gave it; auto-init's guessed turn may go.
+
+The mirrored candidate is the whole body turned about the spine (pelvis to neck) through
+the pelvis by ``-2a``, with every seen limb joint then put on its label's ray at the
+same distance along it (the branch choice of :mod:`recon.mtp.branches` picks the limbs'
+front/back branches afterwards).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import binary_dilation, gaussian_filter1d
+from scipy.spatial.transform import Rotation
+
+from ..camera import Camera
+from ..kinematics import unit_vectors
+from ..skeleton import JOINT_INDEX as JI
+from .branches import FIXED, body_axes, limb_rays, viterbi
+
+TORSO_SIDES = ((JI["l_shoulder"], JI["r_shoulder"]), (JI["l_hip"], JI["r_hip"]))
+LIMB_JOINTS = tuple(JI[n] for n in ("l_elbow", "l_wrist", "r_elbow", "r_wrist",
+                                    "l_knee", "l_ankle", "r_knee", "r_ankle"))
+WALK_SPEED_M_S = (0.5, 1.0)  # the direction of travel counts from the first speed on, fully
+                              # from the second
+W_WALK = 2.0            # cost of facing against the direction of travel (half at 90 degrees)
+TURN_M = 0.05           # jump of a shoulder or hip between frames that costs one unit
+W_KEEP = 0.3            # cost per frame of leaving the per-frame solve's turn (where the two
+                        # candidates lie TURN_M or more apart; less near the image plane)
+VELOCITY_SMOOTHING_S = 0.15  # std of the Gaussian over the pelvis path before differencing
+STRAIGHT_S = 0.5        # the path's straightness is measured over this long either side
+STRAIGHT = (0.8, 0.95)  # chord over length: no weight at the first, full at the second
+WALK_REACH_S = 1.0      # the torso may be turned back only this near (s) to a walking frame
+
+
+def turn_angles(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return each frame's spine axis (F, 3) and the torso's turn out of the image plane (F,) rad.
+
+    The turn is the angle of the left-right line (shoulders plus hips) from the image's x
+    axis, about the spine, positive towards the camera's forward (far).
+
+    Parameters
+    ----------
+    x : ndarray (F, 17, 3), camera coordinates, metres
+    """
+    spine = unit_vectors(x[:, JI["neck"]] - x[:, JI["pelvis"]])
+    left = sum(x[:, a] - x[:, b] for a, b in TORSO_SIDES)
+    e1 = unit_vectors(np.array([1.0, 0.0, 0.0]) - spine[:, :1] * spine)
+    e2 = np.cross(spine, e1)
+    return spine, np.arctan2(np.sum(left * e2, axis=-1), np.sum(left * e1, axis=-1))
+
+
+def mirrored(x: np.ndarray, rays: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """Return the other candidate (F, 17, 3) of every frame: the body turned by ``-2a``.
+
+    Parameters
+    ----------
+    x : ndarray (F, 17, 3), camera coordinates, metres
+    rays : ndarray (F, 17, 3), unit rays through the labels
+    seen : ndarray (F, 17), bool
+    """
+    spine, angle = turn_angles(x)
+    turn = Rotation.from_rotvec(spine * (-2.0 * angle)[:, None])
+    pelvis = x[:, :1]
+    rel = (x - pelvis).reshape(-1, 3)
+    out = pelvis + turn[np.repeat(np.arange(len(x)), x.shape[1])].apply(rel).reshape(x.shape)
+    limbs = list(LIMB_JOINTS)
+    on_ray = rays[:, limbs] * np.sum(rays[:, limbs] * out[:, limbs], axis=-1, keepdims=True)
+    out[:, limbs] = np.where(seen[:, limbs, None], on_ray, out[:, limbs])
+    return out
+
+
+def walking_cost(x: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return each frame's cost (F,) of the facing of positions x against the direction of
+    travel, and where the subject walks (F,) bool.
+
+    ``W_WALK * (1 - cos) / 2`` of the angle between the hips' forward and the pelvis's
+    velocity over the floor (the plane across the clip's median spine), times a ramp of
+    the speed from ``WALK_SPEED_M_S[0]`` to ``[1]`` m/s; 0 for a subject standing.
+
+    Parameters
+    ----------
+    x : ndarray (F, 17, 3), camera coordinates, metres
+    fps : float
+    """
+    up = unit_vectors(np.median(x[:, JI["neck"]] - x[:, JI["pelvis"]], axis=0))
+    root = gaussian_filter1d(x[:, 0], VELOCITY_SMOOTHING_S * fps, axis=0, mode="nearest")
+    velocity = np.gradient(root, axis=0) * fps if len(x) > 1 else np.zeros_like(root)
+    velocity -= np.sum(velocity * up, axis=-1, keepdims=True) * up
+    speed = np.linalg.norm(velocity, axis=-1)
+    forward = body_axes(x, "leg")[2]
+    forward = unit_vectors(forward - np.sum(forward * up, axis=-1, keepdims=True) * up)
+    cos = np.sum(forward * velocity, axis=-1) / np.maximum(speed, 1e-9)
+    lo, hi = WALK_SPEED_M_S
+    ramp = np.clip((speed - lo) / (hi - lo), 0.0, 1.0) * _straightness(root, up, fps)
+    return W_WALK * ramp * (1.0 - cos) / 2.0, ramp > 0
+
+
+def _straightness(root: np.ndarray, up: np.ndarray, fps: float) -> np.ndarray:
+    """Return a weight (F,) in [0, 1]: 1 where the pelvis path (F, 3) over the floor runs
+    straight over +-``STRAIGHT_S`` (its chord over its length at least ``STRAIGHT[1]``), 0
+    where it bends (``STRAIGHT[0]`` or less: a turn, where the travel leads the facing)."""
+    flat = root - (root @ up)[:, None] * up
+    half = max(1, round(STRAIGHT_S * fps))
+    steps = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(flat, axis=0), axis=-1))]
+    k = np.arange(len(root))
+    a, b = np.maximum(k - half, 0), np.minimum(k + half, len(root) - 1)
+    chord = np.linalg.norm(flat[b] - flat[a], axis=-1)
+    ratio = chord / np.maximum(steps[b] - steps[a], 1e-9)
+    lo, hi = STRAIGHT
+    return np.clip((ratio - lo) / (hi - lo), 0.0, 1.0)
+
+
+def choose_facing(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
+                  camera: Camera, fps: float, *,
+                  hold_first: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Return positions (F, 17, 3) with each frame's torso turn chosen, and which were mirrored (F,).
+
+    Parameters
+    ----------
+    start : ndarray (F, 17, 3), camera coordinates, metres
+    points : ndarray (F, 17, 2), labels, px; NaN where missing
+    confidence : ndarray (F, 17), 0 where missing
+    camera : Camera, the reconstructor's camera (identity pose)
+    fps : float, frames per second
+    hold_first : keep frame 0's turn (a first frame given by the operator); False lets the
+        walk turn it too (auto-init's, whose turn the labels could not tell)
+    """
+    x = np.array(start, dtype=float)
+    if len(x) < 2 or W_WALK <= 0:
+        return x, np.zeros(len(x), dtype=bool)
+    rays, seen = limb_rays(points, confidence, camera)
+    states = np.stack([x, mirrored(x, rays, seen)], axis=1)           # (F, 2, 17, 3)
+    (cost_kept, walks), (cost_turned, _) = (walking_cost(states[:, s], fps) for s in (0, 1))
+    # Away from any walking the torso stays as solved: the path's jumps alone do not
+    # tell a turn (a jog in place took the mirrored torso where the solve's jumped).
+    near_walk = binary_dilation(walks, iterations=max(1, round(WALK_REACH_S * fps)))
+    if not near_walk.any():
+        return x, np.zeros(len(x), dtype=bool)
+    unary = np.stack([cost_kept, cost_turned + np.where(near_walk, 0.0, FIXED)], axis=1)
+    sides = [j for pair in TORSO_SIDES for j in pair]
+    rel = states[:, :, sides] - states[:, :, :1]                       # (F, 2, 4, 3)
+    apart = np.sum((rel[:, 1] - rel[:, 0]) ** 2, axis=(-1, -2)) / TURN_M ** 2
+    unary[:, 1] += W_KEEP * np.minimum(apart, 1.0)
+    if hold_first:
+        unary[0, 1] += FIXED
+    jump = np.sum((rel[1:, None] - rel[:-1, :, None]) ** 2, axis=(-1, -2)) / TURN_M ** 2
+    path = viterbi(unary, jump)
+    # Where the two candidates lie within TURN_M the solve's positions stay (the other is
+    # only as good, and its limbs were moved onto their rays).
+    flipped = (path == 1) & (apart > 1.0)
+    x[flipped] = states[flipped, 1]
+    return x, flipped
