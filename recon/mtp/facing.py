@@ -17,9 +17,10 @@ other, chosen by a first-order :func:`recon.mtp.branches.viterbi`:
 * a change of state between frames costs the jump of the shoulders and hips it makes,
   so the path changes where the two candidates meet;
 * the other state costs a little per frame (:data:`W_KEEP`), so that only a walk that
-  says so clearly turns the torso, and it is ruled out more than
-  :data:`WALK_REACH_S` from any walking frame: with nothing to tell the turn, the
-  solve's own jumps would decide (a jog in place went wrong that way);
+  says so clearly turns the torso;
+* the path may change state only within :data:`WALK_REACH_S` of a walking frame, and
+  keeps the state it has through a stop: with nothing to tell the turn, the solve's own
+  jumps would decide (a jog in place went wrong that way);
 * frame 0 keeps its state when the operator gave it; auto-init's guessed turn may go.
 
 The mirrored candidate is the whole body turned about the spine (pelvis to neck) through
@@ -44,14 +45,14 @@ LIMB_JOINTS = tuple(JI[n] for n in ("l_elbow", "l_wrist", "r_elbow", "r_wrist",
                                     "l_knee", "l_ankle", "r_knee", "r_ankle"))
 WALK_SPEED_M_S = (0.5, 1.0)  # the direction of travel counts from the first speed on, fully
                               # from the second
-W_WALK = 2.0            # cost of facing against the direction of travel (half at 90 degrees)
+W_WALK = 4.0            # cost of facing against the direction of travel (half at 90 degrees)
 TURN_M = 0.05           # jump of a shoulder or hip between frames that costs one unit
-W_KEEP = 0.3            # cost per frame of leaving the per-frame solve's turn (where the two
+W_KEEP = 0.15           # cost per frame of leaving the per-frame solve's turn (where the two
                         # candidates lie TURN_M or more apart; less near the image plane)
 VELOCITY_SMOOTHING_S = 0.15  # std of the Gaussian over the pelvis path before differencing
 STRAIGHT_S = 0.5        # the path's straightness is measured over this long either side
 STRAIGHT = (0.8, 0.95)  # chord over length: no weight at the first, full at the second
-WALK_REACH_S = 1.0      # the torso may be turned back only this near (s) to a walking frame
+WALK_REACH_S = 1.0      # the path may change state only this near (s) to a walking frame
 
 
 def turn_angles(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -153,12 +154,12 @@ def choose_facing(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
     rays, seen = limb_rays(points, confidence, camera)
     states = np.stack([x, mirrored(x, rays, seen)], axis=1)           # (F, 2, 17, 3)
     (cost_kept, walks), (cost_turned, _) = (walking_cost(states[:, s], fps) for s in (0, 1))
-    # Away from any walking the torso stays as solved: the path's jumps alone do not
-    # tell a turn (a jog in place took the mirrored torso where the solve's jumped).
+    # Without a walk the torso stays as solved: the path's jumps alone do not tell a
+    # turn (a jog in place took the mirrored torso where the solve's jumped).
     near_walk = binary_dilation(walks, iterations=max(1, round(WALK_REACH_S * fps)))
     if not near_walk.any():
         return x, np.zeros(len(x), dtype=bool)
-    unary = np.stack([cost_kept, cost_turned + np.where(near_walk, 0.0, FIXED)], axis=1)
+    unary = np.stack([cost_kept, cost_turned], axis=1)
     sides = [j for pair in TORSO_SIDES for j in pair]
     rel = states[:, :, sides] - states[:, :, :1]                       # (F, 2, 4, 3)
     apart = np.sum((rel[:, 1] - rel[:, 0]) ** 2, axis=(-1, -2)) / TURN_M ** 2
@@ -166,6 +167,10 @@ def choose_facing(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
     if hold_first:
         unary[0, 1] += FIXED
     jump = np.sum((rel[1:, None] - rel[:-1, :, None]) ** 2, axis=(-1, -2)) / TURN_M ** 2
+    # A change only near a walk; the state taken there may last through a stop.
+    still = ~(near_walk[1:] | near_walk[:-1])
+    jump[still, 0, 1] += FIXED
+    jump[still, 1, 0] += FIXED
     path = viterbi(unary, jump)
     # Where the two candidates lie within TURN_M the solve's positions stay (the other is
     # only as good, and its limbs were moved onto their rays).

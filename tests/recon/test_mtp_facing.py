@@ -99,3 +99,16 @@ def test_auto_inits_turn_of_frame_0_may_be_turned_back():
     truth_angle = np.degrees(turn_angles(truth)[1])
     error = np.abs(np.degrees(turn_angles(out)[1]) - truth_angle)
     assert error.max() < 8.0 and error[np.abs(truth_angle) > 10.0].max() < 0.1
+
+
+def test_the_turn_taken_on_a_walk_lasts_through_a_stop():
+    """A subject who walks, turning, then stands: the mirrored torso the solve kept while
+    standing goes with the turn the walk chose (a change is only allowed near a walk)."""
+    camera, walking = _walk(1.2)
+    truth = np.concatenate([walking, np.repeat(walking[-1:], 40, axis=0)])
+    start, cross = _mirrored_after_crossing(camera, truth)
+    points, confidence = _labels(camera, truth)
+    out, flipped = choose_facing(start, points, confidence, camera, FPS)
+    assert flipped[cross + 3:].all()
+    error = np.abs(np.degrees(turn_angles(out)[1] - turn_angles(truth)[1]))
+    assert error[len(walking):].max() < 0.1
