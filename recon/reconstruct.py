@@ -189,8 +189,9 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
 
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
                  weights: Weights, still: np.ndarray, cancel=None, progress=None, done: int = 0,
-                 total_steps: int = 0) -> list[FrameFit]:
-    """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`);
+                 total_steps: int = 0) -> tuple[list[FrameFit], np.ndarray]:
+    """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`),
+    and which frames (F,) had their torso turned back by the walk (:mod:`recon.mtp.facing`);
     ``still`` (F, 2) are the standing ankles (:func:`standing_ankles`).
 
     It counts as ``len(fits)`` steps of ``progress`` from ``done`` on: its Gauss-Newton
@@ -210,8 +211,8 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
     # A torso turn that came out mirrored is turned back where the walk says so.
-    start, _ = choose_facing(start, tracks.points, tracks.confidence, camera, tracks.fps,
-                             hold_first=not first_frame.solved_from_labels)
+    start, turned = choose_facing(start, tracks.points, tracks.confidence, camera, tracks.fps,
+                                  hold_first=not first_frame.solved_from_labels)
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
                                     on_step)
@@ -224,7 +225,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
             progress(done + solve_steps + (k + 1) * (n - solve_steps) // n - 1, total_steps)
 
     return _refine_frames(camera, first_frame.skeleton, weights, motion.root_positions,
-                          motion.local_rotations, tracks, (), cancel, on_frame)
+                          motion.local_rotations, tracks, (), cancel, on_frame), turned
 
 
 def _refine_frames(camera: Camera, skeleton, weights: Weights, roots: np.ndarray,
@@ -313,9 +314,10 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
         fits = _filter_pass(fits, tracks, camera, first_frame, weights, cutoff, cancel,
                             progress, n * (p + 1), total_steps)
     still = standing_ankles(tracks)
+    turned = np.zeros(n, dtype=bool)
     if _refines(mode, weights):
-        fits = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel, progress,
-                            n * (1 + filter_passes), total_steps)
+        fits, turned = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel,
+                                    progress, n * (1 + filter_passes), total_steps)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions, still=still)
     scale, ratio = 1.0, float("nan")
@@ -329,7 +331,8 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
                              np.array([f.rotations for f in fits]), tracks.fps, rotation)
     report = build_report(fits, raw, mode=mode, weights=weights, first_frame=first_frame,
                           fps=tracks.fps, filter_passes=filter_passes, cutoff_hz=cutoff,
-                          focal_px=camera.focal_px, min_confidence=min_confidence)
+                          focal_px=camera.focal_px, min_confidence=min_confidence,
+                          turned=turned)
     report["first_frame"].update(size_scale=scale,
                                  free_fall_ratio=None if np.isnan(ratio) else ratio)
     return Reconstruction(motion, positions, fits, report, rotation, scale, ratio)

@@ -246,5 +246,17 @@ def _run(args: argparse.Namespace) -> int:
     summary = result.report["summary"]
     print(f"{tracks.n_frames} frames -> {args.output}; residual mean "
           f"{summary['residual_mean_px']} px, max {summary['residual_max_px']} px, "
-          f"{summary['failed_frames']} failed, {summary['flagged_frames']} flagged", file=sys.stderr)
+          f"{summary['failed_frames']} failed, {summary['flagged_frames']} flagged"
+          + _turned_note(result.report), file=sys.stderr)
     return 0
+
+
+def _turned_note(report: dict) -> str:
+    """Return ", the walk turned the torso back in N frames (a-b, ...)", or "" if in none."""
+    runs = report.get("torso_turned") or []
+    if not runs:
+        return ""
+    spans = ", ".join(f"{r['first']}-{r['last']}" if r["last"] > r["first"] else f"{r['first']}"
+                      for r in runs)
+    return (f", the walk turned the torso back in {report['summary']['torso_turned_frames']} "
+            f"frames ({spans})")

@@ -14,8 +14,10 @@ Schema (``schema_version`` 1)::
                       "free_fall_ratio": 0.4}, # mtp+: the jumps' fall over g at the size
                                                # given (null in the other modes)
       "summary": {"frames", "failed_frames", "residual_mean_px", "residual_max_px",
-                  "flagged_frames"},
+                  "flagged_frames", "torso_turned_frames"},
       "flagged_frames": [{"frame": 41, "residual_max_px": 9.1, "jump_px": 7.9}, ...],
+      "torso_turned": [{"first": 102, "last": 165}, ...],  # mtp+: runs of frames whose
+                                               # torso the walk turned back (recon.mtp.facing)
       "frames": [
         {"frame": 0, "ok": true, "message": "",
          "residual_px": {joint: px or null},           # final (filtered) result
@@ -83,10 +85,19 @@ def _frame_entries(fits: list, raw_fits: list) -> list[dict]:
             for k, (final, raw) in enumerate(zip(fits, raw_fits))]
 
 
+def runs_of(flags: np.ndarray) -> list[dict]:
+    """Return the runs of True in ``flags`` (F,) as [{"first": frame, "last": frame}, ...]."""
+    edges = np.diff(np.r_[0, np.asarray(flags, int), 0])
+    return [{"first": int(a), "last": int(b) - 1}
+            for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0])]
+
+
 def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame, fps: float,
                  filter_passes: int, cutoff_hz: float, focal_px: float,
-                 min_confidence: float = 0.0) -> dict:
-    """Return the report dict (schema in the module docstring)."""
+                 min_confidence: float = 0.0, turned: np.ndarray | None = None) -> dict:
+    """Return the report dict (schema in the module docstring); ``turned`` (F,) bool, the
+    frames whose torso the walk turned back."""
+    turned = np.zeros(len(fits), dtype=bool) if turned is None else np.asarray(turned, bool)
     residuals = np.array([f.residual_px for f in fits])
     flagged = flagged_frames(residuals)
     finite = residuals[np.isfinite(residuals)]
@@ -103,7 +114,9 @@ def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame,
             "residual_mean_px": _num(finite.mean()) if finite.size else None,
             "residual_max_px": _num(finite.max()) if finite.size else None,
             "flagged_frames": len(flagged),
+            "torso_turned_frames": int(turned.sum()),
         },
         "flagged_frames": flagged,
+        "torso_turned": runs_of(turned),
         "frames": _frame_entries(fits, raw_fits),
     }

@@ -45,6 +45,30 @@ def test_reconstruct_filters_and_reports(scene):
     assert report["summary"]["residual_mean_px"] < 3
 
 
+def test_the_report_lists_the_frames_whose_torso_the_walk_turned(scene, monkeypatch):
+    import recon.reconstruct as rc
+    clip, tracks, first = scene
+    seen = {}
+
+    def turn_some(start, points, confidence, camera, fps, *, hold_first=True):
+        seen["hold_first"] = hold_first
+        turned = np.zeros(len(start), dtype=bool)
+        turned[[3, 4, 5, 20]] = True
+        return start, turned
+
+    monkeypatch.setattr(rc, "choose_facing", turn_some)
+    rec = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+",
+                      filter_passes=0)
+    report = json.loads(json.dumps(rec.report))
+    assert report["summary"]["torso_turned_frames"] == 4
+    assert report["torso_turned"] == [{"first": 3, "last": 5}, {"first": 20, "last": 20}]
+    assert seen["hold_first"] is True          # a first frame given: its turn is kept
+    plain = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp",
+                        filter_passes=0)
+    assert plain.report["summary"]["torso_turned_frames"] == 0
+    assert plain.report["torso_turned"] == []
+
+
 def test_motion_stands_upright_on_the_floor(scene):
     clip, tracks, first = scene
     rec = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, filter_passes=0)
