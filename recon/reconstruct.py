@@ -208,11 +208,11 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     start = np.array([f.positions for f in fits])
     # The per-frame solve loses depth towards the camera (recon.mtp.depth).
     start = moved_in_depth(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
-    # The per-frame solve keeps a wrong front/back branch once taken; choose every
-    # limb's branches over the whole clip first (joint limits + smoothness).
     # A torso turn that came out mirrored is turned back where the walk says so.
     start, turned = choose_facing(start, tracks.points, tracks.confidence, camera, tracks.fps,
                                   hold_first=not first_frame.solved_from_labels)
+    # The per-frame solve keeps a wrong front/back branch once taken; choose every
+    # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
                                     on_step)

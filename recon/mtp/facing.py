@@ -82,10 +82,9 @@ def mirrored(x: np.ndarray, rays: np.ndarray, seen: np.ndarray) -> np.ndarray:
     seen : ndarray (F, 17), bool
     """
     spine, angle = turn_angles(x)
-    turn = Rotation.from_rotvec(spine * (-2.0 * angle)[:, None])
+    turn = Rotation.from_rotvec(spine * (-2.0 * angle)[:, None]).as_matrix()   # (F, 3, 3)
     pelvis = x[:, :1]
-    rel = (x - pelvis).reshape(-1, 3)
-    out = pelvis + turn[np.repeat(np.arange(len(x)), x.shape[1])].apply(rel).reshape(x.shape)
+    out = pelvis + np.einsum("fij,fkj->fki", turn, x - pelvis)
     limbs = list(LIMB_JOINTS)
     on_ray = rays[:, limbs] * np.sum(rays[:, limbs] * out[:, limbs], axis=-1, keepdims=True)
     out[:, limbs] = np.where(seen[:, limbs, None], on_ray, out[:, limbs])
@@ -98,7 +97,8 @@ def walking_cost(x: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
 
     ``W_WALK * (1 - cos) / 2`` of the angle between the hips' forward and the pelvis's
     velocity over the floor (the plane across the clip's median spine), times a ramp of
-    the speed from ``WALK_SPEED_M_S[0]`` to ``[1]`` m/s; 0 for a subject standing.
+    the speed from ``WALK_SPEED_M_S[0]`` to ``[1]`` m/s and the path's straightness
+    (:func:`_straightness`); 0 for a subject standing or turning.
 
     Parameters
     ----------
