@@ -11,7 +11,7 @@ the walking videos).
 People walk forwards. Where the pelvis moves over the floor at walking speed along a
 straight path (in a turn the travel leads the facing), the torso state whose facing (the
 hips' forward, :func:`recon.mtp.branches.body_axes`) lies closer to the direction of
-travel is cheaper (:func:`walking_cost`). Two states per frame, the solve's and the
+travel is cheaper (:func:`travel`, :func:`walking_cost`). Two states per frame, the solve's and the
 other, chosen by a first-order :func:`recon.mtp.branches.viterbi`:
 
 * a change of state between frames costs the jump of the shoulders and hips it makes,
@@ -91,31 +91,39 @@ def mirrored(x: np.ndarray, rays: np.ndarray, seen: np.ndarray) -> np.ndarray:
     return out
 
 
-def walking_cost(x: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Return each frame's cost (F,) of the facing of positions x against the direction of
-    travel, and where the subject walks (F,) bool.
+def travel(x: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the pelvis's direction of travel over the floor (F, 3), unit, how much it
+    counts (F,) in [0, 1], and the floor's up (3,), from positions x (F, 17, 3), metres.
 
-    ``W_WALK * (1 - cos) / 2`` of the angle between the hips' forward and the pelvis's
-    velocity over the floor (the plane across the clip's median spine), times a ramp of
-    the speed from ``WALK_SPEED_M_S[0]`` to ``[1]`` m/s and the path's straightness
-    (:func:`_straightness`); 0 for a subject standing or turning.
-
-    Parameters
-    ----------
-    x : ndarray (F, 17, 3), camera coordinates, metres
-    fps : float
+    The weight is a ramp of the speed from ``WALK_SPEED_M_S[0]`` to ``[1]`` m/s times the
+    path's straightness (:func:`_straightness`): 0 for a subject standing or turning. The
+    floor is the plane across the clip's median spine. Both candidates of
+    :func:`mirrored` share it: the turn is about the pelvis and the spine.
     """
     up = unit_vectors(np.median(x[:, JI["neck"]] - x[:, JI["pelvis"]], axis=0))
     root = gaussian_filter1d(x[:, 0], VELOCITY_SMOOTHING_S * fps, axis=0, mode="nearest")
     velocity = np.gradient(root, axis=0) * fps if len(x) > 1 else np.zeros_like(root)
     velocity -= np.sum(velocity * up, axis=-1, keepdims=True) * up
     speed = np.linalg.norm(velocity, axis=-1)
+    lo, hi = WALK_SPEED_M_S
+    weight = np.clip((speed - lo) / (hi - lo), 0.0, 1.0) * _straightness(root, up, fps)
+    return velocity / np.maximum(speed, 1e-9)[:, None], weight, up
+
+
+def walking_cost(x: np.ndarray, direction: np.ndarray, weight: np.ndarray,
+                 up: np.ndarray) -> np.ndarray:
+    """Return each frame's cost (F,) of the facing of positions x against the direction of
+    travel (:func:`travel`): ``W_WALK * weight * (1 - cos) / 2`` of the angle between the
+    hips' forward over the floor and the travel.
+
+    Parameters
+    ----------
+    x : ndarray (F, 17, 3), camera coordinates, metres
+    direction, weight, up : as :func:`travel` returns them
+    """
     forward = body_axes(x, "leg")[2]
     forward = unit_vectors(forward - np.sum(forward * up, axis=-1, keepdims=True) * up)
-    cos = np.sum(forward * velocity, axis=-1) / np.maximum(speed, 1e-9)
-    lo, hi = WALK_SPEED_M_S
-    ramp = np.clip((speed - lo) / (hi - lo), 0.0, 1.0) * _straightness(root, up, fps)
-    return W_WALK * ramp * (1.0 - cos) / 2.0, ramp > 0
+    return W_WALK * weight * (1.0 - np.sum(forward * direction, axis=-1)) / 2.0
 
 
 def _straightness(root: np.ndarray, up: np.ndarray, fps: float) -> np.ndarray:
@@ -151,15 +159,15 @@ def choose_facing(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
     x = np.array(start, dtype=float)
     if len(x) < 2 or W_WALK <= 0:
         return x, np.zeros(len(x), dtype=bool)
-    rays, seen = limb_rays(points, confidence, camera)
-    states = np.stack([x, mirrored(x, rays, seen)], axis=1)           # (F, 2, 17, 3)
-    (cost_kept, walks), (cost_turned, _) = (walking_cost(states[:, s], fps) for s in (0, 1))
+    direction, weight, up = travel(x, fps)
     # Without a walk the torso stays as solved: the path's jumps alone do not tell a
     # turn (a jog in place took the mirrored torso where the solve's jumped).
-    near_walk = binary_dilation(walks, iterations=max(1, round(WALK_REACH_S * fps)))
+    near_walk = binary_dilation(weight > 0, iterations=max(1, round(WALK_REACH_S * fps)))
     if not near_walk.any():
         return x, np.zeros(len(x), dtype=bool)
-    unary = np.stack([cost_kept, cost_turned], axis=1)
+    rays, seen = limb_rays(points, confidence, camera)
+    states = np.stack([x, mirrored(x, rays, seen)], axis=1)           # (F, 2, 17, 3)
+    unary = np.stack([walking_cost(states[:, k], direction, weight, up) for k in (0, 1)], axis=1)
     sides = [j for pair in TORSO_SIDES for j in pair]
     rel = states[:, :, sides] - states[:, :, :1]                       # (F, 2, 4, 3)
     apart = np.sum((rel[:, 1] - rel[:, 0]) ** 2, axis=(-1, -2)) / TURN_M ** 2
