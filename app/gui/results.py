@@ -29,6 +29,8 @@ class ReviewData:
     ok : ndarray, shape (F,), bool: False for frames the solver could not fit
     flagged : ndarray, shape (F,), bool: True where the residual jumps (a likely
         depth flip, as the reconstruction report flags it); None: no frame flagged
+    turned : ndarray, shape (F,), bool: True where mtp+ turned the torso back to face the
+        way the subject walks (the report's ``torso_turned``); None: no frame turned
     """
 
     motion: Motion
@@ -37,13 +39,15 @@ class ReviewData:
     deviation: np.ndarray = field(repr=False)
     ok: np.ndarray = field(repr=False)
     flagged: np.ndarray | None = field(default=None, repr=False)
+    turned: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         n = self.motion.n_frames
-        if self.flagged is None:
-            object.__setattr__(self, "flagged", np.zeros(n, dtype=bool))
+        for name in ("flagged", "turned"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(n, dtype=bool))
         shapes = {"positions_camera": (n, 17, 3), "residual_px": (n, 17),
-                  "deviation": (n,), "ok": (n,), "flagged": (n,)}
+                  "deviation": (n,), "ok": (n,), "flagged": (n,), "turned": (n,)}
         for name, shape in shapes.items():
             value = np.asarray(getattr(self, name))
             if value.shape != shape:
@@ -65,7 +69,7 @@ class ReviewData:
                                 local_rotations=m.local_rotations, fps=m.fps,
                                 positions_camera=self.positions_camera,
                                 residual_px=self.residual_px, deviation=self.deviation,
-                                ok=self.ok, flagged=self.flagged)
+                                ok=self.ok, flagged=self.flagged, turned=self.turned)
             os.replace(tmp, path)
         finally:
             tmp.unlink(missing_ok=True)   # gone already when the replace succeeded
@@ -77,9 +81,11 @@ class ReviewData:
             with np.load(path) as data:
                 motion = Motion(Skeleton(data["offsets"]), data["root_positions"],
                                 data["local_rotations"], float(data["fps"]))
+                # saved before these were kept: nothing flagged or turned
                 flagged = data["flagged"] if "flagged" in data.files else None
+                turned = data["turned"] if "turned" in data.files else None
                 return cls(motion, data["positions_camera"], data["residual_px"],
-                           data["deviation"], data["ok"], flagged)
+                           data["deviation"], data["ok"], flagged, turned)
         except (KeyError, ValueError, OSError) as exc:
             raise ResultError(f"cannot read the reconstruction {path}: {exc}; "
                                 "run Reconstruct again") from None
@@ -96,12 +102,16 @@ def review_from_reconstruction(rec) -> ReviewData:
         residual[k] = np.asarray(fit.residual_px, dtype=float)
         deviation[k] = _frame_deviation(fit)
         ok[k] = bool(fit)
+    report = getattr(rec, "report", None) or {}
     flagged = np.zeros(n, dtype=bool)
-    for entry in (getattr(rec, "report", None) or {}).get("flagged_frames", []):
+    for entry in report.get("flagged_frames", []):
         if 0 <= int(entry["frame"]) < n:
             flagged[int(entry["frame"])] = True
+    turned = np.zeros(n, dtype=bool)
+    for run in report.get("torso_turned", []):
+        turned[max(int(run["first"]), 0):max(int(run["last"]) + 1, 0)] = True
     return ReviewData(rec.motion, np.asarray(rec.positions_camera), residual, deviation, ok,
-                      flagged)
+                      flagged, turned)
 
 
 def _frame_deviation(fit) -> float:

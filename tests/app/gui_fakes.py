@@ -60,7 +60,9 @@ def review_of(motion: Motion, camera: Camera) -> ReviewData:
     ok[3] = False
     flagged = np.zeros(motion.n_frames, dtype=bool)
     flagged[7] = True
-    return ReviewData(motion, cam, residual, residual.sum(axis=1), ok, flagged)
+    turned = np.zeros(motion.n_frames, dtype=bool)
+    turned[5:9] = True
+    return ReviewData(motion, cam, residual, residual.sum(axis=1), ok, flagged, turned)
 
 
 class FakePipeline(Pipeline):

@@ -191,6 +191,8 @@ def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, 
     assert len(x) == 12 and np.allclose(y, np.abs(np.sin(np.arange(12))))
     assert list(panel.plots.failed.getData()[0]) == [3]
     assert list(panel.plots.flagged.getData()[0]) == [7]
+    edges, band = panel.plots.turned.getData()
+    assert len(edges) == 13 and list(np.flatnonzero(band)) == [5, 6, 7, 8]
     assert "1 could not be fitted" in panel.summary.text()
     assert "reconstruct again" not in panel.summary.text()
     model.update(pose=default_pose().with_angles(JOINT_INDEX["l_knee"], [30, 0, 0]))
@@ -289,8 +291,9 @@ def test_review_view_draws_the_frame_from_the_sliders(qtbot, workspace):
     assert len(x0) == 32 and not np.allclose(x0, x1)
     workspace.set_frame(11)
     assert "frame 11: residual mean 1.0 px" in view.info.text()
+    assert "torso turned" not in view.info.text()
     workspace.set_frame(7)
-    assert "jumps" in view.info.text()
+    assert "jumps" in view.info.text() and "torso turned back" in view.info.text()
 
 
 def test_export_panel_writes_bvh_with_the_chosen_units(qtbot, workspace, model, tmp_path):

@@ -124,7 +124,36 @@ def test_review_data_round_trip(tmp_path):
     again = ReviewData.load(tmp_path / "r.npz")
     assert np.allclose(again.positions_world(), review.positions_world())
     assert np.array_equal(again.ok, review.ok) and np.array_equal(again.flagged, review.flagged)
+    assert np.array_equal(again.turned, review.turned) and again.turned.any()
     assert [p.name for p in tmp_path.iterdir()] == ["r.npz"]
+
+
+def test_a_reconstruction_saved_before_the_torso_turn_was_kept_loads(tmp_path):
+    review = review_of(generated_motion(), Camera.default())
+    review.save(tmp_path / "r.npz")
+    with np.load(tmp_path / "r.npz") as data:
+        old = {k: data[k] for k in data.files if k != "turned"}
+    np.savez_compressed(tmp_path / "old.npz", **old)
+    again = ReviewData.load(tmp_path / "old.npz")
+    assert not again.turned.any() and again.turned.shape == (review.motion.n_frames,)
+
+
+def test_the_report_s_turned_torso_runs_reach_the_review():
+    from types import SimpleNamespace
+
+    from app.gui.results import review_from_reconstruction
+    review = review_of(generated_motion(), Camera.default())
+    n = review.motion.n_frames
+    fits = [SimpleNamespace(residual_px=np.zeros(17), terms={})
+            for _ in range(n)]
+    rec = SimpleNamespace(fits=fits, motion=review.motion,
+                          positions_camera=review.positions_camera,
+                          report={"flagged_frames": [{"frame": 2}],
+                                  "torso_turned": [{"first": 3, "last": 5},
+                                                   {"first": n - 1, "last": n - 1}]})
+    out = review_from_reconstruction(rec)
+    assert list(np.flatnonzero(out.turned)) == [3, 4, 5, n - 1]
+    assert list(np.flatnonzero(out.flagged)) == [2]
 
 
 def test_waiting_for_a_cancelled_worker_returns_at_once(qtbot):

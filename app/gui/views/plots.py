@@ -36,6 +36,11 @@ class FramePlots(QWidget):
         self.deviation_curve = self.deviation_plot.plot(pen=pg.mkPen(120, 220, 120, width=2))
         self.failed = self.deviation_plot.plot(pen=None, symbol="x", symbolSize=9,
                                                symbolBrush=(255, 60, 60), symbolPen=(255, 60, 60))
+        # frames whose torso mtp+ turned back to face the walk: a band under the curves
+        self.turned = self.residual_plot.plot(stepMode="center", fillLevel=0, pen=None,
+                                              brush=(190, 120, 255, 70),
+                                              name="torso turned back")
+        self.turned.setZValue(-10)             # behind the curves
         self.flagged = self.residual_plot.plot(pen=None, symbol="t", symbolSize=10,
                                                symbolBrush=(255, 200, 0), symbolPen=None,
                                                name="residual jump")
@@ -55,6 +60,7 @@ class FramePlots(QWidget):
             for curve in (self.mean_curve, self.max_curve, self.deviation_curve, self.failed,
                           self.flagged):
                 curve.setData([], [])
+            self.turned.setData([0, 1], [0])
             for plot in (self.residual_plot, self.deviation_plot):
                 plot.setRange(xRange=(0, 100), yRange=(0, 10), padding=0)
             return
@@ -73,6 +79,10 @@ class FramePlots(QWidget):
         self.failed.setData(bad, np.zeros(len(bad)))
         jumps = np.flatnonzero(review.flagged)
         self.flagged.setData(jumps, np.nan_to_num(peak[jumps]))
+        top = float(np.nanmax(peak)) if np.isfinite(peak).any() else 1.0
+        # each frame's band spans frame +- 0.5
+        self.turned.setData(np.arange(len(frames) + 1) - 0.5,
+                            np.where(np.asarray(review.turned, bool), top, 0.0))
         for plot in (self.residual_plot, self.deviation_plot):
             plot.enableAutoRange()
 

@@ -70,4 +70,6 @@ def frame_summary(review, frame: int) -> str:
         text += "; could not be fitted"
     if review.flagged[frame]:
         text += "; the residual jumps here (a limb may have flipped in depth)"
+    if review.turned[frame]:
+        text += "; torso turned back to face the way the subject walks"
     return text
