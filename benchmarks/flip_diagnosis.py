@@ -7,6 +7,8 @@ noise, true first frame) the mtp+ pipeline is run one stage at a time:
 * ``branches``: after the depth scales (:mod:`recon.mtp.depth`) and the whole-clip branch
   choice (:mod:`recon.mtp.branches`);
 * ``refine``: after the whole-clip position refinement (:mod:`recon.mtp.positions`);
+* ``again``: after the second branch choice, on the refined clip's own rays, and its
+  refinement (:func:`recon.mtp.branches.choose_branches_again`);
 * ``final``: the skeleton fitted to those positions and re-solved (the output);
 * ``oracle``: the refinement started from the truth's branches instead (a bound:
   what a perfect branch choice would give);
@@ -144,13 +146,19 @@ def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
         return rc.refine_clip_positions(x, t, camera, first.skeleton, w)
 
     out["refine"] = refine(out["branches"])
+    again = out["refine"]
+    for _ in range(rc.REBRANCH_PASSES):
+        again = rc.refine_clip_positions(rc.choose_branches_again(again, first.skeleton), t,
+                                         camera, first.skeleton, w,
+                                         iterations=rc.REBRANCH_STEPS)
+    out["again"] = again
     oracle = refine(oracle_branches(scaled, scene.positions_truth, scene, camera,
                                     first.skeleton))
     # the depth scales replaced by the truth's depth (seen through the assumed focal)
     true_depth = out["solve"] * (truth_depth(scene, camera) / out["solve"][:, 0, 2])[:, None, None]
     oracle_depth = refine(rc.choose_branches(true_depth, t.points, t.confidence, camera,
                                              first.skeleton))
-    motion = motion_from_positions(out["refine"], t.fps, first.skeleton)
+    motion = motion_from_positions(out["again"], t.fps, first.skeleton)
     final = [refine_frame(camera, first.skeleton, w, motion.root_positions[k],
                           motion.local_rotations[k], t.points[k], t.confidence[k], steps=())
              for k in range(t.n_frames)]
@@ -304,7 +312,7 @@ def main() -> None:
     start, cpu = time.perf_counter(), time.process_time()
     table = {c.stem: diagnose(c, conditions, args.cache) for c in clips}
     print("\nmean over clips:")
-    for stage in ("solve", "branches", "refine", "final", "oracle", "oracle_depth"):
+    for stage in ("solve", "branches", "refine", "again", "final", "oracle", "oracle_depth"):
         mp = np.mean([t[stage][0] for t in table.values()])
         fr = np.mean([t[stage][1] for t in table.values()])
         dp = np.median([t[stage][2] for t in table.values()])

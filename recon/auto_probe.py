@@ -120,8 +120,11 @@ def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float | None = 
     for i, turn in enumerate((None,) + PROBE_TURNS_DEG):
         candidate = first if turn is None else turned_first_frame(
             tracks.points, tracks.confidence, camera, sized.skeleton, turn, height)
+        # without the second branch choice: it hardly moves the residual a probe is judged
+        # by, it changed which turn won (a squat turned -30 degrees was found at -60), and
+        # it would cost a quarter of each probe
         rec = reconstruct(start, first_frame=candidate, focal_px=camera.focal_px,
-                          weights=weights, mode="mtp+", cancel=cancel)
+                          weights=weights, mode="mtp+", cancel=cancel, choose_again=False)
         residual = label_residual_px(rec.positions_camera, start, camera)
         probes.append(Probe(turn, residual))
         if residual < best_residual:

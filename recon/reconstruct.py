@@ -22,13 +22,14 @@ from .camera import CAMERA_FROM_UPRIGHT, Camera
 from .kinematics import matrices_from_rotvecs, rotvecs_from_matrices
 from .motion import Motion
 from .fit import motion_from_positions
-from .mtp.branches import LABEL_SMOOTHING, choose_branches, seen_labels, smoothed_labels
+from .mtp.branches import (LABEL_SMOOTHING, choose_branches, choose_branches_again,
+                           seen_labels, smoothed_labels)
 from .mtp.depth import moved_in_depth
 from .mtp.floor import floor_plane, standing
 from .mtp.gravity import MIN_SHRINK, free_fall_scale
 from .mtp.filter import default_cutoff, filter_motion
 from .mtp.facing import choose_facing
-from .mtp.positions import refine_positions
+from .mtp.positions import GAUSS_NEWTON_STEPS, refine_positions
 from .mtp.init import FirstFrame
 from .mtp.report import build_report
 from .mtp.sequence import REFINE_STEPS, iter_reconstruct, refine_frames
@@ -46,6 +47,9 @@ W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
 REFINE_SHARE = 0.9  # of the whole-clip refinement's progress steps, its Gauss-Newton steps
+REBRANCH_PASSES = 1  # branch choices on the refined clip's own rays, each refined again ...
+REBRANCH_STEPS = 4   # ... by this many Gauss-Newton steps (7: the same on the videos, 25 % slower)
+FIRST_STEPS = GAUSS_NEWTON_STEPS  # the first refinement's Gauss-Newton steps
 W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
 CHUNK_FRAMES = 100  # frames re-solved per compiled call between cancel checks and progress
 
@@ -172,38 +176,50 @@ def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights:
 
 def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, skeleton,
                           weights: Weights, still: np.ndarray | None = None,
-                          on_step=None) -> np.ndarray:
+                          on_step=None, iterations: int | None = None) -> np.ndarray:
     """Return positions (F, 17, 3) refined over the clip (:mod:`recon.mtp.positions`).
 
     The floor is found from ``start`` and the standing ankles ``still`` (F, 2)
     (:func:`standing_ankles` of ``tracks`` if None; :mod:`recon.mtp.floor`).
-    ``on_step(step, steps)`` is called after each Gauss-Newton step (it may raise).
+    ``on_step(step, steps)`` is called after each Gauss-Newton step (it may raise);
+    ``iterations`` Gauss-Newton steps (default :data:`recon.mtp.positions.GAUSS_NEWTON_STEPS`).
     """
     still = standing_ankles(tracks) if still is None else still
     floor = floor_plane(start, still)
+    steps = {} if iterations is None else {"iterations": int(iterations)}
     return refine_positions(start, tracks.points, tracks.confidence, camera, skeleton,
                             w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
                             floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL,
-                            w_twist=W_TWIST, on_step=on_step)
+                            w_twist=W_TWIST, on_step=on_step, **steps)
 
 
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
                  weights: Weights, still: np.ndarray, cancel=None, progress=None, done: int = 0,
-                 total_steps: int = 0) -> tuple[list[FrameFit], np.ndarray]:
+                 total_steps: int = 0, passes: int = REBRANCH_PASSES
+                 ) -> tuple[list[FrameFit], np.ndarray]:
     """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`),
     and which frames (F,) had their torso turned back by the walk (:mod:`recon.mtp.facing`);
     ``still`` (F, 2) are the standing ankles (:func:`standing_ankles`).
 
     It counts as ``len(fits)`` steps of ``progress`` from ``done`` on: its Gauss-Newton
     steps the first :data:`REFINE_SHARE` of them, the skeleton's re-solve the rest.
+    ``passes`` branch choices on the refined clip follow the first refinement.
     """
     n = len(fits)
     solve_steps = int(REFINE_SHARE * n)
 
-    def on_step(step: int, steps: int) -> None:
-        _check_cancel(cancel)
-        if progress is not None:
-            progress(done + solve_steps * step // steps - 1, total_steps)
+    rounds = 1 + passes
+    first_steps = FIRST_STEPS
+    all_steps = first_steps + passes * REBRANCH_STEPS
+
+    def stepper(round_: int):
+        before = 0 if round_ == 0 else first_steps + (round_ - 1) * REBRANCH_STEPS
+
+        def on_step(step: int, steps: int) -> None:
+            _check_cancel(cancel)
+            if progress is not None:
+                progress(done + solve_steps * (before + step) // all_steps - 1, total_steps)
+        return on_step
 
     start = np.array([f.positions for f in fits])
     # The per-frame solve loses depth towards the camera (recon.mtp.depth).
@@ -215,7 +231,13 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
-                                    on_step)
+                                    stepper(0), first_steps)
+    # The first choice's candidates jitter with the labels' noise; the refined clip's own
+    # rays give smooth ones, and a limb that is still mirrored is put back and refined again.
+    for round_ in range(1, rounds):
+        start = choose_branches_again(refined, first_frame.skeleton)
+        refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights,
+                                        still, stepper(round_), REBRANCH_STEPS)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)
@@ -282,7 +304,8 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
                 weights: Weights | None = None, mode: str = "mtp", filter_passes: int = 1,
                 cutoff_hz: float | None = None, min_confidence: float = 0.0,
                 cancel: threading.Event | None = None,
-                progress: Callable[[int, int], None] | None = None) -> Reconstruction:
+                progress: Callable[[int, int], None] | None = None,
+                choose_again: bool = True) -> Reconstruction:
     """Return the 3D motion reconstructed from 2D tracks.
 
     Parameters
@@ -298,6 +321,9 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     min_confidence : labels below this confidence are left out (the tracker's gap
         fills are in (0, 1)): the joints follow the trend there instead
     progress : callable(step, total) or None, called after each frame of each stage
+    choose_again : mtp+ chooses the limbs' branches a second time on the refined clip
+        (:func:`recon.mtp.branches.choose_branches_again`) and refines again; auto-init's
+        probes (:mod:`recon.auto_probe`) leave that out
     """
     check_mode(mode)
     tracks = tracks.without_below(min_confidence)
@@ -317,7 +343,8 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     turned = np.zeros(n, dtype=bool)
     if _refines(mode, weights):
         fits, turned = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel,
-                                    progress, n * (1 + filter_passes), total_steps)
+                                    progress, n * (1 + filter_passes), total_steps,
+                                    REBRANCH_PASSES if choose_again else 0)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions, still=still)
     scale, ratio = 1.0, float("nan")

@@ -117,18 +117,19 @@ PRIOR_CAP = 20.0        # log-density difference beyond which the prior says no 
 
 
 def prior_penalty(root: np.ndarray, mid: np.ndarray, end: np.ndarray, axes, kind: str,
-                  side: float) -> np.ndarray:
+                  side: float, weight: float | None = None) -> np.ndarray:
     """Return the pose prior's cost (F, S) of each state (:mod:`recon.mtp.pose_prior`).
 
-    ``W_PRIOR`` times the state's log density below the frame's most likely state,
-    capped at ``PRIOR_CAP``; zeros when no prior is in use.
+    ``weight`` (default ``W_PRIOR``) times the state's log density below the frame's most
+    likely state, capped at ``PRIOR_CAP``; zeros when no prior is in use.
     """
+    weight = W_PRIOR if weight is None else weight
     mixtures = pose_prior.active_prior()
-    if mixtures is None or W_PRIOR <= 0:
+    if mixtures is None or weight <= 0:
         return np.zeros(np.broadcast_shapes(root.shape, mid.shape)[:-1])
     logp = mixtures[kind].logpdf(pose_prior.limb_features(root, mid, end, axes, side))
     below = logp.max(axis=-1, keepdims=True) - logp
-    return W_PRIOR * np.minimum(below, PRIOR_CAP)
+    return weight * np.minimum(below, PRIOR_CAP)
 
 
 def viterbi(unary: np.ndarray, transition: np.ndarray) -> np.ndarray:
@@ -245,8 +246,9 @@ def _ray_or_start(rays: np.ndarray, seen: np.ndarray, x: np.ndarray, joint: int)
 
 
 def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton,
-                 limb: tuple[str, str, str, str]) -> LimbProblem:
-    """Return the branch problem of one limb of :data:`LIMBS` around positions x (F, 17, 3)."""
+                 limb: tuple[str, str, str, str], w_prior: float | None = None) -> LimbProblem:
+    """Return the branch problem of one limb of :data:`LIMBS` around positions x (F, 17, 3),
+    the pose prior weighed by ``w_prior`` (default :data:`W_PRIOR`)."""
     root_name, mid_name, end_name, kind = limb
     rest = rest_positions(skeleton)
     r, m, e = JI[root_name], JI[mid_name], JI[end_name]
@@ -263,7 +265,7 @@ def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Sk
     axes = tuple(a[:, None] for a in body_axes(x, kind))
     side = 1.0 if root_name.startswith("l_") else -1.0
     limits = limit_penalty(x[:, None, r], mid_s, end_s, axes, kind, side)
-    limits = limits + prior_penalty(x[:, None, r], mid_s, end_s, axes, kind, side)
+    limits = limits + prior_penalty(x[:, None, r], mid_s, end_s, axes, kind, side, w_prior)
     dist = (np.sum((mid_s - x[:, None, m]) ** 2, axis=-1)
             + np.sum((end_s - x[:, None, e]) ** 2, axis=-1))
     # where the limits say nothing, the per-frame solve's branch is kept
@@ -338,13 +340,46 @@ def choose_branches(start: np.ndarray, points: np.ndarray, confidence: np.ndarra
     sigma = LABEL_SMOOTHING if label_smoothing is None else float(label_smoothing)
     smooth = smoothed_labels(points, seen_labels(points, confidence), sigma)
     rays, seen = limb_rays(smooth, confidence, camera)
+    return _on_best_paths(x, rays, seen, skeleton)
+
+
+W_PRIOR_AGAIN = 0.2     # the prior's weight in the second choice (eval --all-shared --seeds 3:
+                        # 0 / 0.03 / 0.1 / 0.2 / 0.3 gave true 49.2 / 48.9 / 48.2 / 48.1 / 48.1 mm)
+
+
+def choose_branches_again(positions: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    """Return positions (F, 17, 3) with each limb put on its best branch path, the candidates
+    taken on the rays through ``positions`` themselves (a refined clip, :mod:`.positions`).
+
+    The first choice's candidates lie on the noisy labels' rays around the per-frame
+    solve's trunk: near the image plane they jitter by centimetres, and the truth's path
+    often costs more under the accelerations than a mirrored one (``flip_diagnosis.py``).
+    A refined clip is smooth and fits the labels, so its own rays give candidates whose
+    accelerations mean what they say; the limits weigh the same, the prior
+    :data:`W_PRIOR_AGAIN`.
+
+    Parameters
+    ----------
+    positions : ndarray (F, 17, 3), camera coordinates, metres (the torso is kept)
+    skeleton : Skeleton, the bone lengths
+    """
+    x = np.array(positions, dtype=float)
+    if x.shape[0] < 2:
+        return x
+    return _on_best_paths(x, unit_vectors(x), np.ones(x.shape[:2], bool), skeleton,
+                          W_PRIOR_AGAIN)
+
+
+def _on_best_paths(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton,
+                   w_prior: float | None = None) -> np.ndarray:
+    """Return x (F, 17, 3), changed in place: every limb on its cheapest branch path."""
     for limb in LIMBS:
-        problem = limb_problem(x, rays, seen, skeleton, limb)
+        problem = limb_problem(x, rays, seen, skeleton, limb, w_prior)
         path = (viterbi2(problem.unary(), problem.step, problem.accel) if W_ACCEL > 0
                 else viterbi(problem.unary(), problem.step))
         _, m, e = problem.joints
         # Only a change of branch moves a joint: where the path agrees with the
-        # per-frame solve, its positions (better than a noisy ray-sphere point) stay.
+        # starting positions (better than a noisy ray-sphere point), they stay.
         moved = np.nonzero(path != problem.near)[0]
         x[moved, m] = problem.mids[moved, path[moved]]
         x[moved, e] = problem.ends[moved, path[moved]]

@@ -6,7 +6,7 @@ from recon.camera import CAMERA_FROM_UPRIGHT, Camera
 from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
 from recon.mtp import branches
 from recon.mtp.branches import (accelerations_reference, body_axes, choose_branches,
-                                 limit_penalty, ray_sphere, smoothed_labels, viterbi, viterbi2,
+                                 choose_branches_again, limit_penalty, ray_sphere, smoothed_labels, viterbi, viterbi2,
                                  viterbi2_reference, viterbi_reference)
 from recon.mtp.compiled_paths import limb_accelerations
 from recon.mtp.pose_prior import using_prior
@@ -104,6 +104,36 @@ def test_a_wrong_branch_taken_while_the_label_is_hidden_is_put_back():
     wrong = (depth_sign(out) != depth_sign(truth)) & clear
     assert (depth_sign(start) != depth_sign(truth))[clear].sum() >= 10
     assert not wrong.any()
+
+
+def test_the_second_choice_puts_a_refined_clip_s_wrong_branch_back_and_keeps_the_right():
+    """The second choice has no labels: its candidates lie on the rays through the
+    (refined) positions themselves, so a mirrored stretch projects as the truth does."""
+    camera, skeleton, truth = _high_knees()
+    frames = np.arange(8, 40)
+    start = truth.copy()
+    hip, knee, ankle = JI["l_hip"], JI["l_knee"], JI["l_ankle"]
+    rest = np.linalg.norm(truth[0, [knee, ankle]] - truth[0, [hip, knee]], axis=-1)
+    rays = truth / np.linalg.norm(truth, axis=-1, keepdims=True)
+    # the knee on its ray's other point around the hip, the ankle on its own ray around
+    # the moved knee (or, where that ray passes out of the shin's reach, the nearest point)
+    both = ray_sphere(rays[frames, knee], truth[frames, hip], rest[0])
+    other = np.linalg.norm(both - truth[frames, knee][:, None], axis=-1).argmax(axis=1)
+    start[frames, knee] = both[np.arange(len(frames)), other]
+    both = ray_sphere(rays[frames, ankle], start[frames, knee], rest[1])
+    start[frames, ankle] = both[:, 1]
+    depth_sign = lambda x: np.sign(x[:, knee, 2] - x[:, hip, 2])
+    clear = np.abs(truth[:, knee, 2] - truth[:, hip, 2]) > 0.05
+    assert (depth_sign(start) != depth_sign(truth))[clear].sum() >= 10
+    np.testing.assert_allclose(camera.project(start), camera.project(truth), atol=13.0)
+    np.testing.assert_allclose(camera.project(start[:, knee]), camera.project(truth[:, knee]),
+                               atol=1e-6)
+    with using_prior(None):
+        out = choose_branches_again(start, skeleton)
+        kept = choose_branches_again(truth, skeleton)
+    assert not (depth_sign(out) != depth_sign(truth))[clear].any()
+    assert np.linalg.norm(out[:, knee] - truth[:, knee], axis=-1).max() < 0.01
+    np.testing.assert_allclose(kept, truth, atol=1e-9)
 
 
 def test_viterbi_finds_the_cheapest_path():
