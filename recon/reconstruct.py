@@ -49,7 +49,6 @@ W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
 REFINE_SHARE = 0.9  # of the whole-clip refinement's progress steps, its Gauss-Newton steps
 REBRANCH_PASSES = 1  # branch choices on the refined clip's own rays, each refined again ...
 REBRANCH_STEPS = 4   # ... by this many Gauss-Newton steps (7: the same on the videos, 25 % slower)
-FIRST_STEPS = GAUSS_NEWTON_STEPS  # the first refinement's Gauss-Newton steps
 W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
 CHUNK_FRAMES = 100  # frames re-solved per compiled call between cancel checks and progress
 
@@ -176,21 +175,20 @@ def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights:
 
 def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, skeleton,
                           weights: Weights, still: np.ndarray | None = None,
-                          on_step=None, iterations: int | None = None) -> np.ndarray:
+                          on_step=None, iterations: int = GAUSS_NEWTON_STEPS) -> np.ndarray:
     """Return positions (F, 17, 3) refined over the clip (:mod:`recon.mtp.positions`).
 
     The floor is found from ``start`` and the standing ankles ``still`` (F, 2)
     (:func:`standing_ankles` of ``tracks`` if None; :mod:`recon.mtp.floor`).
     ``on_step(step, steps)`` is called after each Gauss-Newton step (it may raise);
-    ``iterations`` Gauss-Newton steps (default :data:`recon.mtp.positions.GAUSS_NEWTON_STEPS`).
+    ``iterations`` Gauss-Newton steps.
     """
     still = standing_ankles(tracks) if still is None else still
     floor = floor_plane(start, still)
-    steps = {} if iterations is None else {"iterations": int(iterations)}
     return refine_positions(start, tracks.points, tracks.confidence, camera, skeleton,
                             w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
                             floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL,
-                            w_twist=W_TWIST, on_step=on_step, **steps)
+                            w_twist=W_TWIST, on_step=on_step, iterations=iterations)
 
 
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
@@ -208,12 +206,10 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     n = len(fits)
     solve_steps = int(REFINE_SHARE * n)
 
-    rounds = 1 + passes
-    first_steps = FIRST_STEPS
-    all_steps = first_steps + passes * REBRANCH_STEPS
+    all_steps = GAUSS_NEWTON_STEPS + passes * REBRANCH_STEPS
 
     def stepper(round_: int):
-        before = 0 if round_ == 0 else first_steps + (round_ - 1) * REBRANCH_STEPS
+        before = 0 if round_ == 0 else GAUSS_NEWTON_STEPS + (round_ - 1) * REBRANCH_STEPS
 
         def on_step(step: int, steps: int) -> None:
             _check_cancel(cancel)
@@ -231,10 +227,10 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
-                                    stepper(0), first_steps)
+                                    stepper(0))
     # The first choice's candidates jitter with the labels' noise; the refined clip's own
     # rays give smooth ones, and a limb that is still mirrored is put back and refined again.
-    for round_ in range(1, rounds):
+    for round_ in range(1, 1 + passes):
         start = choose_branches_again(refined, first_frame.skeleton)
         refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights,
                                         still, stepper(round_), REBRANCH_STEPS)
