@@ -8,7 +8,8 @@ noise, true first frame) the mtp+ pipeline is run one stage at a time:
   choice (:mod:`recon.mtp.branches`);
 * ``refine``: after the whole-clip position refinement (:mod:`recon.mtp.positions`);
 * ``again``: after the second branch choice, on the refined clip's own rays, and its
-  refinement (:func:`recon.mtp.branches.choose_branches_again`);
+  refinement, whose large accelerations cost linearly
+  (:func:`recon.mtp.branches.choose_branches_again`, ``huber``);
 * ``final``: the skeleton fitted to those positions and re-solved (the output);
 * ``oracle``: the refinement started from the truth's branches instead (a bound:
   what a perfect branch choice would give);
@@ -150,7 +151,7 @@ def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
     for _ in range(rc.REBRANCH_PASSES):
         again = rc.refine_clip_positions(rc.choose_branches_again(again, first.skeleton), t,
                                          camera, first.skeleton, w,
-                                         iterations=rc.REBRANCH_STEPS)
+                                         iterations=rc.REBRANCH_STEPS, huber=rc.ACCEL_HUBER)
     out["again"] = again
     oracle = refine(oracle_branches(scaled, scene.positions_truth, scene, camera,
                                     first.skeleton))

@@ -29,7 +29,7 @@ from .mtp.floor import floor_plane, standing
 from .mtp.gravity import MIN_SHRINK, free_fall_scale
 from .mtp.filter import default_cutoff, filter_motion
 from .mtp.facing import choose_facing
-from .mtp.positions import GAUSS_NEWTON_STEPS, refine_positions
+from .mtp.positions import ACCEL_HUBER, GAUSS_NEWTON_STEPS, refine_positions
 from .mtp.init import FirstFrame
 from .mtp.report import build_report
 from .mtp.sequence import REFINE_STEPS, iter_reconstruct, refine_frames
@@ -175,20 +175,23 @@ def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights:
 
 def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, skeleton,
                           weights: Weights, still: np.ndarray | None = None,
-                          on_step=None, iterations: int = GAUSS_NEWTON_STEPS) -> np.ndarray:
+                          on_step=None, iterations: int = GAUSS_NEWTON_STEPS,
+                          huber: float = 0.0) -> np.ndarray:
     """Return positions (F, 17, 3) refined over the clip (:mod:`recon.mtp.positions`).
 
     The floor is found from ``start`` and the standing ankles ``still`` (F, 2)
     (:func:`standing_ankles` of ``tracks`` if None; :mod:`recon.mtp.floor`).
     ``on_step(step, steps)`` is called after each Gauss-Newton step (it may raise);
-    ``iterations`` Gauss-Newton steps.
+    ``iterations`` Gauss-Newton steps; ``huber`` (px) makes large accelerations of seen
+    joints cost linearly (:func:`recon.mtp.positions.refine_positions`).
     """
     still = standing_ankles(tracks) if still is None else still
     floor = floor_plane(start, still)
     return refine_positions(start, tracks.points, tracks.confidence, camera, skeleton,
                             w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
                             floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL,
-                            w_twist=W_TWIST, on_step=on_step, iterations=iterations)
+                            w_twist=W_TWIST, on_step=on_step, iterations=iterations,
+                            huber=huber)
 
 
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
@@ -233,7 +236,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     for round_ in range(1, 1 + passes):
         start = choose_branches_again(refined, first_frame.skeleton)
         refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights,
-                                        still, stepper(round_), REBRANCH_STEPS)
+                                        still, stepper(round_), REBRANCH_STEPS, ACCEL_HUBER)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)

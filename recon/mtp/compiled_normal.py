@@ -84,14 +84,15 @@ def _rigid(x, fr, pairs, lengths, weights, r, indptr, cols, vals, jac, row, k):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _accelerations(x, kk, weights, r, indptr, cols, vals, jac, row, k):
+def _accelerations(x, kk, weights, accel_scale, r, indptr, cols, vals, jac, row, k):
     # Frames kk, kk + 1, kk + 2: each coordinate over its frame's pelvis depth, then the
     # pelvis's log depth (its own coordinate over itself stays 1: zero, as numpy's).
+    # accel_scale (F - 2, 17) scales each joint's rows (the robust reweighting).
     nv = x.shape[1] * 3
-    w = weights[W_ACCEL]
     z0, z1, z2 = x[kk, 0, 2], x[kk + 1, 0, 2], x[kk + 2, 0, 2]
     for jt in range(x.shape[1]):
         for axis in range(3):
+            w = weights[W_ACCEL] * accel_scale[kk, jt]
             c = jt * 3 + axis
             r[row] = (x[kk + 2, jt, axis] / z2 - 2 * (x[kk + 1, jt, axis] / z1)
                       + x[kk, jt, axis] / z0) * w
@@ -107,7 +108,7 @@ def _accelerations(x, kk, weights, r, indptr, cols, vals, jac, row, k):
             else:
                 k += 6
             row += 1
-    w = w * weights[W_DEPTH]
+    w = weights[W_ACCEL] * weights[W_DEPTH]
     r[row] = (math.log(z2) - 2 * math.log(z1) + math.log(z0)) * w
     indptr[row] = k
     for shift in range(3):
@@ -201,8 +202,8 @@ def _pull(x, start, fr, weights, r, indptr, cols, vals, jac, row, k):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, neck, floor_rows,
-             floor_ptr, floor_target, still_rows, still_ptr, up, weights, terms, r,
-             indptr, cols, vals, jac):
+             floor_ptr, floor_target, still_rows, still_ptr, up, weights, terms, accel_scale,
+             r, indptr, cols, vals, jac):
     """Fill residuals r (R,) and, if ``jac``, the Jacobian rows; return (R, entries).
 
     The rows come frame by frame (every term whose last frame is that one), so that
@@ -213,7 +214,8 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
     lines; floor_rows (Q, 2) frame and ankle joint, by frame, floor_target (Q,) m;
     still_rows (T, 2) frame and ankle joint of a standing ankle's step to the next frame;
     ``*_ptr`` (F + 1,) each frame's first of those rows (still rows: by their next frame);
-    up (3,); terms (3,) 0/1: lean, twist, floor (the still steps only with it). Without
+    up (3,); terms (3,) 0/1: lean, twist, floor (the still steps only with it);
+    accel_scale (F - 2, 17) each joint's acceleration rows' scale (the robust reweighting). Without
     ``jac`` only r is filled (``cols``, ``vals`` may be empty).
     """
     row, k = 0, 0
@@ -223,8 +225,8 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
         row, k = _rigid(x, fr, pairs, lengths, weights, r, indptr, cols, vals, jac, row,
                         k)
         if fr >= 2:
-            row, k = _accelerations(x, fr - 2, weights, r, indptr, cols, vals, jac, row,
-                                    k)
+            row, k = _accelerations(x, fr - 2, weights, accel_scale, r, indptr, cols, vals,
+                                    jac, row, k)
         if terms[0]:
             row, k = _lean(x, fr, neck, weights, r, indptr, cols, vals, jac, row, k)
         if terms[1]:

@@ -16,6 +16,10 @@ Jacobian, the sum of squares of
   leaves these unchanged; accelerations in metres would not: a body nearer the camera
   moves fewer metres for the same labels, so they pull it nearer, its bones tilted in
   depth to keep their projected lengths;
+  with ``huber`` (mtp+'s second refinement, :data:`ACCEL_HUBER`) a seen joint's
+  acceleration above it costs linearly instead (Huber's cost, by iteratively reweighted
+  least squares): a kicking foot keeps its labels instead of being smoothed off them by
+  12-15 px, while the noise is smoothed as before;
 * ``w_lean`` times the depth of the neck from the pelvis minus its median over the
   clip (from the starting positions), px: the labels hardly see the trunk lean
   towards or away from the camera, and a per-frame solve lets it wander far
@@ -73,6 +77,10 @@ GAUSS_NEWTON_STEPS = 7  # eval --all-shared --seeds 3, mtp+: 6 / 7 / 8 steps giv
                         # frame 51.8 / 51.4 / 51.3 mm, auto-init 101.3 / 100.8 / 100.6 mm; a step
                         # is one factorization on 01_01 x2000 (refine_positions 0.57 ms per frame
                         # at 8 steps, 0.48 at 7)
+ACCEL_HUBER = 1.0       # px: above it an acceleration costs linearly in mtp+'s second
+                        # refinement (eval --all-shared --seeds 3: 0.5 / 0.7 / 1 / 2 gave true
+                        # 48.1 / 48.1 / 48.1 / 48.2 mm, jitter 5.19 / 4.92 / 4.73 / 4.53 m/s2,
+                        # truth 4.89; quadratic: 48.4, 4.45; the image axes only at 1: 48.3)
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
@@ -109,6 +117,7 @@ class _System:
         self.floor, self.still = floor, still
         self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
         self.w_twist = w_twist * self.scale * TWIST_ARM_M
+        self.accel_scale = np.ones((max(self.n - 2, 0), N_J))
         self._compiled_setup()
 
     def var(self, frame, joint, axis):
@@ -183,17 +192,18 @@ class _System:
         z0 = x[:, 0, 2]
         w = self.w_accel
         y = x / z0[:, None, None]
-        acc = (y[2:] - 2 * y[1:-1] + y[:-2]) * w
+        acc = (y[2:] - 2 * y[1:-1] + y[:-2]) * w * self.accel_scale[..., None]
         res.append(acc.ravel())
         k = np.arange(self.n - 2)
         kk, jj, ax = np.meshgrid(k, np.arange(N_J), np.arange(3), indexing="ij")
         rr = offset + np.arange(acc.size)
         kk, jj, ax = kk.ravel(), jj.ravel(), ax.ravel()
+        ws = w * self.accel_scale[kk, jj]
         for shift, coef in ((0, 1.0), (1, -2.0), (2, 1.0)):
             f = kk + shift
             rows += [rr, rr]
             cols += [self.var(f, jj, ax), self.var(f, 0, 2)]
-            vals += [coef * w / z0[f], -coef * w * x[f, jj, ax] / z0[f] ** 2]
+            vals += [coef * ws / z0[f], -coef * ws * x[f, jj, ax] / z0[f] ** 2]
         offset += acc.size
         # the pelvis's own depth (y keeps its z at 1)
         w = w * DEPTH_ACCEL
@@ -205,6 +215,22 @@ class _System:
             cols.append(self.var(k + shift, 0, 2))
             vals.append(coef * w / z0[k + shift])
         return offset + len(k)
+
+    def reweigh(self, x: np.ndarray, huber: float) -> None:
+        """Set :attr:`accel_scale` (F - 2, 17) for Huber's cost of each joint's acceleration
+        at x (F, 17, 3): quadratic up to ``huber`` (px, the residual's units, a 3-vector's
+        length), linear beyond (iteratively reweighted least squares: the row scaled by
+        ``sqrt(huber / size)``). A joint whose label is missing in any of the acceleration's
+        three frames stays quadratic: it has no label to keep, only the smoothness to follow.
+        ``huber`` 0: every scale 1.
+        """
+        self.accel_scale[:] = 1.0
+        if self.n < 3 or huber <= 0:
+            return
+        y = x / x[:, 0, 2][:, None, None]
+        size = np.linalg.norm((y[2:] - 2 * y[1:-1] + y[:-2]) * self.w_accel, axis=-1)
+        seen = self.visible[2:] & self.visible[1:-1] & self.visible[:-2]
+        self.accel_scale[seen] = np.sqrt(huber / np.maximum(size[seen], huber))
 
     def _twist_terms(self, x, rows, cols, vals, res, offset):
         k = np.arange(self.n)
@@ -306,8 +332,8 @@ class _System:
         cn.evaluate(x, self.start, self.points, self.seen, self.seen_ptr, self.pairs,
                     self.lengths, self.twist_joints, NECK, floor_rows,
                     self._frame_pointers(floor_rows[:, 0]), floor_target, self.still_rows,
-                    self.still_ptr, self.up, self.weights, self.terms, r, indptr, cols, vals,
-                    jacobian)
+                    self.still_ptr, self.up, self.weights, self.terms, self.accel_scale, r,
+                    indptr, cols, vals, jacobian)
         if not jacobian:
             return r[:rows]
         return r[:rows], (indptr[:rows + 1], cols[:nnz], vals[:nnz])
@@ -420,7 +446,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      floor: tuple[np.ndarray, float] | None = None,
                      still: np.ndarray | None = None, w_floor: float = 0.0,
                      w_still: float = 0.0, w_twist: float = 0.0,
-                     iterations: int = GAUSS_NEWTON_STEPS, on_step=None) -> np.ndarray:
+                     iterations: int = GAUSS_NEWTON_STEPS, on_step=None,
+                     huber: float = 0.0) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -440,6 +467,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     iterations : Gauss-Newton steps (:data:`GAUSS_NEWTON_STEPS`)
     on_step : callable(step, iterations) or None, called after each Gauss-Newton step
         (progress; it may raise to stop the refinement)
+    huber : px; above it a seen joint's acceleration costs linearly, not quadratically
+        (:meth:`_System.reweigh`, reweighted after every accepted step); 0 for none
     """
     start = np.asarray(start, float)
     visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
@@ -449,6 +478,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      w_twist)
     x = start.copy()
     damping = START_DAMPING
+    system.reweigh(x, huber)
     cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
     normal, moved = None, True
     for it in range(iterations):
@@ -465,6 +495,9 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
             if trial_cost < cost:
                 x, cost, moved = trial, trial_cost, True
                 damping = max(damping * 0.3, 1e-7)
+                if ACCEL_HUBER > 0:
+                    system.reweigh(x, huber)
+                    cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
                 break
             damping *= 10.0
         if on_step is not None:

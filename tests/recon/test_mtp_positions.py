@@ -221,6 +221,8 @@ def test_compiled_residuals_and_jacobian_match_the_sparse_reference():
     clip, start, points, confidence, kwargs = _every_term()
     system = _system(clip, start, points, confidence, kwargs)
     x = start + np.random.default_rng(1).normal(scale=0.01, size=start.shape)
+    system.reweigh(x, 8.0)                      # the robust accelerations' scales too
+    assert (system.accel_scale < 1).any() and (system.accel_scale == 1).any()
     r_ref, jac_ref = system.build(x)
     r, (indptr, cols, vals) = system.evaluate(x)
     floor_rows, _ = system._floor_rows(x)
@@ -274,10 +276,11 @@ def test_damped_normal_band_and_solve_match_the_dense_matrix(monkeypatch):
                                atol=1e-12)
 
 
-def _refine_reference(start, points, confidence, camera, skeleton, iterations=None, **kwargs):
+def _refine_reference(start, points, confidence, camera, skeleton, iterations=None, huber=0.0,
+                      **kwargs):
     """Return positions refined as before the compiled kernels: the Jacobian by scipy
     (:meth:`_System.build`), the normal matrix by sparse products, every trial point's
-    Jacobian built, the steps solved to double's rounding."""
+    Jacobian built, the steps solved to double's rounding; ``huber`` as refine_positions'."""
     from recon.mtp.positions import (GAUSS_NEWTON_STEPS, START_DAMPING, STEP_FRACTIONS,
                                      solve_banded_spd)
     iterations = GAUSS_NEWTON_STEPS if iterations is None else iterations
@@ -287,6 +290,7 @@ def _refine_reference(start, points, confidence, camera, skeleton, iterations=No
                      kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"])
     x = start.copy()
     damping = START_DAMPING
+    system.reweigh(x, huber)
     r, jac = system.build(x)
     cost = float(r @ r)
     for _ in range(iterations):
@@ -306,6 +310,10 @@ def _refine_reference(start, points, confidence, camera, skeleton, iterations=No
             if trial_cost < cost:
                 x, r, jac, cost = trial, r_trial, jac_trial, trial_cost
                 damping = max(damping * 0.3, 1e-7)
+                if huber > 0:                   # the accelerations reweighted at x
+                    system.reweigh(x, huber)
+                    r, jac = system.build(x)
+                    cost = float(r @ r)
                 break
             damping *= 10.0
     return x
@@ -322,6 +330,11 @@ def test_refinement_matches_the_sparse_reference(monkeypatch):
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-5)
     monkeypatch.setattr(positions, "STEP_RESIDUAL", positions.REFINED_RESIDUAL)
     np.testing.assert_allclose(refine_positions(*args, **kwargs), expected, rtol=0, atol=1e-9)
+    # the robust accelerations, reweighted after each accepted step, as the reference does
+    robust = refine_positions(*args, **kwargs, huber=positions.ACCEL_HUBER)
+    assert np.abs(robust - got).max() > 1e-4
+    np.testing.assert_allclose(robust, _refine_reference(*args, huber=positions.ACCEL_HUBER,
+                                                         **kwargs), rtol=0, atol=1e-9)
 
 
 def test_damped_normal_band_is_assembled_again_after_a_factorization():
@@ -334,3 +347,64 @@ def test_damped_normal_band_is_assembled_again_after_a_factorization():
     np.testing.assert_array_equal(normal.band(np.float32), first)
     np.testing.assert_allclose(normal.band(np.float64), first, rtol=1e-6,
                                atol=1e-6 * np.abs(first).max())
+
+
+def _swinging_forearm(n: int = 40, seed: int = 5):
+    """Return a smooth clip whose right forearm swings 90 degrees in about 3 frames
+    (sideways, in the image) halfway through, with its labels (1 px noise) and a start."""
+    clip = make_clip(n, seed=seed)
+    truth = clip.positions.copy()
+    elbow, wrist = JOINTS.index("r_elbow"), JOINTS.index("r_wrist")
+    angle = np.radians(90.0) / (1 + np.exp(-(np.arange(n) - n // 2) / 0.6))
+    for k in range(n):
+        fore = truth[k, wrist] - truth[k, elbow]
+        axis = np.cross(fore, [0.0, 0.0, 1.0])
+        axis /= np.linalg.norm(axis)
+        c, s = np.cos(angle[k]), np.sin(angle[k])
+        truth[k, wrist] = truth[k, elbow] + fore * c + np.cross(axis, fore) * s
+    rng = np.random.default_rng(seed)
+    clean = clip.camera.project(truth)
+    points = clean + rng.normal(scale=1.0, size=clean.shape)
+    start = truth + rng.normal(scale=0.02, size=truth.shape)
+    return clip, truth, clean, points, start
+
+
+def test_robust_accelerations_let_a_fast_swing_keep_its_labels():
+    import recon.mtp.positions as positions
+    clip, truth, clean, points, start = _swinging_forearm()
+    n, wrist = len(truth), JOINTS.index("r_wrist")
+    swing = slice(n // 2 - 3, n // 2 + 4)
+
+    def residuals(huber):
+        out = refine_positions(start, points, clip.confidence, clip.camera, clip.skeleton,
+                               w_smooth=0.8, huber=huber)
+        return np.linalg.norm(clip.camera.project(out) - clean, axis=-1)
+
+    robust = residuals(positions.ACCEL_HUBER)
+    plain = residuals(0.0)                      # every acceleration quadratic
+    # the swing's wrist: the quadratic accelerations pull it off its labels by 2-3.4 px
+    assert robust[swing, wrist].mean() < 0.75 * plain[swing, wrist].mean()
+    assert robust[swing, wrist].max() < plain[swing, wrist].max() - 0.5
+    # where the motion is smooth, the noise is smoothed as much as before
+    calm = np.r_[0:n // 2 - 5, n // 2 + 6:n]
+    assert robust[calm].mean() < 1.1 * plain[calm].mean()
+
+
+def test_mtp_plus_refines_robustly_only_after_choosing_the_branches_again(monkeypatch):
+    import recon.reconstruct as rc
+    from recon.mtp.init import first_frame_from_3d
+    clip = make_clip(30, seed=8, noise_px=1.0)
+    calls = []
+    real = rc.refine_positions
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs.get("huber", 0.0))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rc, "refine_positions", spy)
+    from recon.tracks import Tracks
+    tracks = Tracks(clip.points_2d, clip.confidence, 640, 480, clip.fps)
+    first = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
+    rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+")
+    # the first refinement, whose result the second branch choice reads, stays quadratic
+    assert calls == [0.0] + [rc.ACCEL_HUBER] * rc.REBRANCH_PASSES and rc.ACCEL_HUBER > 0
