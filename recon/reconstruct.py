@@ -29,7 +29,7 @@ from .mtp.floor import floor_plane, standing
 from .mtp.gravity import MIN_SHRINK, free_fall_scale
 from .mtp.filter import default_cutoff, filter_motion
 from .mtp.facing import choose_facing
-from .mtp.positions import ACCEL_HUBER, GAUSS_NEWTON_STEPS, refine_positions
+from .mtp.positions import ACCEL_HUBER, FIRST_PULL, GAUSS_NEWTON_STEPS, refine_positions
 from .mtp.init import FirstFrame
 from .mtp.report import build_report
 from .mtp.sequence import REFINE_STEPS, iter_reconstruct, refine_frames
@@ -47,6 +47,9 @@ W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
 REFINE_SHARE = 0.9  # of the whole-clip refinement's progress steps, its Gauss-Newton steps
+RELEASED_FIRST_PULL = 1.0  # auto-init's frame 0's pull in the second refinement (eval seed 0:
+                           # 1 / 10 / 300 gave 71.8 / 71.8 / 71.9 mm, its worst label 15.7 /
+                           # 15.7 / 28.9 px)
 REBRANCH_PASSES = 1  # branch choices on the refined clip's own rays, each refined again ...
 REBRANCH_STEPS = 4   # ... by this many Gauss-Newton steps (7: the same on the videos, 25 % slower)
 W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
@@ -176,14 +179,15 @@ def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights:
 def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, skeleton,
                           weights: Weights, still: np.ndarray | None = None,
                           on_step=None, iterations: int = GAUSS_NEWTON_STEPS,
-                          huber: float = 0.0) -> np.ndarray:
+                          huber: float = 0.0, first_pull: float = FIRST_PULL) -> np.ndarray:
     """Return positions (F, 17, 3) refined over the clip (:mod:`recon.mtp.positions`).
 
     The floor is found from ``start`` and the standing ankles ``still`` (F, 2)
     (:func:`standing_ankles` of ``tracks`` if None; :mod:`recon.mtp.floor`).
     ``on_step(step, steps)`` is called after each Gauss-Newton step (it may raise);
     ``iterations`` Gauss-Newton steps; ``huber`` (px) makes large accelerations of seen
-    joints cost linearly (:func:`recon.mtp.positions.refine_positions`).
+    joints cost linearly, ``first_pull`` is frame 0's pull to its start relative to the
+    other frames' (:func:`recon.mtp.positions.refine_positions`).
     """
     still = standing_ankles(tracks) if still is None else still
     floor = floor_plane(start, still)
@@ -191,7 +195,7 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
                             w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
                             floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL,
                             w_twist=W_TWIST, on_step=on_step, iterations=iterations,
-                            huber=huber)
+                            huber=huber, first_pull=first_pull)
 
 
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
@@ -231,12 +235,16 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
                                     stepper(0))
+    # Auto-init's frame 0 is a guess from its labels: held while the branches are chosen,
+    # released to its labels in the last refinement (an operator's pose stays held).
+    again_pull = RELEASED_FIRST_PULL if first_frame.solved_from_labels else FIRST_PULL
     # The first choice's candidates jitter with the labels' noise; the refined clip's own
     # rays give smooth ones, and a limb that is still mirrored is put back and refined again.
     for round_ in range(1, 1 + passes):
         start = choose_branches_again(refined, first_frame.skeleton)
         refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights,
-                                        still, stepper(round_), REBRANCH_STEPS, ACCEL_HUBER)
+                                        still, stepper(round_), REBRANCH_STEPS, ACCEL_HUBER,
+                                        again_pull)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)

@@ -36,7 +36,8 @@ Jacobian, the sum of squares of
   :data:`FIRST_PULL` times as strong at frame 0: the first frame is given (the operator's
   pose, or auto-init's), and the branch choice already holds its branches
   (:data:`recon.mtp.branches.FIXED`); a weak pull there let the accelerations carry a
-  knee the next frames put on the other branch back into frame 0.
+  knee the next frames put on the other branch back into frame 0 (``first_pull``; mtp+'s
+  second refinement releases auto-init's frame 0, a guess, to its labels).
 
 All residuals are in pixels (metres times focal / pelvis depth), so the weights are
 dimensionless.
@@ -102,7 +103,8 @@ class _System:
     """Residuals and sparse Jacobian of the position problem."""
 
     def __init__(self, start, points, visible, camera, skeleton, w_smooth, w_bone, w_lean=0.0,
-                 floor=None, still=None, w_floor=0.0, w_still=0.0, w_twist=0.0):
+                 floor=None, still=None, w_floor=0.0, w_still=0.0, w_twist=0.0,
+                 first_pull=FIRST_PULL):
         self.n = start.shape[0]
         self.f, self.c = camera.focal_px, np.array([camera.cx, camera.cy])
         self.points, self.visible = points, visible
@@ -118,6 +120,7 @@ class _System:
         self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
         self.w_twist = w_twist * self.scale * TWIST_ARM_M
         self.accel_scale = np.ones((max(self.n - 2, 0), N_J))
+        self.first_pull = first_pull
         self._compiled_setup()
 
     def var(self, frame, joint, axis):
@@ -176,7 +179,7 @@ class _System:
             offset = self._floor_terms(x, rows, cols, vals, res, offset)
         # pull to the start, held at frame 0
         pull = np.full(x.shape, self.pull)
-        pull[0] *= FIRST_PULL
+        pull[0] *= self.first_pull
         res.append(((x - self.start) * pull).ravel())
         rr = offset + np.arange(x.size)
         rows.append(rr)
@@ -290,7 +293,7 @@ class _System:
         self.weights = np.array([self.f, self.c[0], self.c[1], self.w_bone, self.w_accel,
                                  DEPTH_ACCEL, self.w_lean, self.lean, self.w_floor,
                                  self.w_still, self.w_twist, self.pull, level,
-                                 self.pull * FIRST_PULL])
+                                 self.pull * self.first_pull])
         self.terms = np.array([self.w_lean > 0, self.w_twist > 0, self.on_floor], np.int64)
         self.still_rows = np.zeros((0, 2), np.int64)
         if self.on_floor and self.w_still > 0:
@@ -447,7 +450,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      still: np.ndarray | None = None, w_floor: float = 0.0,
                      w_still: float = 0.0, w_twist: float = 0.0,
                      iterations: int = GAUSS_NEWTON_STEPS, on_step=None,
-                     huber: float = 0.0) -> np.ndarray:
+                     huber: float = 0.0, first_pull: float = FIRST_PULL) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -469,13 +472,15 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
         (progress; it may raise to stop the refinement)
     huber : px; above it a seen joint's acceleration costs linearly, not quadratically
         (:meth:`_System.reweigh`, reweighted after every accepted step); 0 for none
+    first_pull : frame 0's pull to its start, relative to the other frames'
+        (:data:`FIRST_PULL`; 1: frame 0 is held no more than the others)
     """
     start = np.asarray(start, float)
     visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
     system = _System(start, np.nan_to_num(np.asarray(points, float)), visible, camera,
                      skeleton, w_smooth, w_bone, w_lean, floor,
                      None if still is None else np.asarray(still, bool), w_floor, w_still,
-                     w_twist)
+                     w_twist, first_pull)
     x = start.copy()
     damping = START_DAMPING
     system.reweigh(x, huber)

@@ -27,7 +27,7 @@ def test_refinement_removes_noise_and_keeps_bones():
     assert res.mean() < 1.0
 
 
-def test_refinement_holds_the_first_frame_that_later_frames_pull_away(monkeypatch):
+def test_refinement_holds_the_first_frame_that_later_frames_pull_away():
     clip = make_clip(20, seed=36, noise_px=0.5, amplitude_deg=2)
     start = clip.positions.copy()
     # frames 1-19 start with the left leg 20 cm farther along its labels' rays (the labels
@@ -39,8 +39,7 @@ def test_refinement_holds_the_first_frame_that_later_frames_pull_away(monkeypatc
     moved = lambda x: np.linalg.norm(x[0] - start[0], axis=-1).max()
     held = refine_positions(start, *args, w_smooth=1.0)
     assert moved(held) < 0.01
-    monkeypatch.setattr("recon.mtp.positions.FIRST_PULL", 1.0)
-    loose = refine_positions(start, *args, w_smooth=1.0)
+    loose = refine_positions(start, *args, w_smooth=1.0, first_pull=1.0)
     assert moved(loose) > 3 * moved(held)
 
 
@@ -66,9 +65,8 @@ def test_mtp_plus_reseeds_a_frame_that_lost_its_labels():
     assert res["mtp+"] < 0.5 * res["mtp"]
 
 
-def test_lean_prior_holds_the_trunk_that_the_labels_hardly_see(monkeypatch):
+def test_lean_prior_holds_the_trunk_that_the_labels_hardly_see():
     # the lean prior alone: frame 0 not held (a held true frame 0 anchors the lean too)
-    monkeypatch.setattr("recon.mtp.positions.FIRST_PULL", 1.0)
     clip = make_clip(40, seed=34, noise_px=1.0, amplitude_deg=1)   # a nearly constant lean
     rng = np.random.default_rng(34)
     start = clip.positions.copy()
@@ -84,9 +82,10 @@ def test_lean_prior_holds_the_trunk_that_the_labels_hardly_see(monkeypatch):
     neck = JOINTS.index("neck")
     lean = lambda x: x[:, neck, 2] - x[:, 0, 2]
     err = lambda x: np.abs(lean(x) - lean(clip.positions)).mean()
-    plain = refine_positions(start, clip.points_2d, clip.confidence, clip.camera, clip.skeleton)
+    plain = refine_positions(start, clip.points_2d, clip.confidence, clip.camera, clip.skeleton,
+                             first_pull=1.0)
     held = refine_positions(start, clip.points_2d, clip.confidence, clip.camera, clip.skeleton,
-                            w_lean=3.0)
+                            w_lean=3.0, first_pull=1.0)
     assert err(held) < 0.75 * err(plain) and err(held) < 0.3 * err(start)
     res = np.linalg.norm(clip.camera.project(held) - clip.clean_2d, axis=-1)
     assert res.mean() < 1.5
@@ -391,20 +390,44 @@ def test_robust_accelerations_let_a_fast_swing_keep_its_labels():
 
 
 def test_mtp_plus_refines_robustly_only_after_choosing_the_branches_again(monkeypatch):
+    import dataclasses
     import recon.reconstruct as rc
     from recon.mtp.init import first_frame_from_3d
+    from recon.mtp.positions import FIRST_PULL
+    from recon.tracks import Tracks
     clip = make_clip(30, seed=8, noise_px=1.0)
     calls = []
     real = rc.refine_positions
 
     def spy(*args, **kwargs):
-        calls.append(kwargs.get("huber", 0.0))
+        calls.append((kwargs.get("huber", 0.0), kwargs.get("first_pull", FIRST_PULL)))
         return real(*args, **kwargs)
 
     monkeypatch.setattr(rc, "refine_positions", spy)
-    from recon.tracks import Tracks
     tracks = Tracks(clip.points_2d, clip.confidence, 640, 480, clip.fps)
-    first = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
-    rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+")
-    # the first refinement, whose result the second branch choice reads, stays quadratic
-    assert calls == [0.0] + [rc.ACCEL_HUBER] * rc.REBRANCH_PASSES and rc.ACCEL_HUBER > 0
+    given = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
+    for first, last_pull in ((given, FIRST_PULL),
+                             (dataclasses.replace(given, solved_from_labels=True),
+                              rc.RELEASED_FIRST_PULL)):
+        calls.clear()
+        rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+")
+        # the first refinement, whose result the second branch choice reads, stays
+        # quadratic and holds frame 0; the last releases auto-init's frame 0 (a guess from
+        # its labels), not an operator's pose
+        assert calls == ([(0.0, FIRST_PULL)]
+                         + [(rc.ACCEL_HUBER, last_pull)] * rc.REBRANCH_PASSES)
+    assert rc.ACCEL_HUBER > 0 and rc.RELEASED_FIRST_PULL < FIRST_PULL
+
+
+def test_a_released_first_frame_moves_onto_its_labels():
+    from recon.mtp.positions import FIRST_PULL
+    clip = make_clip(20, seed=12, noise_px=0.5)
+    start = clip.positions.copy()
+    knee = JOINTS.index("l_knee")
+    start[0, knee, 0] += 0.04                   # frame 0's knee 4 cm off its label
+    res = lambda x: np.linalg.norm(clip.camera.project(x[0, knee]) - clip.clean_2d[0, knee])
+    held = refine_positions(start, clip.points_2d, clip.confidence, clip.camera,
+                            clip.skeleton, first_pull=FIRST_PULL)
+    released = refine_positions(start, clip.points_2d, clip.confidence, clip.camera,
+                                clip.skeleton, first_pull=1.0)
+    assert res(held) > 4.0 and res(released) < 2.0
