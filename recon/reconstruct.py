@@ -47,11 +47,13 @@ W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
 REFINE_SHARE = 0.9  # of the whole-clip refinement's progress steps, its Gauss-Newton steps
-RELEASED_FIRST_PULL = 1.0  # auto-init's frame 0's pull in the second refinement (eval seed 0:
-                           # 1 / 10 / 300 gave 71.8 / 71.8 / 71.9 mm, its worst label 15.7 /
-                           # 15.7 / 28.9 px)
-REBRANCH_PASSES = 1  # branch choices on the refined clip's own rays, each refined again ...
-REBRANCH_STEPS = 4   # ... by this many Gauss-Newton steps (7: the same on the videos, 25 % slower)
+RELEASED_FIRST_PULL = 1.0  # auto-init's frame 0's pull in the refinements after the first
+                           # (eval seed 0, one pass: 1 / 10 / 300 gave 71.8 / 71.8 / 71.9 mm,
+                           # its worst label 15.7 / 15.7 / 28.9 px)
+REBRANCH_PASSES = 2  # branch choices on the refined clip's own rays, each refined again ...
+REBRANCH_STEPS = 4   # ... by this many Gauss-Newton steps (eval --seeds 3 true / auto: passes x
+                     # steps 1 x 4 48.1 / 78.4 mm, 2 x 4 47.5 / 77.8, 3 x 4 47.4 / 77.8, 2 x 3
+                     # 48.0 / 78.0; 2 x 4 costs a quarter of mtp+'s speed)
 W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
 CHUNK_FRAMES = 100  # frames re-solved per compiled call between cancel checks and progress
 
@@ -235,8 +237,8 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
                                     stepper(0))
-    # Auto-init's frame 0 is a guess from its labels: held while the branches are chosen,
-    # released to its labels in the last refinement (an operator's pose stays held).
+    # Auto-init's frame 0 is a guess from its labels: held while the first branches are
+    # chosen, released to its labels after (an operator's pose stays held).
     again_pull = RELEASED_FIRST_PULL if first_frame.solved_from_labels else FIRST_PULL
     # The first choice's candidates jitter with the labels' noise; the refined clip's own
     # rays give smooth ones, and a limb that is still mirrored is put back and refined again.

@@ -16,7 +16,7 @@ Jacobian, the sum of squares of
   leaves these unchanged; accelerations in metres would not: a body nearer the camera
   moves fewer metres for the same labels, so they pull it nearer, its bones tilted in
   depth to keep their projected lengths;
-  with ``huber`` (mtp+'s second refinement, :data:`ACCEL_HUBER`) a seen joint's
+  with ``huber`` (mtp+'s refinements after the first, :data:`ACCEL_HUBER`) a seen joint's
   acceleration above it costs linearly instead (Huber's cost, by iteratively reweighted
   least squares): a kicking foot keeps its labels instead of being smoothed off them by
   12-15 px, while the noise is smoothed as before;
@@ -37,7 +37,7 @@ Jacobian, the sum of squares of
   pose, or auto-init's), and the branch choice already holds its branches
   (:data:`recon.mtp.branches.FIXED`); a weak pull there let the accelerations carry a
   knee the next frames put on the other branch back into frame 0 (``first_pull``; mtp+'s
-  second refinement releases auto-init's frame 0, a guess, to its labels).
+  refinements after the first release auto-init's frame 0, a guess, to its labels).
 
 All residuals are in pixels (metres times focal / pelvis depth), so the weights are
 dimensionless.
@@ -78,10 +78,11 @@ GAUSS_NEWTON_STEPS = 7  # eval --all-shared --seeds 3, mtp+: 6 / 7 / 8 steps giv
                         # frame 51.8 / 51.4 / 51.3 mm, auto-init 101.3 / 100.8 / 100.6 mm; a step
                         # is one factorization on 01_01 x2000 (refine_positions 0.57 ms per frame
                         # at 8 steps, 0.48 at 7)
-ACCEL_HUBER = 1.0       # px: above it an acceleration costs linearly in mtp+'s second
-                        # refinement (eval --all-shared --seeds 3: 0.5 / 0.7 / 1 / 2 gave true
-                        # 48.1 / 48.1 / 48.1 / 48.2 mm, jitter 5.19 / 4.92 / 4.73 / 4.53 m/s2,
-                        # truth 4.89; quadratic: 48.4, 4.45; the image axes only at 1: 48.3)
+ACCEL_HUBER = 1.0       # px: above it an acceleration costs linearly in mtp+'s refinements
+                        # after the first (with one such, eval --all-shared --seeds 3: 0.5 /
+                        # 0.7 / 1 / 2 gave true 48.1 / 48.1 / 48.1 / 48.2 mm, jitter 5.19 /
+                        # 4.92 / 4.73 / 4.53 m/s2, truth 4.89; quadratic: 48.4, 4.45; the
+                        # image axes only at 1: 48.3)
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
