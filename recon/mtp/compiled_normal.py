@@ -215,8 +215,8 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
     still_rows (T, 2) frame and ankle joint of a standing ankle's step to the next frame;
     ``*_ptr`` (F + 1,) each frame's first of those rows (still rows: by their next frame);
     up (3,); terms (3,) 0/1: lean, twist, floor (the still steps only with it);
-    accel_scale (F - 2, 17) each joint's acceleration rows' scale (the robust reweighting). Without
-    ``jac`` only r is filled (``cols``, ``vals`` may be empty).
+    accel_scale (F - 2, 17) each joint's acceleration rows' scale (the robust reweighting).
+    Without ``jac`` only r is filled (``cols``, ``vals`` may be empty).
     """
     row, k = 0, 0
     for fr in range(x.shape[0]):

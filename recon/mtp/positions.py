@@ -501,7 +501,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
             if trial_cost < cost:
                 x, cost, moved = trial, trial_cost, True
                 damping = max(damping * 0.3, 1e-7)
-                if ACCEL_HUBER > 0:
+                if huber > 0:               # the scales follow the accepted point
                     system.reweigh(x, huber)
                     cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
                 break
