@@ -431,3 +431,18 @@ def test_a_released_first_frame_moves_onto_its_labels():
     released = refine_positions(start, clip.points_2d, clip.confidence, clip.camera,
                                 clip.skeleton, first_pull=1.0)
     assert res(held) > 4.0 and res(released) < 2.0
+
+
+def test_reweigh_relaxes_only_large_accelerations_of_seen_joints():
+    clip, start, points, confidence, kwargs = _every_term()
+    system = _system(clip, start, points, confidence, kwargs)
+    x = start.copy()
+    x[6, 3] += 0.2                                # a 20 cm jump: frames 4-6 accelerate it
+    x[4, 7] += 0.2                                # joint 7's label is hidden in frames 3-5
+    assert not system.visible[4, 7] and system.visible[4:9, 3].all()
+    system.reweigh(x, 1.0)
+    scale = system.accel_scale                    # (F - 2, 17): triples from frame k
+    assert (scale[4:7, 3] < 0.5).all()            # seen and large: linear
+    assert (scale[2:5, 7] == 1.0).all()           # hidden: quadratic however large
+    system.reweigh(x, 0.0)
+    assert (system.accel_scale == 1.0).all()
