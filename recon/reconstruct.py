@@ -330,8 +330,9 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     min_confidence : labels below this confidence are left out (the tracker's gap
         fills are in (0, 1)): the joints follow the trend there instead
     progress : callable(step, total) or None, called after each frame of each stage
-    choose_again : mtp+ chooses the limbs' branches a second time on the refined clip
-        (:func:`recon.mtp.branches.choose_branches_again`) and refines again; auto-init's
+    choose_again : mtp+ chooses the limbs' branches again on the refined clip
+        (:func:`recon.mtp.branches.choose_branches_again`) and refines again,
+        :data:`REBRANCH_PASSES` times; auto-init's
         probes (:mod:`recon.auto_probe`) leave that out
     """
     check_mode(mode)
