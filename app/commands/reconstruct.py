@@ -207,6 +207,11 @@ def _run(args: argparse.Namespace) -> int:
         print(f"monocap reconstruct: auto-init {proportions.summary()}, scaled to "
               f"{proportions.height} m (the report's first_frame.proportions lists them)",
               file=sys.stderr)
+        if args.height is None:
+            print(f"monocap reconstruct: {proportions.height} m is the default height: one "
+                  "camera cannot tell a body's size, and every length and the distance scale "
+                  "with it; give --height for the subject's own (unless a jump's free fall "
+                  "measures it, below)", file=sys.stderr)
     if first.ambiguous_limbs:
         print(f"monocap reconstruct: auto-init found these limbs ambiguous in frame 0: "
               f"{', '.join(first.ambiguous_limbs)}", file=sys.stderr)

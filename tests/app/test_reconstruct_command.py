@@ -57,7 +57,9 @@ def test_auto_init_report_says_which_proportions_were_used(tmp_path, monkeypatch
                      "--auto-init", "--height", "1.75", "--focal-px", str(clip.camera.focal_px),
                      "--report", str(tmp_path / "r.json"), "--mode", "mtp"])
     assert code == 0
-    assert "proportions from the labels" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "proportions from the labels" in err
+    assert "default height" not in err          # told the height: no hint to give it
     first = json.loads((tmp_path / "r.json").read_text())["first_frame"]
     assert "proportions" in first["source"]
     used = first["proportions"]
@@ -178,3 +180,13 @@ def test_the_summary_line_names_the_frames_whose_torso_the_walk_turned():
               "torso_turned": [{"first": 3, "last": 5}, {"first": 20, "last": 20}]}
     assert command._turned_note(report) == ", the walk turned the torso back in 4 frames (3-5, 20)"
     assert command._turned_note({"summary": {"torso_turned_frames": 0}, "torso_turned": []}) == ""
+
+
+def test_auto_init_without_a_height_says_the_size_is_the_default(tmp_path, monkeypatch, capsys):
+    clip = _scene(tmp_path)
+    monkeypatch.setattr(command, "bvh_writer", lambda: lambda *a, **k: None)
+    code = cli.main(["reconstruct", str(tmp_path / "t.csv"), "-o", str(tmp_path / "o.bvh"),
+                     "--auto-init", "--focal-px", str(clip.camera.focal_px), "--mode", "mtp"])
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "1.75 m is the default height" in err and "give --height" in err
