@@ -221,18 +221,38 @@ height then passed on to every other bone. People's shins are about as long as t
 (Winter's segment lengths: 0.246 and 0.245 of the body height; the shared mocap 0.95-1.23)."""
 
 
+MIN_FOREARM_OVER_UPPER_ARM = 0.65
+"""A measured forearm shorter than this times the upper arm is raised to it, for the shin's
+reason: a jogger's forearms, bent towards the camera all clip long, measured 0.54 x the upper
+arm (the truth 0.65; the shared mocap 0.65-0.88, Winter's segment lengths 0.146 and 0.186 of
+the body height: 0.78)."""
+
+
 def _shin_floor(lengths: np.ndarray, stats: list) -> tuple[np.ndarray, list]:
-    """Return lengths (17,) with the shins at least :data:`MIN_SHIN_OVER_THIGH` x the thighs,
-    and the stats with the shin's source saying so."""
-    knee, ankles = JOINT_INDEX["l_knee"], [JOINT_INDEX["l_ankle"], JOINT_INDEX["r_ankle"]]
-    floor = MIN_SHIN_OVER_THIGH * lengths[knee]
-    if lengths[ankles[0]] >= floor:
+    """Return lengths (17,) with the shins at least :data:`MIN_SHIN_OVER_THIGH` x the thighs
+    and the forearms :data:`MIN_FOREARM_OVER_UPPER_ARM` x the upper arms, and the stats with
+    the raised bone's source saying so."""
+    for group, upper, lower, ratio in (("shin", "l_knee", ("l_ankle", "r_ankle"),
+                                        MIN_SHIN_OVER_THIGH),
+                                       ("forearm", "l_elbow", ("l_wrist", "r_wrist"),
+                                        MIN_FOREARM_OVER_UPPER_ARM)):
+        lengths, stats = _lower_floor(lengths, stats, group, JOINT_INDEX[upper],
+                                      [JOINT_INDEX[j] for j in lower], ratio)
+    return lengths, stats
+
+
+def _lower_floor(lengths: np.ndarray, stats: list, group: str, upper: int, lower: list,
+                 ratio: float) -> tuple[np.ndarray, list]:
+    """Return lengths (17,) with the ``lower`` bones at least ``ratio`` x the ``upper`` one."""
+    floor = ratio * lengths[upper]
+    if lengths[lower[0]] >= floor:
         return lengths, stats
     out = lengths.copy()
-    out[ankles] = floor
-    note = (f"measured {lengths[ankles[0]] / lengths[knee]:.2f} x the thigh, raised to "
-            f"{MIN_SHIN_OVER_THIGH} x (a shin never parallel to the image is measured short)")
-    return out, [(g, n, sp, note if g == "shin" and src == "measured" else src)
+    out[lower] = floor
+    note = (f"measured {lengths[lower[0]] / lengths[upper]:.2f} x the "
+            f"{'thigh' if group == 'shin' else 'upper arm'}, raised to {ratio} x (a "
+            f"{group} never parallel to the image is measured short)")
+    return out, [(g, n, sp, note if g == group and src == "measured" else src)
                  for g, n, sp, src in stats]
 
 

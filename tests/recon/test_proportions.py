@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from recon.kinematics import forward_kinematics
-from recon.mtp.proportions import (BONE_GROUPS, MIN_SHIN_OVER_THIGH, ProportionsError,
-                                   estimate_proportions, projected_bone_lengths)
+from recon.mtp.proportions import (BONE_GROUPS, MIN_FOREARM_OVER_UPPER_ARM, MIN_SHIN_OVER_THIGH,
+                                   ProportionsError, estimate_proportions,
+                                   projected_bone_lengths)
 from recon.skeleton import JOINT_INDEX, Skeleton, default_skeleton, rest_positions
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -236,3 +237,24 @@ def test_a_shin_never_parallel_to_the_image_is_raised_to_the_thighs_floor(subjec
     # where the shins are seen whole, nothing is raised
     whole = estimate_proportions(points, conf, camera, height)
     assert {b.group: b.source for b in whole.bones}["shin"] == "measured"
+
+
+def test_a_forearm_never_parallel_to_the_image_is_raised_to_the_upper_arms_floor(subject):
+    points, conf, camera, height = _observe(subject)
+    # the forearms' labels drawn 40 % nearer the elbows in every frame: a jogger's forearms,
+    # bent towards the camera all clip long
+    short = points.copy()
+    for elbow, wrist in (("l_elbow", "l_wrist"), ("r_elbow", "r_wrist")):
+        e, w = JOINT_INDEX[elbow], JOINT_INDEX[wrist]
+        short[:, w] = points[:, e] + 0.6 * (points[:, w] - points[:, e])
+    est = estimate_proportions(short, conf, camera, height)
+    lengths = est.skeleton.bone_lengths
+    forearm, upper = lengths[JOINT_INDEX["l_wrist"]], lengths[JOINT_INDEX["l_elbow"]]
+    assert forearm == pytest.approx(MIN_FOREARM_OVER_UPPER_ARM * upper)
+    source = {b.group: b.source for b in est.bones}["forearm"]
+    assert "raised" in source and "upper arm" in source
+    true_forearm = subject.bone_lengths[JOINT_INDEX["l_wrist"]]
+    assert abs(forearm - true_forearm) < abs(0.6 * true_forearm - true_forearm)
+    # where the forearms are seen whole, nothing is raised
+    whole = estimate_proportions(points, conf, camera, height)
+    assert {b.group: b.source for b in whole.bones}["forearm"] == "measured"
