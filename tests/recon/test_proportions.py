@@ -215,46 +215,38 @@ def test_a_subject_too_small_to_measure_gets_the_default_proportions(monkeypatch
                for b in data["bones"].values())
 
 
-def test_a_shin_never_parallel_to_the_image_is_raised_to_the_thighs_floor(subject):
-    points, conf, camera, height = _observe(subject)
-    # the shins' labels drawn 25 % nearer the knees in every frame: as a shin kept tilted
-    # 40 degrees out of the image looks (the shared 14_14 clips' bent knees)
+def _drawn_short(points: np.ndarray, side: str, factor: float) -> np.ndarray:
+    """Return points with both lower limb bones of ``side`` ("leg" or "arm") drawn
+    ``factor`` of their length from the middle joint in every frame."""
+    pairs = ((("l_knee", "l_ankle"), ("r_knee", "r_ankle")) if side == "leg" else
+             (("l_elbow", "l_wrist"), ("r_elbow", "r_wrist")))
     short = points.copy()
-    for knee, ankle in (("l_knee", "l_ankle"), ("r_knee", "r_ankle")):
-        k, a = JOINT_INDEX[knee], JOINT_INDEX[ankle]
-        short[:, a] = points[:, k] + 0.75 * (points[:, a] - points[:, k])
-    est = estimate_proportions(short, conf, camera, height)
+    for middle, end in pairs:
+        m, e = JOINT_INDEX[middle], JOINT_INDEX[end]
+        short[:, e] = points[:, m] + factor * (points[:, e] - points[:, m])
+    return short
+
+
+# A shin kept tilted 40 degrees out of the image looks 25 % short (the shared 14_14 clips'
+# bent knees); a jogger's forearms, bent towards the camera all clip long, 40 % short.
+@pytest.mark.parametrize("side, factor, group, upper, lower, ratio, upper_name", [
+    ("leg", 0.75, "shin", "l_knee", "l_ankle", MIN_SHIN_OVER_THIGH, "thigh"),
+    ("arm", 0.6, "forearm", "l_elbow", "l_wrist", MIN_FOREARM_OVER_UPPER_ARM, "upper arm"),
+])
+def test_a_lower_limb_bone_never_parallel_to_the_image_is_raised_to_its_floor(
+        subject, side, factor, group, upper, lower, ratio, upper_name):
+    points, conf, camera, height = _observe(subject)
+    est = estimate_proportions(_drawn_short(points, side, factor), conf, camera, height)
     lengths = est.skeleton.bone_lengths
-    shin, thigh = lengths[JOINT_INDEX["l_ankle"]], lengths[JOINT_INDEX["l_knee"]]
-    assert shin == pytest.approx(MIN_SHIN_OVER_THIGH * thigh)
-    source = {b.group: b.source for b in est.bones}["shin"]
-    assert "raised" in source and "thigh" in source
-    # the floor brings the shin back towards the subject's, and the other bones with it
+    raised = lengths[JOINT_INDEX[lower]]
+    assert raised == pytest.approx(ratio * lengths[JOINT_INDEX[upper]])
+    source = {b.group: b.source for b in est.bones}[group]
+    assert "raised" in source and upper_name in source
+    # the floor brings the bone back towards the subject's, and the other bones with it
+    true = subject.bone_lengths[JOINT_INDEX[lower]]
+    assert abs(raised - true) < min(0.12 * true, abs(factor * true - true))
     errors = _group_errors_mm(est.skeleton, subject)
-    true_shin = subject.bone_lengths[JOINT_INDEX["l_ankle"]]
-    assert abs(shin - true_shin) < 0.12 * true_shin
     assert errors["thigh"] < 25.0 and errors["upper_arm"] < 25.0
-    # where the shins are seen whole, nothing is raised
+    # where the bones are seen whole, nothing is raised
     whole = estimate_proportions(points, conf, camera, height)
-    assert {b.group: b.source for b in whole.bones}["shin"] == "measured"
-
-
-def test_a_forearm_never_parallel_to_the_image_is_raised_to_the_upper_arms_floor(subject):
-    points, conf, camera, height = _observe(subject)
-    # the forearms' labels drawn 40 % nearer the elbows in every frame: a jogger's forearms,
-    # bent towards the camera all clip long
-    short = points.copy()
-    for elbow, wrist in (("l_elbow", "l_wrist"), ("r_elbow", "r_wrist")):
-        e, w = JOINT_INDEX[elbow], JOINT_INDEX[wrist]
-        short[:, w] = points[:, e] + 0.6 * (points[:, w] - points[:, e])
-    est = estimate_proportions(short, conf, camera, height)
-    lengths = est.skeleton.bone_lengths
-    forearm, upper = lengths[JOINT_INDEX["l_wrist"]], lengths[JOINT_INDEX["l_elbow"]]
-    assert forearm == pytest.approx(MIN_FOREARM_OVER_UPPER_ARM * upper)
-    source = {b.group: b.source for b in est.bones}["forearm"]
-    assert "raised" in source and "upper arm" in source
-    true_forearm = subject.bone_lengths[JOINT_INDEX["l_wrist"]]
-    assert abs(forearm - true_forearm) < abs(0.6 * true_forearm - true_forearm)
-    # where the forearms are seen whole, nothing is raised
-    whole = estimate_proportions(points, conf, camera, height)
-    assert {b.group: b.source for b in whole.bones}["forearm"] == "measured"
+    assert {b.group: b.source for b in whole.bones}[group] == "measured"
