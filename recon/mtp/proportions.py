@@ -228,32 +228,26 @@ arm (the truth 0.65; the shared mocap 0.65-0.88, Winter's segment lengths 0.146 
 the body height: 0.78)."""
 
 
-def _shin_floor(lengths: np.ndarray, stats: list) -> tuple[np.ndarray, list]:
+def _limb_floors(lengths: np.ndarray, stats: list) -> tuple[np.ndarray, list]:
     """Return lengths (17,) with the shins at least :data:`MIN_SHIN_OVER_THIGH` x the thighs
     and the forearms :data:`MIN_FOREARM_OVER_UPPER_ARM` x the upper arms, and the stats with
     the raised bone's source saying so."""
-    for group, upper, lower, ratio in (("shin", "l_knee", ("l_ankle", "r_ankle"),
-                                        MIN_SHIN_OVER_THIGH),
-                                       ("forearm", "l_elbow", ("l_wrist", "r_wrist"),
-                                        MIN_FOREARM_OVER_UPPER_ARM)):
-        lengths, stats = _lower_floor(lengths, stats, group, JOINT_INDEX[upper],
-                                      [JOINT_INDEX[j] for j in lower], ratio)
-    return lengths, stats
-
-
-def _lower_floor(lengths: np.ndarray, stats: list, group: str, upper: int, lower: list,
-                 ratio: float) -> tuple[np.ndarray, list]:
-    """Return lengths (17,) with the ``lower`` bones at least ``ratio`` x the ``upper`` one."""
-    floor = ratio * lengths[upper]
-    if lengths[lower[0]] >= floor:
-        return lengths, stats
-    out = lengths.copy()
-    out[lower] = floor
-    note = (f"measured {lengths[lower[0]] / lengths[upper]:.2f} x the "
-            f"{'thigh' if group == 'shin' else 'upper arm'}, raised to {ratio} x (a "
-            f"{group} never parallel to the image is measured short)")
-    return out, [(g, n, sp, note if g == group and src == "measured" else src)
+    for group, upper_name, upper, lower, ratio in (
+            ("shin", "thigh", "l_knee", ("l_ankle", "r_ankle"), MIN_SHIN_OVER_THIGH),
+            ("forearm", "upper arm", "l_elbow", ("l_wrist", "r_wrist"),
+             MIN_FOREARM_OVER_UPPER_ARM)):
+        cols = [JOINT_INDEX[j] for j in lower]
+        floor = ratio * lengths[JOINT_INDEX[upper]]
+        if lengths[cols[0]] >= floor:
+            continue
+        note = (f"measured {lengths[cols[0]] / lengths[JOINT_INDEX[upper]]:.2f} x the "
+                f"{upper_name}, raised to {ratio} x (a {group} never parallel to the image "
+                "is measured short)")
+        lengths = lengths.copy()
+        lengths[cols] = floor
+        stats = [(g, n, sp, note if g == group and src == "measured" else src)
                  for g, n, sp, src in stats]
+    return lengths, stats
 
 
 TORSO_BONES: tuple[str, ...] = ("waist", "chest", "neck", "head", "l_shoulder", "l_hip")
@@ -385,7 +379,7 @@ def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: 
     for _ in range(ROUNDS):
         scales = frame_scales(projected, lengths, camera.focal_px, half)
         lengths, stats = _group_lengths(projected * scales[:, None], defaults)
-        lengths, stats = _shin_floor(lengths, stats)
+        lengths, stats = _limb_floors(lengths, stats)
         lengths = _to_height(lengths, height)
     torso, n_frontal, torso_note = torso_offsets(points_2d, confidence, camera, scales)
     skeleton = _skeleton(lengths, torso, height)
