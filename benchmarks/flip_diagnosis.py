@@ -143,15 +143,19 @@ def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
     scaled = moved_in_depth(out["solve"], t.points, t.confidence, camera, first.skeleton)
     out["branches"] = rc.choose_branches(scaled, t.points, t.confidence, camera, first.skeleton)
 
+    # the trunk lean's reference, as mtp+ takes it with the operator's (the true) first frame
+    lean = rc.lean_reference(out["branches"], given_first=True)
+
     def refine(x):
-        return rc.refine_clip_positions(x, t, camera, first.skeleton, w)
+        return rc.refine_clip_positions(x, t, camera, first.skeleton, w, lean=lean)
 
     out["refine"] = refine(out["branches"])
     again = out["refine"]
     for _ in range(rc.REBRANCH_PASSES):
         again = rc.refine_clip_positions(rc.choose_branches_again(again, first.skeleton), t,
                                          camera, first.skeleton, w,
-                                         iterations=rc.REBRANCH_STEPS, huber=rc.ACCEL_HUBER)
+                                         iterations=rc.REBRANCH_STEPS, huber=rc.ACCEL_HUBER,
+                                         lean=lean)
     out["again"] = again
     oracle = refine(oracle_branches(scaled, scene.positions_truth, scene, camera,
                                     first.skeleton))

@@ -44,6 +44,7 @@ __all__ = ["Reconstruction", "ReconstructionCancelled", "reconstruct", "iter_rec
 MAX_TILT_DEG = 35.0
 FLOOR_SPAN_M = 1.0  # standing ankles this far apart in depth level the world by the floor
 W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.mtp.positions)
+LEAN_FIRST_SHARE = 0.5  # "mtp+": the share of an operator's frame 0 in the trunk lean's reference
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
 REFINE_SHARE = 0.9  # of the whole-clip refinement's progress steps, its Gauss-Newton steps
@@ -181,7 +182,8 @@ def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights:
 def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, skeleton,
                           weights: Weights, still: np.ndarray | None = None,
                           on_step=None, iterations: int = GAUSS_NEWTON_STEPS,
-                          huber: float = 0.0, first_pull: float = FIRST_PULL) -> np.ndarray:
+                          huber: float = 0.0, first_pull: float = FIRST_PULL,
+                          lean: float | None = None) -> np.ndarray:
     """Return positions (F, 17, 3) refined over the clip (:mod:`recon.mtp.positions`).
 
     The floor is found from ``start`` and the standing ankles ``still`` (F, 2)
@@ -189,7 +191,8 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
     ``on_step(step, steps)`` is called after each Gauss-Newton step (it may raise);
     ``iterations`` Gauss-Newton steps; ``huber`` (px) makes large accelerations of seen
     joints cost linearly, ``first_pull`` is frame 0's pull to its start relative to the
-    other frames' (:func:`recon.mtp.positions.refine_positions`).
+    other frames' and ``lean`` (m) the trunk lean's reference, None for ``start``'s median
+    (:func:`recon.mtp.positions.refine_positions`).
     """
     still = standing_ankles(tracks) if still is None else still
     floor = floor_plane(start, still)
@@ -197,7 +200,18 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
                             w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
                             floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL,
                             w_twist=W_TWIST, on_step=on_step, iterations=iterations,
-                            huber=huber, first_pull=first_pull)
+                            huber=huber, first_pull=first_pull, lean=lean)
+
+
+def lean_reference(start: np.ndarray, given_first: bool) -> float:
+    """Return the trunk lean (m) that mtp+'s refinements hold the clip to: the depth of the
+    neck from the pelvis in ``start`` (F, 17, 3), its median over the clip, and with a
+    ``given_first`` frame (an operator's pose) :data:`LEAN_FIRST_SHARE` of frame 0's."""
+    lean = start[:, JOINT_INDEX["neck"], 2] - start[:, 0, 2]
+    median = float(np.median(lean))
+    if not given_first:
+        return median
+    return (1.0 - LEAN_FIRST_SHARE) * median + LEAN_FIRST_SHARE * float(lean[0])
 
 
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
@@ -235,8 +249,9 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
+    lean = lean_reference(start, not first_frame.solved_from_labels)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
-                                    stepper(0))
+                                    stepper(0), lean=lean)
     # Auto-init's frame 0 is a guess from its labels: held while the first branches are
     # chosen, released to its labels after (an operator's pose stays held).
     again_pull = RELEASED_FIRST_PULL if first_frame.solved_from_labels else FIRST_PULL
@@ -246,7 +261,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
         start = choose_branches_again(refined, first_frame.skeleton)
         refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights,
                                         still, stepper(round_), REBRANCH_STEPS, ACCEL_HUBER,
-                                        again_pull)
+                                        again_pull, lean)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)

@@ -20,10 +20,11 @@ Jacobian, the sum of squares of
   acceleration above it costs linearly instead (Huber's cost, by iteratively reweighted
   least squares): a kicking foot keeps its labels instead of being smoothed off them by
   12-15 px, while the noise is smoothed as before;
-* ``w_lean`` times the depth of the neck from the pelvis minus its median over the
-  clip (from the starting positions), px: the labels hardly see the trunk lean
-  towards or away from the camera, and a per-frame solve lets it wander far
-  more than people lean;
+* ``w_lean`` times the depth of the neck from the pelvis minus a reference (``lean``; by
+  default its median over the clip, from the starting positions), px: the labels hardly
+  see the trunk lean towards or away from the camera, and a per-frame solve lets it
+  wander far more than people lean (mtp+ gives half an operator's frame 0 as the
+  reference, :func:`recon.reconstruct.lean_reference`);
 * ``w_floor`` times the height above the floor of each standing ankle (its label
   stands still, :mod:`recon.mtp.floor`), and of any ankle more than
   :data:`BELOW_TOLERANCE_M` under it, px; ``w_still`` times a standing ankle's
@@ -105,7 +106,7 @@ class _System:
 
     def __init__(self, start, points, visible, camera, skeleton, w_smooth, w_bone, w_lean=0.0,
                  floor=None, still=None, w_floor=0.0, w_still=0.0, w_twist=0.0,
-                 first_pull=FIRST_PULL):
+                 first_pull=FIRST_PULL, lean=None):
         self.n = start.shape[0]
         self.f, self.c = camera.focal_px, np.array([camera.cx, camera.cy])
         self.points, self.visible = points, visible
@@ -116,7 +117,8 @@ class _System:
         self.pull = PULL * self.scale
         self.w_accel = w_smooth * self.f          # px per unit of position / pelvis depth
         self.w_lean = w_lean * self.scale
-        self.lean = float(np.median(start[:, NECK, 2] - start[:, 0, 2]))
+        self.lean = (float(np.median(start[:, NECK, 2] - start[:, 0, 2])) if lean is None
+                     else float(lean))
         self.floor, self.still = floor, still
         self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
         self.w_twist = w_twist * self.scale * TWIST_ARM_M
@@ -451,7 +453,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      still: np.ndarray | None = None, w_floor: float = 0.0,
                      w_still: float = 0.0, w_twist: float = 0.0,
                      iterations: int = GAUSS_NEWTON_STEPS, on_step=None,
-                     huber: float = 0.0, first_pull: float = FIRST_PULL) -> np.ndarray:
+                     huber: float = 0.0, first_pull: float = FIRST_PULL,
+                     lean: float | None = None) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -462,7 +465,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     camera : Camera, the reconstructor's camera (identity pose)
     skeleton : Skeleton, its bone lengths and rigid pelvis and chest
     w_smooth, w_bone : weights of accelerations and rigid distances against 1 px
-    w_lean : weight of the neck's depth from the pelvis against its clip median
+    w_lean : weight of the neck's depth from the pelvis against ``lean``
+    lean : m, that depth's reference; None for its median over ``start``
     floor : (up (3,), level m) of :func:`recon.mtp.floor.floor_plane`, or None
     still : ndarray (F, 2), bool, the standing ankles (:func:`recon.mtp.floor.standing`)
     w_twist : weight of the shoulder line's twist in depth from the hip line's
@@ -481,7 +485,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     system = _System(start, np.nan_to_num(np.asarray(points, float)), visible, camera,
                      skeleton, w_smooth, w_bone, w_lean, floor,
                      None if still is None else np.asarray(still, bool), w_floor, w_still,
-                     w_twist, first_pull)
+                     w_twist, first_pull, lean)
     x = start.copy()
     damping = START_DAMPING
     system.reweigh(x, huber)

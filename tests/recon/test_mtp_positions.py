@@ -1,5 +1,6 @@
 """The "mtp+" additions: whole-clip position refinement and re-seeding a lost frame."""
 
+import pytest
 import numpy as np
 import scipy.sparse as sp
 
@@ -396,11 +397,12 @@ def test_mtp_plus_refines_robustly_only_after_choosing_the_branches_again(monkey
     from recon.mtp.positions import FIRST_PULL
     from recon.tracks import Tracks
     clip = make_clip(30, seed=8, noise_px=1.0)
-    calls = []
+    calls, leans = [], []
     real = rc.refine_positions
 
     def spy(*args, **kwargs):
         calls.append((kwargs.get("huber", 0.0), kwargs.get("first_pull", FIRST_PULL)))
+        leans.append(kwargs.get("lean"))
         return real(*args, **kwargs)
 
     monkeypatch.setattr(rc, "refine_positions", spy)
@@ -410,13 +412,47 @@ def test_mtp_plus_refines_robustly_only_after_choosing_the_branches_again(monkey
                              (dataclasses.replace(given, solved_from_labels=True),
                               rc.RELEASED_FIRST_PULL)):
         calls.clear()
+        leans.clear()
         rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+")
         # the first refinement, whose result the second branch choice reads, stays
         # quadratic and holds frame 0; the last releases auto-init's frame 0 (a guess from
         # its labels), not an operator's pose
         assert calls == ([(0.0, FIRST_PULL)]
                          + [(rc.ACCEL_HUBER, last_pull)] * rc.REBRANCH_PASSES)
+        # every refinement holds the trunk to one lean, chosen before the first
+        assert leans[0] is not None and leans == [leans[0]] * len(leans)
     assert rc.ACCEL_HUBER > 0 and rc.RELEASED_FIRST_PULL < FIRST_PULL
+
+
+def test_lean_reference_takes_a_share_of_an_operators_first_frame_only():
+    from recon.reconstruct import LEAN_FIRST_SHARE, lean_reference
+    x = np.zeros((5, len(JOINTS), 3))
+    neck = JOINTS.index("neck")
+    x[:, neck, 2] = [0.10, -0.02, 0.0, 0.01, 0.03]      # frame 0 leans 10 cm; median 1 cm
+    assert lean_reference(x, given_first=False) == pytest.approx(0.01)
+    assert 0 < LEAN_FIRST_SHARE < 1
+    assert lean_reference(x, given_first=True) == pytest.approx(
+        0.01 + LEAN_FIRST_SHARE * 0.09)
+
+
+def test_a_lean_reference_moves_a_trunk_whose_median_is_off():
+    # a per-frame solve's trunk off by 6 cm in depth all clip: its median is no reference
+    clip = make_clip(40, seed=36, noise_px=1.0, amplitude_deg=1)
+    start = clip.positions.copy()
+    upper = [j for j, name in enumerate(JOINTS)
+             if name in ("chest", "neck", "head") or "shoulder" in name or "elbow" in name
+             or "wrist" in name]
+    z = start[:, upper, 2]
+    start[:, upper] *= ((z + 0.06) / z)[..., None]
+    neck = JOINTS.index("neck")
+    lean = lambda x: x[:, neck, 2] - x[:, 0, 2]
+    err = lambda x: np.abs(lean(x) - lean(clip.positions)).mean()
+    args = (clip.points_2d, clip.confidence, clip.camera, clip.skeleton)
+    median = refine_positions(start, *args, w_lean=3.0, first_pull=1.0)
+    told = refine_positions(start, *args, w_lean=3.0, first_pull=1.0,
+                            lean=float(np.median(lean(clip.positions))))
+    assert err(median) > 0.03
+    assert err(told) < 0.4 * err(median)
 
 
 def test_a_released_first_frame_moves_onto_its_labels():
