@@ -243,6 +243,8 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     start = np.array([f.positions for f in fits])
     # The per-frame solve loses depth towards the camera (recon.mtp.depth).
     start = moved_in_depth(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
+    if not first_frame.solved_from_labels:      # an operator's pose is frame 0 (_held_first)
+        start[0] = first_frame.positions()
     # A torso turn that came out mirrored is turned back where the walk says so.
     start, turned = choose_facing(start, tracks.points, tracks.confidence, camera, tracks.fps,
                                   hold_first=not first_frame.solved_from_labels)
@@ -289,6 +291,24 @@ def _refine_frames(camera: Camera, skeleton, weights: Weights, roots: np.ndarray
         for frame in range(k, end):
             on_frame(frame)
     return out
+
+
+def _held_first(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
+                weights: Weights) -> list[FrameFit]:
+    """Return ``fits`` with frame 0 the operator's pose as given, where it was given.
+
+    The filter passes low-pass frame 0 with the next frames and re-solve it, and mtp+
+    fits the skeleton to its refined positions: that moved an operator's frame 0 by 6-13
+    mm on average (up to 34 mm) on the shared clips. An operator's pose (``--first-frame``,
+    ``--first-frame-3d``, the GUI's posing) is frame 0 of the output, scored against frame
+    0's labels; auto-init's, a guess from those labels, is left as the passes made it.
+    """
+    if first_frame.solved_from_labels or not fits:
+        return fits
+    held = refine_frames(camera, first_frame.skeleton, weights, first_frame.root[None],
+                         first_frame.rotations[None], tracks.points[:1],
+                         tracks.confidence[:1], ())
+    return held + list(fits[1:])
 
 
 def _check_cancel(cancel) -> None:
@@ -364,12 +384,14 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     for p in range(filter_passes):
         fits = _filter_pass(fits, tracks, camera, first_frame, weights, cutoff, cancel,
                             progress, n * (p + 1), total_steps)
+        fits = _held_first(fits, tracks, camera, first_frame, weights)
     still = standing_ankles(tracks)
     turned = np.zeros(n, dtype=bool)
     if _refines(mode, weights):
         fits, turned = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel,
                                     progress, n * (1 + filter_passes), total_steps,
                                     REBRANCH_PASSES if choose_again else 0)
+        fits = _held_first(fits, tracks, camera, first_frame, weights)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions, still=still)
     scale, ratio = 1.0, float("nan")

@@ -125,3 +125,17 @@ def test_min_confidence_leaves_a_wrong_gap_fill_to_the_trend(scene):
         err[mc] = np.linalg.norm(rec.positions_camera[15:23, wrist]
                                  - clip.positions[15:23, wrist], axis=-1).mean()
     assert err[0.95] < 0.6 * err[0.0]
+
+
+@pytest.mark.parametrize("mode", ["independent", "mtp", "mtp+"])
+def test_an_operators_first_frame_is_frame_0_of_the_output(scene, mode):
+    import dataclasses
+    clip, tracks, first = scene
+    rec = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode=mode)
+    assert np.allclose(rec.positions_camera[0], first.positions(), atol=1e-9)
+    assert np.allclose(rec.fits[0].rotations, first.rotations, atol=1e-12)
+    assert np.isfinite(rec.fits[0].residual_px).any()       # still scored against its labels
+    # auto-init's frame 0 is a guess from the labels: the passes may move it
+    guessed = dataclasses.replace(first, solved_from_labels=True)
+    moved = reconstruct(tracks, first_frame=guessed, focal_px=clip.camera.focal_px, mode=mode)
+    assert np.abs(moved.positions_camera[0] - first.positions()).max() > 1e-4
