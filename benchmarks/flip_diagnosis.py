@@ -141,6 +141,7 @@ def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
     out = {"solve": np.array([f.positions for f in fits])}
     # as mtp+ does: every frame moved out along its rays by its depth scale first
     scaled = moved_in_depth(out["solve"], t.points, t.confidence, camera, first.skeleton)
+    scaled[0] = first.positions()           # the operator's (the true) frame 0, as mtp+ holds it
     out["branches"] = rc.choose_branches(scaled, t.points, t.confidence, camera, first.skeleton)
 
     # the trunk lean's reference, as mtp+ takes it with the operator's (the true) first frame

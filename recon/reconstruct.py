@@ -43,7 +43,7 @@ __all__ = ["Reconstruction", "ReconstructionCancelled", "reconstruct", "iter_rec
 
 MAX_TILT_DEG = 35.0
 FLOOR_SPAN_M = 1.0  # standing ankles this far apart in depth level the world by the floor
-W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its clip median (recon.mtp.positions)
+W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its reference (lean_reference)
 LEAN_FIRST_SHARE = 0.5  # "mtp+": the share of an operator's frame 0 in the trunk lean's reference
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames

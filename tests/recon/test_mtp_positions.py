@@ -1,7 +1,7 @@
 """The "mtp+" additions: whole-clip position refinement and re-seeding a lost frame."""
 
-import pytest
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from recon.mtp import compiled_normal as cn
