@@ -243,20 +243,21 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     start = np.array([f.positions for f in fits])
     # The per-frame solve loses depth towards the camera (recon.mtp.depth).
     start = moved_in_depth(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
-    if not first_frame.solved_from_labels:      # an operator's pose is frame 0 (_held_first)
+    given = not first_frame.solved_from_labels  # an operator's pose, not auto-init's guess
+    if given:                                   # it is frame 0 (_held_first)
         start[0] = first_frame.positions()
     # A torso turn that came out mirrored is turned back where the walk says so.
     start, turned = choose_facing(start, tracks.points, tracks.confidence, camera, tracks.fps,
-                                  hold_first=not first_frame.solved_from_labels)
+                                  hold_first=given)
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
-    lean = lean_reference(start, not first_frame.solved_from_labels)
+    lean = lean_reference(start, given)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,
                                     stepper(0), lean=lean)
     # Auto-init's frame 0 is a guess from its labels: held while the first branches are
     # chosen, released to its labels after (an operator's pose stays held).
-    again_pull = RELEASED_FIRST_PULL if first_frame.solved_from_labels else FIRST_PULL
+    again_pull = FIRST_PULL if given else RELEASED_FIRST_PULL
     # The first choice's candidates jitter with the labels' noise; the refined clip's own
     # rays give smooth ones, and a limb that is still mirrored is put back and refined again.
     for round_ in range(1, 1 + passes):
