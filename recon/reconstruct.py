@@ -24,6 +24,7 @@ from .motion import Motion
 from .fit import motion_from_positions
 from .mtp.branches import (LABEL_SMOOTHING, choose_branches, choose_branches_again,
                            seen_labels, smoothed_labels)
+from .mtp.balance import balance_up
 from .mtp.depth import moved_in_depth
 from .mtp.floor import floor_plane, standing
 from .mtp.gravity import MIN_SHRINK, free_fall_scale
@@ -96,17 +97,18 @@ def _pitch_about_x(angle_rad: float) -> np.ndarray:
 
 
 def estimate_tilt(positions_camera: np.ndarray, still: np.ndarray | None = None) -> float:
-    """Return the camera's downward pitch (radians): from the floor, else from the spine.
+    """Return the camera's downward pitch (radians): from the floor, else from balance.
 
     The camera is assumed to have no roll. Where the ankles stand still (``still``
     (F, 2), :func:`recon.mtp.floor.standing`) at places at least :data:`FLOOR_SPAN_M`
     apart in depth, "up" is the normal of the floor they keep to
     (:func:`recon.mtp.floor.floor_plane`): people lean forward as they walk, and a world
     levelled on the spine has them climb or sink as they come nearer (02_01 walk from
-    15 degrees above: 0.3 m over 3 m). Otherwise people stand upright on average, and
-    the median direction from pelvis to neck is "up" (feet standing in one place do
-    not tell the floor's tilt: levelling them tilted arm stretches by 8 degrees).
-    Clipped to +-35 degrees.
+    15 degrees above: 0.3 m over 3 m). Otherwise (feet standing in one place do not tell
+    the floor's tilt: levelling them tilted arm stretches by 8 degrees) "up" puts the
+    centre of mass over the feet (:func:`recon.mtp.balance.balance_up`); the median
+    direction from pelvis to neck, which a squat or jumping jacks tilt by 5-14 degrees,
+    only when that cannot be told. Clipped to +-35 degrees.
 
     Parameters
     ----------
@@ -116,9 +118,8 @@ def estimate_tilt(positions_camera: np.ndarray, still: np.ndarray | None = None)
     floor = None
     if still is not None and _standing_span(positions_camera, still) >= FLOOR_SPAN_M:
         floor = floor_plane(positions_camera, still)
-    if floor is not None:
-        up = floor[0]
-    else:
+    up = floor[0] if floor is not None else balance_up(positions_camera, still)
+    if up is None:
         spine = positions_camera[:, JOINT_INDEX["neck"]] - positions_camera[:, 0]
         up = np.median(spine / np.linalg.norm(spine, axis=1, keepdims=True), axis=0)
     pitch = np.arctan2(-up[2], -up[1])

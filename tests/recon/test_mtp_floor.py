@@ -108,8 +108,8 @@ def test_the_world_is_levelled_on_the_floor_where_the_subject_walks_in_depth():
 
     x, up = _leaning_walker()
     still = np.ones((len(x), 2), bool)
-    assert abs(np.degrees(estimate_tilt(x)) - 3.0) < 0.5          # the spine: 5 degrees off
     assert abs(np.degrees(estimate_tilt(x, still)) - 8.0) < 1.0   # the floor
-    # standing in one place, the feet do not tell the tilt: the spine does
+    # standing in one place, the feet do not tell the floor's tilt: no floor is fitted
+    # (balance tells it then, tests/recon/test_mtp_balance.py)
     x[:] = x[:1]
-    assert abs(np.degrees(estimate_tilt(x, still)) - 3.0) < 0.5
+    assert estimate_tilt(x, still) == estimate_tilt(x)
