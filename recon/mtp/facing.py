@@ -50,6 +50,10 @@ TURN_M = 0.05           # jump of a shoulder or hip between frames that costs on
 W_KEEP = 0.15           # cost per frame of leaving the per-frame solve's turn (where the two
                         # candidates lie TURN_M or more apart; less near the image plane)
 VELOCITY_SMOOTHING_S = 0.15  # std of the Gaussian over the pelvis path before differencing
+DEPTH_SMOOTHING_S = 0.5   # ... and its depth, whose error grows with the distance: 12 m away
+                          # the zombie walk's solve jitters by 3.6 % (43 cm), in bursts of 2-7 m/s,
+                          # and with 0.15 no frame of its walk back read as one (eval --azimuth -90,
+                          # mtp+, true first frame: 44.2 to 37.3 mm; 0.5 and 1.0 alike)
 STRAIGHT_S = 0.5        # the path's straightness is measured over this long either side
 STRAIGHT = (0.8, 0.95)  # chord over length: no weight at the first, full at the second
 WALK_REACH_S = 1.0      # the path may change state only this near (s) to a walking frame
@@ -97,11 +101,14 @@ def travel(x: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
     The weight is a ramp of the speed from ``WALK_SPEED_M_S[0]`` to ``[1]`` m/s times the
     path's straightness (:func:`_straightness`): 0 for a subject standing or turning. The
+    path is smoothed over :data:`VELOCITY_SMOOTHING_S` across the image and over
+    :data:`DEPTH_SMOOTHING_S` in depth, which a far subject's solve gets far less well. The
     floor is the plane across the clip's median spine. Both candidates of
     :func:`mirrored` share it: the turn is about the pelvis and the spine.
     """
     up = unit_vectors(np.median(x[:, JI["neck"]] - x[:, JI["pelvis"]], axis=0))
     root = gaussian_filter1d(x[:, 0], VELOCITY_SMOOTHING_S * fps, axis=0, mode="nearest")
+    root[:, 2] = gaussian_filter1d(x[:, 0, 2], DEPTH_SMOOTHING_S * fps, mode="nearest")
     velocity = np.gradient(root, axis=0) * fps if len(x) > 1 else np.zeros_like(root)
     velocity -= np.sum(velocity * up, axis=-1, keepdims=True) * up
     speed = np.linalg.norm(velocity, axis=-1)

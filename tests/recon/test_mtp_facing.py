@@ -14,9 +14,11 @@ from .mtp_synthetic import BASE_EULER
 FPS = 20.0
 
 
-def _walk(speed: float, end_deg: float = -50.0, n_frames: int = 40, start_deg: float = 20.0):
+def _walk(speed: float, end_deg: float = -50.0, n_frames: int = 40, start_deg: float = 20.0,
+          distance: float = 5.0):
     """Return (camera, positions (F, 17, 3)): a subject turning from ``start_deg`` to ``end_deg``
-    degrees about the vertical while walking forwards (towards the camera) at ``speed`` m/s."""
+    degrees about the vertical while walking forwards (towards the camera) at ``speed`` m/s,
+    starting ``distance`` metres from the camera."""
     yaw = np.radians(np.linspace(start_deg, end_deg, n_frames))
     euler = np.zeros((n_frames, len(JOINTS), 3))
     for name, value in BASE_EULER.items():
@@ -26,7 +28,7 @@ def _walk(speed: float, end_deg: float = -50.0, n_frames: int = 40, start_deg: f
     local[:, 0] = CAMERA_FROM_UPRIGHT @ turn
     forward = np.stack([np.sin(yaw), np.zeros_like(yaw), np.cos(yaw)], axis=1)
     world = np.cumsum(forward * speed / FPS, axis=0)
-    root = world @ CAMERA_FROM_UPRIGHT.T + [0.0, 0.0, 5.0]
+    root = world @ CAMERA_FROM_UPRIGHT.T + [0.0, 0.0, distance]
     positions = forward_kinematics(default_skeleton(1.75), root, rotvecs_from_matrices(local))
     return Camera.default(focal_px=554.3), positions
 
@@ -75,6 +77,23 @@ def test_a_walk_turns_the_mirrored_torso_back():
     # within a few degrees of the image plane the candidates meet and the solve's stays
     assert error.max() < 8.0 and error[np.abs(truth_angle) > 10.0].max() < 0.1
     assert np.abs(np.degrees(turn_angles(start)[1]) - truth_angle)[-10:].min() > 40.0
+
+
+def test_a_far_walk_across_the_image_turns_the_mirrored_torso_back_through_depth_noise():
+    # side-on 12 m away (the zombie walk from its side): the per-frame depth jitters by
+    # 7 % (84 cm; the zombie walk's solve there: 3.6 % std, in bursts), which a pelvis path
+    # smoothed as little in depth as across reads as no walk
+    camera, truth = _walk(1.0, end_deg=90.0, start_deg=90.0, n_frames=80, distance=12.0)
+    truth[..., 0] -= truth[40, 0, 0]                         # across the middle of the image
+    points, confidence = _labels(camera, truth)
+    rng = np.random.default_rng(3)
+    jitter = 1.0 + 0.07 * rng.standard_normal(len(truth))
+    start = mirrored(truth, *limb_rays(points, confidence, camera)) * jitter[:, None, None]
+    out, flipped = choose_facing(start, points, confidence, camera, FPS, hold_first=False)
+    assert flipped[10:-10].all()
+    hips = out[:, JI["l_hip"]] - out[:, JI["r_hip"]]
+    truth_hips = truth[:, JI["l_hip"]] - truth[:, JI["r_hip"]]
+    assert np.all(np.sign(hips[10:-10, 2]) == np.sign(truth_hips[10:-10, 2]))
 
 
 def test_standing_still_the_solved_turn_is_kept():
