@@ -249,7 +249,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
         start[0] = first_frame.positions()
     # A torso turn that came out mirrored is turned back where the walk says so.
     start, turned = choose_facing(start, tracks.points, tracks.confidence, camera, tracks.fps,
-                                  hold_first=given)
+                                  hold_first=given, skeleton=first_frame.skeleton)
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)

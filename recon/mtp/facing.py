@@ -21,7 +21,9 @@ other, chosen by a first-order :func:`recon.mtp.branches.viterbi`:
 * the path may change state only within :data:`WALK_REACH_S` of a walking frame, and
   keeps the state it has through a stop: with nothing to tell the turn, the solve's own
   jumps would decide (a jog in place went wrong that way);
-* frame 0 keeps its state when the operator gave it; auto-init's guessed turn may go.
+* frame 0 keeps its state when the operator gave it; auto-init's guessed turn may go;
+* each state costs what its limbs cost at best (:func:`limbs_cost`): joint limits and
+  the pose prior of the limbs' best branches around that torso.
 
 The mirrored candidate is the whole body turned about the spine (pelvis to neck) through
 the pelvis by ``-2a``, with every seen limb joint then put on its label's ray at the
@@ -37,8 +39,8 @@ from scipy.spatial.transform import Rotation
 
 from ..camera import Camera
 from ..kinematics import unit_vectors
-from ..skeleton import JOINT_INDEX as JI
-from .branches import FIXED, body_axes, limb_rays, viterbi
+from ..skeleton import JOINT_INDEX as JI, Skeleton
+from .branches import FIXED, LIMBS, body_axes, limb_problem, limb_rays, viterbi
 
 TORSO_SIDES = ((JI["l_shoulder"], JI["r_shoulder"]), (JI["l_hip"], JI["r_hip"]))
 LIMB_JOINTS = tuple(JI[n] for n in ("l_elbow", "l_wrist", "r_elbow", "r_wrist",
@@ -57,6 +59,10 @@ DEPTH_SMOOTHING_S = 0.5   # ... and its depth, whose error grows with the distan
 STRAIGHT_S = 0.5        # the path's straightness is measured over this long either side
 STRAIGHT = (0.8, 0.95)  # chord over length: no weight at the first, full at the second
 WALK_REACH_S = 1.0      # the path may change state only this near (s) to a walking frame
+W_LIMBS = 3.0           # weight of what each state's limbs cost (limbs_cost): eval --seeds 3,
+                        # mtp+, true first frame 44.9 to 41.9 mm, auto-init 77.4 to 76.5; 1, 10
+                        # and 30 alike (41.9-42.2, 76.3-77.2); changes allowed away from walks
+                        # too: 42.1 and 75.4, but the kick's flips went 6.8 to 19.5 %
 
 
 def turn_angles(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -148,9 +154,22 @@ def _straightness(root: np.ndarray, up: np.ndarray, fps: float) -> np.ndarray:
     return np.clip((ratio - lo) / (hi - lo), 0.0, 1.0)
 
 
+def limbs_cost(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    """Return per frame (F,) what the limbs of a torso state x (F, 17, 3) cost at best.
+
+    Each limb's four branch states around the state's shoulders and hips
+    (:func:`recon.mtp.branches.limb_problem`: the joints on their labels' rays), the
+    cheapest one's joint-limit and pose-prior cost, summed over the four limbs. A torso
+    turned the wrong way puts the arms or legs behind it: a knee bent forwards, an arm
+    raised backwards, a posture people seldom take.
+    """
+    return sum(limb_problem(x, rays, seen, skeleton, limb).limits.min(axis=1) for limb in LIMBS)
+
+
 def choose_facing(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
                   camera: Camera, fps: float, *,
-                  hold_first: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                  hold_first: bool = True,
+                  skeleton: Skeleton | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Return positions (F, 17, 3) with each frame's torso turn chosen, and which were mirrored (F,).
 
     Parameters
@@ -162,6 +181,8 @@ def choose_facing(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
     fps : float, frames per second
     hold_first : keep frame 0's turn (a first frame given by the operator); False lets the
         walk turn it too (auto-init's, whose turn the labels could not tell)
+    skeleton : Skeleton or None, the subject's bone lengths: with it each state also costs
+        :data:`W_LIMBS` times :func:`limbs_cost`
     """
     x = np.array(start, dtype=float)
     if len(x) < 2 or W_WALK <= 0:
@@ -175,6 +196,9 @@ def choose_facing(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
     rays, seen = limb_rays(points, confidence, camera)
     states = np.stack([x, mirrored(x, rays, seen)], axis=1)           # (F, 2, 17, 3)
     unary = np.stack([walking_cost(states[:, k], direction, weight, up) for k in (0, 1)], axis=1)
+    if W_LIMBS > 0 and skeleton is not None:
+        unary += W_LIMBS * np.stack([limbs_cost(states[:, k], rays, seen, skeleton)
+                                     for k in (0, 1)], axis=1)
     sides = [j for pair in TORSO_SIDES for j in pair]
     rel = states[:, :, sides] - states[:, :, :1]                       # (F, 2, 4, 3)
     apart = np.sum((rel[:, 1] - rel[:, 0]) ** 2, axis=(-1, -2)) / TURN_M ** 2

@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 from recon.camera import CAMERA_FROM_UPRIGHT, Camera
 from recon.kinematics import forward_kinematics, matrices_from_euler, rotvecs_from_matrices
 from recon.mtp.branches import limb_rays
-from recon.mtp.facing import choose_facing, mirrored, turn_angles
+from recon.mtp.facing import choose_facing, limbs_cost, mirrored, turn_angles
 from recon.skeleton import JOINT_INDEX as JI, JOINTS, default_skeleton
 
 from .mtp_synthetic import BASE_EULER
@@ -131,3 +131,66 @@ def test_the_turn_taken_on_a_walk_lasts_through_a_stop():
     assert flipped[cross + 3:].all()
     error = np.abs(np.degrees(turn_angles(out)[1] - turn_angles(truth)[1]))
     assert error[len(walking):].max() < 0.1
+
+
+def _reaching(yaw_deg: float, n_frames: int = 40, speed: float = 0.0):
+    """Return (camera, positions): a subject turned ``yaw_deg`` from the camera, both arms
+    reaching forward, walking forward at ``speed`` m/s (0: standing)."""
+    euler = np.zeros((n_frames, len(JOINTS), 3))
+    for name, value in BASE_EULER.items():
+        euler[:, JI[name]] = value
+    euler[:, JI["l_shoulder"]] = (0.0, -80.0, -10.0)        # upper arms forward, ...
+    euler[:, JI["r_shoulder"]] = (0.0, 80.0, 10.0)
+    euler[:, JI["l_elbow"]] = (0.0, -40.0, 0.0)             # ... forearms bent up
+    euler[:, JI["r_elbow"]] = (0.0, 40.0, 0.0)
+    local = matrices_from_euler(euler)
+    yaw = np.radians(yaw_deg)
+    local[:, 0] = CAMERA_FROM_UPRIGHT @ Rotation.from_euler("y", yaw).as_matrix()
+    forward = np.array([np.sin(yaw), 0.0, np.cos(yaw)])
+    world = np.arange(n_frames)[:, None] * forward * speed / FPS
+    root = world @ CAMERA_FROM_UPRIGHT.T + [0.0, 0.0, 4.0]
+    skeleton = default_skeleton(1.75)
+    return skeleton, Camera.default(focal_px=554.3), forward_kinematics(
+        skeleton, root, rotvecs_from_matrices(local))
+
+
+def test_a_torso_turned_the_wrong_way_puts_the_limbs_where_people_seldom_hold_them():
+    skeleton, camera, truth = _reaching(-40.0)
+    points, confidence = _labels(camera, truth)
+    rays, seen = limb_rays(points, confidence, camera)
+    right = limbs_cost(truth, rays, seen, skeleton)
+    wrong = limbs_cost(mirrored(truth, rays, seen), rays, seen, skeleton)
+    assert np.all(right < 0.5) and np.all(wrong > right + 2.0)
+
+
+def _drifted_through_the_plane(truth, rays, seen, first: int, frames: int):
+    """Return ``truth`` with the torso turned about the spine from frame ``first`` on, by a
+    share of its mirror turn growing to 1 over ``frames`` frames, limbs on their rays: the
+    per-frame solve drifting through the image plane while labels are lost."""
+    spine, angle = turn_angles(truth)
+    share = np.clip((np.arange(len(truth)) - first) / frames, 0.0, 1.0)
+    turn = Rotation.from_rotvec(spine * (-2.0 * angle * share)[:, None]).as_matrix()
+    out = truth[:, :1] + np.einsum("fij,fkj->fki", turn, truth - truth[:, :1])
+    limbs = [JI[n] for n in ("l_elbow", "l_wrist", "r_elbow", "r_wrist", "l_knee", "l_ankle",
+                             "r_knee", "r_ankle")]
+    on_ray = rays[:, limbs] * np.sum(rays[:, limbs] * out[:, limbs], axis=-1, keepdims=True)
+    out[:, limbs] = np.where(seen[:, limbs, None], on_ray, out[:, limbs])
+    return out
+
+
+def test_near_a_walk_the_limbs_turn_the_torso_back(monkeypatch):
+    """A subject stepping slowly (too slowly for the walk to tell the facing) whose solved
+    torso drifts through the image plane to the mirrored turn: the arms reaching forward
+    say which turn is right."""
+    import recon.mtp.facing as facing
+
+    skeleton, camera, truth = _reaching(-40.0, n_frames=60, speed=0.52)
+    points, confidence = _labels(camera, truth)
+    rays, seen = limb_rays(points, confidence, camera)
+    start = _drifted_through_the_plane(truth, rays, seen, 20, 10)
+    out, flipped = choose_facing(start, points, confidence, camera, FPS, skeleton=skeleton)
+    error = np.abs(np.degrees(turn_angles(out)[1] - turn_angles(truth)[1]))
+    assert error[32:].max() < 1.0 and not flipped[:20].any()
+    monkeypatch.setattr(facing, "W_LIMBS", 0.0)
+    unaided, _ = choose_facing(start, points, confidence, camera, FPS, skeleton=skeleton)
+    assert np.abs(np.degrees(turn_angles(unaided)[1] - turn_angles(truth)[1]))[32:].min() > 60.0

@@ -50,8 +50,8 @@ def test_the_report_lists_the_frames_whose_torso_the_walk_turned(scene, monkeypa
     clip, tracks, first = scene
     seen = {}
 
-    def turn_some(start, points, confidence, camera, fps, *, hold_first=True):
-        seen["hold_first"] = hold_first
+    def turn_some(start, points, confidence, camera, fps, *, hold_first=True, skeleton=None):
+        seen["hold_first"], seen["skeleton"] = hold_first, skeleton
         turned = np.zeros(len(start), dtype=bool)
         turned[[3, 4, 5, 20]] = True
         return start, turned
@@ -63,6 +63,7 @@ def test_the_report_lists_the_frames_whose_torso_the_walk_turned(scene, monkeypa
     assert report["summary"]["torso_turned_frames"] == 4
     assert report["torso_turned"] == [{"first": 3, "last": 5}, {"first": 20, "last": 20}]
     assert seen["hold_first"] is True          # a first frame given: its turn is kept
+    assert seen["skeleton"] is first.skeleton  # the limbs' costs are of the subject's bones
     plain = reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp",
                         filter_passes=0)
     assert plain.report["summary"]["torso_turned_frames"] == 0
