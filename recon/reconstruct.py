@@ -247,7 +247,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     given = not first_frame.solved_from_labels  # an operator's pose, not auto-init's guess
     if given:                                   # it is frame 0 (_held_first)
         start[0] = first_frame.positions()
-    # A torso turn that came out mirrored is turned back where the walk says so.
+    # A torso turn that came out mirrored is turned back where the walk (and the limbs) say so.
     start, turned = choose_facing(start, tracks.points, tracks.confidence, camera, tracks.fps,
                                   hold_first=given, skeleton=first_frame.skeleton)
     # The per-frame solve keeps a wrong front/back branch once taken; choose every

@@ -9,8 +9,9 @@ it leans forward in a squat, back in jumping jacks.
 
 Measured on the shared mocap under issue 3's conditions (mtp+ with the true first frame,
 cameras 0-25 degrees above, azimuths -60 to 150; the clips whose feet do not spread 1 m in
-depth, 33 runs): the tilt is 2.5 degrees off the truth's (root mean square, 5.9 at most)
-against 5.1 (13.6 at most) from the median pelvis-to-neck direction; on the truth itself
+depth, 33 runs, ``benchmarks/world_level.py``): the tilt is 2.5 degrees off the truth's (root
+mean square, 6.5 at most) against 5.1 (13.6 at most) from the median pelvis-to-neck
+direction; on the truth itself
 the centre of mass stands 5-12 cm ahead of the ankle joints, 2 cm on Meta's zombie walk.
 """
 
@@ -63,9 +64,10 @@ def balance_up(positions: np.ndarray, still: np.ndarray | None = None) -> np.nda
     base = np.einsum("fa,fak->fk", weight, ankles) / weight.sum(axis=1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         _, _, forward = body_axes(x, "leg")
-        leg = (np.linalg.norm(x[:, JI["l_knee"]] - x[:, JI["l_hip"]], axis=1)
+        leg = (np.linalg.norm(x[:, JI["l_knee"]] - x[:, JI["l_hip"]], axis=1)       # the left
                + np.linalg.norm(x[:, JI["l_ankle"]] - x[:, JI["l_knee"]], axis=1))
-        ahead = COM_AHEAD * float(np.median(leg[np.isfinite(leg)])) if np.isfinite(leg).any() else 0.0
+        known = leg[np.isfinite(leg)]
+        ahead = COM_AHEAD * float(np.median(known)) if known.size else 0.0
         up = centre_of_mass(x) - (base + ahead * forward)
         up /= np.linalg.norm(up, axis=1, keepdims=True)
     good = np.isfinite(up).all(axis=1)

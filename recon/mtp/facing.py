@@ -154,7 +154,8 @@ def _straightness(root: np.ndarray, up: np.ndarray, fps: float) -> np.ndarray:
     return np.clip((ratio - lo) / (hi - lo), 0.0, 1.0)
 
 
-def limbs_cost(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+def limbs_cost(x: np.ndarray, rays: np.ndarray, seen: np.ndarray,
+               skeleton: Skeleton) -> np.ndarray:
     """Return per frame (F,) what the limbs of a torso state x (F, 17, 3) cost at best.
 
     Each limb's four branch states around the state's shoulders and hips
