@@ -257,11 +257,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _turned_note(report: dict) -> str:
-    """Return ", the walk turned the torso back in N frames (a-b, ...)", or "" if in none."""
+    """Return ", the torso turned back by its walk and limbs in N frames (a-b, ...)", or ""."""
     runs = report.get("torso_turned") or []
     if not runs:
         return ""
     spans = ", ".join(f"{r['first']}-{r['last']}" if r["last"] > r["first"] else f"{r['first']}"
                       for r in runs)
-    return (f", the walk turned the torso back in {report['summary']['torso_turned_frames']} "
+    return (f", the torso turned back by its walk and limbs in "
+            f"{report['summary']['torso_turned_frames']} "
             f"frames ({spans})")

@@ -30,7 +30,8 @@ class ReviewData:
     flagged : ndarray, shape (F,), bool: True where the residual jumps (a likely
         depth flip, as the reconstruction report flags it); None: no frame flagged
     turned : ndarray, shape (F,), bool: True where mtp+ turned the torso back to face the
-        way the subject walks (the report's ``torso_turned``); None: no frame turned
+        way the subject walks, its limbs where people hold them (the report's
+        ``torso_turned``); None: no frame turned
     """
 
     motion: Motion

@@ -178,7 +178,8 @@ def test_the_pose_prior_options_choose_the_prior_the_solve_uses(tmp_path, monkey
 def test_the_summary_line_names_the_frames_whose_torso_the_walk_turned():
     report = {"summary": {"torso_turned_frames": 4},
               "torso_turned": [{"first": 3, "last": 5}, {"first": 20, "last": 20}]}
-    assert command._turned_note(report) == ", the walk turned the torso back in 4 frames (3-5, 20)"
+    assert command._turned_note(report) == (", the torso turned back by its walk and limbs in "
+                                            "4 frames (3-5, 20)")
     assert command._turned_note({"summary": {"torso_turned_frames": 0}, "torso_turned": []}) == ""
 
 

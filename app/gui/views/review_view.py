@@ -71,5 +71,5 @@ def frame_summary(review, frame: int) -> str:
     if review.flagged[frame]:
         text += "; the residual jumps here (a limb may have flipped in depth)"
     if review.turned[frame]:
-        text += "; torso turned back to face the way the subject walks"
+        text += "; torso turned back (by the way the subject walks, and its limbs)"
     return text
