@@ -79,3 +79,18 @@ def test_balance_up_is_none_without_hips_and_survives_nan_frames():
     assert up is not None and np.all(np.isfinite(up))
     flat = np.zeros((10, 17, 3))
     assert balance_up(flat) is None
+
+
+def test_a_kneeling_subject_is_levelled_by_the_spine_not_by_the_feet_behind_it():
+    # kneeling upright: thighs down to the knees on the floor, shins back along it; the
+    # weight is on the knees, 0.4 m ahead of the ankles, which would tilt "up" by 20 degrees
+    rest = rest_positions(default_skeleton(1.7))
+    x = rest.copy()
+    for side in ("l", "r"):
+        hip = x[JI[f"{side}_hip"]]
+        x[JI[f"{side}_knee"]] = hip + [0.0, -0.45, 0.0]
+        x[JI[f"{side}_ankle"]] = hip + [0.0, -0.45, -0.40]
+    world = np.repeat(x[None], 30, axis=0)
+    cam = _to_camera(world, 10.0)
+    assert balance_up(cam) is None
+    assert abs(np.degrees(estimate_tilt(cam)) - 10.0) < 1.0
