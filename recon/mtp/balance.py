@@ -38,8 +38,6 @@ COM_AHEAD = 0.09
 """How far ahead of the ankle joints the centre of mass stands, as a share of the leg (hip
 to knee to ankle): over the middle of the feet (the shared mocap: 5-12 cm on legs of
 0.75-0.85 m; 0.06, 0.08 and 0.10 of a 0.8 m leg measured 2.5, 2.6 and 3.1 degrees)."""
-
-
 STANDING_SHARE = 0.8
 """Frames count where the pelvis stands at least this share of a leg above the feet."""
 MIN_FRAMES = 5

@@ -245,10 +245,11 @@ def _ray_or_start(rays: np.ndarray, seen: np.ndarray, x: np.ndarray, joint: int)
     return np.where(seen[:, joint, None], rays[:, joint], unit_vectors(x[:, joint]))
 
 
-def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton,
-                 limb: tuple[str, str, str, str], w_prior: float | None = None) -> LimbProblem:
-    """Return the branch problem of one limb of :data:`LIMBS` around positions x (F, 17, 3),
-    the pose prior weighed by ``w_prior`` (default :data:`W_PRIOR`)."""
+def limb_states(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton,
+                limb: tuple[str, str, str, str], w_prior: float | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return one limb's four states around positions x (F, 17, 3): middle and end joints
+    (F, 4, 3) each, and their joint-limit plus pose-prior cost (F, 4) (:class:`LimbProblem`)."""
     root_name, mid_name, end_name, kind = limb
     rest = rest_positions(skeleton)
     r, m, e = JI[root_name], JI[mid_name], JI[end_name]
@@ -265,7 +266,17 @@ def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Sk
     axes = tuple(a[:, None] for a in body_axes(x, kind))
     side = 1.0 if root_name.startswith("l_") else -1.0
     limits = limit_penalty(x[:, None, r], mid_s, end_s, axes, kind, side)
-    limits = limits + prior_penalty(x[:, None, r], mid_s, end_s, axes, kind, side, w_prior)
+    return mid_s, end_s, limits + prior_penalty(x[:, None, r], mid_s, end_s, axes, kind, side,
+                                                w_prior)
+
+
+def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton,
+                 limb: tuple[str, str, str, str], w_prior: float | None = None) -> LimbProblem:
+    """Return the branch problem of one limb of :data:`LIMBS` around positions x (F, 17, 3),
+    the pose prior weighed by ``w_prior`` (default :data:`W_PRIOR`)."""
+    kind = limb[3]
+    r, m, e = JI[limb[0]], JI[limb[1]], JI[limb[2]]
+    mid_s, end_s, limits = limb_states(x, rays, seen, skeleton, limb, w_prior)
     dist = (np.sum((mid_s - x[:, None, m]) ** 2, axis=-1)
             + np.sum((end_s - x[:, None, e]) ** 2, axis=-1))
     # where the limits say nothing, the per-frame solve's branch is kept

@@ -40,7 +40,7 @@ from scipy.spatial.transform import Rotation
 from ..camera import Camera
 from ..kinematics import unit_vectors
 from ..skeleton import JOINT_INDEX as JI, Skeleton
-from .branches import FIXED, LIMBS, body_axes, limb_problem, limb_rays, viterbi
+from .branches import FIXED, LIMBS, body_axes, limb_rays, limb_states, viterbi
 
 TORSO_SIDES = ((JI["l_shoulder"], JI["r_shoulder"]), (JI["l_hip"], JI["r_hip"]))
 LIMB_JOINTS = tuple(JI[n] for n in ("l_elbow", "l_wrist", "r_elbow", "r_wrist",
@@ -159,12 +159,12 @@ def limbs_cost(x: np.ndarray, rays: np.ndarray, seen: np.ndarray,
     """Return per frame (F,) what the limbs of a torso state x (F, 17, 3) cost at best.
 
     Each limb's four branch states around the state's shoulders and hips
-    (:func:`recon.mtp.branches.limb_problem`: the joints on their labels' rays), the
+    (:func:`recon.mtp.branches.limb_states`: the joints on their labels' rays), the
     cheapest one's joint-limit and pose-prior cost, summed over the four limbs. A torso
     turned the wrong way puts the arms or legs behind it: a knee bent forwards, an arm
     raised backwards, a posture people seldom take.
     """
-    return sum(limb_problem(x, rays, seen, skeleton, limb).limits.min(axis=1) for limb in LIMBS)
+    return sum(limb_states(x, rays, seen, skeleton, limb)[2].min(axis=1) for limb in LIMBS)
 
 
 def choose_facing(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,

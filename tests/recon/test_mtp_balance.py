@@ -5,7 +5,8 @@ import pytest
 
 from recon.kinematics import matrices_from_euler
 from recon.mtp.balance import COM_AHEAD, balance_up, centre_of_mass
-from recon.reconstruct import estimate_tilt, world_from_camera
+from recon.camera import CAMERA_FROM_UPRIGHT
+from recon.reconstruct import _pitch_about_x, estimate_tilt
 from recon.skeleton import JOINT_INDEX as JI, default_skeleton, rest_positions
 
 UPPER = ["waist", "chest", "neck", "head", "l_shoulder", "l_elbow", "l_wrist",
@@ -37,12 +38,9 @@ def _crouch(lean_deg: float, n: int = 60, seed: int = 2) -> np.ndarray:
 def _to_camera(world: np.ndarray, pitch_deg: float, yaw_deg: float = 0.0) -> np.ndarray:
     """Return ``world`` seen by a camera pitched down ``pitch_deg``, the body turned ``yaw_deg``."""
     yaw = matrices_from_euler(np.array([[0.0, yaw_deg, 0.0]]))[0]
-    # the rotation from a level camera's axes to the Y-up world, applied backwards ...
-    level = world_from_camera(np.zeros((1, 17, 3)), estimate=False)
-    p = np.radians(pitch_deg)
-    pitch = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(p), -np.sin(p)], [0.0, np.sin(p), np.cos(p)]])
-    # ... then the camera pitched down
-    return (world @ yaw.T) @ level @ pitch.T + [0.0, 0.0, 4.0]
+    # the inverse of reconstruct's rotation from a camera pitched this much to the world
+    world_from_cam = CAMERA_FROM_UPRIGHT @ _pitch_about_x(-np.radians(pitch_deg))
+    return (world @ yaw.T) @ world_from_cam + [0.0, 0.0, 4.0]
 
 
 @pytest.mark.parametrize("yaw", [0.0, 90.0, 180.0])
