@@ -129,9 +129,10 @@ def _lean(x, fr, neck, weights, r, indptr, cols, vals, jac, row, k):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _twist(x, fr, twist_joints, weights, r, indptr, cols, vals, jac, row, k):
-    # The shoulder line's sine in depth minus the hip line's.
-    w = weights[W_TWIST]
+def _twist(x, fr, twist_joints, weights, twist_scale, r, indptr, cols, vals, jac, row, k):
+    # The shoulder line's sine in depth minus the hip line's; twist_scale (F,) scales each
+    # frame's row (the robust reweighting).
+    w = weights[W_TWIST] * twist_scale[fr]
     base = fr * x.shape[1] * 3
     total = 0.0
     indptr[row] = k
@@ -203,7 +204,7 @@ def _pull(x, start, fr, weights, r, indptr, cols, vals, jac, row, k):
 @njit(cache=True, nogil=True, error_model="numpy")
 def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, neck, floor_rows,
              floor_ptr, floor_target, still_rows, still_ptr, up, weights, terms, accel_scale,
-             r, indptr, cols, vals, jac):
+             twist_scale, r, indptr, cols, vals, jac):
     """Fill residuals r (R,) and, if ``jac``, the Jacobian rows; return (R, entries).
 
     The rows come frame by frame (every term whose last frame is that one), so that
@@ -215,7 +216,8 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
     still_rows (T, 2) frame and ankle joint of a standing ankle's step to the next frame;
     ``*_ptr`` (F + 1,) each frame's first of those rows (still rows: by their next frame);
     up (3,); terms (3,) 0/1: lean, twist, floor (the still steps only with it);
-    accel_scale (F - 2, 17) each joint's acceleration rows' scale (the robust reweighting).
+    accel_scale (F - 2, 17) each joint's acceleration rows' scale (the robust reweighting),
+    twist_scale (F,) each frame's twist row's.
     Without ``jac`` only r is filled (``cols``, ``vals`` may be empty).
     """
     row, k = 0, 0
@@ -230,8 +232,8 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
         if terms[0]:
             row, k = _lean(x, fr, neck, weights, r, indptr, cols, vals, jac, row, k)
         if terms[1]:
-            row, k = _twist(x, fr, twist_joints, weights, r, indptr, cols, vals, jac,
-                            row, k)
+            row, k = _twist(x, fr, twist_joints, weights, twist_scale, r, indptr, cols, vals,
+                            jac, row, k)
         if terms[2]:
             row, k = _floor(x, floor_rows, floor_target, floor_ptr[fr], floor_ptr[fr + 1], up,
                             weights, r, indptr, cols, vals, jac, row, k)

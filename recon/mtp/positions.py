@@ -32,7 +32,9 @@ Jacobian, the sum of squares of
   so the floor fixes its depth, and with it the legs' and the pelvis's;
 * ``w_twist`` times the difference between the shoulder line's and the hip line's
   pointing in depth (sines, times :data:`TWIST_ARM_M`), px: the spine twists
-  little, and the labels hardly see which shoulder is nearer;
+  little, and the labels hardly see which shoulder is nearer; above :data:`TWIST_HUBER`
+  it costs linearly (Huber's cost, reweighted as the accelerations are), so that a
+  trunk that does twist (side twists) is not pulled back in line as hard;
 * a weak pull to the starting positions, which keeps unseen joints in place, and
   :data:`FIRST_PULL` times as strong at frame 0: the first frame is given (the operator's
   pose, or auto-init's), and the branch choice already holds its branches
@@ -84,6 +86,13 @@ ACCEL_HUBER = 1.0       # px: above it an acceleration costs linearly in mtp+'s 
                         # 0.7 / 1 / 2 gave true 48.1 / 48.1 / 48.1 / 48.2 mm, jitter 5.19 /
                         # 4.92 / 4.73 / 4.53 m/s2, truth 4.89; quadratic: 48.4, 4.45; the
                         # image axes only at 1: 48.3)
+TWIST_HUBER = 0.25      # px: above it the twist residual costs linearly, in every refinement
+                        # (benchmarks/twist_clips.py, four shared clips twisted 45 degrees,
+                        # true / auto-init: quadratic 51.6 / 97.4 mm, 2 px 49.3 / 95.3, 0.5
+                        # 46.1 / 92.7, 0.25 44.4 / 92.1, no twist term 43.8 / 86.1; eval
+                        # --all-shared --seeds 3, seeds 0-2 / 3-5, true: 41.9 / 42.8, 41.9 /
+                        # 42.8, 42.2 / 42.9, 42.2 / 43.0, 43.0 / 43.8; auto 76.5 / 78.1 to
+                        # 76.2 / 77.2 at 0.25)
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
 
@@ -123,6 +132,7 @@ class _System:
         self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
         self.w_twist = w_twist * self.scale * TWIST_ARM_M
         self.accel_scale = np.ones((max(self.n - 2, 0), N_J))
+        self.twist_scale = np.ones(self.n)
         self.first_pull = first_pull
         self._compiled_setup()
 
@@ -238,6 +248,20 @@ class _System:
         seen = self.visible[2:] & self.visible[1:-1] & self.visible[:-2]
         self.accel_scale[seen] = np.sqrt(huber / np.maximum(size[seen], huber))
 
+    def reweigh_twist(self, x: np.ndarray, huber: float) -> None:
+        """Set :attr:`twist_scale` (F,) for Huber's cost of each frame's twist residual at x
+        (F, 17, 3): quadratic up to ``huber`` px, linear beyond (as :meth:`reweigh`); 0:
+        every scale 1."""
+        self.twist_scale[:] = 1.0
+        if huber <= 0 or self.w_twist <= 0:
+            return
+        total = np.zeros(self.n)
+        for sign, (a, b) in zip((1.0, -1.0), TWIST_LINES):
+            d = x[:, a] - x[:, b]
+            total += sign * d[:, 2] / np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+        size = np.abs(self.w_twist * total)
+        self.twist_scale[:] = np.sqrt(huber / np.maximum(size, huber))
+
     def _twist_terms(self, x, rows, cols, vals, res, offset):
         k = np.arange(self.n)
         rr = offset + k
@@ -250,12 +274,12 @@ class _System:
             # d(sine)/dd = (e_z - sine * d / |d|) / |d|
             grad = -(sine / length)[:, None] * d / length[:, None]
             grad[:, 2] += 1.0 / length
-            grad *= sign * self.w_twist
+            grad *= sign * (self.w_twist * self.twist_scale)[:, None]
             for axis in range(3):
                 rows += [rr, rr]
                 cols += [self.var(k, a, axis), self.var(k, b, axis)]
                 vals += [grad[:, axis], -grad[:, axis]]
-        res.append(self.w_twist * total)
+        res.append(self.w_twist * self.twist_scale * total)
         return offset + self.n
 
     def _floor_terms(self, x, rows, cols, vals, res, offset):
@@ -338,7 +362,8 @@ class _System:
         cn.evaluate(x, self.start, self.points, self.seen, self.seen_ptr, self.pairs,
                     self.lengths, self.twist_joints, NECK, floor_rows,
                     self._frame_pointers(floor_rows[:, 0]), floor_target, self.still_rows,
-                    self.still_ptr, self.up, self.weights, self.terms, self.accel_scale, r,
+                    self.still_ptr, self.up, self.weights, self.terms, self.accel_scale,
+                    self.twist_scale, r,
                     indptr, cols, vals, jacobian)
         if not jacobian:
             return r[:rows]
@@ -454,7 +479,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      w_still: float = 0.0, w_twist: float = 0.0,
                      iterations: int = GAUSS_NEWTON_STEPS, on_step=None,
                      huber: float = 0.0, first_pull: float = FIRST_PULL,
-                     lean: float | None = None) -> np.ndarray:
+                     lean: float | None = None,
+                     twist_huber: float | None = None) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -480,6 +506,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     first_pull : frame 0's pull to its start, relative to the other frames'
         (:data:`FIRST_PULL`; 1: frame 0 is held no more than the others)
     """
+    twist_huber = TWIST_HUBER if twist_huber is None else float(twist_huber)
     start = np.asarray(start, float)
     visible = (np.asarray(confidence) > 0) & np.isfinite(points).all(axis=-1)
     system = _System(start, np.nan_to_num(np.asarray(points, float)), visible, camera,
@@ -489,6 +516,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     x = start.copy()
     damping = START_DAMPING
     system.reweigh(x, huber)
+    system.reweigh_twist(x, twist_huber)
     cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
     normal, moved = None, True
     for it in range(iterations):
@@ -505,8 +533,9 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
             if trial_cost < cost:
                 x, cost, moved = trial, trial_cost, True
                 damping = max(damping * 0.3, 1e-7)
-                if huber > 0:               # the scales follow the accepted point
+                if huber > 0 or twist_huber > 0:   # the scales follow the accepted point
                     system.reweigh(x, huber)
+                    system.reweigh_twist(x, twist_huber)
                     cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
                 break
             damping *= 10.0

@@ -9,6 +9,7 @@ from recon.mtp.floor import ANKLES
 from recon.mtp.positions import _System, refine_positions, rigid_pairs
 from recon.mtp.sequence import iter_reconstruct
 from recon.skeleton import JOINTS
+from scipy.spatial.transform import Rotation
 
 from .mtp_synthetic import make_clip
 
@@ -110,11 +111,49 @@ def test_twist_prior_turns_the_shoulders_back_in_line_with_the_hips():
     err = lambda x: np.abs(twist(x) - twist(clip.positions)).mean()
     args = (clip.points_2d, clip.confidence, clip.camera, clip.skeleton)
     plain = refine_positions(start, *args, w_bone=1.0)
-    held = refine_positions(start, *args, w_bone=1.0, w_twist=3.0)
+    held = refine_positions(start, *args, w_bone=1.0, w_twist=3.0, twist_huber=0.0)
     assert err(plain) > 0.03
     assert err(held) < 0.2 * err(plain)
     res = np.linalg.norm(clip.camera.project(held) - clip.clean_2d, axis=-1)
     assert res.mean() < 1.0
+    # the robust twist (linear beyond TWIST_HUBER px, the default) pulls less, but still
+    # turns most of a twist that the labels do not show back
+    robust = refine_positions(start, *args, w_bone=1.0, w_twist=3.0)
+    assert err(held) < err(robust) < 0.35 * err(plain)
+
+
+def test_robust_twist_lets_a_trunk_twist_that_its_labels_show():
+    """A trunk twisted 40 degrees against the hips (a side twist): the quadratic twist
+    prior pulls the shoulders back in line, the robust one (linear beyond TWIST_HUBER px,
+    the default) keeps much of the twist that the labels show (at this weight they show
+    it weakly: without the prior the twist is kept whole)."""
+    from recon.mtp.positions import TWIST_HUBER
+    assert TWIST_HUBER > 0
+    clip = make_clip(30, seed=37, noise_px=0.5, amplitude_deg=1)
+    truth = clip.positions.copy()
+    chest = JOINTS.index("chest")
+    turn = Rotation.from_rotvec([0.0, np.radians(40.0), 0.0]).as_matrix()   # about camera y
+    upper = [JOINTS.index(n) for n in ("neck", "head", "l_shoulder", "l_elbow", "l_wrist",
+                                        "r_shoulder", "r_elbow", "r_wrist")]
+    truth[:, upper] = truth[:, chest, None] + (truth[:, upper] - truth[:, chest, None]) @ turn.T
+    points = clip.camera.project(truth) + np.random.default_rng(3).normal(
+        scale=0.5, size=truth.shape[:2] + (2,))
+    ls, rs, lh, rh = (JOINTS.index(n) for n in ("l_shoulder", "r_shoulder", "l_hip", "r_hip"))
+
+    def twist(x):
+        a, b = x[:, ls] - x[:, rs], x[:, lh] - x[:, rh]
+        return a[:, 2] / np.linalg.norm(a, axis=1) - b[:, 2] / np.linalg.norm(b, axis=1)
+
+    err = lambda x: np.abs(twist(x) - twist(truth)).mean()
+    args = (points, clip.confidence, clip.camera, clip.skeleton)
+    start = truth + np.random.default_rng(4).normal(scale=0.01, size=truth.shape)
+    square = refine_positions(start, *args, w_bone=1.0, w_twist=1.0, twist_huber=0.0)
+    robust = refine_positions(start, *args, w_bone=1.0, w_twist=1.0)
+    assert abs(twist(truth).mean()) > 0.5                  # sines: the twist is there
+    kept = lambda x: float(np.mean(twist(x)[1:] / twist(truth)[1:]))   # frame 0 is held
+    assert kept(square) < 0.15                              # the quadratic: all but gone
+    assert kept(robust) > 0.4
+    assert err(robust) < 0.65 * err(square)
 
 
 def _banded_spd(n: int, half_band: int, rng):
@@ -223,6 +262,8 @@ def test_compiled_residuals_and_jacobian_match_the_sparse_reference():
     x = start + np.random.default_rng(1).normal(scale=0.01, size=start.shape)
     system.reweigh(x, 8.0)                      # the robust accelerations' scales too
     assert (system.accel_scale < 1).any() and (system.accel_scale == 1).any()
+    system.reweigh_twist(x, 0.5)                # and the robust twist's
+    assert (system.twist_scale < 1).any()
     r_ref, jac_ref = system.build(x)
     r, (indptr, cols, vals) = system.evaluate(x)
     floor_rows, _ = system._floor_rows(x)
@@ -277,13 +318,15 @@ def test_damped_normal_band_and_solve_match_the_dense_matrix(monkeypatch):
 
 
 def _refine_reference(start, points, confidence, camera, skeleton, iterations=None, huber=0.0,
-                      **kwargs):
+                      twist_huber=None, **kwargs):
     """Return positions refined as before the compiled kernels: the Jacobian by scipy
     (:meth:`_System.build`), the normal matrix by sparse products, every trial point's
-    Jacobian built, the steps solved to double's rounding; ``huber`` as refine_positions'."""
+    Jacobian built, the steps solved to double's rounding; ``huber`` and ``twist_huber``
+    as refine_positions'."""
     from recon.mtp.positions import (GAUSS_NEWTON_STEPS, START_DAMPING, STEP_FRACTIONS,
-                                     solve_banded_spd)
+                                     TWIST_HUBER, solve_banded_spd)
     iterations = GAUSS_NEWTON_STEPS if iterations is None else iterations
+    twist_huber = TWIST_HUBER if twist_huber is None else twist_huber
     visible = (confidence > 0) & np.isfinite(points).all(axis=-1)
     system = _System(start, np.nan_to_num(points), visible, camera, skeleton,
                      kwargs["w_smooth"], kwargs["w_bone"], kwargs["w_lean"], kwargs["floor"],
@@ -291,6 +334,7 @@ def _refine_reference(start, points, confidence, camera, skeleton, iterations=No
     x = start.copy()
     damping = START_DAMPING
     system.reweigh(x, huber)
+    system.reweigh_twist(x, twist_huber)
     r, jac = system.build(x)
     cost = float(r @ r)
     for _ in range(iterations):
@@ -310,8 +354,9 @@ def _refine_reference(start, points, confidence, camera, skeleton, iterations=No
             if trial_cost < cost:
                 x, r, jac, cost = trial, r_trial, jac_trial, trial_cost
                 damping = max(damping * 0.3, 1e-7)
-                if huber > 0:                   # the accelerations reweighted at x
+                if huber > 0 or twist_huber > 0:   # the scales reweighted at x
                     system.reweigh(x, huber)
+                    system.reweigh_twist(x, twist_huber)
                     r, jac = system.build(x)
                     cost = float(r @ r)
                 break
@@ -335,6 +380,11 @@ def test_refinement_matches_the_sparse_reference(monkeypatch):
     assert np.abs(robust - got).max() > 1e-4
     np.testing.assert_allclose(robust, _refine_reference(*args, huber=positions.ACCEL_HUBER,
                                                          **kwargs), rtol=0, atol=1e-9)
+    # the twist quadratic: the same as the reference's, and not the robust twist's
+    square = refine_positions(*args, **kwargs, twist_huber=0.0)
+    assert np.abs(square - got).max() > 1e-5
+    np.testing.assert_allclose(square, _refine_reference(*args, twist_huber=0.0, **kwargs),
+                               rtol=0, atol=1e-9)
 
 
 def test_damped_normal_band_is_assembled_again_after_a_factorization():
