@@ -1,7 +1,7 @@
 """Eval on shared clips given a twist of the spine: motions that the shared mocap lacks.
 
     python benchmarks/twist_clips.py [--degrees 45] [--hz 0.4] [--inits true,auto]
-                                     [--clips arm_stretches,squats,...] [--keep DIR]
+                                     [--clips 14_14_squats,...] [--keep DIR] [--weights W]
 
 The held-out checks include motions that none of the nine shared clips holds, such as
 twisting the trunk from side to side. This script makes such motions from the shared
@@ -76,12 +76,13 @@ def twisted(text: str, degrees: float, hz: float) -> str:
     return "\n".join(out) + "\n"
 
 
-def mean_rows(paths: list[Path], inits: str) -> list[str]:
+def mean_rows(paths: list[Path], inits: str, weights: Path | None = None) -> list[str]:
     """Run ``monocap eval`` on paths (in this process); return its mean table's rows."""
     from app.cli import main as monocap
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        code = monocap(["eval", *map(str, paths), "--modes", "mtp+", "--inits", inits])
+        code = monocap(["eval", *map(str, paths), "--modes", "mtp+", "--inits", inits]
+                       + (["--weights", str(weights)] if weights else []))
     if code:
         raise SystemExit(f"error: monocap eval exited with {code}")
     lines = out.getvalue().splitlines()
@@ -98,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clips", default=",".join(DEFAULT_CLIPS),
                         help="cgspeed max clip names, comma-separated")
     parser.add_argument("--keep", type=Path, help="write the twisted clips here")
+    parser.add_argument("--weights", type=Path, help="eval's --weights (the shipped ones)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.keep or Path(tmp)
@@ -113,9 +115,9 @@ def main(argv: list[str] | None = None) -> int:
             target.write_text(twisted(source.read_text(), args.degrees, args.hz))
             made.append(target)
         print(f"untwisted ({len(originals)} clips):")
-        print("\n".join(mean_rows(originals, args.inits)))
+        print("\n".join(mean_rows(originals, args.inits, args.weights)))
         print(f"twisted {args.degrees:g} degrees at {args.hz:g} Hz:")
-        print("\n".join(mean_rows(made, args.inits)))
+        print("\n".join(mean_rows(made, args.inits, args.weights)))
     return 0
 
 

@@ -23,7 +23,7 @@ from .kinematics import matrices_from_rotvecs, rotvecs_from_matrices
 from .motion import Motion
 from .fit import motion_from_positions
 from .mtp.branches import (LABEL_SMOOTHING, choose_branches, choose_branches_again,
-                           seen_labels, smoothed_labels)
+                           limb_rays, seen_labels, smoothed_labels)
 from .mtp.balance import balance_up
 from .mtp.depth import moved_in_depth
 from .mtp.floor import floor_plane, standing
@@ -35,6 +35,7 @@ from .mtp.init import FirstFrame
 from .mtp.report import build_report
 from .mtp.sequence import REFINE_STEPS, iter_reconstruct, refine_frames
 from .mtp.solve import FrameFit, check_mode
+from .mtp.twist import choose_twist, mirrored_upper, twists
 from .mtp.weights import DEFAULT_WEIGHTS, Weights
 from .skeleton import JOINT_INDEX, rest_positions
 from .tracks import Tracks
@@ -263,9 +264,21 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # rays give smooth ones, and a limb that is still mirrored is put back and refined again.
     for round_ in range(1, 1 + passes):
         start = choose_branches_again(refined, first_frame.skeleton)
+        before = refined
         refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights,
                                         still, stepper(round_), REBRANCH_STEPS, ACCEL_HUBER,
                                         again_pull, lean)
+        if round_ == 1 and twists(before, tracks.fps):
+            # A trunk that twists may have come out twisted the other way: the upper body
+            # mirrored and refined alike, each stretch takes the clip whose labels fit better.
+            rays, seen = limb_rays(tracks.points, tracks.confidence, camera)
+            other = choose_branches_again(mirrored_upper(before, rays, seen),
+                                          first_frame.skeleton)
+            other = refine_clip_positions(other, tracks, camera, first_frame.skeleton, weights,
+                                          still, lambda *_: _check_cancel(cancel),
+                                          REBRANCH_STEPS, ACCEL_HUBER, again_pull, lean)
+            refined, _ = choose_twist(refined, other, tracks.points, seen, camera,
+                                      hold_first=given)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)

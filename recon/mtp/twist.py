@@ -1,0 +1,139 @@
+"""The trunk's twist over the whole clip ("mtp+"): which way the shoulders turn against the hips.
+
+A shoulder line turned ``a`` out of the image plane and one turned ``-a`` project alike
+to first order, so when a trunk that twists from side to side (side twists) passes
+through the image plane, the per-frame solve may take the other way and keep it: the
+shoulders twisted 45 degrees one way where the truth twists them 45 degrees the other,
+150 mm per joint over those frames (``benchmarks/twist_clips.py``). The whole-clip
+refinement cannot leave such a state: it is a local minimum.
+
+The labels do tell, to second order (perspective, and where the arms then must go): a
+mirrored stretch, refined as far as the solve's own, fits its labels worse. So where the
+refined clip twists (:data:`TWIST_TRY_DEG` over at least :data:`TWIST_TRY_S`), the upper
+body is mirrored about the spine (:func:`mirrored_upper`), both clips are refined alike,
+and each frame takes the one whose labels fit better, changing where the two meet
+(:func:`choose_twist`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..camera import Camera
+from ..kinematics import unit_vectors
+from ..skeleton import JOINT_INDEX as JI
+from .branches import FIXED, viterbi
+
+UPPER = tuple(JI[n] for n in ("neck", "head", "l_shoulder", "l_elbow", "l_wrist",
+                              "r_shoulder", "r_elbow", "r_wrist"))
+ARM_JOINTS = tuple(JI[n] for n in ("l_elbow", "l_wrist", "r_elbow", "r_wrist"))
+SHOULDERS = (JI["l_shoulder"], JI["r_shoulder"])
+HIPS = (JI["l_hip"], JI["r_hip"])
+TWIST_TRY_DEG = 20.0    # the refined clip twists this much ...
+TWIST_TRY_S = 0.5       # ... for this long (s, in all) ...
+TWIST_TRY_SHARE = 0.25  # ... and in this share of the frames before the mirrored twist is tried
+APART_M = 0.05          # a change of state that moves the shoulders this far costs W_SWITCH
+TWIST_LIMIT_DEG = 60.0  # the waist's and chest's twist limits together (recon.skeleton) ...
+LIMIT_STEP_DEG = 10.0   # ... past which each such step costs W_LIMIT px^2, squared
+W_LIMIT = 100.0
+FIT_SHARE = 1.0         # the mirrored twist's residual counts divided by this
+W_OTHER = 2.0           # px^2 per frame: the mirrored twist costs this more than the kept one
+W_SWITCH = 1.0          # px^2 per APART_M^2 that the shoulders jump at a change of state
+                        # (benchmarks/twist_clips.py, true / auto-init: 1 31.2 / 88.7 mm, 3 30.8 /
+                        # 92.1, 10 43.2 / 92.1; without the choice 44.4 / 92.1; FIT_SHARE 0.8:
+                        # 43.4 / 92.1. Tried on every clip that twists 20 degrees for 0.5 s, it
+                        # took the walks' mirrored trunks on video: the 15 videos 39.9 to 41.1 mm,
+                        # hence TWIST_TRY_SHARE, which no shared clip nor video reaches)
+
+
+def twist_angles(x: np.ndarray) -> np.ndarray:
+    """Return the shoulder line's turn against the hip line's about the camera's vertical
+    (F,) degrees, in (-180, 180], of positions x (F, 17, 3)."""
+    s = x[:, SHOULDERS[0]] - x[:, SHOULDERS[1]]
+    h = x[:, HIPS[0]] - x[:, HIPS[1]]
+    angle = np.degrees(np.arctan2(s[:, 2], s[:, 0]) - np.arctan2(h[:, 2], h[:, 0]))
+    return (angle + 180.0) % 360.0 - 180.0
+
+
+def twists(x: np.ndarray, fps: float) -> bool:
+    """Return whether positions x (F, 17, 3) twist enough to try the mirrored twist: past
+    :data:`TWIST_TRY_DEG` in :data:`TWIST_TRY_SHARE` of the frames, and :data:`TWIST_TRY_S`."""
+    wide = int(np.sum(np.abs(twist_angles(x)) > TWIST_TRY_DEG))
+    return wide >= max(1, round(TWIST_TRY_S * fps), TWIST_TRY_SHARE * len(x))
+
+
+def mirrored_upper(x: np.ndarray, rays: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """Return positions (F, 17, 3) with the upper body turned the other way out of the image.
+
+    The neck, head, shoulders and arms turn about the spine (waist to neck) through the
+    chest by ``-2a``, ``a`` the shoulder line's angle out of the image plane about it, so
+    that the shoulders keep their places across the image; every seen arm joint is then
+    put on its label's ray at the same distance along it.
+
+    Parameters
+    ----------
+    x : ndarray (F, 17, 3), camera coordinates, metres
+    rays : ndarray (F, 17, 3), unit rays through the labels
+    seen : ndarray (F, 17), bool
+    """
+    spine = unit_vectors(x[:, JI["neck"]] - x[:, JI["waist"]])
+    left = x[:, SHOULDERS[0]] - x[:, SHOULDERS[1]]
+    e1 = unit_vectors(np.array([1.0, 0.0, 0.0]) - spine[:, :1] * spine)
+    e2 = np.cross(spine, e1)
+    angle = np.arctan2(np.sum(left * e2, axis=-1), np.sum(left * e1, axis=-1))
+    turn = Rotation.from_rotvec(spine * (-2.0 * angle)[:, None]).as_matrix()   # (F, 3, 3)
+    out = np.array(x, dtype=float)
+    chest = x[:, JI["chest"]][:, None]
+    upper = list(UPPER)
+    out[:, upper] = chest + np.einsum("fij,fkj->fki", turn, x[:, upper] - chest)
+    arms = list(ARM_JOINTS)
+    on_ray = rays[:, arms] * np.sum(rays[:, arms] * out[:, arms], axis=-1, keepdims=True)
+    out[:, arms] = np.where(seen[:, arms, None], on_ray, out[:, arms])
+    return out
+
+
+def label_cost(x: np.ndarray, points: np.ndarray, seen: np.ndarray, camera: Camera) -> np.ndarray:
+    """Return each frame's squared label residual (F,) px^2 of positions x (F, 17, 3)."""
+    z = np.maximum(x[..., 2:], 1e-6)
+    proj = camera.focal_px * x[..., :2] / z + np.array([camera.cx, camera.cy])
+    err = np.sum((proj - np.nan_to_num(points)) ** 2, axis=-1)
+    return np.sum(np.where(seen, err, 0.0), axis=1)
+
+
+def choose_twist(kept: np.ndarray, other: np.ndarray, points: np.ndarray, seen: np.ndarray,
+                 camera: Camera, hold_first: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Return positions (F, 17, 3) taking ``other`` where it fits the labels better, and
+    which frames (F,) took it.
+
+    Two states per frame, by a first-order :func:`recon.mtp.branches.viterbi`: each costs
+    its squared label residual (:func:`label_cost`, px^2), ``other`` :data:`W_OTHER` more,
+    and a twist past :data:`TWIST_LIMIT_DEG` :data:`W_LIMIT` per :data:`LIMIT_STEP_DEG`
+    squared (the upper body turned round on the hips);
+    a change of state between frames costs :data:`W_SWITCH` per :data:`APART_M` squared
+    that the two clips' shoulders (from the chest) lie apart there, so the path changes
+    where they meet. With ``hold_first`` frame 0 keeps ``kept`` (an operator's frame 0).
+
+    Parameters
+    ----------
+    kept, other : ndarray (F, 17, 3), two refined clips, camera coordinates, metres
+    points : ndarray (F, 17, 2), labels, px
+    seen : ndarray (F, 17), bool
+    camera : Camera, the reconstructor's camera (identity pose)
+    """
+    rel = lambda x: x[:, list(SHOULDERS)] - x[:, JI["chest"], None]
+    apart = np.sum((rel(kept) - rel(other)) ** 2, axis=(-1, -2)) / APART_M ** 2     # (F,)
+    unary = np.stack([label_cost(kept, points, seen, camera),
+                      label_cost(other, points, seen, camera) / FIT_SHARE + W_OTHER], axis=1)
+    for k, x in enumerate((kept, other)):       # past the spine's twist: a body turned round
+        excess = np.maximum(np.abs(twist_angles(x)) - TWIST_LIMIT_DEG, 0.0) / LIMIT_STEP_DEG
+        unary[:, k] += W_LIMIT * excess ** 2
+    if hold_first:
+        unary[0, 1] += FIXED
+    switch = W_SWITCH * np.maximum(apart[1:], apart[:-1])
+    step = np.zeros((len(kept) - 1, 2, 2))
+    step[:, 0, 1] = step[:, 1, 0] = switch
+    took = viterbi(unary, step) == 1 if len(kept) > 1 else np.zeros(len(kept), dtype=bool)
+    out = np.array(kept, dtype=float)
+    out[took] = other[took]
+    return out, took
