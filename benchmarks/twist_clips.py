@@ -2,6 +2,7 @@
 
     python benchmarks/twist_clips.py [--degrees 45] [--hz 0.4] [--inits true,auto]
                                      [--clips 14_14_squats,...] [--keep DIR] [--weights W]
+                                     [--azimuth DEG]
 
 The held-out checks include motions that none of the nine shared clips holds, such as
 twisting the trunk from side to side. This script makes such motions from the shared
@@ -76,13 +77,15 @@ def twisted(text: str, degrees: float, hz: float) -> str:
     return "\n".join(out) + "\n"
 
 
-def mean_rows(paths: list[Path], inits: str, weights: Path | None = None) -> list[str]:
+def mean_rows(paths: list[Path], inits: str, weights: Path | None = None,
+              azimuth: float | None = None) -> list[str]:
     """Run ``monocap eval`` on paths (in this process); return its mean table's rows."""
     from app.cli import main as monocap
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         code = monocap(["eval", *map(str, paths), "--modes", "mtp+", "--inits", inits]
-                       + (["--weights", str(weights)] if weights else []))
+                       + (["--weights", str(weights)] if weights else [])
+                       + ([f"--azimuth={azimuth:g}"] if azimuth is not None else []))
     if code:
         raise SystemExit(f"error: monocap eval exited with {code}")
     lines = out.getvalue().splitlines()
@@ -100,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="cgspeed max clip names, comma-separated")
     parser.add_argument("--keep", type=Path, help="write the twisted clips here")
     parser.add_argument("--weights", type=Path, help="eval's --weights (the shipped ones)")
+    parser.add_argument("--azimuth", type=float, help="eval's --azimuth, degrees (0)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.keep or Path(tmp)
@@ -115,9 +119,9 @@ def main(argv: list[str] | None = None) -> int:
             target.write_text(twisted(source.read_text(), args.degrees, args.hz))
             made.append(target)
         print(f"untwisted ({len(originals)} clips):")
-        print("\n".join(mean_rows(originals, args.inits, args.weights)))
+        print("\n".join(mean_rows(originals, args.inits, args.weights, args.azimuth)))
         print(f"twisted {args.degrees:g} degrees at {args.hz:g} Hz:")
-        print("\n".join(mean_rows(made, args.inits, args.weights)))
+        print("\n".join(mean_rows(made, args.inits, args.weights, args.azimuth)))
     return 0
 
 
