@@ -219,9 +219,10 @@ def lean_reference(start: np.ndarray, given_first: bool) -> float:
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
                  weights: Weights, still: np.ndarray, cancel=None, progress=None, done: int = 0,
                  total_steps: int = 0, passes: int = REBRANCH_PASSES
-                 ) -> tuple[list[FrameFit], np.ndarray]:
+                 ) -> tuple[list[FrameFit], np.ndarray, np.ndarray]:
     """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`),
-    and which frames (F,) had their torso turned back by the walk (:mod:`recon.mtp.facing`);
+    which frames (F,) had their torso turned back by the walk (:mod:`recon.mtp.facing`) and
+    which (F,) took the upper body's other twist (:mod:`recon.mtp.twist`);
     ``still`` (F, 2) are the standing ankles (:func:`standing_ankles`).
 
     It counts as ``len(fits)`` steps of ``progress`` from ``done`` on: its Gauss-Newton
@@ -262,6 +263,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     again_pull = FIRST_PULL if given else RELEASED_FIRST_PULL
     # The first choice's candidates jitter with the labels' noise; the refined clip's own
     # rays give smooth ones, and a limb that is still mirrored is put back and refined again.
+    twisted = np.zeros(n, dtype=bool)
     for round_ in range(1, 1 + passes):
         start = choose_branches_again(refined, first_frame.skeleton)
         before = refined
@@ -277,8 +279,8 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
             other = refine_clip_positions(other, tracks, camera, first_frame.skeleton, weights,
                                           still, lambda *_: _check_cancel(cancel),
                                           REBRANCH_STEPS, ACCEL_HUBER, again_pull, lean)
-            refined, _ = choose_twist(refined, other, tracks.points, seen, camera,
-                                      hold_first=given)
+            refined, twisted = choose_twist(refined, other, tracks.points, seen, camera,
+                                            hold_first=given)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)
@@ -288,7 +290,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
             progress(done + solve_steps + (k + 1) * (n - solve_steps) // n - 1, total_steps)
 
     return _refine_frames(camera, first_frame.skeleton, weights, motion.root_positions,
-                          motion.local_rotations, tracks, (), cancel, on_frame), turned
+                          motion.local_rotations, tracks, (), cancel, on_frame), turned, twisted
 
 
 def _refine_frames(camera: Camera, skeleton, weights: Weights, roots: np.ndarray,
@@ -401,11 +403,11 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
                             progress, n * (p + 1), total_steps)
         fits = _held_first(fits, tracks, camera, first_frame, weights)
     still = standing_ankles(tracks)
-    turned = np.zeros(n, dtype=bool)
+    turned = twisted = np.zeros(n, dtype=bool)
     if _refines(mode, weights):
-        fits, turned = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel,
-                                    progress, n * (1 + filter_passes), total_steps,
-                                    REBRANCH_PASSES if choose_again else 0)
+        fits, turned, twisted = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel,
+                                             progress, n * (1 + filter_passes), total_steps,
+                                             REBRANCH_PASSES if choose_again else 0)
         fits = _held_first(fits, tracks, camera, first_frame, weights)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions, still=still)
@@ -421,7 +423,7 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     report = build_report(fits, raw, mode=mode, weights=weights, first_frame=first_frame,
                           fps=tracks.fps, filter_passes=filter_passes, cutoff_hz=cutoff,
                           focal_px=camera.focal_px, min_confidence=min_confidence,
-                          turned=turned)
+                          turned=turned, twisted=twisted)
     report["first_frame"].update(size_scale=scale,
                                  free_fall_ratio=None if np.isnan(ratio) else ratio)
     return Reconstruction(motion, positions, fits, report, rotation, scale, ratio)

@@ -256,13 +256,20 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _turned_note(report: dict) -> str:
-    """Return ", the torso turned back by its walk and limbs in N frames (a-b, ...)", or ""."""
-    runs = report.get("torso_turned") or []
+def _runs_note(report: dict, runs_key: str, count_key: str, what: str) -> str:
+    """Return ", WHAT in N frames (a-b, ...)" for the report's runs ``runs_key``, or ""."""
+    runs = report.get(runs_key) or []
     if not runs:
         return ""
     spans = ", ".join(f"{r['first']}-{r['last']}" if r["last"] > r["first"] else f"{r['first']}"
                       for r in runs)
-    return (f", the torso turned back by its walk and limbs in "
-            f"{report['summary']['torso_turned_frames']} "
-            f"frames ({spans})")
+    return f", {what} in {report['summary'][count_key]} frames ({spans})"
+
+
+def _turned_note(report: dict) -> str:
+    """Return ", the torso turned back by its walk and limbs in N frames (a-b, ...)" and
+    ", the trunk twisted the other way in N frames (...)", or ""."""
+    return (_runs_note(report, "torso_turned", "torso_turned_frames",
+                       "the torso turned back by its walk and limbs")
+            + _runs_note(report, "trunk_twisted", "trunk_twisted_frames",
+                         "the trunk twisted the other way"))

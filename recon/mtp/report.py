@@ -14,10 +14,12 @@ Schema (``schema_version`` 1)::
                       "free_fall_ratio": 0.4}, # mtp+: the jumps' fall over g at the size
                                                # given (null in the other modes)
       "summary": {"frames", "failed_frames", "residual_mean_px", "residual_max_px",
-                  "flagged_frames", "torso_turned_frames"},
+                  "flagged_frames", "torso_turned_frames", "trunk_twisted_frames"},
       "flagged_frames": [{"frame": 41, "residual_max_px": 9.1, "jump_px": 7.9}, ...],
       "torso_turned": [{"first": 102, "last": 165}, ...],  # mtp+: runs of frames whose
                                                # torso the walk turned back (recon.mtp.facing)
+      "trunk_twisted": [{"first": 52, "last": 70}, ...],  # mtp+: runs of frames whose upper
+                                               # body took the other twist (recon.mtp.twist)
       "frames": [
         {"frame": 0, "ok": true, "message": "",
          "residual_px": {joint: px or null},           # final (filtered) result
@@ -94,10 +96,13 @@ def runs_of(flags: np.ndarray) -> list[dict]:
 
 def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame, fps: float,
                  filter_passes: int, cutoff_hz: float, focal_px: float,
-                 min_confidence: float = 0.0, turned: np.ndarray | None = None) -> dict:
+                 min_confidence: float = 0.0, turned: np.ndarray | None = None,
+                 twisted: np.ndarray | None = None) -> dict:
     """Return the report dict (schema in the module docstring); ``turned`` (F,) bool, the
-    frames whose torso the walk turned back."""
+    frames whose torso the walk turned back; ``twisted`` (F,) bool, those whose upper body
+    took the other twist."""
     turned = np.zeros(len(fits), dtype=bool) if turned is None else np.asarray(turned, bool)
+    twisted = np.zeros(len(fits), dtype=bool) if twisted is None else np.asarray(twisted, bool)
     residuals = np.array([f.residual_px for f in fits])
     flagged = flagged_frames(residuals)
     finite = residuals[np.isfinite(residuals)]
@@ -115,8 +120,10 @@ def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame,
             "residual_max_px": _num(finite.max()) if finite.size else None,
             "flagged_frames": len(flagged),
             "torso_turned_frames": int(turned.sum()),
+            "trunk_twisted_frames": int(twisted.sum()),
         },
         "flagged_frames": flagged,
         "torso_turned": runs_of(turned),
+        "trunk_twisted": runs_of(twisted),
         "frames": _frame_entries(fits, raw_fits),
     }

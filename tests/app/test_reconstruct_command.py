@@ -181,6 +181,12 @@ def test_the_summary_line_names_the_frames_whose_torso_the_walk_turned():
     assert command._turned_note(report) == (", the torso turned back by its walk and limbs in "
                                             "4 frames (3-5, 20)")
     assert command._turned_note({"summary": {"torso_turned_frames": 0}, "torso_turned": []}) == ""
+    # and the frames whose trunk took the other twist (recon.mtp.twist)
+    report["summary"]["trunk_twisted_frames"] = 19
+    report["trunk_twisted"] = [{"first": 52, "last": 70}]
+    assert command._turned_note(report) == (", the torso turned back by its walk and limbs in "
+                                            "4 frames (3-5, 20), the trunk twisted the other "
+                                            "way in 19 frames (52-70)")
 
 
 def test_auto_init_without_a_height_says_the_size_is_the_default(tmp_path, monkeypatch, capsys):

@@ -104,12 +104,22 @@ def test_mtp_plus_tries_the_other_twist_only_on_a_twisting_clip(monkeypatch):
     rec = rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+")
     assert len(calls) == 1 and calls[0] > 40      # once, with the upper body turned the other way
     assert np.isfinite(rec.positions_camera).all()
+    # the report says which frames took the other twist: here, frames 10-19
+    took = np.zeros(len(truth), dtype=bool)
+    took[10:20] = True
+    monkeypatch.setattr(rc, "choose_twist",
+                        lambda kept, other, *a, **k: (np.where(took[:, None, None], other, kept),
+                                                      took))
+    rec = rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+")
+    assert rec.report["summary"]["trunk_twisted_frames"] == 10
+    assert rec.report["trunk_twisted"] == [{"first": 10, "last": 19}]
     calls.clear()
     still = make_clip(40, seed=11, noise_px=1.0)
     tracks = Tracks(still.points_2d, still.confidence, 640, 480, still.fps)
     first = first_frame_from_3d(still.positions[0], still.points_2d[0], still.camera)
-    rc.reconstruct(tracks, first_frame=first, focal_px=still.camera.focal_px, mode="mtp+")
+    rec = rc.reconstruct(tracks, first_frame=first, focal_px=still.camera.focal_px, mode="mtp+")
     assert calls == []
+    assert rec.report["summary"]["trunk_twisted_frames"] == 0 and rec.report["trunk_twisted"] == []
 
 
 def test_choose_twist_does_not_turn_the_upper_body_round_on_the_hips():
