@@ -29,7 +29,8 @@ from .mtp.depth import moved_in_depth
 from .mtp.floor import floor_plane, standing
 from .mtp.gravity import MIN_SHRINK, free_fall_scale
 from .mtp.filter import default_cutoff, filter_motion
-from .mtp.facing import choose_facing
+from .mtp.better_fit import choose_better_fit
+from .mtp.facing import TORSO_JOINTS, choose_facing, mirrored, swings
 from .mtp.positions import ACCEL_HUBER, FIRST_PULL, GAUSS_NEWTON_STEPS, refine_positions
 from .mtp.init import FirstFrame
 from .mtp.report import build_report
@@ -270,6 +271,19 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
         refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights,
                                         still, stepper(round_), REBRANCH_STEPS, ACCEL_HUBER,
                                         again_pull, lean)
+        if round_ == 1 and given and swings(before, tracks.fps):
+            # A torso that swung through the image plane may have come out mirrored: the
+            # whole body mirrored and refined alike, each frame takes the better fit. Only
+            # from an operator's frame 0 (auto-init's turn is itself a guess: over 12
+            # azimuths auto-init lost 1.1 mm with it, the true first frame gained 0.4).
+            rays, seen = limb_rays(tracks.points, tracks.confidence, camera)
+            other = choose_branches_again(mirrored(before, rays, seen), first_frame.skeleton)
+            other = refine_clip_positions(other, tracks, camera, first_frame.skeleton, weights,
+                                          still, lambda *_: _check_cancel(cancel),
+                                          REBRANCH_STEPS, ACCEL_HUBER, again_pull, lean)
+            refined, swung = choose_better_fit(refined, other, tracks.points, seen, camera,
+                                               TORSO_JOINTS, JOINT_INDEX["pelvis"], given)
+            turned = turned | swung
         if round_ == 1 and twists(before, tracks.fps):
             # A trunk that twists may have come out twisted the other way: the upper body
             # mirrored and refined alike, each stretch takes the clip whose labels fit better.

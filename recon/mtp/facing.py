@@ -43,6 +43,7 @@ from ..skeleton import JOINT_INDEX as JI, Skeleton
 from .branches import FIXED, LIMBS, body_axes, limb_rays, limb_states, viterbi
 
 TORSO_SIDES = ((JI["l_shoulder"], JI["r_shoulder"]), (JI["l_hip"], JI["r_hip"]))
+TORSO_JOINTS = tuple(j for pair in TORSO_SIDES for j in pair)
 LIMB_JOINTS = tuple(JI[n] for n in ("l_elbow", "l_wrist", "r_elbow", "r_wrist",
                                     "l_knee", "l_ankle", "r_knee", "r_ankle"))
 WALK_SPEED_M_S = (0.5, 1.0)  # the direction of travel counts from the first speed on, fully
@@ -217,3 +218,20 @@ def choose_facing(start: np.ndarray, points: np.ndarray, confidence: np.ndarray,
     flipped = (path == 1) & (apart > 1.0)
     x[flipped] = states[flipped, 1]
     return x, flipped
+
+
+SWING_DEG_S = 50.0      # a torso turn through the image plane this fast (deg/s) has mtp+ try
+                        # the mirrored body (recon.reconstruct; eval --all-shared --seeds 3, true
+                        # first frame, seeds 0-2 / 3-5: 42.2 / 43.0 mm without, 200 42.1 / 42.7,
+                        # 100 41.5 / 41.7, 50 41.1 / 41.8, 25 and 0 alike; arm stretches from
+                        # azimuth -30 105.4 to 33.8 mm)
+
+
+def swings(x: np.ndarray, fps: float) -> bool:
+    """Return whether the torso of positions x (F, 17, 3) turns through the image plane
+    faster than :data:`SWING_DEG_S` anywhere: the mark of a per-frame solve that took the
+    mirrored turn (arm stretches from azimuth -30: +26 to -25 degrees in four frames while
+    the arms' labels were lost, the truth's turn steady)."""
+    angle = np.degrees(turn_angles(x)[1])
+    crossing = np.sign(angle[1:]) != np.sign(angle[:-1])
+    return bool(np.any(crossing & (np.abs(np.diff(angle)) * fps > SWING_DEG_S)))

@@ -12,7 +12,7 @@ mirrored stretch, refined as far as the solve's own, fits its labels worse. So w
 refined clip twists (:data:`TWIST_TRY_DEG` over at least :data:`TWIST_TRY_S`), the upper
 body is mirrored about the spine (:func:`mirrored_upper`), both clips are refined alike,
 and each frame takes the one whose labels fit better, changing where the two meet
-(:func:`choose_twist`).
+(:func:`choose_twist`, :mod:`recon.mtp.better_fit`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 from ..camera import Camera
 from ..kinematics import unit_vectors
 from ..skeleton import JOINT_INDEX as JI
-from .branches import FIXED, viterbi
+from .better_fit import choose_better_fit
 
 UPPER = tuple(JI[n] for n in ("neck", "head", "l_shoulder", "l_elbow", "l_wrist",
                               "r_shoulder", "r_elbow", "r_wrist"))
@@ -33,18 +33,13 @@ HIPS = (JI["l_hip"], JI["r_hip"])
 TWIST_TRY_DEG = 20.0    # the refined clip twists this much ...
 TWIST_TRY_S = 0.5       # ... for this long (s, in all) ...
 TWIST_TRY_SHARE = 0.25  # ... and in this share of the frames before the mirrored twist is tried
-APART_M = 0.05          # a change of state that moves the shoulders this far costs W_SWITCH
 TWIST_LIMIT_DEG = 60.0  # the waist's and chest's twist limits together (recon.skeleton) ...
 LIMIT_STEP_DEG = 10.0   # ... past which each such step costs W_LIMIT px^2, squared
-W_LIMIT = 100.0
-FIT_SHARE = 1.0         # the mirrored twist's residual counts divided by this
-W_OTHER = 2.0           # px^2 per frame: the mirrored twist costs this more than the kept one
-W_SWITCH = 1.0          # px^2 per APART_M^2 that the shoulders jump at a change of state
-                        # (benchmarks/twist_clips.py, true / auto-init: 1 31.2 / 88.7 mm, 3 30.8 /
-                        # 92.1, 10 43.2 / 92.1; without the choice 44.4 / 92.1; FIT_SHARE 0.8:
-                        # 43.4 / 92.1. Tried on every clip that twists 20 degrees for 0.5 s, it
-                        # took the walks' mirrored trunks on video: the 15 videos 39.9 to 41.1 mm,
-                        # hence TWIST_TRY_SHARE, which no shared clip nor video reaches)
+W_LIMIT = 100.0         # (the other twist taken only where its labels fit 20 % better:
+                        # benchmarks/twist_clips.py true 43.4 mm against 31.2; tried on every
+                        # clip that twists 20 degrees for 0.5 s, it took the walks' mirrored
+                        # trunks on video: the 15 videos 39.9 to 41.1 mm, hence TWIST_TRY_SHARE,
+                        # which no shared clip nor video reaches)
 
 
 def twist_angles(x: np.ndarray) -> np.ndarray:
@@ -93,47 +88,17 @@ def mirrored_upper(x: np.ndarray, rays: np.ndarray, seen: np.ndarray) -> np.ndar
     return out
 
 
-def label_cost(x: np.ndarray, points: np.ndarray, seen: np.ndarray, camera: Camera) -> np.ndarray:
-    """Return each frame's squared label residual (F,) px^2 of positions x (F, 17, 3)."""
-    z = np.maximum(x[..., 2:], 1e-6)
-    proj = camera.focal_px * x[..., :2] / z + np.array([camera.cx, camera.cy])
-    err = np.sum((proj - np.nan_to_num(points)) ** 2, axis=-1)
-    return np.sum(np.where(seen, err, 0.0), axis=1)
-
-
 def choose_twist(kept: np.ndarray, other: np.ndarray, points: np.ndarray, seen: np.ndarray,
                  camera: Camera, hold_first: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Return positions (F, 17, 3) taking ``other`` where it fits the labels better, and
-    which frames (F,) took it.
-
-    Two states per frame, by a first-order :func:`recon.mtp.branches.viterbi`: each costs
-    its squared label residual (:func:`label_cost`, px^2), ``other`` :data:`W_OTHER` more,
-    and a twist past :data:`TWIST_LIMIT_DEG` :data:`W_LIMIT` per :data:`LIMIT_STEP_DEG`
-    squared (the upper body turned round on the hips);
-    a change of state between frames costs :data:`W_SWITCH` per :data:`APART_M` squared
-    that the two clips' shoulders (from the chest) lie apart there, so the path changes
-    where they meet. With ``hold_first`` frame 0 keeps ``kept`` (an operator's frame 0).
-
-    Parameters
-    ----------
-    kept, other : ndarray (F, 17, 3), two refined clips, camera coordinates, metres
-    points : ndarray (F, 17, 2), labels, px
-    seen : ndarray (F, 17), bool
-    camera : Camera, the reconstructor's camera (identity pose)
+    which frames (F,) took it (:func:`recon.mtp.better_fit.choose_better_fit`, a change
+    costing the shoulders' jump from the chest), a twist past :data:`TWIST_LIMIT_DEG`
+    costing :data:`W_LIMIT` per :data:`LIMIT_STEP_DEG` squared (the upper body turned
+    round on the hips). The parameters are choose_better_fit's: kept, other (F, 17, 3)
+    two refined clips in camera coordinates, m; points (F, 17, 2) px; seen (F, 17).
     """
-    rel = lambda x: x[:, list(SHOULDERS)] - x[:, JI["chest"], None]
-    apart = np.sum((rel(kept) - rel(other)) ** 2, axis=(-1, -2)) / APART_M ** 2     # (F,)
-    unary = np.stack([label_cost(kept, points, seen, camera),
-                      label_cost(other, points, seen, camera) / FIT_SHARE + W_OTHER], axis=1)
-    for k, x in enumerate((kept, other)):       # past the spine's twist: a body turned round
-        excess = np.maximum(np.abs(twist_angles(x)) - TWIST_LIMIT_DEG, 0.0) / LIMIT_STEP_DEG
-        unary[:, k] += W_LIMIT * excess ** 2
-    if hold_first:
-        unary[0, 1] += FIXED
-    switch = W_SWITCH * np.maximum(apart[1:], apart[:-1])
-    step = np.zeros((len(kept) - 1, 2, 2))
-    step[:, 0, 1] = step[:, 1, 0] = switch
-    took = viterbi(unary, step) == 1 if len(kept) > 1 else np.zeros(len(kept), dtype=bool)
-    out = np.array(kept, dtype=float)
-    out[took] = other[took]
-    return out, took
+    excess = [np.maximum(np.abs(twist_angles(x)) - TWIST_LIMIT_DEG, 0.0) / LIMIT_STEP_DEG
+              for x in (kept, other)]
+    extra = W_LIMIT * np.stack(excess, axis=1) ** 2
+    return choose_better_fit(kept, other, points, seen, camera, SHOULDERS, JI["chest"],
+                             hold_first, extra)

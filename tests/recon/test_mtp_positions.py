@@ -456,6 +456,9 @@ def test_mtp_plus_refines_robustly_only_after_choosing_the_branches_again(monkey
         return real(*args, **kwargs)
 
     monkeypatch.setattr(rc, "refine_positions", spy)
+    # (the refinements of a mirrored body or twist tried: tests/recon/test_mtp_twist.py)
+    monkeypatch.setattr(rc, "swings", lambda x, fps: False)
+    monkeypatch.setattr(rc, "twists", lambda x, fps: False)
     tracks = Tracks(clip.points_2d, clip.confidence, 640, 480, clip.fps)
     given = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
     for first, last_pull in ((given, FIRST_PULL),

@@ -4,6 +4,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from recon.mtp import twist
+from recon.mtp.better_fit import W_OTHER, label_cost
 from recon.mtp.branches import limb_rays
 from recon.skeleton import JOINTS
 
@@ -134,8 +135,8 @@ def test_choose_twist_does_not_turn_the_upper_body_round_on_the_hips():
     # the labels a little nearer the turned-round body's: it fits them better
     points = 0.45 * clip.camera.project(truth) + 0.55 * clip.camera.project(round_)
     seen = np.ones(truth.shape[:2], bool)
-    fit = lambda x: twist.label_cost(x, points, seen, clip.camera)
-    assert np.all(fit(round_) < fit(truth) - 3 * twist.W_OTHER)
+    fit = lambda x: label_cost(x, points, seen, clip.camera)
+    assert np.all(fit(round_) < fit(truth) - 3 * W_OTHER)
     _, took = twist.choose_twist(truth, round_, points, seen, clip.camera, hold_first=False)
     assert not took.any()
     # within the limits the better fit is taken
@@ -145,3 +146,55 @@ def test_choose_twist_does_not_turn_the_upper_body_round_on_the_hips():
     _, took = twist.choose_twist(truth, near, clip.camera.project(near), seen, clip.camera,
                                  hold_first=False)
     assert took.all()
+
+
+def test_swings_tells_a_turn_through_the_image_plane_in_a_few_frames():
+    from recon.mtp.facing import swings, turn_angles
+    clip = make_clip(40, seed=12, amplitude_deg=1)
+    x = clip.positions.copy()
+    pelvis = x[:, :1]
+
+    def turned(degrees):                        # the whole body about the camera's vertical
+        out = x.copy()
+        for k, a in enumerate(np.radians(degrees)):
+            r = Rotation.from_rotvec([0.0, a, 0.0]).as_matrix()
+            out[k] = pelvis[k] + (x[k] - pelvis[k]) @ r.T
+        return out
+
+    base = np.degrees(turn_angles(x)[1])
+    to = lambda target: turned(base - target)             # (a turn about +y lowers the angle)
+    steady = to(np.full(40, 40.0))                        # held 40 degrees out of the plane
+    np.testing.assert_allclose(np.degrees(turn_angles(steady)[1]), 40.0, atol=0.5)
+    assert not swings(steady, clip.fps)
+    assert swings(to(np.where(np.arange(40) < 20, 40.0, -40.0)), clip.fps)   # in one frame
+    assert not swings(to(np.linspace(40.0, -40.0, 40)), clip.fps)   # 2 degrees a frame, 41 deg/s
+
+
+def test_mtp_plus_tries_the_mirrored_body_after_a_swing_only_from_an_operators_frame(
+        monkeypatch):
+    import dataclasses
+    import recon.reconstruct as rc
+    from recon.mtp.init import first_frame_from_3d
+    from recon.tracks import Tracks
+    clip = make_clip(40, seed=11, noise_px=1.0)
+    tracks = Tracks(clip.points_2d, clip.confidence, 640, 480, clip.fps)
+    given = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
+    monkeypatch.setattr(rc, "swings", lambda x, fps: True)
+    calls = []
+    took = np.zeros(40, dtype=bool)
+    took[25:31] = True
+
+    def spy(kept, other, points, seen, camera, joints, anchor, hold_first=True, extra=None):
+        calls.append((hold_first, float(np.abs(other - kept).max())))
+        return np.where(took[:, None, None], other, kept), took
+
+    monkeypatch.setattr(rc, "choose_better_fit", spy)
+    rec = rc.reconstruct(tracks, first_frame=given, focal_px=clip.camera.focal_px, mode="mtp+")
+    assert len(calls) == 1 and calls[0][0] is True and calls[0][1] > 0.05
+    # the frames taken from the mirrored body count as the torso turned back
+    runs = rec.report["torso_turned"]
+    assert any(r["first"] <= 25 and r["last"] >= 30 for r in runs)
+    calls.clear()
+    auto = dataclasses.replace(given, solved_from_labels=True)
+    rc.reconstruct(tracks, first_frame=auto, focal_px=clip.camera.focal_px, mode="mtp+")
+    assert calls == []
