@@ -59,6 +59,11 @@ REBRANCH_STEPS = 4   # ... by this many Gauss-Newton steps (eval --seeds 3 true 
                      # steps 1 x 4 48.1 / 78.4 mm, 2 x 4 47.5 / 77.8, 3 x 4 47.4 / 77.8, 2 x 3
                      # 48.0 / 78.0; 2 x 4 costs a quarter of mtp+'s speed)
 W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
+TRIAL_STEPS = 4  # Gauss-Newton steps of the mirrored body tried after a swing (eval --seeds 3
+                 # true, seeds 0-2 / 3-5, and arm stretches from azimuth -30: 4 41.1 / 41.8 /
+                 # 33.8 mm, 3 41.1 / 41.9 / 38.2, 2 41.3 / 42.1 / 103.5; the trial costs mtp+
+                 # about a tenth of its speed where it runs, as on recon_speed.py's clip. Tried
+                 # only away from walks: 41.5 / 41.6 / 37.8, and that clip still tries it)
 CHUNK_FRAMES = 100  # frames re-solved per compiled call between cancel checks and progress
 
 
@@ -280,7 +285,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
             other = choose_branches_again(mirrored(before, rays, seen), first_frame.skeleton)
             other = refine_clip_positions(other, tracks, camera, first_frame.skeleton, weights,
                                           still, lambda *_: _check_cancel(cancel),
-                                          REBRANCH_STEPS, ACCEL_HUBER, again_pull, lean)
+                                          TRIAL_STEPS, ACCEL_HUBER, again_pull, lean)
             refined, swung = choose_better_fit(refined, other, tracks.points, seen, camera,
                                                TORSO_JOINTS, JOINT_INDEX["pelvis"], given)
             turned = turned | swung
