@@ -517,11 +517,13 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     damping = START_DAMPING
     system.reweigh(x, huber)
     system.reweigh_twist(x, twist_huber)
-    cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
     normal, moved = None, True
     for it in range(iterations):
         if moved:                      # the Jacobian only at accepted points
             r, jac = system.evaluate(x)
+            # the cost at x under the scales reweighted there (the residuals are those of
+            # evaluate(x, jacobian=False), to the bit: no evaluation of its own)
+            cost = float(r @ r)
             normal = cn.DampedNormal(jac, x, reuse=normal)
             grad = cn.transpose_times(*jac, r, np.empty(x.size))
             moved = False
@@ -534,9 +536,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                 x, cost, moved = trial, trial_cost, True
                 damping = max(damping * 0.3, 1e-7)
                 if huber > 0 or twist_huber > 0:   # the scales follow the accepted point
-                    system.reweigh(x, huber)
+                    system.reweigh(x, huber)   # (its cost: the next step's evaluation)
                     system.reweigh_twist(x, twist_huber)
-                    cost = float(np.sum(system.evaluate(x, jacobian=False) ** 2))
                 break
             damping *= 10.0
         if on_step is not None:
