@@ -227,7 +227,8 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
                  total_steps: int = 0, passes: int = REBRANCH_PASSES
                  ) -> tuple[list[FrameFit], np.ndarray, np.ndarray]:
     """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`),
-    which frames (F,) had their torso turned back by the walk (:mod:`recon.mtp.facing`) and
+    which frames (F,) had their torso turned back by the walk (:mod:`recon.mtp.facing`) or
+    taken from the mirrored body tried after a swing (:func:`recon.mtp.facing.swings`), and
     which (F,) took the upper body's other twist (:mod:`recon.mtp.twist`);
     ``still`` (F, 2) are the standing ankles (:func:`standing_ankles`).
 
@@ -276,30 +277,33 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
         refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights,
                                         still, stepper(round_), REBRANCH_STEPS, ACCEL_HUBER,
                                         again_pull, lean)
-        if round_ == 1 and given and swings(before, tracks.fps):
+        if round_ != 1:
+            continue
+        rays, seen = limb_rays(tracks.points, tracks.confidence, camera)
+
+        def tried(candidate: np.ndarray, steps: int) -> np.ndarray:
+            # the other state, its branches chosen again and refined as the kept clip was
+            other = choose_branches_again(candidate, first_frame.skeleton)
+            return refine_clip_positions(other, tracks, camera, first_frame.skeleton, weights,
+                                         still, lambda *_: _check_cancel(cancel), steps,
+                                         ACCEL_HUBER, again_pull, lean)
+
+        if given and swings(before, tracks.fps):
             # A torso that swung through the image plane may have come out mirrored: the
             # whole body mirrored and refined alike, each frame takes the better fit. Only
             # from an operator's frame 0 (auto-init's turn is itself a guess: over 12
             # azimuths auto-init lost 1.1 mm with it, the true first frame gained 0.4).
-            rays, seen = limb_rays(tracks.points, tracks.confidence, camera)
-            other = choose_branches_again(mirrored(before, rays, seen), first_frame.skeleton)
-            other = refine_clip_positions(other, tracks, camera, first_frame.skeleton, weights,
-                                          still, lambda *_: _check_cancel(cancel),
-                                          TRIAL_STEPS, ACCEL_HUBER, again_pull, lean)
-            refined, swung = choose_better_fit(refined, other, tracks.points, seen, camera,
-                                               TORSO_JOINTS, JOINT_INDEX["pelvis"], given)
+            refined, swung = choose_better_fit(refined, tried(mirrored(before, rays, seen),
+                                                              TRIAL_STEPS),
+                                               tracks.points, seen, camera, TORSO_JOINTS,
+                                               JOINT_INDEX["pelvis"], given)
             turned = turned | swung
-        if round_ == 1 and twists(before, tracks.fps):
+        if twists(before, tracks.fps):
             # A trunk that twists may have come out twisted the other way: the upper body
-            # mirrored and refined alike, each stretch takes the clip whose labels fit better.
-            rays, seen = limb_rays(tracks.points, tracks.confidence, camera)
-            other = choose_branches_again(mirrored_upper(before, rays, seen),
-                                          first_frame.skeleton)
-            other = refine_clip_positions(other, tracks, camera, first_frame.skeleton, weights,
-                                          still, lambda *_: _check_cancel(cancel),
-                                          REBRANCH_STEPS, ACCEL_HUBER, again_pull, lean)
-            refined, twisted = choose_twist(refined, other, tracks.points, seen, camera,
-                                            hold_first=given)
+            # mirrored and refined alike, each frame takes the clip whose labels fit better.
+            refined, twisted = choose_twist(refined, tried(mirrored_upper(before, rays, seen),
+                                                           REBRANCH_STEPS),
+                                            tracks.points, seen, camera, hold_first=given)
     # No clipping to the joint limits here: the per-frame solve kept them, and real
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton)
