@@ -267,9 +267,10 @@ def _runs_note(report: dict, runs_key: str, count_key: str, what: str) -> str:
 
 
 def _turned_note(report: dict) -> str:
-    """Return ", the torso turned back by its walk and limbs in N frames (a-b, ...)" and
-    ", the trunk twisted the other way in N frames (...)", or ""."""
+    """Return ", the torso turned the other way in N frames (a-b, ...)" (by its walk and
+    limbs, or its labels after a swing) and ", the trunk twisted the other way in N frames
+    (...)", or ""."""
     return (_runs_note(report, "torso_turned", "torso_turned_frames",
-                       "the torso turned back by its walk and limbs")
+                       "the torso turned the other way")
             + _runs_note(report, "trunk_twisted", "trunk_twisted_frames",
                          "the trunk twisted the other way"))

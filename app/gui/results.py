@@ -29,9 +29,10 @@ class ReviewData:
     ok : ndarray, shape (F,), bool: False for frames the solver could not fit
     flagged : ndarray, shape (F,), bool: True where the residual jumps (a likely
         depth flip, as the reconstruction report flags it); None: no frame flagged
-    turned : ndarray, shape (F,), bool: True where mtp+ turned the torso back to face the
-        way the subject walks, its limbs where people hold them (the report's
-        ``torso_turned``); None: no frame turned
+    turned : ndarray, shape (F,), bool: True where mtp+ turned the torso the other way:
+        to face the way the subject walks, its limbs where people hold them, or after a
+        swing where its labels fit better (the report's ``torso_turned``); None: no frame
+        turned
     """
 
     motion: Motion

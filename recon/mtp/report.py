@@ -17,7 +17,9 @@ Schema (``schema_version`` 1)::
                   "flagged_frames", "torso_turned_frames", "trunk_twisted_frames"},
       "flagged_frames": [{"frame": 41, "residual_max_px": 9.1, "jump_px": 7.9}, ...],
       "torso_turned": [{"first": 102, "last": 165}, ...],  # mtp+: runs of frames whose
-                                               # torso the walk turned back (recon.mtp.facing)
+                                               # torso was turned the other way: by the walk
+                                               # (recon.mtp.facing.choose_facing), or after
+                                               # a swing by the labels' fit (facing.swings)
       "trunk_twisted": [{"first": 52, "last": 70}, ...],  # mtp+: runs of frames whose upper
                                                # body took the other twist (recon.mtp.twist)
       "frames": [
@@ -99,8 +101,8 @@ def build_report(fits: list, raw_fits: list, *, mode: str, weights, first_frame,
                  min_confidence: float = 0.0, turned: np.ndarray | None = None,
                  twisted: np.ndarray | None = None) -> dict:
     """Return the report dict (schema in the module docstring); ``turned`` (F,) bool, the
-    frames whose torso the walk turned back; ``twisted`` (F,) bool, those whose upper body
-    took the other twist."""
+    frames whose torso was turned the other way; ``twisted`` (F,) bool, those whose upper
+    body took the other twist."""
     turned = np.zeros(len(fits), dtype=bool) if turned is None else np.asarray(turned, bool)
     twisted = np.zeros(len(fits), dtype=bool) if twisted is None else np.asarray(twisted, bool)
     residuals = np.array([f.residual_px for f in fits])

@@ -178,13 +178,13 @@ def test_the_pose_prior_options_choose_the_prior_the_solve_uses(tmp_path, monkey
 def test_the_summary_line_names_the_frames_whose_torso_the_walk_turned():
     report = {"summary": {"torso_turned_frames": 4},
               "torso_turned": [{"first": 3, "last": 5}, {"first": 20, "last": 20}]}
-    assert command._turned_note(report) == (", the torso turned back by its walk and limbs in "
+    assert command._turned_note(report) == (", the torso turned the other way in "
                                             "4 frames (3-5, 20)")
     assert command._turned_note({"summary": {"torso_turned_frames": 0}, "torso_turned": []}) == ""
     # and the frames whose trunk took the other twist (recon.mtp.twist)
     report["summary"]["trunk_twisted_frames"] = 19
     report["trunk_twisted"] = [{"first": 52, "last": 70}]
-    assert command._turned_note(report) == (", the torso turned back by its walk and limbs in "
+    assert command._turned_note(report) == (", the torso turned the other way in "
                                             "4 frames (3-5, 20), the trunk twisted the other "
                                             "way in 19 frames (52-70)")
 

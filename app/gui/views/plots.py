@@ -36,7 +36,8 @@ class FramePlots(QWidget):
         self.deviation_curve = self.deviation_plot.plot(pen=pg.mkPen(120, 220, 120, width=2))
         self.failed = self.deviation_plot.plot(pen=None, symbol="x", symbolSize=9,
                                                symbolBrush=(255, 60, 60), symbolPen=(255, 60, 60))
-        # frames whose torso mtp+ turned back (its walk, its limbs): a band under the curves
+        # frames whose torso mtp+ turned back (its walk and limbs, or its labels after a
+        # swing): a band under the curves
         self.turned = self.residual_plot.plot(stepMode="center", fillLevel=0, pen=None,
                                               brush=(190, 120, 255, 70),
                                               name="torso turned back")

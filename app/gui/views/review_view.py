@@ -71,5 +71,6 @@ def frame_summary(review, frame: int) -> str:
     if review.flagged[frame]:
         text += "; the residual jumps here (a limb may have flipped in depth)"
     if review.turned[frame]:
-        text += "; torso turned back (by the way the subject walks, and its limbs)"
+        text += ("; torso turned back (by the way the subject walks and its limbs, or by its"
+                 " labels after a swing)")
     return text
