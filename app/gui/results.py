@@ -33,6 +33,9 @@ class ReviewData:
         to face the way the subject walks, its limbs where people hold them, or after a
         swing where its labels fit better (the report's ``torso_turned``); None: no frame
         turned
+    twisted : ndarray, shape (F,), bool: True where mtp+'s upper body took the other twist
+        against the hips, where its labels fit better (the report's ``trunk_twisted``);
+        None: no frame twisted
     """
 
     motion: Motion
@@ -42,14 +45,16 @@ class ReviewData:
     ok: np.ndarray = field(repr=False)
     flagged: np.ndarray | None = field(default=None, repr=False)
     turned: np.ndarray | None = field(default=None, repr=False)
+    twisted: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         n = self.motion.n_frames
-        for name in ("flagged", "turned"):
+        for name in ("flagged", "turned", "twisted"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(n, dtype=bool))
         shapes = {"positions_camera": (n, 17, 3), "residual_px": (n, 17),
-                  "deviation": (n,), "ok": (n,), "flagged": (n,), "turned": (n,)}
+                  "deviation": (n,), "ok": (n,), "flagged": (n,), "turned": (n,),
+                  "twisted": (n,)}
         for name, shape in shapes.items():
             value = np.asarray(getattr(self, name))
             if value.shape != shape:
@@ -71,7 +76,8 @@ class ReviewData:
                                 local_rotations=m.local_rotations, fps=m.fps,
                                 positions_camera=self.positions_camera,
                                 residual_px=self.residual_px, deviation=self.deviation,
-                                ok=self.ok, flagged=self.flagged, turned=self.turned)
+                                ok=self.ok, flagged=self.flagged, turned=self.turned,
+                                twisted=self.twisted)
             os.replace(tmp, path)
         finally:
             tmp.unlink(missing_ok=True)   # gone already when the replace succeeded
@@ -83,11 +89,11 @@ class ReviewData:
             with np.load(path) as data:
                 motion = Motion(Skeleton(data["offsets"]), data["root_positions"],
                                 data["local_rotations"], float(data["fps"]))
-                # saved before these were kept: nothing flagged or turned
-                flagged = data["flagged"] if "flagged" in data.files else None
-                turned = data["turned"] if "turned" in data.files else None
+                # saved before these were kept: nothing flagged, turned or twisted
+                kept = {name: data[name] if name in data.files else None
+                        for name in ("flagged", "turned", "twisted")}
                 return cls(motion, data["positions_camera"], data["residual_px"],
-                           data["deviation"], data["ok"], flagged, turned)
+                           data["deviation"], data["ok"], **kept)
         except (KeyError, ValueError, OSError) as exc:
             raise ResultError(f"cannot read the reconstruction {path}: {exc}; "
                                 "run Reconstruct again") from None
@@ -109,11 +115,17 @@ def review_from_reconstruction(rec) -> ReviewData:
     for entry in report.get("flagged_frames", []):
         if 0 <= int(entry["frame"]) < n:
             flagged[int(entry["frame"])] = True
-    turned = np.zeros(n, dtype=bool)
-    for run in report.get("torso_turned", []):
-        turned[max(int(run["first"]), 0):max(int(run["last"]) + 1, 0)] = True
+    turned, twisted = (_runs(report.get(key, []), n) for key in ("torso_turned", "trunk_twisted"))
     return ReviewData(rec.motion, np.asarray(rec.positions_camera), residual, deviation, ok,
-                      flagged, turned)
+                      flagged, turned, twisted)
+
+
+def _runs(runs: list, n: int) -> np.ndarray:
+    """Return the frames (n,) bool of a report's runs ``[{"first": a, "last": b}, ...]``."""
+    out = np.zeros(n, dtype=bool)
+    for run in runs:
+        out[max(int(run["first"]), 0):max(int(run["last"]) + 1, 0)] = True
+    return out
 
 
 def _frame_deviation(fit) -> float:

@@ -62,7 +62,9 @@ def review_of(motion: Motion, camera: Camera) -> ReviewData:
     flagged[7] = True
     turned = np.zeros(motion.n_frames, dtype=bool)
     turned[5:9] = True
-    return ReviewData(motion, cam, residual, residual.sum(axis=1), ok, flagged, turned)
+    twisted = np.zeros(motion.n_frames, dtype=bool)
+    twisted[9:11] = True
+    return ReviewData(motion, cam, residual, residual.sum(axis=1), ok, flagged, turned, twisted)
 
 
 class FakePipeline(Pipeline):

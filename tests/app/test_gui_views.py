@@ -193,6 +193,8 @@ def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, 
     assert list(panel.plots.flagged.getData()[0]) == [7]
     edges, band = panel.plots.turned.getData()
     assert len(edges) == 13 and list(np.flatnonzero(band)) == [5, 6, 7, 8]
+    edges, band = panel.plots.twisted.getData()
+    assert len(edges) == 13 and list(np.flatnonzero(band)) == [9, 10]
     assert "1 could not be fitted" in panel.summary.text()
     assert "reconstruct again" not in panel.summary.text()
     model.update(pose=default_pose().with_angles(JOINT_INDEX["l_knee"], [30, 0, 0]))
@@ -294,6 +296,9 @@ def test_review_view_draws_the_frame_from_the_sliders(qtbot, workspace):
     assert "torso turned" not in view.info.text()
     workspace.set_frame(7)
     assert "jumps" in view.info.text() and "torso turned back" in view.info.text()
+    assert "trunk twisted" not in view.info.text()
+    workspace.set_frame(10)
+    assert "trunk twisted the other way" in view.info.text()
 
 
 def test_export_panel_writes_bvh_with_the_chosen_units(qtbot, workspace, model, tmp_path):

@@ -125,6 +125,7 @@ def test_review_data_round_trip(tmp_path):
     assert np.allclose(again.positions_world(), review.positions_world())
     assert np.array_equal(again.ok, review.ok) and np.array_equal(again.flagged, review.flagged)
     assert np.array_equal(again.turned, review.turned) and again.turned.any()
+    assert np.array_equal(again.twisted, review.twisted) and again.twisted.any()
     assert [p.name for p in tmp_path.iterdir()] == ["r.npz"]
 
 
@@ -132,10 +133,11 @@ def test_a_reconstruction_saved_before_the_torso_turn_was_kept_loads(tmp_path):
     review = review_of(generated_motion(), Camera.default())
     review.save(tmp_path / "r.npz")
     with np.load(tmp_path / "r.npz") as data:
-        old = {k: data[k] for k in data.files if k != "turned"}
+        old = {k: data[k] for k in data.files if k not in ("turned", "twisted")}
     np.savez_compressed(tmp_path / "old.npz", **old)
     again = ReviewData.load(tmp_path / "old.npz")
     assert not again.turned.any() and again.turned.shape == (review.motion.n_frames,)
+    assert not again.twisted.any() and again.twisted.shape == (review.motion.n_frames,)
 
 
 def test_the_report_s_turned_torso_runs_reach_the_review():
@@ -150,9 +152,11 @@ def test_the_report_s_turned_torso_runs_reach_the_review():
                           positions_camera=review.positions_camera,
                           report={"flagged_frames": [{"frame": 2}],
                                   "torso_turned": [{"first": 3, "last": 5},
-                                                   {"first": n - 1, "last": n - 1}]})
+                                                   {"first": n - 1, "last": n - 1}],
+                                  "trunk_twisted": [{"first": 6, "last": 7}]})
     out = review_from_reconstruction(rec)
     assert list(np.flatnonzero(out.turned)) == [3, 4, 5, n - 1]
+    assert list(np.flatnonzero(out.twisted)) == [6, 7]
     assert list(np.flatnonzero(out.flagged)) == [2]
 
 

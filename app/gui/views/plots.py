@@ -42,6 +42,11 @@ class FramePlots(QWidget):
                                               brush=(190, 120, 255, 70),
                                               name="torso turned back")
         self.turned.setZValue(-10)             # behind the curves
+        # frames whose upper body took the other twist: a band of its own
+        self.twisted = self.residual_plot.plot(stepMode="center", fillLevel=0, pen=None,
+                                               brush=(255, 190, 60, 60),
+                                               name="trunk twisted the other way")
+        self.twisted.setZValue(-11)
         self.flagged = self.residual_plot.plot(pen=None, symbol="t", symbolSize=10,
                                                symbolBrush=(255, 200, 0), symbolPen=None,
                                                name="residual jump")
@@ -62,6 +67,7 @@ class FramePlots(QWidget):
                           self.flagged):
                 curve.setData([], [])
             self.turned.setData([0, 1], [0])
+            self.twisted.setData([0, 1], [0])
             for plot in (self.residual_plot, self.deviation_plot):
                 plot.setRange(xRange=(0, 100), yRange=(0, 10), padding=0)
             return
@@ -84,6 +90,8 @@ class FramePlots(QWidget):
         # each frame's band spans frame +- 0.5
         self.turned.setData(np.arange(len(frames) + 1) - 0.5,
                             np.where(np.asarray(review.turned, bool), top, 0.0))
+        self.twisted.setData(np.arange(len(frames) + 1) - 0.5,
+                             np.where(np.asarray(review.twisted, bool), top, 0.0))
         for plot in (self.residual_plot, self.deviation_plot):
             plot.enableAutoRange()
 

@@ -73,4 +73,6 @@ def frame_summary(review, frame: int) -> str:
     if review.turned[frame]:
         text += ("; torso turned back (by the way the subject walks and its limbs, or by its"
                  " labels after a swing)")
+    if review.twisted[frame]:
+        text += "; trunk twisted the other way against the hips (its labels fit better)"
     return text
