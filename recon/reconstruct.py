@@ -279,6 +279,10 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
                                         again_pull, lean)
         if round_ != 1:
             continue
+        swing = given and swings(before, tracks.fps)
+        twist = twists(before, tracks.fps)
+        if not (swing or twist):
+            continue
         rays, seen = limb_rays(tracks.points, tracks.confidence, camera)
 
         def tried(candidate: np.ndarray, steps: int) -> np.ndarray:
@@ -288,7 +292,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
                                          still, lambda *_: _check_cancel(cancel), steps,
                                          ACCEL_HUBER, again_pull, lean)
 
-        if given and swings(before, tracks.fps):
+        if swing:
             # A torso that swung through the image plane may have come out mirrored: the
             # whole body mirrored and refined alike, each frame takes the better fit. Only
             # from an operator's frame 0 (auto-init's turn is itself a guess: over 12
@@ -298,7 +302,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
                                                tracks.points, seen, camera, TORSO_JOINTS,
                                                JOINT_INDEX["pelvis"], given)
             turned = turned | swung
-        if twists(before, tracks.fps):
+        if twist:
             # A trunk that twists may have come out twisted the other way: the upper body
             # mirrored and refined alike, each frame takes the clip whose labels fit better.
             refined, twisted = choose_twist(refined, tried(mirrored_upper(before, rays, seen),
@@ -428,9 +432,9 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     still = standing_ankles(tracks)
     turned = twisted = np.zeros(n, dtype=bool)
     if _refines(mode, weights):
-        fits, turned, twisted = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel,
-                                             progress, n * (1 + filter_passes), total_steps,
-                                             REBRANCH_PASSES if choose_again else 0)
+        fits, turned, twisted = _refine_clip(fits, tracks, camera, first_frame, weights, still,
+                                             cancel, progress, n * (1 + filter_passes),
+                                             total_steps, REBRANCH_PASSES if choose_again else 0)
         fits = _held_first(fits, tracks, camera, first_frame, weights)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions, still=still)

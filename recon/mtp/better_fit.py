@@ -25,9 +25,7 @@ W_SWITCH = 1.0          # px^2 per APART_M^2 that the compared joints jump at a 
 
 def label_cost(x: np.ndarray, points: np.ndarray, seen: np.ndarray, camera: Camera) -> np.ndarray:
     """Return each frame's squared label residual (F,) px^2 of positions x (F, 17, 3)."""
-    z = np.maximum(x[..., 2:], 1e-6)
-    proj = camera.focal_px * x[..., :2] / z + np.array([camera.cx, camera.cy])
-    err = np.sum((proj - np.nan_to_num(points)) ** 2, axis=-1)
+    err = np.sum((camera.project(x) - np.nan_to_num(points)) ** 2, axis=-1)
     return np.sum(np.where(seen, err, 0.0), axis=1)
 
 

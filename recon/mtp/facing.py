@@ -77,10 +77,33 @@ def turn_angles(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x : ndarray (F, 17, 3), camera coordinates, metres
     """
     spine = unit_vectors(x[:, JI["neck"]] - x[:, JI["pelvis"]])
-    left = sum(x[:, a] - x[:, b] for a, b in TORSO_SIDES)
+    return spine, angle_about(spine, sum(x[:, a] - x[:, b] for a, b in TORSO_SIDES))
+
+
+def angle_about(spine: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Return the angle (F,) rad of ``line`` (F, 3) about the unit ``spine`` (F, 3) from the
+    image's x axis, positive towards the camera's forward (far)."""
     e1 = unit_vectors(np.array([1.0, 0.0, 0.0]) - spine[:, :1] * spine)
     e2 = np.cross(spine, e1)
-    return spine, np.arctan2(np.sum(left * e2, axis=-1), np.sum(left * e1, axis=-1))
+    return np.arctan2(np.sum(line * e2, axis=-1), np.sum(line * e1, axis=-1))
+
+
+def mirrored_about(x: np.ndarray, spine: np.ndarray, angle: np.ndarray, centre: int,
+                   joints: tuple[int, ...], on_rays: tuple[int, ...], rays: np.ndarray,
+                   seen: np.ndarray) -> np.ndarray:
+    """Return positions x (F, 17, 3) with ``joints`` turned about ``spine`` (F, 3) through
+    joint ``centre`` by ``-2 angle`` (F,) rad, so that they point the other way out of the
+    image plane; each seen joint of ``on_rays`` is then put on its label's ray (``rays``
+    (F, 17, 3), ``seen`` (F, 17)) at the same distance along it."""
+    turn = Rotation.from_rotvec(spine * (-2.0 * angle)[:, None]).as_matrix()   # (F, 3, 3)
+    out = np.array(x, dtype=float)
+    middle = x[:, centre][:, None]
+    picked = list(joints)
+    out[:, picked] = middle + np.einsum("fij,fkj->fki", turn, x[:, picked] - middle)
+    limbs = list(on_rays)
+    on_ray = rays[:, limbs] * np.sum(rays[:, limbs] * out[:, limbs], axis=-1, keepdims=True)
+    out[:, limbs] = np.where(seen[:, limbs, None], on_ray, out[:, limbs])
+    return out
 
 
 def mirrored(x: np.ndarray, rays: np.ndarray, seen: np.ndarray) -> np.ndarray:
@@ -93,13 +116,8 @@ def mirrored(x: np.ndarray, rays: np.ndarray, seen: np.ndarray) -> np.ndarray:
     seen : ndarray (F, 17), bool
     """
     spine, angle = turn_angles(x)
-    turn = Rotation.from_rotvec(spine * (-2.0 * angle)[:, None]).as_matrix()   # (F, 3, 3)
-    pelvis = x[:, :1]
-    out = pelvis + np.einsum("fij,fkj->fki", turn, x - pelvis)
-    limbs = list(LIMB_JOINTS)
-    on_ray = rays[:, limbs] * np.sum(rays[:, limbs] * out[:, limbs], axis=-1, keepdims=True)
-    out[:, limbs] = np.where(seen[:, limbs, None], on_ray, out[:, limbs])
-    return out
+    return mirrored_about(x, spine, angle, JI["pelvis"], tuple(range(x.shape[1])),
+                          LIMB_JOINTS, rays, seen)
 
 
 def travel(x: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -18,12 +18,12 @@ and each frame takes the one whose labels fit better, changing where the two mee
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..camera import Camera
 from ..kinematics import unit_vectors
 from ..skeleton import JOINT_INDEX as JI
 from .better_fit import choose_better_fit
+from .facing import angle_about, mirrored_about
 
 UPPER = tuple(JI[n] for n in ("neck", "head", "l_shoulder", "l_elbow", "l_wrist",
                               "r_shoulder", "r_elbow", "r_wrist"))
@@ -73,19 +73,8 @@ def mirrored_upper(x: np.ndarray, rays: np.ndarray, seen: np.ndarray) -> np.ndar
     seen : ndarray (F, 17), bool
     """
     spine = unit_vectors(x[:, JI["neck"]] - x[:, JI["waist"]])
-    left = x[:, SHOULDERS[0]] - x[:, SHOULDERS[1]]
-    e1 = unit_vectors(np.array([1.0, 0.0, 0.0]) - spine[:, :1] * spine)
-    e2 = np.cross(spine, e1)
-    angle = np.arctan2(np.sum(left * e2, axis=-1), np.sum(left * e1, axis=-1))
-    turn = Rotation.from_rotvec(spine * (-2.0 * angle)[:, None]).as_matrix()   # (F, 3, 3)
-    out = np.array(x, dtype=float)
-    chest = x[:, JI["chest"]][:, None]
-    upper = list(UPPER)
-    out[:, upper] = chest + np.einsum("fij,fkj->fki", turn, x[:, upper] - chest)
-    arms = list(ARM_JOINTS)
-    on_ray = rays[:, arms] * np.sum(rays[:, arms] * out[:, arms], axis=-1, keepdims=True)
-    out[:, arms] = np.where(seen[:, arms, None], on_ray, out[:, arms])
-    return out
+    angle = angle_about(spine, x[:, SHOULDERS[0]] - x[:, SHOULDERS[1]])
+    return mirrored_about(x, spine, angle, JI["chest"], UPPER, ARM_JOINTS, rays, seen)
 
 
 def choose_twist(kept: np.ndarray, other: np.ndarray, points: np.ndarray, seen: np.ndarray,
