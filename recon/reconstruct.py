@@ -26,7 +26,7 @@ from .mtp.branches import (LABEL_SMOOTHING, choose_branches, choose_branches_aga
                            limb_rays, seen_labels, smoothed_labels)
 from .mtp.balance import balance_up
 from .mtp.depth import moved_in_depth
-from .mtp.floor import floor_plane, standing
+from .mtp.floor import floor_plane, kept_standing, standing
 from .mtp.gravity import MIN_SHRINK, free_fall_scale
 from .mtp.filter import default_cutoff, filter_motion
 from .mtp.better_fit import choose_better_fit
@@ -271,6 +271,8 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # The first choice's candidates jitter with the labels' noise; the refined clip's own
     # rays give smooth ones, and a limb that is still mirrored is put back and refined again.
     twisted = np.zeros(n, dtype=bool)
+    # A label still in the image may move along its ray: the refined clip's floor says which.
+    still = kept_standing(refined, still)
     for round_ in range(1, 1 + passes):
         start = choose_branches_again(refined, first_frame.skeleton)
         before = refined

@@ -85,3 +85,25 @@ def floor_plane(x: np.ndarray, still: np.ndarray) -> tuple[np.ndarray, float] | 
     return ups[best], float(levels[best])
 
 
+
+
+def kept_standing(x: np.ndarray, still: np.ndarray) -> np.ndarray:
+    """Return the standing ankles (F, 2) of ``still`` that positions x keep on their floor.
+
+    A label that stands still in the image may still move along its ray (a foot swung
+    towards the camera), and :func:`standing` cannot tell. A refined clip can: an ankle
+    that the floor's pull left more than :data:`FIT_SCALE_M` above or under the floor
+    (:func:`floor_plane` of x) was held there against its labels and its bones, and is no
+    longer taken as standing. No floor: ``still`` as it is.
+
+    Parameters
+    ----------
+    x : ndarray (F, 17, 3), refined joint positions, camera coordinates, metres
+    still : ndarray (F, 2), bool, standing ankles (:func:`standing`)
+    """
+    floor = floor_plane(x, still)
+    if floor is None:
+        return np.array(still, dtype=bool)
+    up, level = floor
+    height = x[:, list(ANKLES)] @ up - level
+    return np.asarray(still, dtype=bool) & (np.abs(height) < FIT_SCALE_M)

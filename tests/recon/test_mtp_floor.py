@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from recon.mtp.floor import ANKLES, floor_plane, standing
+from recon.mtp.floor import ANKLES, FIT_SCALE_M, floor_plane, kept_standing, standing
 from recon.mtp.positions import refine_positions
 from recon.skeleton import JOINT_INDEX as JI
 
@@ -12,6 +12,20 @@ from .mtp_synthetic import make_clip
 def _pitched_up(pitch_deg: float) -> np.ndarray:
     p = np.radians(pitch_deg)
     return np.array([0.0, -np.cos(p), -np.sin(p)])
+
+
+def _walking_on_floor(rng, n, up, level, spine, across, depths, noise):
+    """Positions (n, 17, 3): a subject wandering ``across`` m either way and walking over
+    ``depths`` (m), its neck 0.6 m along ``spine`` and both ankles on the floor (``up``,
+    ``level``), the left one with ``noise`` m of scatter; the other joints at the pelvis."""
+    x = np.zeros((n, 17, 3))
+    base = np.stack([rng.uniform(-across, across, n), np.zeros(n), np.linspace(*depths, n)], 1)
+    x[:] = base[:, None]
+    x[:, JI["neck"]] = base + 0.6 * spine
+    ground = base - (base @ up)[:, None] * up + level * up           # on the floor
+    x[:, ANKLES[0]] = ground + rng.normal(scale=noise, size=(n, 3))
+    x[:, ANKLES[1]] = ground + [0.2, 0, 0]
+    return x
 
 
 def test_standing_flags_the_ankle_label_that_keeps_still():
@@ -31,23 +45,35 @@ def test_standing_flags_the_ankle_label_that_keeps_still():
 
 def test_floor_plane_finds_the_tilt_and_level_of_the_standing_ankles():
     rng = np.random.default_rng(5)
-    n = 200
-    up = _pitched_up(8.0)
+    n, up, level = 200, _pitched_up(8.0), -0.95
     # a subject walking in depth, spine up leaning 3 degrees off the floor's normal
-    x = np.zeros((n, 17, 3))
-    base = np.stack([rng.uniform(-1, 1, n), np.zeros(n), np.linspace(3.0, 6.0, n)], 1)
-    x[:] = base[:, None]
-    x[:, JI["neck"]] = base + 0.6 * _pitched_up(5.0)
-    level = -0.95
-    ground = base - (base @ up)[:, None] * up + level * up           # on the floor
-    x[:, ANKLES[0]] = ground + rng.normal(scale=0.01, size=(n, 3))
-    x[:, ANKLES[1]] = ground + [0.2, 0, 0]
+    x = _walking_on_floor(rng, n, up, level, _pitched_up(5.0), 1.0, (3.0, 6.0), 0.01)
     x[::5, ANKLES[0]] += 0.3 * up                                    # wrong branches
     still = np.ones((n, 2), bool)
     got_up, got_level = floor_plane(x, still)
     assert np.degrees(np.arccos(got_up @ up)) < 1.0
     assert abs(got_level - level) < 0.02
     assert floor_plane(x, np.zeros((n, 2), bool)) is None
+
+
+def test_kept_standing_drops_the_ankles_that_the_refined_clip_holds_off_the_floor():
+    rng = np.random.default_rng(6)
+    n, up = 120, _pitched_up(6.0)
+    x = _walking_on_floor(rng, n, up, -0.9, up, 0.5, (4.0, 5.0), 0.005)
+    # a foot swung towards the camera: its label keeps still, its ankle is well off the floor
+    lifted = np.arange(40, 52)
+    x[lifted, ANKLES[1]] += 0.12 * up
+    x[lifted[:4], ANKLES[0]] -= 2.0 * FIT_SCALE_M * up               # held under the floor
+    still = np.ones((n, 2), bool)
+    still[::7, 0] = False
+    kept = kept_standing(x, still)
+    dropped = still & ~kept
+    assert not kept[lifted, 1].any() and not kept[lifted[:4], 0].any()
+    assert dropped.sum() == still[lifted, 1].sum() + still[lifted[:4], 0].sum()  # no other
+    assert not (kept & ~still).any()                                 # nothing flagged anew
+    few = np.zeros((n, 2), bool)
+    few[:3] = True                                                   # too few for a floor
+    assert np.array_equal(kept_standing(x, few), few)
 
 
 def test_floor_pulls_standing_ankles_back_to_their_depth():
