@@ -110,6 +110,15 @@ def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     return pairs, np.linalg.norm(rest[pairs[:, 1]] - rest[pairs[:, 0]], axis=1)
 
 
+def _line_sines(x: np.ndarray):
+    """Yield, for the shoulder line (sign +1) and the hip line (-1) of :data:`TWIST_LINES`,
+    (sign, joint a, joint b, d = x_a - x_b (F, 3), its length (F,), its sine in depth (F,))."""
+    for sign, (a, b) in zip((1.0, -1.0), TWIST_LINES):
+        d = x[:, a] - x[:, b]
+        length = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+        yield sign, a, b, d, length, d[:, 2] / length
+
+
 class _System:
     """Residuals and sparse Jacobian of the position problem."""
 
@@ -256,9 +265,8 @@ class _System:
         if huber <= 0 or self.w_twist <= 0:
             return
         total = np.zeros(self.n)
-        for sign, (a, b) in zip((1.0, -1.0), TWIST_LINES):
-            d = x[:, a] - x[:, b]
-            total += sign * d[:, 2] / np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+        for sign, _a, _b, _d, _length, sine in _line_sines(x):
+            total += sign * sine
         size = np.abs(self.w_twist * total)
         self.twist_scale[:] = np.sqrt(huber / np.maximum(size, huber))
 
@@ -266,10 +274,7 @@ class _System:
         k = np.arange(self.n)
         rr = offset + k
         total = np.zeros(self.n)
-        for sign, (a, b) in zip((1.0, -1.0), TWIST_LINES):
-            d = x[:, a] - x[:, b]                                    # (F, 3)
-            length = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
-            sine = d[:, 2] / length
+        for sign, a, b, d, length, sine in _line_sines(x):
             total += sign * sine
             # d(sine)/dd = (e_z - sine * d / |d|) / |d|
             grad = -(sine / length)[:, None] * d / length[:, None]
