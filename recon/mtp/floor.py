@@ -85,8 +85,6 @@ def floor_plane(x: np.ndarray, still: np.ndarray) -> tuple[np.ndarray, float] | 
     return ups[best], float(levels[best])
 
 
-
-
 def kept_standing(x: np.ndarray, still: np.ndarray) -> np.ndarray:
     """Return the standing ankles (F, 2) of ``still`` that positions x keep on their floor.
 

@@ -264,9 +264,7 @@ class _System:
         self.twist_scale[:] = 1.0
         if huber <= 0 or self.w_twist <= 0:
             return
-        total = np.zeros(self.n)
-        for sign, _a, _b, _d, _length, sine in _line_sines(x):
-            total += sign * sine
+        total = sum(sign * sine for sign, *_, sine in _line_sines(x))
         size = np.abs(self.w_twist * total)
         self.twist_scale[:] = np.sqrt(huber / np.maximum(size, huber))
 
