@@ -21,7 +21,11 @@ to the other, while one that bounces back stays close; the acceleration charges 
 bounce (the depth velocity reverses) instead. The labels are smoothed over frames
 for this choice only (:data:`LABEL_SMOOTHING`), since near the image plane 1 px of
 noise moves the ray-sphere points by centimetres and the acceleration amplifies it.
-The result is a starting point for :mod:`recon.mtp.positions`.
+The result is a starting point for :mod:`recon.mtp.positions`. The second choice, on a
+refined clip's own rays, prices the accelerations with each pair of branches drawn
+together by :data:`GAP_SHRINK_AGAIN_M` (:func:`gap_shrunk`): a refined clip rounds a limb's
+crossing of the image plane into a bounce whose two points stay apart, and the jump
+across that gap should not cost the crossing more than the bounce.
 """
 
 from __future__ import annotations
@@ -270,10 +274,49 @@ def limb_states(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Ske
                                                 w_prior)
 
 
+GAP_SHRINK_AGAIN_M = 0.15  # m: the second choice's accelerations see each pair of branches
+                        # this much closer (eval --all-shared --seeds 3, seeds 0-2 / 3-5,
+                        # true: none 41.1 / 41.7 mm, 21.2 / 21.9 % flips; 0.15 40.0 / 40.6,
+                        # 18.6 / 20.0 %; auto 76.0 / 77.0 to 75.6 / 77.5)
+REAL_SHARE = 0.1        # ... plus this share of the accelerations of the real points (none:
+                        # 39.2 / 40.5 mm, but a true bounce 6 cm from the image plane, high
+                        # knees, had its turning frame mirrored)
+
+
+def _closed(pairs: np.ndarray, shrink: float) -> np.ndarray:
+    """Return point pairs (..., 2, 3) drawn together about their centres: each pair's gap
+    shortened by ``shrink`` (m), to nothing below it."""
+    centre = pairs.mean(axis=-2, keepdims=True)
+    gap = np.linalg.norm(pairs[..., 0, :] - pairs[..., 1, :], axis=-1)
+    keep = np.maximum(1.0 - shrink / np.maximum(gap, 1e-12), 0.0)
+    return centre + (pairs - centre) * keep[..., None, None]
+
+
+def gap_shrunk(mid_s: np.ndarray, end_s: np.ndarray, shrink: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Return the states' middle and end joints (F, 4, 3) (:class:`LimbProblem`) with each
+    pair of ray-sphere points drawn together by ``shrink`` (m, :func:`_closed`): first the
+    middle joint's, then each end pair, moved with its middle joint, about its own centre.
+
+    Near the image plane 1 px of noise keeps a bone's two points centimetres apart, and a
+    refined clip rounds a limb's crossing of the plane into a bounce that keeps them
+    apart: in the candidates a crossing then jumps that gap, and the accelerations charge
+    it as they would a real jump (arm stretches: an elbow bounced for 11 frames).
+    """
+    if shrink <= 0:
+        return mid_s, end_s
+    mids = _closed(mid_s[:, ::2], shrink)                               # (F, 2, 3)
+    ends = end_s.reshape(len(end_s), 2, 2, 3) + (mids - mid_s[:, ::2])[:, :, None]
+    return np.repeat(mids, 2, axis=1), _closed(ends, shrink).reshape(len(end_s), 4, 3)
+
+
 def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton,
-                 limb: tuple[str, str, str, str], w_prior: float | None = None) -> LimbProblem:
+                 limb: tuple[str, str, str, str], w_prior: float | None = None,
+                 shrink: float = 0.0) -> LimbProblem:
     """Return the branch problem of one limb of :data:`LIMBS` around positions x (F, 17, 3),
-    the pose prior weighed by ``w_prior`` (default :data:`W_PRIOR`)."""
+    the pose prior weighed by ``w_prior`` (default :data:`W_PRIOR`), the accelerations those
+    of the points drawn together by ``shrink`` (m, :func:`gap_shrunk`; with it
+    :data:`REAL_SHARE` of the real points' added)."""
     kind = limb[3]
     r, m, e = JI[limb[0]], JI[limb[1]], JI[limb[2]]
     mid_s, end_s, limits = limb_states(x, rays, seen, skeleton, limb, w_prior)
@@ -285,6 +328,12 @@ def limb_problem(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Sk
             + np.sum((end_s[1:, None] - end_s[:-1, :, None]) ** 2, axis=-1)) / STEP_M ** 2
     accel = np.empty((max(len(x) - 2, 0), 4, 4, 4))
     cp.limb_accelerations(mid_s, end_s, float(W_ACCEL), float(ACCEL_M ** 2), accel)
+    if shrink > 0:
+        real = accel
+        accel = np.empty_like(real)
+        cp.limb_accelerations(*gap_shrunk(mid_s, end_s, shrink), float(W_ACCEL),
+                              float(ACCEL_M ** 2), accel)
+        accel += REAL_SHARE * real
     return LimbProblem((r, m, e), mid_s, end_s, limits, pull, W_STEP * step, accel,
                        np.argmin(dist, axis=1))
 
@@ -378,14 +427,14 @@ def choose_branches_again(positions: np.ndarray, skeleton: Skeleton) -> np.ndarr
     if x.shape[0] < 2:
         return x
     return _on_best_paths(x, unit_vectors(x), np.ones(x.shape[:2], bool), skeleton,
-                          W_PRIOR_AGAIN)
+                          W_PRIOR_AGAIN, GAP_SHRINK_AGAIN_M)
 
 
 def _on_best_paths(x: np.ndarray, rays: np.ndarray, seen: np.ndarray, skeleton: Skeleton,
-                   w_prior: float | None = None) -> np.ndarray:
+                   w_prior: float | None = None, shrink: float = 0.0) -> np.ndarray:
     """Return x (F, 17, 3), changed in place: every limb on its cheapest branch path."""
     for limb in LIMBS:
-        problem = limb_problem(x, rays, seen, skeleton, limb, w_prior)
+        problem = limb_problem(x, rays, seen, skeleton, limb, w_prior, shrink)
         path = (viterbi2(problem.unary(), problem.step, problem.accel) if W_ACCEL > 0
                 else viterbi(problem.unary(), problem.step))
         _, m, e = problem.joints

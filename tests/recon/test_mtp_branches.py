@@ -217,6 +217,62 @@ def test_a_thigh_that_crosses_the_image_plane_is_not_bounced_back():
     assert not flipped(out)[clear].any()
 
 
+def test_the_second_choice_no_longer_charges_a_crossing_for_the_gap_near_the_image_plane():
+    # A refinement does not take a limb through the image plane: it rounds the crossing
+    # into a bounce that keeps 6 cm from it, where the two ray-sphere points stay 12 cm
+    # apart. Crossing to the other branch there jumps that gap: unshrunk, the
+    # accelerations price the crossing at 7 times the bounce; shrunk (and a tenth of the
+    # unshrunk cost added, REAL_SHARE) within half again of it.
+    camera, skeleton, truth = _thigh_through_the_image_plane()
+    hip, knee, ankle = JI["l_hip"], JI["l_knee"], JI["l_ankle"]
+    lengths = [np.linalg.norm(truth[0, c] - truth[0, p]) for p, c in ((hip, knee), (knee, ankle))]
+    u = (truth[:, knee] - truth[:, hip]) / lengths[0]
+    uz = -np.sqrt(u[:, 2] ** 2 + 0.14 ** 2)                      # always in front, rounded
+    u[:, :2] *= np.sqrt((1 - uz ** 2) / np.sum(u[:, :2] ** 2, axis=1))[:, None]
+    u[:, 2] = uz
+    bounced = truth.copy()
+    bounced[:, knee] = truth[:, hip] + lengths[0] * u
+    bounced[:, ankle] = bounced[:, knee] + lengths[1] * u
+    depth = bounced[:, knee, 2] - bounced[:, hip, 2]
+    assert -0.065 < depth.max() < -0.055
+    vertex = int(np.argmax(depth))
+    rays, seen = bounced / np.linalg.norm(bounced, axis=-1, keepdims=True), np.ones((40, 17), bool)
+
+    def accelerations(shrink, path):
+        problem = branches.limb_problem(bounced, rays, seen, skeleton, branches.LIMBS[0], None,
+                                        shrink)
+        return sum(problem.accel[k, path[k], path[k + 1], path[k + 2]] for k in range(38))
+
+    with using_prior(None):
+        near = branches.limb_problem(bounced, rays, seen, skeleton, branches.LIMBS[0]).near
+    crossing = near.copy()
+    crossing[vertex + 1:] = 3                                    # both joints' other points
+    shrink = branches.GAP_SHRINK_AGAIN_M
+    assert shrink > 0
+    assert accelerations(0.0, crossing) > 5 * accelerations(0.0, near)
+    assert accelerations(shrink, crossing) < 1.5 * accelerations(shrink, near)
+
+
+def test_gap_shrunk_draws_each_pair_of_branches_together():
+    rng = np.random.default_rng(3)
+    mids = rng.normal(size=(50, 2, 3)) * 0.2 + [0.0, 0.0, 3.0]
+    ends = rng.normal(size=(50, 2, 2, 3)) * 0.2 + [0.0, 0.3, 3.0]
+    mid_s, end_s = np.repeat(mids, 2, axis=1), ends.reshape(50, 4, 3)
+    mid_q, end_q = branches.gap_shrunk(mid_s, end_s, 0.1)
+    gap = lambda m: np.linalg.norm(m[:, 0] - m[:, 1], axis=-1)
+    before, after = gap(mids), gap(mid_q[:, ::2])
+    np.testing.assert_allclose(after, np.maximum(before - 0.1, 0.0), atol=1e-12)
+    np.testing.assert_allclose(mid_q[:, ::2].mean(axis=1), mids.mean(axis=1), atol=1e-12)
+    ends_q = end_q.reshape(50, 2, 2, 3)
+    np.testing.assert_allclose(gap(ends_q.reshape(100, 2, 3)),
+                               np.maximum(gap(ends.reshape(100, 2, 3)) - 0.1, 0.0), atol=1e-12)
+    # each end pair moves with its middle joint, then closes about its own centre
+    shift = mid_q[:, ::2] - mids
+    np.testing.assert_allclose(ends_q.mean(axis=2), ends.mean(axis=2) + shift, atol=1e-12)
+    same = branches.gap_shrunk(mid_s, end_s, 0.0)
+    assert same[0] is mid_s and same[1] is end_s
+
+
 def test_smoothed_labels_average_the_seen_frames_only():
     rng = np.random.default_rng(53)
     points = rng.normal(size=(30, len(JOINTS), 2)) + np.arange(30)[:, None, None]
