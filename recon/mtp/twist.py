@@ -33,13 +33,15 @@ HIPS = (JI["l_hip"], JI["r_hip"])
 TWIST_TRY_DEG = 20.0    # the refined clip twists this much ...
 TWIST_TRY_S = 0.5       # ... for this long (s, in all) ...
 TWIST_TRY_SHARE = 0.25  # ... and in this share of the frames before the mirrored twist is tried
+                        # (tried on every clip that twists 20 degrees for 0.5 s, it took the
+                        # walks' mirrored trunks on video: the 15 videos 39.9 to 41.1 mm; no
+                        # shared clip nor video reaches this share)
 TWIST_LIMIT_DEG = 60.0  # the waist's and chest's twist limits together (recon.skeleton) ...
 LIMIT_STEP_DEG = 10.0   # ... past which each such step costs W_LIMIT px^2, squared
-W_LIMIT = 100.0         # (the other twist taken only where its labels fit 20 % better:
-                        # benchmarks/twist_clips.py true 43.4 mm against 31.2; tried on every
-                        # clip that twists 20 degrees for 0.5 s, it took the walks' mirrored
-                        # trunks on video: the 15 videos 39.9 to 41.1 mm, hence TWIST_TRY_SHARE,
-                        # which no shared clip nor video reaches)
+W_LIMIT = 100.0         # (without the limit an auto-init lost at azimuth 120 took a trunk
+                        # turned round on its hips: 157 to 219 mm; the other twist taken only
+                        # where its labels fit 20 % better instead: twist_clips.py true 43.4
+                        # mm against 31.2)
 
 
 def twist_angles(x: np.ndarray) -> np.ndarray:

@@ -36,17 +36,10 @@ class FramePlots(QWidget):
         self.deviation_curve = self.deviation_plot.plot(pen=pg.mkPen(120, 220, 120, width=2))
         self.failed = self.deviation_plot.plot(pen=None, symbol="x", symbolSize=9,
                                                symbolBrush=(255, 60, 60), symbolPen=(255, 60, 60))
-        # frames whose torso mtp+ turned back (its walk and limbs, or its labels after a
-        # swing): a band under the curves
-        self.turned = self.residual_plot.plot(stepMode="center", fillLevel=0, pen=None,
-                                              brush=(190, 120, 255, 70),
-                                              name="torso turned back")
-        self.turned.setZValue(-10)             # behind the curves
-        # frames whose upper body took the other twist: a band of its own
-        self.twisted = self.residual_plot.plot(stepMode="center", fillLevel=0, pen=None,
-                                               brush=(255, 190, 60, 60),
-                                               name="trunk twisted the other way")
-        self.twisted.setZValue(-11)
+        # bands under the curves: frames whose torso mtp+ turned back (its walk and limbs,
+        # or its labels after a swing), and those whose upper body took the other twist
+        self.turned = self._band((190, 120, 255, 70), "torso turned back", -10)
+        self.twisted = self._band((255, 190, 60, 60), "trunk twisted the other way", -11)
         self.flagged = self.residual_plot.plot(pen=None, symbol="t", symbolSize=10,
                                                symbolBrush=(255, 200, 0), symbolPen=None,
                                                name="residual jump")
@@ -60,14 +53,22 @@ class FramePlots(QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.graphics)
 
+    def _band(self, brush, name: str, z: float):
+        """Return a filled step curve on the residual plot, drawn at depth ``z`` (behind the
+        curves): one frame's band spans frame +- 0.5."""
+        band = self.residual_plot.plot(stepMode="center", fillLevel=0, pen=None, brush=brush,
+                                       name=name)
+        band.setZValue(z)
+        return band
+
     def show_review(self, review: ReviewData | None) -> None:
         """Plot ``review``'s per-frame numbers (or clear the plots)."""
         if review is None:
             for curve in (self.mean_curve, self.max_curve, self.deviation_curve, self.failed,
                           self.flagged):
                 curve.setData([], [])
-            self.turned.setData([0, 1], [0])
-            self.twisted.setData([0, 1], [0])
+            for band in (self.turned, self.twisted):
+                band.setData([0, 1], [0])
             for plot in (self.residual_plot, self.deviation_plot):
                 plot.setRange(xRange=(0, 100), yRange=(0, 10), padding=0)
             return
@@ -88,10 +89,9 @@ class FramePlots(QWidget):
         self.flagged.setData(jumps, np.nan_to_num(peak[jumps]))
         top = float(np.nanmax(peak)) if np.isfinite(peak).any() else 1.0
         # each frame's band spans frame +- 0.5
-        self.turned.setData(np.arange(len(frames) + 1) - 0.5,
-                            np.where(np.asarray(review.turned, bool), top, 0.0))
-        self.twisted.setData(np.arange(len(frames) + 1) - 0.5,
-                             np.where(np.asarray(review.twisted, bool), top, 0.0))
+        for band, marked in ((self.turned, review.turned), (self.twisted, review.twisted)):
+            band.setData(np.arange(len(frames) + 1) - 0.5,
+                         np.where(np.asarray(marked, bool), top, 0.0))
         for plot in (self.residual_plot, self.deviation_plot):
             plot.enableAutoRange()
 
