@@ -14,12 +14,16 @@ that depth times the cosine of its tilt out of the image plane, plus the label n
 The tilt's prior is that of a direction uniform over the sphere, which puts much of
 its weight near the image plane (a fifth of directions are within 11 degrees of it).
 The log likelihoods of a grid of depth scales, summed over the distances, give each
-frame's evidence, and a Viterbi path over the frames keeps the scale smooth. The scales
-only move the body farther: the solve's error is the other way, and the likelihood's own
-is nearer (the noise over a bone's length).
+frame's evidence, and a Viterbi path over the frames keeps the scale smooth.
+
+:func:`moved_in_depth` puts the refinement's start :data:`START_FARTHER` farther than the
+scales say: the likelihood's own error is nearer (the noise over a bone's length), and a
+start a little too far has its bones in the image plane, from where the refinement tilts
+them only as far as the labels ask; one too near keeps them tilted, on whichever side.
 
 Measured (``monocap eval --all-shared --seeds 3``, mtp+ with the true first frame):
-MPJPE 64.4 to 54.5 mm, flips 43.4 to 39.7 %, root 191 to 151 mm; auto-init 109.6 to 106.8 mm.
+MPJPE 64.4 to 54.5 mm, flips 43.4 to 39.7 %, root 191 to 151 mm; auto-init 109.6 to 106.8 mm
+(the scales then only moved the body farther; see :data:`START_FARTHER`).
 """
 
 from __future__ import annotations
@@ -42,6 +46,17 @@ SCALE_STEP = 1000.0     # Viterbi cost of a change of log scale between frames, 
 _TABLE_STEP = 0.25      # grid of the likelihood table, in noise stds
 _TABLE_MAX = 80.0       # 280 px at the assumed noise: a 0.45 m bone 1.1 m from a 640 px camera
 _TILTS = 64
+START_FARTHER = 1.035   # the refinement starts this much farther than the scales say. Over the
+                        # 9 shared clips (eval seed 0, 1 px noise) the scales put the body a
+                        # median 1.8 % nearer than the truth. With the scales only ever moving
+                        # the body farther (before 2026-12-24, ninth session), eval --all-shared
+                        # --seeds 3 gave seeds 0-2 / 3-5 40.0 / 40.6 mm and 18.6 / 20.0 % flips;
+                        # without that rule 1.0 / 1.018 / 1.025 / 1.035 / 1.045 / 1.05 / 1.07
+                        # gave 41.8 / 38.2 / 38.3 / 38.1 / 38.8 / 38.9 / 41.7 mm at seeds 0-2
+                        # (and 43.5 / 39.2 / 38.5 / 38.0 / 38.9 / 39.5 / 41.0 at 3-5; 1.0,
+                        # 1.018, 1.05 and 1.07 with the Viterbi's smoothness on the depth
+                        # instead of the scale, which at 1.035 gave 37.8 / 38.3 mm but on the
+                        # 12 azimuths' auto-init 81.1 against 78.2)
 
 
 @lru_cache(maxsize=1)
@@ -78,9 +93,11 @@ def _lookup(table: np.ndarray, l: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 def moved_in_depth(positions: np.ndarray, points: np.ndarray, confidence: np.ndarray,
                    camera: Camera, skeleton: Skeleton) -> np.ndarray:
-    """Return ``positions`` (F, 17, 3) moved along the camera's rays by :func:`depth_scales`."""
+    """Return ``positions`` (F, 17, 3) moved along the camera's rays by :func:`depth_scales`,
+    and :data:`START_FARTHER` farther."""
     x = np.asarray(positions, float)
-    return x * depth_scales(x, points, confidence, camera, skeleton)[:, None, None]
+    scales = START_FARTHER * depth_scales(x, points, confidence, camera, skeleton)
+    return x * scales[:, None, None]
 
 
 def depth_scales(positions: np.ndarray, points: np.ndarray, confidence: np.ndarray,
@@ -121,10 +138,10 @@ def depth_scales(positions: np.ndarray, points: np.ndarray, confidence: np.ndarr
     # a farther body (scale s) has its frontal lengths divided by s
     evidence = np.zeros((len(x), len(SCALES)))
     add_depth_votes(_table(), _TABLE_STEP, f, image / sigma, frontal / sigma, SCALES, evidence)
-    # Only ever farther: a body placed too far cannot fit its labels, so the solve does not
-    # leave it there, and the likelihood's own bias is nearer (about the noise over a
-    # bone's length: 3.5 % on a clean 6-frame walk at 4.5 m).
+    # Nearer too: the solve does place a body too far where the K-1 posture's bones lie
+    # flatter than the labels' (the walk sample's video: up to 11 % in frames 73-76, after
+    # its pelvis and hips were hidden for ten frames).
     log_s = np.log(SCALES)
     step = SCALE_STEP * (log_s[:, None] - log_s[None, :]) ** 2
     path = viterbi(-evidence, np.broadcast_to(step, (max(len(x) - 1, 0),) + step.shape))
-    return np.maximum(SCALES[path], 1.0)
+    return SCALES[path]

@@ -4,7 +4,7 @@ import numpy as np
 
 from recon.mtp import depth
 from recon.mtp.compiled_paths import add_depth_votes
-from recon.mtp.depth import depth_scales
+from recon.mtp.depth import depth_scales, moved_in_depth
 from recon.mtp.positions import _System
 
 from .mtp_synthetic import make_clip
@@ -23,6 +23,27 @@ def test_depth_scales_bring_a_body_placed_too_near_back_out():
     # the labels say: about 1 / 0.9 farther (within a few per cent), and never nearer
     assert abs(np.median(s) - 1 / 0.9) < 0.04
     assert s.min() > 1.02
+
+
+def test_depth_scales_bring_a_body_placed_too_far_nearer():
+    # the per-frame solve does this where its K-1 posture's bones lie flatter than the labels'
+    clip = make_clip(60, seed=45, noise_px=1.0, amplitude_deg=35)
+    far = _scaled(clip.positions, np.full(60, 1.1))
+    s = depth_scales(far, clip.points_2d, clip.confidence, clip.camera, clip.skeleton)
+    assert abs(np.median(s) - 1 / 1.1) < 0.04
+    assert s.max() < 0.98
+
+
+def test_the_refinement_starts_a_little_farther_than_the_scales_say():
+    clip = make_clip(40, seed=46, noise_px=1.0, amplitude_deg=35)
+    near = _scaled(clip.positions, np.full(40, 0.9))
+    s = depth_scales(near, clip.points_2d, clip.confidence, clip.camera, clip.skeleton)
+    moved = moved_in_depth(near, clip.points_2d, clip.confidence, clip.camera, clip.skeleton)
+    ratio = moved[..., 2] / near[..., 2]                              # (F, 17)
+    assert np.allclose(ratio, depth.START_FARTHER * s[:, None])
+    assert depth.START_FARTHER > 1.0
+    # the projections do not move
+    assert np.allclose(clip.camera.project(moved), clip.camera.project(near), atol=1e-9)
 
 
 def test_depth_scales_keep_the_true_depth():

@@ -91,7 +91,9 @@ def test_mtp_plus_tries_the_other_twist_only_on_a_twisting_clip(monkeypatch):
     import recon.reconstruct as rc
     from recon.mtp.init import first_frame_from_3d
     from recon.tracks import Tracks
-    clip, truth, points = _twisting(n=60)
+    # 45 degrees: at 40 the refined clip twists past TWIST_TRY_DEG in 13 to 15 of the 60
+    # frames, at the edge of TWIST_TRY_SHARE; at 45 in 21
+    clip, truth, points = _twisting(n=60, degrees=45.0)
     tracks = Tracks(points, clip.confidence, 640, 480, clip.fps)
     first = first_frame_from_3d(truth[0], points[0], clip.camera)
     calls = []
