@@ -72,8 +72,7 @@ def test_a_subject_who_stays_turned_is_found_turned(turn):
     hips = lambda p: p[JOINT_INDEX["l_hip"]] - p[JOINT_INDEX["r_hip"]]     # noqa: E731
     got, want = hips(first.positions()), hips(positions[0])
     assert np.sign(got[2]) == np.sign(want[2]) and abs(got[2]) > 0.3 * abs(want[2])
-    tolerance = 15.0 if abs(turn) < 60 else 30.0
-    assert "turned" in first.source and first.turned_deg == pytest.approx(turn, abs=tolerance)
+    assert "turned" in first.source and first.turned_deg == pytest.approx(turn, abs=15.0)
 
 
 def test_a_short_clip_keeps_auto_init_unprobed(monkeypatch):
