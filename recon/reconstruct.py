@@ -59,6 +59,13 @@ REBRANCH_STEPS = 4   # ... by this many Gauss-Newton steps (eval --seeds 3 true 
                      # steps 1 x 4 48.1 / 78.4 mm, 2 x 4 47.5 / 77.8, 3 x 4 47.4 / 77.8, 2 x 3
                      # 48.0 / 78.0; 2 x 4 costs a quarter of mtp+'s speed)
 W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
+SMOOTH_FPS = 20.0  # "mtp+": the frame rate w_smooth was tuned at. The refinement's accelerations
+                   # are second differences per frame, which fall with the square of the frame
+                   # rate while the labels' noise in them does not; w_smooth grows as fps /
+                   # SMOOTH_FPS (eval --all-shared seed 0, true first frame: at 30 fps jitter
+                   # 6.79 against the truth's 5.37 m/s2 unscaled, 5.61 scaled so, 4.82 by the
+                   # square, MPJPE 36.6 / 36.8 / 37.3 mm; at 60 fps 18.59 against 8.06 unscaled,
+                   # 7.78 scaled, MPJPE 42.3 / 42.1)
 TRIAL_STEPS = 4  # Gauss-Newton steps of the mirrored body tried after a swing (eval --seeds 3
                  # true, seeds 0-2 / 3-5, and arm stretches from azimuth -30: 4 41.1 / 41.8 /
                  # 33.8 mm, 3 41.1 / 41.9 / 38.2, 2 41.3 / 42.1 / 103.5; the trial costs mtp+
@@ -197,15 +204,17 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
     The floor is found from ``start`` and the standing ankles ``still`` (F, 2)
     (:func:`standing_ankles` of ``tracks`` if None; :mod:`recon.mtp.floor`).
     ``on_step(step, steps)`` is called after each Gauss-Newton step (it may raise);
-    ``iterations`` Gauss-Newton steps; ``huber`` (px) makes large accelerations of seen
+    ``iterations`` Gauss-Newton steps; the accelerations weigh ``weights.w_smooth`` times
+    ``tracks.fps`` / :data:`SMOOTH_FPS`; ``huber`` (px) makes large accelerations of seen
     joints cost linearly, ``first_pull`` is frame 0's pull to its start relative to the
     other frames' and ``lean`` (m) the trunk lean's reference, None for ``start``'s median
     (:func:`recon.mtp.positions.refine_positions`).
     """
     still = standing_ankles(tracks) if still is None else still
     floor = floor_plane(start, still)
+    w_smooth = weights.w_smooth * tracks.fps / SMOOTH_FPS
     return refine_positions(start, tracks.points, tracks.confidence, camera, skeleton,
-                            w_smooth=weights.w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
+                            w_smooth=w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
                             floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL,
                             w_twist=W_TWIST, on_step=on_step, iterations=iterations,
                             huber=huber, first_pull=first_pull, lean=lean)

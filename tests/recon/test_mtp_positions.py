@@ -535,3 +535,39 @@ def test_reweigh_relaxes_only_large_accelerations_of_seen_joints():
     assert (scale[2:5, 7] == 1.0).all()           # hidden: quadratic however large
     system.reweigh(x, 0.0)
     assert (system.accel_scale == 1.0).all()
+
+
+def test_mtp_plus_smooths_as_hard_per_second_at_any_frame_rate(monkeypatch):
+    """The refinement's accelerations are per frame: at 60 fps the same w_smooth left the
+    labels' noise in the motion (the shared clips' jitter 18.6 against the truth's 8.1 m/s2);
+    it grows as fps / SMOOTH_FPS."""
+    import recon.reconstruct as rc
+    from recon.metrics import jitter
+    from recon.mtp.init import first_frame_from_3d
+    from recon.tracks import Tracks
+
+    def output_jitter(clip, smooth_fps):
+        monkeypatch.setattr(rc, "SMOOTH_FPS", smooth_fps)
+        tracks = Tracks(clip.points_2d, clip.confidence, 640, 480, clip.fps)
+        first = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
+        rec = rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px,
+                             mode="mtp+")
+        return jitter(rec.positions_camera, clip.fps)
+
+    fast = make_clip(120, fps=60.0, seed=7, noise_px=1.0, amplitude_deg=25)
+    scaled, unscaled = output_jitter(fast, 20.0), output_jitter(fast, 60.0)
+    assert scaled < 0.5 * unscaled          # 6.8 against 17.5 m/s2 (the truth's 2.8)
+    # the weight each refinement gets: w_smooth itself at the frame rate it was tuned at
+    seen = []
+    real = rc.refine_positions
+    monkeypatch.setattr(rc, "refine_positions",
+                        lambda *a, **k: seen.append(k["w_smooth"]) or real(*a, **k))
+    monkeypatch.setattr(rc, "SMOOTH_FPS", 20.0)
+    for fps in (20.0, 60.0):
+        clip = make_clip(30, fps=fps, seed=8, noise_px=1.0)
+        tracks = Tracks(clip.points_2d, clip.confidence, 640, 480, fps)
+        first = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
+        rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+")
+    w = rc.DEFAULT_WEIGHTS.w_smooth
+    half = len(seen) // 2
+    assert seen[:half] == [w] * half and np.allclose(seen[half:], 3.0 * w, rtol=1e-12)
