@@ -563,11 +563,11 @@ def test_mtp_plus_smooths_as_hard_per_second_at_any_frame_rate(monkeypatch):
     monkeypatch.setattr(rc, "refine_positions",
                         lambda *a, **k: seen.append(k["w_smooth"]) or real(*a, **k))
     monkeypatch.setattr(rc, "SMOOTH_FPS", 20.0)
-    for fps in (20.0, 60.0):
+    w = rc.DEFAULT_WEIGHTS.w_smooth
+    for fps, want in ((20.0, w), (60.0, 3.0 * w)):
+        seen.clear()
         clip = make_clip(30, fps=fps, seed=8, noise_px=1.0)
         tracks = Tracks(clip.points_2d, clip.confidence, 640, 480, fps)
         first = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
         rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+")
-    w = rc.DEFAULT_WEIGHTS.w_smooth
-    half = len(seen) // 2
-    assert seen[:half] == [w] * half and np.allclose(seen[half:], 3.0 * w, rtol=1e-12)
+        assert seen and np.allclose(seen, want, rtol=1e-12)
