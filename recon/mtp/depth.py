@@ -2,7 +2,8 @@
 
 The per-frame solve loses depth towards the camera. A body placed too near fits its
 labels by tilting its bones in depth; one placed too far cannot reach them, and
-Eqs. 8-9 bring it nearer. So errors that bring it nearer stay and the others do not:
+Eqs. 8-9 bring it nearer. So errors that bring it nearer mostly stay and the others do not
+(a body whose K-1 posture lies flatter than its labels is put too far, below):
 under issue 3's conditions the clips of ``../shared/mocap`` come out of the solve at
 0.94-1.01 of their depth, 0.972 the median over clips (``benchmarks/flip_diagnosis.py``,
 the ``solve`` row's depth), and the whole-clip refinement, started there, keeps the bones
@@ -48,7 +49,7 @@ _TABLE_MAX = 80.0       # 280 px at the assumed noise: a 0.45 m bone 1.1 m from 
 _TILTS = 64
 START_FARTHER = 1.035   # the refinement starts this much farther than the scales say. Over the
                         # 9 shared clips (eval seed 0, 1 px noise) the scales put the body a
-                        # median 1.8 % nearer than the truth. With the scales only ever moving
+                        # median 1.9 % nearer than the truth. With the scales only ever moving
                         # the body farther (before 2026-12-24, ninth session), eval --all-shared
                         # --seeds 3 gave seeds 0-2 / 3-5 40.0 / 40.6 mm and 18.6 / 20.0 % flips;
                         # without that rule 1.0 / 1.018 / 1.025 / 1.035 / 1.045 / 1.05 / 1.07
