@@ -25,11 +25,11 @@ state for 38 of its 57 frames and lost 3.1 mm.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..kinematics import unit_vectors
 from ..skeleton import JOINT_INDEX as JI
 from . import compiled_paths as cp
-from .facing import mirrored_about
 
 UPPER_ALL = tuple(JI[n] for n in ("waist", "chest", "neck", "head", "l_shoulder", "l_elbow",
                                   "l_wrist", "r_shoulder", "r_elbow", "r_wrist"))
@@ -72,7 +72,15 @@ def mirrored_lean(x: np.ndarray, rays: np.ndarray, seen: np.ndarray) -> np.ndarr
     angle = np.arctan2(np.sum(trunk * e2, axis=-1), np.sum(trunk * e1, axis=-1))
     side_on = np.linalg.norm(np.cross(axis, unit_vectors(x[:, 0])), axis=-1)
     angle = np.where(side_on > np.sin(np.radians(SIDE_ON_DEG)), angle, 0.0)
-    return mirrored_about(x, axis, angle, JI["pelvis"], UPPER_ALL, ARM_JOINTS, rays, seen)
+    turn = Rotation.from_rotvec(axis * (-2.0 * angle)[:, None]).as_matrix()
+    out = np.array(x, dtype=float)
+    middle = x[:, :1]
+    picked = list(UPPER_ALL)
+    out[:, picked] = middle + np.einsum("fij,fkj->fki", turn, x[:, picked] - middle)
+    limbs = list(ARM_JOINTS)
+    on_ray = rays[:, limbs] * np.sum(rays[:, limbs] * out[:, limbs], axis=-1, keepdims=True)
+    out[:, limbs] = np.where(seen[:, limbs, None], on_ray, out[:, limbs])
+    return out
 
 
 def choose_lean(x: np.ndarray, rays: np.ndarray, seen: np.ndarray,
