@@ -37,7 +37,6 @@ from .mtp.report import build_report
 from .mtp.sequence import REFINE_STEPS, iter_reconstruct, refine_frames
 from .mtp.solve import FrameFit, check_mode
 from .mtp.twist import choose_twist, mirrored_upper, twists
-from .mtp.lean import choose_lean
 from .mtp.weights import DEFAULT_WEIGHTS, Weights
 from .skeleton import JOINT_INDEX, rest_positions
 from .tracks import Tracks
@@ -47,10 +46,7 @@ __all__ = ["Reconstruction", "ReconstructionCancelled", "reconstruct", "iter_rec
 
 MAX_TILT_DEG = 35.0
 FLOOR_SPAN_M = 1.0  # standing ankles this far apart in depth level the world by the floor
-W_LEAN = 2.0    # "mtp+": the trunk's depth lean against its reference (lean_reference; with
-                # the lean chosen and W_BEND 4, eval --seeds 3, seeds 0-2 / 3-5, true: 1.5
-                # 36.7 / 37.4 mm, 2 36.7 / 37.4, 3 37.0 / 37.5; auto 73.8 / 74.8, 73.0 /
-                # 75.4, 73.1 / 75.7)
+W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its reference (lean_reference)
 LEAN_FIRST_SHARE = 0.5  # "mtp+": the share of an operator's frame 0 in the trunk lean's reference
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
@@ -63,10 +59,6 @@ REBRANCH_STEPS = 4   # ... by this many Gauss-Newton steps (eval --seeds 3 true 
                      # steps 1 x 4 48.1 / 78.4 mm, 2 x 4 47.5 / 77.8, 3 x 4 47.4 / 77.8, 2 x 3
                      # 48.0 / 78.0; 2 x 4 costs a quarter of mtp+'s speed)
 W_TWIST = 1.0   # "mtp+": the shoulder line's twist in depth from the hip line's
-W_BEND = 4.0    # "mtp+": the spine's bend at the chest past BEND_FREE (recon.mtp.positions;
-                # with the lean chosen, W_LEAN 2, eval --all-shared --seeds 3, seeds 0-2 /
-                # 3-5, true first frame: 4 36.7 / 37.4 mm, 6 36.9 / 37.2, and 0 (W_LEAN 3)
-                # 37.1 / 37.7; auto-init 73.0 / 75.4, 72.8 / 75.8, 74.2 / 75.6)
 SMOOTH_FPS = 20.0  # "mtp+": the frame rate w_smooth was tuned at. The refinement's accelerations
                    # are second differences per frame, which fall with the square of the frame
                    # rate while the labels' noise in them does not; w_smooth grows as fps /
@@ -225,7 +217,7 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
                             w_smooth=w_smooth, w_bone=weights.w_bone, w_lean=W_LEAN,
                             floor=floor, still=still, w_floor=W_FLOOR, w_still=W_STILL,
                             w_twist=W_TWIST, on_step=on_step, iterations=iterations,
-                            huber=huber, first_pull=first_pull, lean=lean, w_bend=W_BEND)
+                            huber=huber, first_pull=first_pull, lean=lean)
 
 
 def lean_reference(start: np.ndarray, given_first: bool) -> float:
@@ -278,10 +270,6 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
                                   hold_first=given, skeleton=first_frame.skeleton)
     # The per-frame solve keeps a wrong front/back branch once taken; choose every
     # limb's branches over the whole clip first (joint limits + smoothness).
-    # The per-frame solve keeps the side of the image plane its trunk leans to: leaning
-    # back where people lean forward is put forward (recon.mtp.lean).
-    rays, seen = limb_rays(tracks.points, tracks.confidence, camera)
-    start, _ = choose_lean(start, rays, seen, hold_first=given)
     start = choose_branches(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
     lean = lean_reference(start, given)
     refined = refine_clip_positions(start, tracks, camera, first_frame.skeleton, weights, still,

@@ -9,9 +9,9 @@ without the sparse product. ``tests/recon/test_mtp_positions.py`` compares the t
 Variables (V = 51 F) are ordered frame by frame, joint by joint, axis by axis: column
 ``51 frame + 3 joint + axis``, as :meth:`recon.mtp.positions._System.var`.
 
-``weights`` (16,): focal px, cx, cy, bone, acceleration, log-depth acceleration, lean,
-lean median m, floor, still, twist, pull, floor level m, frame 0's pull, bend, the bend's
-free chord (:data:`WEIGHT_NAMES`).
+``weights`` (14,): focal px, cx, cy, bone, acceleration, log-depth acceleration, lean,
+lean median m, floor, still, twist, pull, floor level m, frame 0's pull
+(:data:`WEIGHT_NAMES`).
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ from numba import njit
 from scipy.sparse import csr_matrix, diags
 
 WEIGHT_NAMES = ("focal", "cx", "cy", "bone", "accel", "depth_accel", "lean", "lean_median",
-                "floor", "still", "twist", "pull", "level", "first_pull", "bend", "bend_free")
+                "floor", "still", "twist", "pull", "level", "first_pull")
 (W_F, W_CX, W_CY, W_BONE, W_ACCEL, W_DEPTH, W_LEAN, W_LEAN_MEDIAN, W_FLOOR, W_STILL, W_TWIST,
- W_PULL, W_LEVEL, W_FIRST_PULL, W_BEND, W_BEND_FREE) = range(len(WEIGHT_NAMES))
+ W_PULL, W_LEVEL, W_FIRST_PULL) = range(len(WEIGHT_NAMES))
 PELVIS_DEPTH = 2   # the pelvis depth's column in its frame's block (joint 0, axis 2)
 _ACCEL_COEF = (1.0, -2.0, 1.0)
 CANCELLED = 1e-9   # an entry of J T this much under its row's largest is rounding (normal_band)
@@ -158,51 +158,6 @@ def _twist(x, fr, twist_joints, weights, twist_scale, r, indptr, cols, vals, jac
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _bend(x, fr, bend_joints, weights, r, indptr, cols, vals, jac, row, k):
-    # Each spine triple (a, b, c): the chord between the unit vectors a -> b and b -> c,
-    # its length beyond weights[W_BEND_FREE] (0 below it), one row.
-    w = weights[W_BEND]
-    free = weights[W_BEND_FREE]
-    base = fr * x.shape[1] * 3
-    for t in range(bend_joints.shape[0]):
-        a, b, c = bend_joints[t, 0], bend_joints[t, 1], bend_joints[t, 2]
-        u = np.empty(3)
-        v = np.empty(3)
-        for i in range(3):
-            u[i] = x[fr, b, i] - x[fr, a, i]
-            v[i] = x[fr, c, i] - x[fr, b, i]
-        lu = max(math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]), 1e-9)
-        lv = max(math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), 1e-9)
-        ch = np.empty(3)
-        for i in range(3):
-            u[i] /= lu
-            v[i] /= lv
-            ch[i] = v[i] - u[i]
-        size = math.sqrt(ch[0] * ch[0] + ch[1] * ch[1] + ch[2] * ch[2])
-        over = size - free
-        indptr[row] = k
-        if over <= 0.0:
-            r[row] = 0.0
-            for j in range(3):
-                k = _put(k, base + c * 3 + j, 0.0, cols, vals, jac)
-                k = _put(k, base + b * 3 + j, 0.0, cols, vals, jac)
-                k = _put(k, base + a * 3 + j, 0.0, cols, vals, jac)
-        else:
-            r[row] = w * over
-            cu = ch[0] * u[0] + ch[1] * u[1] + ch[2] * u[2]
-            cv = ch[0] * v[0] + ch[1] * v[1] + ch[2] * v[2]
-            for j in range(3):
-                # d|ch| / d(vector)_j, ch / |ch| times d(unit) = (I - unit unit^T) / length
-                gv = (ch[j] - cv * v[j]) / lv / size * w
-                gu = -(ch[j] - cu * u[j]) / lu / size * w
-                k = _put(k, base + c * 3 + j, gv, cols, vals, jac)
-                k = _put(k, base + b * 3 + j, gu - gv, cols, vals, jac)
-                k = _put(k, base + a * 3 + j, -gu, cols, vals, jac)
-        row += 1
-    return row, k
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
 def _floor(x, floor_rows, floor_target, q0, q1, up, weights, r, indptr, cols, vals, jac,
            row, k):
     # Standing ankles on the floor, and any ankle not under it.
@@ -251,7 +206,7 @@ def _pull(x, start, fr, weights, r, indptr, cols, vals, jac, row, k):
 @njit(cache=True, nogil=True, error_model="numpy")
 def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, neck, floor_rows,
              floor_ptr, floor_target, still_rows, still_ptr, up, weights, terms, accel_scale,
-             twist_scale, bend_joints, r, indptr, cols, vals, jac):
+             twist_scale, r, indptr, cols, vals, jac):
     """Fill residuals r (R,) and, if ``jac``, the Jacobian rows; return (R, entries).
 
     The rows come frame by frame (every term whose last frame is that one), so that
@@ -262,9 +217,9 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
     lines; floor_rows (Q, 2) frame and ankle joint, by frame, floor_target (Q,) m;
     still_rows (T, 2) frame and ankle joint of a standing ankle's step to the next frame;
     ``*_ptr`` (F + 1,) each frame's first of those rows (still rows: by their next frame);
-    up (3,); terms (4,) 0/1: lean, twist, floor (the still steps only with it), bend;
+    up (3,); terms (3,) 0/1: lean, twist, floor (the still steps only with it);
     accel_scale (F - 2, 17) each joint's acceleration rows' scale (the robust reweighting),
-    twist_scale (F,) each frame's twist row's; bend_joints (T, 3) the spine triples.
+    twist_scale (F,) each frame's twist row's.
     Without ``jac`` only r is filled (``cols``, ``vals`` may be empty).
     """
     row, k = 0, 0
@@ -286,8 +241,6 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
                             weights, r, indptr, cols, vals, jac, row, k)
             row, k = _still(x, still_rows, still_ptr[fr], still_ptr[fr + 1], weights, r,
                             indptr, cols, vals, jac, row, k)
-        if terms[3]:
-            row, k = _bend(x, fr, bend_joints, weights, r, indptr, cols, vals, jac, row, k)
         row, k = _pull(x, start, fr, weights, r, indptr, cols, vals, jac, row, k)
     indptr[row] = k
     return row, k

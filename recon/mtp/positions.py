@@ -35,13 +35,6 @@ Jacobian, the sum of squares of
   little, and the labels hardly see which shoulder is nearer; above :data:`TWIST_HUBER`
   it costs linearly (Huber's cost, reweighted as the accelerations are), so that a
   trunk that does twist (side twists) is not pulled back in line as hard;
-* ``w_bend`` times how far the spine bends at the chest past :data:`BEND_FREE` (the chord
-  between the unit vectors waist to chest and chest to neck, times :data:`BEND_ARM_M`),
-  px: the labels of a trunk that leans in depth hardly tell the waist's depth, and
-  without it the solve bends the spine into a zigzag (waist to chest 40 degrees back,
-  chest to neck 45 degrees forward, on a forward jump whose true spine bends 10 degrees)
-  to keep the neck where the lean's prior holds it; people's spines bend
-  there 0-30 degrees (the shared mocap, 2nd to 98th percentile);
 * a weak pull to the starting positions, which keeps unseen joints in place, and
   :data:`FIRST_PULL` times as strong at frame 0: the first frame is given (the operator's
   pose, or auto-init's), and the branch choice already holds its branches
@@ -102,9 +95,6 @@ TWIST_HUBER = 0.25      # px: above it the twist residual costs linearly, in eve
                         # 76.2 / 77.2 at 0.25)
 TWIST_LINES = ((JOINT_INDEX["l_shoulder"], JOINT_INDEX["r_shoulder"]),
                (JOINT_INDEX["l_hip"], JOINT_INDEX["r_hip"]))
-BEND_TRIPLES = ((JOINT_INDEX["waist"], JOINT_INDEX["chest"], JOINT_INDEX["neck"]),)
-BEND_ARM_M = 0.2        # the bend residual is a displacement at this distance along the spine
-BEND_FREE = 2 * np.sin(np.radians(10.0))  # a bend's chord up to this costs nothing (20 degrees)
 
 
 def rigid_pairs(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
@@ -134,7 +124,7 @@ class _System:
 
     def __init__(self, start, points, visible, camera, skeleton, w_smooth, w_bone, w_lean=0.0,
                  floor=None, still=None, w_floor=0.0, w_still=0.0, w_twist=0.0,
-                 first_pull=FIRST_PULL, lean=None, w_bend=0.0):
+                 first_pull=FIRST_PULL, lean=None):
         self.n = start.shape[0]
         self.f, self.c = camera.focal_px, np.array([camera.cx, camera.cy])
         self.points, self.visible = points, visible
@@ -150,7 +140,6 @@ class _System:
         self.floor, self.still = floor, still
         self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
         self.w_twist = w_twist * self.scale * TWIST_ARM_M
-        self.w_bend = w_bend * self.scale * BEND_ARM_M
         self.accel_scale = np.ones((max(self.n - 2, 0), N_J))
         self.twist_scale = np.ones(self.n)
         self.first_pull = first_pull
@@ -210,8 +199,6 @@ class _System:
             offset = self._twist_terms(x, rows, cols, vals, res, offset)
         if self.floor is not None and self.w_floor > 0:
             offset = self._floor_terms(x, rows, cols, vals, res, offset)
-        if self.w_bend > 0:
-            offset = self._bend_terms(x, rows, cols, vals, res, offset)
         # pull to the start, held at frame 0
         pull = np.full(x.shape, self.pull)
         pull[0] *= self.first_pull
@@ -298,28 +285,6 @@ class _System:
         res.append(self.w_twist * self.twist_scale * total)
         return offset + self.n
 
-    def _bend_terms(self, x, rows, cols, vals, res, offset):
-        k = np.arange(self.n)
-        for a, b, c in BEND_TRIPLES:
-            u, v = x[:, b] - x[:, a], x[:, c] - x[:, b]
-            lu = np.maximum(np.linalg.norm(u, axis=1), 1e-9)[:, None]
-            lv = np.maximum(np.linalg.norm(v, axis=1), 1e-9)[:, None]
-            uh, vh = u / lu, v / lv
-            ch = vh - uh
-            size = np.linalg.norm(ch, axis=1)
-            on = (size > BEND_FREE)[:, None]
-            res.append(np.where(on[:, 0], self.w_bend * (size - BEND_FREE), 0.0))
-            unit = ch / np.maximum(size, 1e-12)[:, None]
-            gv = (unit - (unit * vh).sum(1, keepdims=True) * vh) / lv * self.w_bend * on
-            gu = -(unit - (unit * uh).sum(1, keepdims=True) * uh) / lu * self.w_bend * on
-            rr = offset + k
-            for j in range(3):
-                rows += [rr] * 3
-                cols += [self.var(k, c, j), self.var(k, b, j), self.var(k, a, j)]
-                vals += [gv[:, j], gu[:, j] - gv[:, j], -gu[:, j]]
-            offset += self.n
-        return offset
-
     def _floor_terms(self, x, rows, cols, vals, res, offset):
         up, level = self.floor
         ankles = np.array(ANKLES)
@@ -358,10 +323,8 @@ class _System:
         self.weights = np.array([self.f, self.c[0], self.c[1], self.w_bone, self.w_accel,
                                  DEPTH_ACCEL, self.w_lean, self.lean, self.w_floor,
                                  self.w_still, self.w_twist, self.pull, level,
-                                 self.pull * self.first_pull, self.w_bend, BEND_FREE])
-        self.terms = np.array([self.w_lean > 0, self.w_twist > 0, self.on_floor,
-                               self.w_bend > 0], np.int64)
-        self.bend_joints = np.array(BEND_TRIPLES, np.int64).reshape(-1, 3)
+                                 self.pull * self.first_pull])
+        self.terms = np.array([self.w_lean > 0, self.w_twist > 0, self.on_floor], np.int64)
         self.still_rows = np.zeros((0, 2), np.int64)
         if self.on_floor and self.w_still > 0:
             fr, side = np.nonzero(self.still[1:] & self.still[:-1])
@@ -403,7 +366,7 @@ class _System:
                     self.lengths, self.twist_joints, NECK, floor_rows,
                     self._frame_pointers(floor_rows[:, 0]), floor_target, self.still_rows,
                     self.still_ptr, self.up, self.weights, self.terms, self.accel_scale,
-                    self.twist_scale, self.bend_joints, r,
+                    self.twist_scale, r,
                     indptr, cols, vals, jacobian)
         if not jacobian:
             return r[:rows]
@@ -413,13 +376,12 @@ class _System:
         """Return the rows and Jacobian entries of the residuals with n_floor floor rows."""
         n, accel, v = self.n, max(self.n - 2, 0), 3 * N_J
         lean, twist = self.terms[0] * n, self.terms[1] * n
-        bend = self.terms[3] * n * len(self.bend_joints)
         # an acceleration triple: v coordinates of 3 frames, each with its frame's pelvis
         # depth (2 entries), and the pelvis log depth (3 entries)
         rows = (2 * len(self.seen) + n * len(self.pairs) + (v + 1) * accel + lean + twist
-                + n_floor + 3 * len(self.still_rows) + bend + n * v)
+                + n_floor + 3 * len(self.still_rows) + n * v)
         nnz = (4 * len(self.seen) + 6 * n * len(self.pairs) + (6 * v + 3) * accel + 2 * lean
-               + 12 * twist + 3 * n_floor + 6 * len(self.still_rows) + 9 * bend + n * v)
+               + 12 * twist + 3 * n_floor + 6 * len(self.still_rows) + n * v)
         return int(rows), int(nnz)
 
 
@@ -521,7 +483,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
                      iterations: int = GAUSS_NEWTON_STEPS, on_step=None,
                      huber: float = 0.0, first_pull: float = FIRST_PULL,
                      lean: float | None = None,
-                     twist_huber: float | None = None, w_bend: float = 0.0) -> np.ndarray:
+                     twist_huber: float | None = None) -> np.ndarray:
     """Return joint positions (F, 17, 3) refined over the whole clip.
 
     Parameters
@@ -537,7 +499,6 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     floor : (up (3,), level m) of :func:`recon.mtp.floor.floor_plane`, or None
     still : ndarray (F, 2), bool, the standing ankles (:func:`recon.mtp.floor.standing`)
     w_twist : weight of the shoulder line's twist in depth from the hip line's
-    w_bend : weight of the spine's bend at the chest past :data:`BEND_FREE`
     w_floor, w_still : weights of a standing ankle's height and displacement, m against
         1 px at the pelvis depth
     iterations : Gauss-Newton steps (:data:`GAUSS_NEWTON_STEPS`)
@@ -554,7 +515,7 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     system = _System(start, np.nan_to_num(np.asarray(points, float)), visible, camera,
                      skeleton, w_smooth, w_bone, w_lean, floor,
                      None if still is None else np.asarray(still, bool), w_floor, w_still,
-                     w_twist, first_pull, lean, w_bend)
+                     w_twist, first_pull, lean)
     x = start.copy()
     damping = START_DAMPING
     system.reweigh(x, huber)

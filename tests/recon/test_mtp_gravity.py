@@ -116,9 +116,7 @@ def test_mtp_plus_shrinks_a_guessed_body_that_jumps_too_fast_and_leaves_a_told_o
     assert told.report["first_frame"]["free_fall_ratio"] == told.free_fall_ratio
     error = [float(np.linalg.norm(r.positions_camera - truth, axis=-1).mean())
              for r in (told, guessed)]
-    # (0.23 of the told one's before the trunk's lean was chosen and the spine's bend held,
-    # recon.mtp.lean; 0.33 since: its depth 5 cm farther, a body with a straight spine)
-    assert error[1] < 0.36 * error[0]
+    assert error[1] < 0.3 * error[0]
     # Scaled about the camera: the labels are followed as closely as before.
     assert np.allclose(camera.project(guessed.positions_camera),
                        camera.project(told.positions_camera), atol=1e-6)

@@ -245,7 +245,7 @@ def _every_term(n: int = 14, seed: int = 36):
     up = np.array([0.0, -1.0, 0.0])                           # camera y points down
     level = float(np.median(start[:, ANKLES] @ up)) + 0.03
     kwargs = dict(w_smooth=0.5, w_bone=5.0, w_lean=1.0, floor=(up, level), still=still,
-                  w_floor=1.0, w_still=1.0, w_twist=2.0, w_bend=1.5)
+                  w_floor=1.0, w_still=1.0, w_twist=2.0)
     return clip, start, points, confidence, kwargs
 
 
@@ -253,8 +253,7 @@ def _system(clip, start, points, confidence, kwargs) -> _System:
     visible = (confidence > 0) & np.isfinite(points).all(axis=-1)
     return _System(start, np.nan_to_num(points), visible, clip.camera, clip.skeleton,
                    kwargs["w_smooth"], kwargs["w_bone"], kwargs["w_lean"], kwargs["floor"],
-                   kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"],
-                   w_bend=kwargs["w_bend"])
+                   kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"])
 
 
 def test_compiled_residuals_and_jacobian_match_the_sparse_reference():
@@ -331,8 +330,7 @@ def _refine_reference(start, points, confidence, camera, skeleton, iterations=No
     visible = (confidence > 0) & np.isfinite(points).all(axis=-1)
     system = _System(start, np.nan_to_num(points), visible, camera, skeleton,
                      kwargs["w_smooth"], kwargs["w_bone"], kwargs["w_lean"], kwargs["floor"],
-                     kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"],
-                     w_bend=kwargs.get("w_bend", 0.0))
+                     kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"])
     x = start.copy()
     damping = START_DAMPING
     system.reweigh(x, huber)
