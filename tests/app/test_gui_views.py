@@ -174,6 +174,36 @@ def test_pose_place_and_auto_pose_use_the_tracks(qtbot, workspace, model, tmp_pa
     assert panel.spins[0].value() == pytest.approx(model.project.pose.euler_deg[0, 0])
 
 
+def test_the_first_pose_is_solved_from_the_labels_unless_the_operator_poses_first(
+        qtbot, workspace, model, tmp_path):
+    write_tracks(tmp_path / "t.csv", tracks_of_pose(default_pose(), workspace.camera))
+    model.update(tracks_path=str(tmp_path / "t.csv"))
+    panel = PosePanel(workspace)
+    qtbot.addWidget(panel)
+    panel.ensure_pose()
+    fitted = model.project.pose
+    assert fitted is not None                    # the limbs fitted to the labels at once ...
+    assert workspace.pipeline.calls.count("auto_pose") == 1   # ... and the auto pose started
+    qtbot.waitUntil(lambda: "uncertain" in panel.status.text(), timeout=5000)
+    assert model.project.pose is not fitted      # it replaced the fitted limbs
+    assert model.project.pose.euler_deg[JOINT_INDEX["l_elbow"], 1] == pytest.approx(-45)
+    panel.ensure_pose()                          # a pose there: nothing more
+    assert workspace.pipeline.calls.count("auto_pose") == 1
+    # the operator turns a knee before the solve ends: the knee is kept
+    model.update(pose=None)
+    panel.ensure_pose()
+    assert workspace.pipeline.calls.count("auto_pose") == 2
+    panel.select_joint(JOINT_INDEX["r_knee"])
+    panel.sliders[0].setValue(70)
+    qtbot.waitUntil(lambda: "Kept the pose you set" in panel.status.text(), timeout=5000)
+    assert model.project.pose.euler_deg[JOINT_INDEX["r_knee"], 0] == pytest.approx(70)
+    assert model.project.pose.euler_deg[JOINT_INDEX["l_elbow"], 1] != pytest.approx(-45)
+    # pressed by the operator, the auto pose replaces whatever is there
+    assert panel.auto_pose()
+    qtbot.waitUntil(lambda: "uncertain" in panel.status.text(), timeout=5000)
+    assert model.project.pose.euler_deg[JOINT_INDEX["l_elbow"], 1] == pytest.approx(-45)
+
+
 def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, tmp_path):
     write_tracks(tmp_path / "t.csv", tracks_of_pose(default_pose(), workspace.camera))
     model.update(tracks_path=str(tmp_path / "t.csv"), pose=default_pose())
