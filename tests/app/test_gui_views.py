@@ -202,6 +202,18 @@ def test_the_first_pose_is_solved_from_the_labels_unless_the_operator_poses_firs
     assert panel.auto_pose()
     qtbot.waitUntil(lambda: "uncertain" in panel.status.text(), timeout=5000)
     assert model.project.pose.euler_deg[JOINT_INDEX["l_elbow"], 1] == pytest.approx(-45)
+    # with another step running it is not started (nor an error shown): the operator asks
+    workspace.pipeline.step_delay = 0.05
+    track = TrackPanel(workspace)
+    qtbot.addWidget(track)
+    model.update(pose=None)
+    track.start()
+    assert workspace.runner.busy
+    panel.ensure_pose()
+    assert workspace.pipeline.calls.count("auto_pose") == 3      # none more
+    assert workspace.errors == [] and "once the running step ends" in panel.status.text()
+    workspace.runner.cancel()
+    qtbot.waitUntil(lambda: not workspace.runner.busy, timeout=5000)
 
 
 def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, tmp_path):

@@ -187,8 +187,13 @@ class PosePanel(QWidget):
             except ValueError:
                 pass  # labels too sparse: the operator poses by hand
         self.set_pose(pose)
-        if tracks is not None:
-            self.auto_pose(replacing=self.workspace.model.project.pose)
+        if tracks is None:
+            return
+        if self.workspace.runner.busy:    # not started behind the operator's back: no error
+            self.status.setText("Limbs fitted to the labels; 'Auto pose' solves the first frame "
+                                "from them once the running step ends.")
+            return
+        self.auto_pose(replacing=self.workspace.model.project.pose)
 
     def set_pose(self, pose: Pose) -> None:
         """Store ``pose`` in the project (autosaved) without echoing into this panel.
