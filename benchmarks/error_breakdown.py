@@ -28,6 +28,7 @@ the standing ankles in mtp+ as in the truth (see the README, "Where the error is
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 from pathlib import Path
 
@@ -42,10 +43,12 @@ from recon.kinematics import unit_vectors  # noqa: E402
 from recon.mtp.balance import centre_of_mass  # noqa: E402
 from recon.reconstruct import reconstruct, standing_ankles  # noqa: E402
 from recon.skeleton import JOINT_INDEX, JOINTS  # noqa: E402
+from recon.synth import synthesize  # noqa: E402
 
 MOCAP = ROOT.parent / "shared" / "mocap"
 CAMERA_UP = np.array([0.0, -1.0, 0.0])   # camera y points down
-ELEVATION_DEG = 5.0                      # the eval camera's (recon.synth's default)
+# the eval camera's elevation: recon.synth's default (monocap eval gives no other here)
+ELEVATION_DEG = inspect.signature(synthesize).parameters["elevation"].default
 FAR_M = 0.15
 
 

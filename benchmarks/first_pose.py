@@ -45,10 +45,9 @@ def scores(tracks, camera, pose, truth: np.ndarray) -> str:
     rec = reconstruct(tracks, first_frame=first, focal_px=camera.focal_px, mode="mtp+",
                       min_confidence=DEFAULT_MIN_CONFIDENCE)
     metrics = summarize(np.asarray(rec.positions_camera), truth, tracks.fps)
-    residual = np.concatenate([np.asarray(fit.residual_px, dtype=float) for fit in rec.fits])
-    residual = residual[np.isfinite(residual)]
-    return (f"{residual.mean():5.2f} / {residual.max():5.1f} px {metrics['mpjpe_mm']:6.1f} mm "
-            f"{100 * metrics['flip_rate']:5.1f} %")
+    summary = rec.report["summary"]            # what `monocap reconstruct` prints
+    return (f"{summary['residual_mean_px']:5.2f} / {summary['residual_max_px']:5.1f} px "
+            f"{metrics['mpjpe_mm']:6.1f} mm {100 * metrics['flip_rate']:5.1f} %")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -63,11 +63,8 @@ def main(video: Path) -> None:
               f"{per_call_ms(lambda: drag_joint(pose, camera, JOINT_INDEX['l_wrist'], [400, 150]), 100):.1f} ms")
         print(f"fit limbs to labels:            "
               f"{per_call_ms(lambda: fit_to_labels(pose, camera, tracks.points[0]), 5):.0f} ms")
-        window.tabs.setCurrentIndex(2)  # Pose: the limbs fitted on entry, then the auto pose
-        started = time.perf_counter()
-        while window.workspace.runner.busy:
-            app.processEvents()
-            time.sleep(0.01)
+        started = time.perf_counter()  # Pose: the limbs fitted on entry, then the auto pose
+        run_step(window, lambda: window.tabs.setCurrentIndex(2), app)
         print(f"auto pose on entering the Pose tab: {time.perf_counter() - started:.1f} s "
               f"({window.pose_panel.status.text()[:40]}...)")
         window.tabs.setCurrentIndex(3)

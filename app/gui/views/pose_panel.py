@@ -175,7 +175,8 @@ class PosePanel(QWidget):
 
         The limbs fitted to a T-pose are only a start: reconstructed from them the sample
         videos came out at 133-140 mm against 62-89 from the auto pose (the CLI's
-        ``--auto-init``), 2.1-4.2 px mean residual against 0.6-0.7.
+        ``--auto-init``), 2.1-4.2 px mean residual against 0.6-0.7
+        (``benchmarks/first_pose.py``).
         """
         if self.workspace.model.project.pose is not None:
             return
