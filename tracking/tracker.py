@@ -42,6 +42,7 @@ from .identity_kernels import (assign_frame, flag_merges, gather_fragments, need
 from .motion_kernels import search_rects, whole_frame_due
 from .motion_state import JointMotion
 from .markers import MarkerSet, load_markers
+from .unmix import unmixed_centres
 from .video import EXPECTED_SIZE, VideoInfo, iter_frames, read_video_info
 
 FALLBACK_AFTER = 3
@@ -73,6 +74,11 @@ too, and blur inflates a label's area two- or threefold, not more."""
 
 TOO_PARTIAL_SHARE = 0.25
 """A label showing less than this share of its usual area is not placed at all."""
+
+UNMIX_SHARE = 0.9
+"""A label detected at this share of its usual area or more is taken as whole and
+re-measured by its coverage (:mod:`tracking.unmix`); a smaller one may be cut by
+something in front, whose blend with the label the coverage would count."""
 
 AREA_COST_PX = 4.0
 """Assignment cost (px) per halving of a blob's area below its joint's usual area."""
@@ -199,6 +205,7 @@ class FrameTracker:
                     found.merged_points, motion.missing, motion.area, motion.speed,
                     np.uint8(TrackFlag.MERGED),
                     self.since_merge == 0)
+        self._unmix(frame, found, motion.area)
         motion.update(found.points, found.flags, found.areas)
         merged = (found.flags & np.uint8(TrackFlag.MERGED)) > 0
         if merged.any() or recently_merged.any():
@@ -221,8 +228,19 @@ class FrameTracker:
                 areas[j] = b.areas[np.argmin(np.linalg.norm(b.centroids - points[j], axis=1))]
         flags = np.full(len(points), TrackFlag.DETECTED | TrackFlag.REACQUIRED, np.uint8)
         found = FrameDetections(points, flags, areas, np.full_like(points, np.nan))
+        self._unmix(frame, found, found.areas)
         self.motion.update(found.points, found.flags, found.areas)
         return found
+
+    @staticmethod
+    def _unmix(frame: np.ndarray, found: FrameDetections, usual_area: np.ndarray) -> None:
+        """Re-measure the labels detected whole, at :data:`UNMIX_SHARE` of their
+        ``usual_area`` (J,) px or more, by their coverage (:mod:`tracking.unmix`)."""
+        whole = ((found.flags & np.uint8(TrackFlag.DETECTED)) > 0) & (
+            (found.flags & np.uint8(TrackFlag.MERGED | TrackFlag.PARTIAL | TrackFlag.SPIKE)) == 0
+        ) & (found.areas >= UNMIX_SHARE * usual_area)
+        if whole.any():
+            np.copyto(found.points, unmixed_centres(frame, found.points, found.areas, whole))
 
     def _check_all_found(self, blobs: list[Blobs], index: int) -> None:
         problems = []
