@@ -234,13 +234,17 @@ class FrameTracker:
 
     @staticmethod
     def _unmix(frame: np.ndarray, found: FrameDetections, usual_area: np.ndarray) -> None:
-        """Re-measure the labels detected whole, at :data:`UNMIX_SHARE` of their
-        ``usual_area`` (J,) px or more, by their coverage (:mod:`tracking.unmix`)."""
-        whole = ((found.flags & np.uint8(TrackFlag.DETECTED)) > 0) & (
-            (found.flags & np.uint8(TrackFlag.MERGED | TrackFlag.PARTIAL | TrackFlag.SPIKE)) == 0
-        ) & (found.areas >= UNMIX_SHARE * usual_area)
-        if whole.any():
-            np.copyto(found.points, unmixed_centres(frame, found.points, found.areas, whole))
+        """Re-measure the labels detected by their coverage (:mod:`tracking.unmix`): those
+        seen whole, at :data:`UNMIX_SHARE` of their ``usual_area`` (J,) px or more, always;
+        smaller or partly hidden ones only where their coverage comes out round."""
+        flags = found.flags
+        usable = ((flags & np.uint8(TrackFlag.DETECTED)) > 0) & (
+            (flags & np.uint8(TrackFlag.MERGED | TrackFlag.SPIKE)) == 0)
+        whole = usable & ((flags & np.uint8(TrackFlag.PARTIAL)) == 0) & (
+            found.areas >= UNMIX_SHARE * usual_area)
+        if usable.any():
+            np.copyto(found.points, unmixed_centres(frame, found.points, found.areas, usable,
+                                                    usable & ~whole))
 
     def _check_all_found(self, blobs: list[Blobs], index: int) -> None:
         problems = []

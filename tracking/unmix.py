@@ -40,12 +40,15 @@ PASSES = 2
 """Measurements, each centred on the one before ..."""
 AGAIN_PX = 0.25
 """... while the last moved the centre this far or more."""
+MIN_ROUNDNESS = 0.8
+"""A label that may be partly hidden takes its new centre only if its coverage spreads at
+least this much across its narrowest direction as across its widest (a whole disc: 1)."""
 MAX_SHIFT_PX = 1.5
 """A centre this far from the detector's is not trusted (something else is in the window)."""
 
 
 def unmixed_centres(frame: np.ndarray, points: np.ndarray, areas: np.ndarray,
-                    todo: np.ndarray) -> np.ndarray:
+                    todo: np.ndarray, if_round: np.ndarray | None = None) -> np.ndarray:
     """Return the centres (J, 2) of the labels at ``points``, re-measured by coverage.
 
     Parameters
@@ -54,33 +57,36 @@ def unmixed_centres(frame: np.ndarray, points: np.ndarray, areas: np.ndarray,
     points : ndarray, shape (J, 2), pixels, the detector's centroids (NaN where none)
     areas : ndarray, shape (J,), pixels, the blobs' areas (their radius is taken from it)
     todo : ndarray, shape (J,), bool, which labels to re-measure (detected whole)
+    if_round : ndarray, shape (J,), bool, or None: labels that may be partly hidden, whose
+        new centre counts only if their coverage is round (:data:`MIN_ROUNDNESS`)
 
     Labels not in ``todo``, too near the frame's edge, or whose blend cannot be told keep
     their point.
     """
     out = np.array(points, dtype=np.float64, copy=True)
-    _unmix(np.ascontiguousarray(frame), out, np.asarray(areas, np.float64),
-           np.asarray(todo, np.bool_), BINS, RING_PX[0], RING_PX[1], REACH_PX, MIN_CONTRAST,
-           MAX_SHIFT_PX, PASSES, AGAIN_PX)
+    todo = np.asarray(todo, np.bool_)
+    min_round = np.zeros(len(out)) if if_round is None else np.where(if_round, MIN_ROUNDNESS, 0.0)
+    _unmix(np.ascontiguousarray(frame), out, np.asarray(areas, np.float64), todo, min_round,
+           BINS, RING_PX[0], RING_PX[1], REACH_PX, MIN_CONTRAST, MAX_SHIFT_PX, PASSES, AGAIN_PX)
     return out
 
 
 @njit(cache=True, nogil=True)
-def _unmix(frame, points, areas, todo, bins, ring_in, ring_out, reach, min_contrast,
-           max_shift, passes, again):
+def _unmix(frame, points, areas, todo, min_round, bins, ring_in, ring_out, reach,
+           min_contrast, max_shift, passes, again):
     for j in range(points.shape[0]):
         if not todo[j] or not (areas[j] > 0) or not np.isfinite(points[j, 0]):
             continue
         radius = math.sqrt(areas[j] / math.pi)
         x0, y0 = points[j, 0], points[j, 1]
-        cx, cy, ok = x0, y0, True
+        cx, cy, ok, roundness = x0, y0, True, 0.0
         for _ in range(passes):
             bx, by = cx, cy
-            cx, cy, ok = _centre(frame, cx, cy, radius, bins, ring_in, ring_out, reach,
-                                 min_contrast)
+            cx, cy, ok, roundness = _centre(frame, cx, cy, radius, bins, ring_in, ring_out,
+                                            reach, min_contrast)
             if not ok or math.hypot(cx - bx, cy - by) < again:
                 break
-        if ok and math.hypot(cx - x0, cy - y0) <= max_shift:
+        if ok and math.hypot(cx - x0, cy - y0) <= max_shift and roundness >= min_round[j]:
             points[j, 0], points[j, 1] = cx, cy
 
 
@@ -121,14 +127,14 @@ def _centre(frame, u, v, radius, bins, ring_in, ring_out, reach, min_contrast):
     half = int(math.ceil(r_out)) + 1
     ui, vi = int(round(u)), int(round(v))
     if ui - half < 0 or vi - half < 0 or ui + half >= width or vi + half >= height:
-        return u, v, False
+        return u, v, False, 0.0
     mid2, in2, out2, use2 = r_mid * r_mid, r_in * r_in, r_out * r_out, r_use * r_use
     rim = np.empty((4 * half * half + 4 * half + 1, 3), np.int64)   # x, y, direction
     back = np.zeros((bins, 3))             # each direction's ring colour (sums, then means)
     counts = np.zeros(bins, np.int64)
     label = np.zeros(3)                    # the middle's colour
     n_mid, n_rim = 0, 0
-    mid_x, mid_y = 0.0, 0.0
+    mid_x, mid_y, mid_xx, mid_yy, mid_xy = 0.0, 0.0, 0.0, 0.0, 0.0
     for y in range(vi - half, vi + half + 1):
         dy = y - v
         if dy * dy > out2:
@@ -143,6 +149,9 @@ def _centre(frame, u, v, radius, bins, ring_in, ring_out, reach, min_contrast):
                 n_mid += 1
                 mid_x += x
                 mid_y += y
+                mid_xx += dx * dx
+                mid_yy += dy * dy
+                mid_xy += dx * dy
             elif d2 <= use2:
                 rim[n_rim, 0], rim[n_rim, 1] = x, y
                 rim[n_rim, 2] = _direction(dx, dy, bins)
@@ -153,7 +162,7 @@ def _centre(frame, u, v, radius, bins, ring_in, ring_out, reach, min_contrast):
                     back[k, c] += frame[y, x, c]
                 counts[k] += 1
     if counts.sum() < bins:
-        return u, v, False
+        return u, v, False, 0.0
     if n_mid == 0:      # a tiny label: its nearest pixel
         for c in range(3):
             label[c] = frame[vi, ui, c]
@@ -178,14 +187,16 @@ def _centre(frame, u, v, radius, bins, ring_in, ring_out, reach, min_contrast):
     for c in range(3):
         contrast += (label[c] - overall[c]) ** 2
     if contrast < 1.0:
-        return u, v, False
+        return u, v, False, 0.0
     for k in range(bins):
         apart = 0.0
         for c in range(3):
             apart += (label[c] - back[k, c]) ** 2
         if apart < min_contrast * min_contrast * contrast:
-            return u, v, False
-    sum_w, sum_x, sum_y = float(n_mid), mid_x, mid_y     # the middle weighs 1 a pixel
+            return u, v, False, 0.0
+    # the middle weighs 1 a pixel; second moments about (u, v)
+    sum_w, sum_x, sum_y = float(n_mid), mid_x, mid_y
+    sum_xx, sum_yy, sum_xy = mid_xx, mid_yy, mid_xy
     for i in range(n_rim):
         x, y, k = rim[i, 0], rim[i, 1], rim[i, 2]
         num, den = 0.0, 0.0
@@ -197,6 +208,17 @@ def _centre(frame, u, v, radius, bins, ring_in, ring_out, reach, min_contrast):
         sum_w += alpha
         sum_x += alpha * x
         sum_y += alpha * y
+        dx, dy = x - u, y - v
+        sum_xx += alpha * dx * dx
+        sum_yy += alpha * dy * dy
+        sum_xy += alpha * dx * dy
     if sum_w <= 0.0:
-        return u, v, False
-    return sum_x / sum_w, sum_y / sum_w, True
+        return u, v, False, 0.0
+    mx, my = sum_x / sum_w - u, sum_y / sum_w - v
+    vxx, vyy = sum_xx / sum_w - mx * mx, sum_yy / sum_w - my * my
+    vxy = sum_xy / sum_w - mx * my
+    # the coverage's spread across its narrowest direction over its widest: 1 for a
+    # whole disc, less for one cut by something in front (a half disc: 0.28)
+    spread = math.sqrt(max(0.25 * (vxx - vyy) ** 2 + vxy * vxy, 0.0))
+    big, small = 0.5 * (vxx + vyy) + spread, 0.5 * (vxx + vyy) - spread
+    return sum_x / sum_w, sum_y / sum_w, True, small / big if big > 0 else 0.0

@@ -74,3 +74,22 @@ def test_unsure_labels_keep_their_point():
     point, area = DETECTOR.detect(crowded)[label].centroids[0], 113.0
     out = unmixed_centres(crowded, point[None], np.array([area]), np.array([True]))
     assert np.array_equal(out[0], point)
+
+
+def test_a_label_that_may_be_cut_moves_only_if_its_coverage_is_round():
+    label = MARKERS.label_names.index("red")
+    colour = np.asarray(MARKERS.labels[label].display_bgr, float)
+    background = np.full((480, 640, 3), 110.0)
+    centre = np.array([300.3, 200.6])
+    whole = disc_frame(centre, 6.0, colour, background)
+    cut = whole.copy()
+    cut[:, 302:] = (60, 140, 200)          # an arm in front hides the disc's right third
+    for frame, moves in ((whole, True), (cut, False)):
+        point, area = detect_one(frame, label)
+        start = point + (0.4, -0.3)       # a centre that is off (as a disc fit may leave it)
+        out = unmixed_centres(frame, start[None], np.array([area]), np.array([True]),
+                              np.array([True]))[0]
+        if moves:
+            assert np.linalg.norm(out - centre) < 0.05
+        else:
+            assert np.array_equal(out, start)
