@@ -40,6 +40,7 @@ from recon.camera import Camera
 from recon.metrics import summarize
 from recon.mtp import pose_prior
 from recon.skeleton import JOINTS
+from recon.tracks import Tracks, read_tracks, write_tracks
 from tracking.render_accuracy import FILL_TOLERANCE_PX, track_accuracy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,7 +111,6 @@ def run_one(video: Path, truth: dict, init: str, workdir: Path) -> tuple[dict, f
 def moved_runs(video: Path, truth: dict, init: str, workdir: Path, n: int) -> list[float]:
     """Return the MPJPE (mm) of ``n`` reconstructions of :func:`run_one`'s tracks moved by
     :data:`MOVED_PX` of noise (seeds 1..n), with the same first frame."""
-    from recon.tracks import Tracks, read_tracks, write_tracks
     stem = f"{video.stem}_{init}"
     tracks = read_tracks(workdir / f"{stem}.tracks.csv")
     truth_pos = np.asarray(truth["positions_camera"], dtype=float)

@@ -273,8 +273,12 @@ def mask_roundness(mask):
         return 0.0
     inv_m00 = 1.0 / m00
     cx, cy = m10 * inv_m00, m01 * inv_m00
-    a = (m20 - m10 * cx) / m00
-    b = (m02 - m01 * cy) / m00
-    c = (m11 - m10 * cy) / m00
-    spread = np.hypot(a - b, 2 * c)
-    return (a + b - spread) / max(a + b + spread, 1e-12)
+    return variance_ratio((m20 - m10 * cx) / m00, (m02 - m01 * cy) / m00, (m11 - m10 * cy) / m00)
+
+
+@njit(cache=True, nogil=True)
+def variance_ratio(vxx, vyy, vxy):
+    """Return the smaller over the larger eigenvalue (0-1) of the covariance
+    ``[[vxx, vxy], [vxy, vyy]]``: 1 for a round spread, less for an elongated or cut one."""
+    spread = np.hypot(vxx - vyy, 2 * vxy)
+    return (vxx + vyy - spread) / max(vxx + vyy + spread, 1e-12)

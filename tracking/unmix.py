@@ -1,22 +1,25 @@
-"""A whole label's centre from how much of each pixel it covers (colour unmixing).
+"""A label's centre from how much of each pixel it covers (colour unmixing).
 
 A pixel on a label's rim is a blend of the label's colour and what lies behind it (skin,
 cloth, the room). The detector weighs rim pixels by their saturation, and a bright,
 lit background dilutes a blend's saturation more than a dark one: the weights lean away
 from the light, and the centroid with them (on the rendered videos by 0.1-0.2 px, always
 the same way). Here each pixel's coverage is measured instead: with the label's colour L
-(the median of its middle) and the background B beside the pixel (the median of a ring
-just outside the label, in the pixel's direction), the pixel p covers
+(the mean of its middle) and the background B beside the pixel (the mean of a ring just
+outside the label, in the pixel's direction; the median over directions where one is
+empty), the pixel p covers
 
     alpha = clip((p - B) . (L - B) / |L - B|^2, 0, 1)
 
-of it, and the centre is the alpha-weighted mean of the pixel positions, measured twice
-(the ring centred on the first estimate the second time). Where the ring holds the
+of it, and the centre is the alpha-weighted mean of the pixel positions, measured again
+round the new centre if it moved :data:`AGAIN_PX` or more. Where the ring holds the
 label's own colour (a same-coloured label beside it, or a background much like it) the
 blend cannot be told and the detector's centroid stays.
 
-Only labels detected whole use it (not partly hidden, merged or rejected ones); see
-``benchmarks/track_accuracy.py`` for what it changes.
+The tracker measures every detected label so (not merged or rejected ones); one that
+may be cut by something in front takes the new centre only where its coverage is round
+(:data:`MIN_ROUNDNESS`), since the coverage would count its blend with what hides it.
+``benchmarks/track_accuracy.py --extra`` measures what it changes (see the README).
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from .blob_measure import variance_ratio
 
 BINS = 16
 """Directions round the label in which the background is taken apart."""
@@ -56,7 +61,7 @@ def unmixed_centres(frame: np.ndarray, points: np.ndarray, areas: np.ndarray,
     frame : ndarray, shape (H, W, 3), uint8 BGR
     points : ndarray, shape (J, 2), pixels, the detector's centroids (NaN where none)
     areas : ndarray, shape (J,), pixels, the blobs' areas (their radius is taken from it)
-    todo : ndarray, shape (J,), bool, which labels to re-measure (detected whole)
+    todo : ndarray, shape (J,), bool, which labels to re-measure
     if_round : ndarray, shape (J,), bool, or None: labels that may be partly hidden, whose
         new centre counts only if their coverage is round (:data:`MIN_ROUNDNESS`)
 
@@ -219,6 +224,4 @@ def _centre(frame, u, v, radius, bins, ring_in, ring_out, reach, min_contrast):
     vxy = sum_xy / sum_w - mx * my
     # the coverage's spread across its narrowest direction over its widest: 1 for a
     # whole disc, less for one cut by something in front (a half disc: 0.28)
-    spread = math.sqrt(max(0.25 * (vxx - vyy) ** 2 + vxy * vxy, 0.0))
-    big, small = 0.5 * (vxx + vyy) + spread, 0.5 * (vxx + vyy) - spread
-    return sum_x / sum_w, sum_y / sum_w, True, small / big if big > 0 else 0.0
+    return sum_x / sum_w, sum_y / sum_w, True, variance_ratio(vxx, vyy, vxy)
