@@ -126,7 +126,9 @@ def _direction(dx, dy, bins):
 
 @njit(cache=True, nogil=True)
 def _centre(frame, u, v, radius, bins, ring_in, ring_out, reach, min_contrast):
-    """Return the coverage-weighted centre (x, y, ok) of the label round (u, v)."""
+    """Return the coverage-weighted centre of the label round (u, v), whether it could be
+    measured, and the coverage's roundness (:func:`~tracking.blob_measure.variance_ratio`
+    of its spread): (x, y, ok, roundness)."""
     height, width = frame.shape[0], frame.shape[1]
     r_mid, r_in, r_out, r_use = 0.5 * radius, radius + ring_in, radius + ring_out, radius + reach
     half = int(math.ceil(r_out)) + 1
