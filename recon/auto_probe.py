@@ -122,9 +122,12 @@ def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float | None = 
             tracks.points, tracks.confidence, camera, sized.skeleton, turn, height)
         # without the second branch choice: it hardly moves the residual a probe is judged
         # by, it changed which turn won (a squat turned -30 degrees was found at -60), and
-        # it would cost a quarter of each probe
+        # it would cost a quarter of each probe; and without the re-seed's turned starts:
+        # they let a wrong turn find the labels again, which blurs the very residual the
+        # probe is judged by (jumping jacks from azimuth -50: 51 to 127 mm with them)
         rec = reconstruct(start, first_frame=candidate, focal_px=camera.focal_px,
-                          weights=weights, mode="mtp+", cancel=cancel, choose_again=False)
+                          weights=weights, mode="mtp+", cancel=cancel, choose_again=False,
+                          reseed_turns=())
         residual = label_residual_px(rec.positions_camera, start, camera)
         probes.append(Probe(turn, residual))
         if residual < best_residual:

@@ -180,12 +180,13 @@ def motion_in_world(skeleton, root_camera: np.ndarray, rotations_camera: np.ndar
 
 
 def _solve_all(tracks: Tracks, camera: Camera, first_frame: FirstFrame, weights: Weights,
-               mode: str, cancel, progress, total_steps: int) -> list[FrameFit]:
+               mode: str, cancel, progress, total_steps: int,
+               reseed_turns: tuple[float, ...] | None = None) -> list[FrameFit]:
     fits = []
     for k, fit in iter_reconstruct(tracks.points, tracks.confidence, camera=camera,
                                    skeleton=first_frame.skeleton, first_root=first_frame.root,
                                    first_rotations=first_frame.rotations, weights=weights,
-                                   mode=mode, cancel=cancel):
+                                   mode=mode, cancel=cancel, reseed_turns=reseed_turns):
         fits.append(fit)
         if progress is not None:
             progress(k, total_steps)
@@ -404,7 +405,8 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
                 cutoff_hz: float | None = None, min_confidence: float = 0.0,
                 cancel: threading.Event | None = None,
                 progress: Callable[[int, int], None] | None = None,
-                choose_again: bool = True) -> Reconstruction:
+                choose_again: bool = True,
+                reseed_turns: tuple[float, ...] | None = None) -> Reconstruction:
     """Return the 3D motion reconstructed from 2D tracks.
 
     Parameters
@@ -424,6 +426,9 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
         (:func:`recon.mtp.branches.choose_branches_again`) and refines again,
         :data:`REBRANCH_PASSES` times; auto-init's
         probes (:mod:`recon.auto_probe`) leave that out
+    reseed_turns : degrees, the turns about the spine that mtp+'s per-frame re-seed also
+        starts from (:data:`recon.mtp.sequence.RESEED_TURNS_DEG` if None); auto-init's
+        probes leave them out
     """
     check_mode(mode)
     tracks = tracks.without_below(min_confidence)
@@ -434,7 +439,8 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     cutoff = default_cutoff(tracks.fps) if cutoff_hz is None else float(cutoff_hz)
     n = tracks.n_frames
     total_steps = reconstruct_steps(n, mode, filter_passes, weights)
-    raw = _solve_all(tracks, camera, first_frame, weights, mode, cancel, progress, total_steps)
+    raw = _solve_all(tracks, camera, first_frame, weights, mode, cancel, progress, total_steps,
+                     reseed_turns)
     fits = raw
     for p in range(filter_passes):
         fits = _filter_pass(fits, tracks, camera, first_frame, weights, cutoff, cancel,

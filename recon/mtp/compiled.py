@@ -19,7 +19,7 @@ import numpy as np
 
 from ..kinematics import matrices_from_euler
 from ..kinematics import rotvecs_from_matrices as scipy_rotvecs
-from ..skeleton import DOF_AXES, JOINTS, PARENTS, limits_array
+from ..skeleton import DOF_AXES, JOINT_INDEX, JOINTS, PARENTS, limits_array
 from .. import compiled_rotations as rk
 from . import compiled_solve as sk
 from .deviation import TERM_NAMES, FrameData
@@ -29,6 +29,7 @@ from .translate import MAX_DEPTH_STEP, TREND_FRAMES, TREND_GAIN, depth_search_ro
 from .weights import Weights
 
 N_JOINTS = len(JOINTS)
+NECK = JOINT_INDEX["neck"]
 FIT_TERM_NAMES = TERM_NAMES + ("translation", "total")
 _PARENTS = np.array(PARENTS, dtype=np.int64)
 _BONES = np.ascontiguousarray(BONES, dtype=np.int64)
@@ -178,6 +179,15 @@ def frame_fit(pose: Pose, data: FrameData, terms: dict, translation_df: float,
                     terms=dict(zip(FIT_TERM_NAMES, table)), ok=not message, message=message)
 
 
+def turned_root(pose: Pose, degrees: float, offsets: np.ndarray) -> Pose:
+    """Return a copy of ``pose`` turned by ``degrees`` about its spine through the pelvis
+    (sequence.turned_root)."""
+    _contiguous(pose)
+    local = pose.local.copy()
+    sk.turn_root(pose.local[0], pose.positions[NECK], pose.positions[0], float(degrees), local[0])
+    return fk_pose(Pose(pose.root.copy(), pose.euler.copy(), local), offsets)
+
+
 def first_pose(first_root: np.ndarray, first_rotations: np.ndarray, offsets: np.ndarray) -> Pose:
     """Return the Pose of frame 0 from a root (3,) and rotation vectors (17, 3) (sequence.first_pose)."""
     root = np.array(first_root, dtype=float)
@@ -232,12 +242,15 @@ def solve_frames(prev: Pose, depths: list[float], labels: np.ndarray, visible: n
                  camera: np.ndarray, offsets: np.ndarray, weights: Weights, mode: str, *,
                  min_labels: int, reseed_px: float, coarse_steps: tuple[float, ...],
                  reseed_steps: tuple[tuple[float, ...], tuple[float, ...]],
-                 reseed_depth_step: float, few_labels: str, diverged: str) -> tuple[list, Pose]:
+                 reseed_depth_step: float, reseed_turns: tuple[float, ...], turn_share: float,
+                 few_labels: str,
+                 diverged: str) -> tuple[list, Pose]:
     """Return the FrameFits of M frames solved one after the other from ``prev``, and the last
     Pose, in one compiled pass (sequence.FrameSolver.step without velocity prediction).
 
     depths : the pelvis depths (m) of the frames before (the depth trend's history)
     labels (M, 17, 2) px, NaN where missing; visible (M, 17); camera (3,) focal px, cx, cy;
+    ``reseed_turns`` (degrees) the turns about the spine the re-seed also starts from;
     ``few_labels`` the message of a frame with fewer than ``min_labels`` labels (formatted
     with their number), ``diverged`` that of a frame whose solve diverged.
     """
@@ -255,6 +268,7 @@ def solve_frames(prev: Pose, depths: list[float], labels: np.ndarray, visible: n
                            (mode != "independent", mode != "independent", mode == "mtp+"),
                            settings, step_tables(tuple(coarse_steps)),
                            tuple(step_tables(tuple(s)) for s in reseed_steps),
+                           np.array(reseed_turns, dtype=float), float(turn_share), NECK,
                            (depth_grids(float(MAX_DEPTH_STEP)),
                             depth_grids(float(reseed_depth_step))),
                            _BONES, TOPOLOGY, TIE_TOLERANCE, all_depths, len(depths), root, euler,

@@ -732,6 +732,28 @@ def _wide_search(wide, labels, visible, cam, offsets, parents, wvec, reseeds, ma
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def turn_root(local0, neck, pelvis, degrees, out):
+    """Write into ``out`` (3, 3) the root matrix ``local0`` (3, 3) turned by ``degrees``
+    about the spine (the unit vector from ``pelvis`` (3,) to ``neck`` (3,)), Rodrigues'
+    rotation times ``local0``; ``local0`` itself where the spine has no length
+    (sequence.turned_root)."""
+    ax, ay, az = neck[0] - pelvis[0], neck[1] - pelvis[1], neck[2] - pelvis[2]
+    n = math.sqrt((ax * ax + ay * ay) + az * az)
+    if not n > 0.0:
+        _copy_matrix(local0, out)
+        return
+    ax, ay, az = ax / n, ay / n, az / n
+    t = degrees * (math.pi / 180.0)
+    c, s = math.cos(t), math.sin(t)
+    k = 1.0 - c
+    r = np.empty((3, 3))
+    r[0, 0], r[0, 1], r[0, 2] = c + ax * ax * k, ax * ay * k - az * s, ax * az * k + ay * s
+    r[1, 0], r[1, 1], r[1, 2] = ay * ax * k + az * s, c + ay * ay * k, ay * az * k - ax * s
+    r[2, 0], r[2, 1], r[2, 2] = az * ax * k - ay * s, az * ay * k + ax * s, c + az * az * k
+    _matmul3(r, local0, out)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _frame_terms(pose, offsets, parents, labels, visible, cam, droot, targets, has_targets,
                  wvec, topo, tolerance, terms):
     # The DF terms (6, 17) of a pose as it is: solve_posture with no search steps, on copies.
@@ -757,8 +779,8 @@ def _finite_in_front(root, pos):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def solve_frames_kernel(labels, visible, cam, offsets, parents, wvec, modes, settings, coarse,
-                        reseeds, depth_grids, bones, topo, tolerance, depths, n_depths, root,
-                        euler, local, pos, table, residual, status):
+                        reseeds, turns, turn_share, neck, depth_grids, bones, topo, tolerance, depths,
+                        n_depths, root, euler, local, pos, table, residual, status):
     """Solve frames 1..M one after the other from frame 0 (sequence.FrameSolver.step, no
     velocity prediction); write each one's FrameFit arrays.
 
@@ -769,7 +791,9 @@ def solve_frames_kernel(labels, visible, cam, offsets, parents, wvec, modes, set
     ``modes`` (targets and depth trend: not "independent"; lookahead and re-seeding:
     "mtp+"); ``settings`` (min labels, re-seed px, depth trend weight, depth step, re-seed
     depth step, trend frames, trend gain); ``coarse`` and each of ``reseeds``: (steps (S,),
-    root_deltas (S, 27, 3, 3)); ``depth_grids``: (units, counts) of the depth step and of
+    root_deltas (S, 27, 3, 3)); ``turns`` (T,) degrees: the re-seed also searches from the
+    solve turned about its spine by each (joint ``neck`` to the pelvis; the best label fit
+    of them all is kept); ``depth_grids``: (units, counts) of the depth step and of
     the re-seed's (compiled.depth_grids). depths (N + M,): the pelvis depths of the N =
     ``n_depths`` frames before, the solved ones written after them.
     """
@@ -779,6 +803,8 @@ def solve_frames_kernel(labels, visible, cam, offsets, parents, wvec, modes, set
     n_j = local.shape[1]
     glob, targets, droot = np.empty((n_j, 3, 3)), np.empty((n_j, 3)), np.empty(3)
     wide = (np.empty(3), np.empty((n_j, 3)), np.empty((n_j, 3, 3)), np.empty((n_j, 3, 3)),
+            np.empty((n_j, 3)))
+    best = (np.empty(3), np.empty((n_j, 3)), np.empty((n_j, 3, 3)), np.empty((n_j, 3, 3)),
             np.empty((n_j, 3)))
     res = np.empty(n_j)
     for i in range(1, root.shape[0]):
@@ -810,19 +836,36 @@ def solve_frames_kernel(labels, visible, cam, offsets, parents, wvec, modes, set
                                  coarse[0], coarse[1], order, level_start, point_joint,
                                  via_child, paper_leaf, dof, limits, tolerance, terms)
             if plus and _labels_lost(pos[i], lab, vis, cam, reseed_px):
-                _copy_pose(root[i], euler[i], local[i], wide[0], wide[1], wide[2])
-                wide[3][:], wide[4][:] = glob, pos[i]
-                wide_tdf = _wide_search(wide, lab, vis, cam, offsets, parents, wvec, reseeds,
-                                        reseed_step, depth_grids[1], bones, topo, tolerance)
-                if (_nansum_residuals(wide[4], lab, vis, cam, res)
-                        < 0.7 * _nansum_residuals(pos[i], lab, vis, cam, res)):
+                # The wide search from the solve, then from it turned about the spine.
+                best_cost, best_tdf, plain_cost = math.inf, 0.0, math.inf
+                for c in range(1 + turns.shape[0]):
+                    _copy_pose(root[i], euler[i], local[i], wide[0], wide[1], wide[2])
+                    if c == 0:
+                        wide[3][:], wide[4][:] = glob, pos[i]
+                    else:
+                        turn_root(local[i][0], pos[i][neck], pos[i][0], turns[c - 1],
+                                  wide[2][0])
+                        fk_into(wide[0], wide[2], offsets, parents, wide[3], wide[4])
+                    wide_tdf = _wide_search(wide, lab, vis, cam, offsets, parents, wvec,
+                                            reseeds, reseed_step, depth_grids[1], bones, topo,
+                                            tolerance)
+                    if not _finite_in_front(wide[0], wide[4]):
+                        continue
+                    cost = _nansum_residuals(wide[4], lab, vis, cam, res)
+                    if c == 0:
+                        plain_cost = cost
+                    if cost < best_cost and (c == 0 or cost < turn_share * plain_cost):
+                        best_cost, best_tdf = cost, wide_tdf
+                        _copy_pose(wide[0], wide[1], wide[2], best[0], best[1], best[2])
+                        best[3][:], best[4][:] = wide[3], wide[4]
+                if best_cost < 0.7 * _nansum_residuals(pos[i], lab, vis, cam, res):
                     for a in range(3):
-                        droot[a] = wide[0][a]
-                    _frame_terms(wide, offsets, parents, lab, vis, cam, droot, targets,
+                        droot[a] = best[0][a]
+                    _frame_terms(best, offsets, parents, lab, vis, cam, droot, targets,
                                  has_targets, wvec, topo, tolerance, terms)
-                    _copy_pose(wide[0], wide[1], wide[2], root[i], euler[i], local[i])
-                    glob[:], pos[i][:] = wide[3], wide[4]
-                    tdf = wide_tdf
+                    _copy_pose(best[0], best[1], best[2], root[i], euler[i], local[i])
+                    glob[:], pos[i][:] = best[3], best[4]
+                    tdf = best_tdf
             if not _finite_in_front(root[i], pos[i]):
                 _copy_pose(root[i - 1], euler[i - 1], local[i - 1], root[i], euler[i], local[i])
                 fk_into(root[i], local[i], offsets, parents, glob, pos[i])

@@ -31,6 +31,12 @@ MIN_LABELS = 4
 RESEED_PX = 8.0
 RESEED_DEPTH_STEP = 0.3
 RESEED_STEPS = (32.0, 16.0, 8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
+RESEED_TURNS_DEG = (45.0, -45.0, 90.0, -90.0)  # the re-seed also starts from the solve turned
+    # about its spine by these: a turn away from the camera (zombie walk from azimuth -20,
+    # 27 to -160 degrees in 14 frames) left the solve facing the camera with the labels lost,
+    # where a search from its own pose could not turn it (benchmarks/video_to_bvh.py --moved)
+RESEED_TURN_SHARE = 0.7  # ... taken only if its labels fit this much better than the search
+                         # from the solve itself
 BATCH_FRAMES = 100  # frames the compiled engine solves per call (iter_reconstruct)
 FEW_LABELS = "only {} labels seen; the posture follows the trend"
 DIVERGED = "the solve diverged; the previous posture is kept"
@@ -51,6 +57,25 @@ class Engine:
     residuals: Callable
     frame_fit: Callable
     first_pose: Callable
+    turned_root: Callable
+
+
+def turned_root(pose: Pose, degrees: float, offsets: np.ndarray) -> Pose:
+    """Return a copy of ``pose`` turned by ``degrees`` about its spine (the unit vector from
+    the pelvis to the neck) through the pelvis: Rodrigues' rotation times the root's matrix
+    (the pose itself where the spine has no length)."""
+    axis = pose.positions[JOINTS.index("neck")] - pose.positions[0]
+    length = np.sqrt((axis[0] * axis[0] + axis[1] * axis[1]) + axis[2] * axis[2])
+    local = pose.local.copy()
+    if length > 0:
+        x, y, z = axis / length
+        t = np.radians(degrees)
+        c, s, k = np.cos(t), np.sin(t), 1.0 - np.cos(t)
+        turn = np.array([[c + x * x * k, x * y * k - z * s, x * z * k + y * s],
+                         [y * x * k + z * s, c + y * y * k, y * z * k - x * s],
+                         [z * x * k - y * s, z * y * k + x * s, c + z * z * k]])
+        local[0] = turn @ pose.local[0]
+    return fk_pose(Pose(pose.root.copy(), pose.euler.copy(), local), offsets)
 
 
 def first_pose(first_root: np.ndarray, first_rotations: np.ndarray, offsets: np.ndarray) -> Pose:
@@ -61,9 +86,10 @@ def first_pose(first_root: np.ndarray, first_rotations: np.ndarray, offsets: np.
 
 ENGINES = {
     "compiled": Engine(compiled.fk_pose, compiled.solve_posture, compiled.translate_pelvis,
-                       compiled.residuals, compiled.frame_fit, compiled.first_pose),
+                       compiled.residuals, compiled.frame_fit, compiled.first_pose,
+                       compiled.turned_root),
     "numpy": Engine(fk_pose, solve.solve_posture, translate.translate_pelvis, solve.residuals,
-                    solve.frame_fit, first_pose),
+                    solve.frame_fit, first_pose, turned_root),
 }
 """The engines by name; "compiled" is the default, "numpy" the readable reference."""
 
@@ -136,8 +162,9 @@ class FrameSolver:
     """Solves frame after frame, keeping the history the predictors need."""
 
     def __init__(self, camera: Camera, skeleton: Skeleton, weights: Weights, mode: str,
-                 engine: str = "compiled"):
+                 engine: str = "compiled", reseed_turns: tuple[float, ...] | None = None):
         self.camera, self.weights, self.mode = camera, weights, check_mode(mode)
+        self.reseed_turns = RESEED_TURNS_DEG if reseed_turns is None else tuple(reseed_turns)
         self.ops = check_engine(engine)
         self.offsets = skeleton.offsets
         self.skeleton = skeleton
@@ -186,7 +213,9 @@ class FrameSolver:
             self.history[-1], self.depths, labels, visible, _camera_px(self.camera), self.offsets,
             self.weights, self.mode, min_labels=MIN_LABELS, reseed_px=RESEED_PX,
             coarse_steps=COARSE_STEPS, reseed_steps=(RESEED_STEPS, RESEED_STEPS[3:]),
-            reseed_depth_step=RESEED_DEPTH_STEP, few_labels=FEW_LABELS, diverged=DIVERGED)
+            reseed_depth_step=RESEED_DEPTH_STEP, reseed_turns=self.reseed_turns,
+            turn_share=RESEED_TURN_SHARE,
+            few_labels=FEW_LABELS, diverged=DIVERGED)
         self.history = [last]    # the frame before it only serves velocity prediction
         self.depths += [float(f.root[2]) for f in fits]
         return fits
@@ -203,29 +232,49 @@ class FrameSolver:
 
     def _reseed_if_lost(self, pose: Pose, terms: dict, tdf: float, data: FrameData,
                         prev: Pose) -> tuple:
-        """Return the better of the solve and a wide search without predictors ("mtp+").
+        """Return the better of the solve and wide searches without predictors ("mtp+").
 
         When a label ends up far from its projection, the predictors are holding the
-        posture on a wrong branch; the wide search finds the labels again.
+        posture on a wrong branch; the wide search finds the labels again. It starts
+        from the solve and from the solve turned about its spine by each of
+        ``reseed_turns`` (:data:`RESEED_TURNS_DEG` by default); the best label fit of them is kept if it fits clearly
+        better than the solve.
         """
         ops = self.ops
         worst = np.nanmax(np.where(data.visible, ops.residuals(pose.positions, data), np.nan))
         if not worst > RESEED_PX:
             return pose, terms, tdf, data
-        wide = pose.copy()
+        best, best_tdf, best_cost, plain_cost = None, 0.0, np.inf, np.inf
+        starts = [pose] + [ops.turned_root(pose, a, self.offsets) for a in self.reseed_turns]
+        for c, start in enumerate(starts):
+            wide, wide_tdf = self._wide_search(start, data)
+            if not np.all(np.isfinite(wide.positions)) or not wide.root[2] > 0:
+                continue
+            cost = np.nansum(ops.residuals(wide.positions, data))
+            if c == 0:
+                plain_cost = cost
+            if cost < best_cost and (c == 0 or cost < RESEED_TURN_SHARE * plain_cost):
+                best, best_tdf, best_cost = wide, wide_tdf, cost
+        if best is not None and best_cost < 0.7 * np.nansum(ops.residuals(pose.positions, data)):
+            data = dataclasses.replace(data, root=best.root.copy())
+            terms = ops.solve_posture(best.copy(), data, self.weights, self.offsets, (), False)
+            return best, terms, best_tdf, data
+        return pose, terms, tdf, data
+
+    def _wide_search(self, start: Pose, data: FrameData) -> tuple[Pose, float]:
+        """Return ``start`` searched again without predictors, depth and posture, and the
+        last translation DF."""
+        ops = self.ops
+        wide = start.copy()
         free = dataclasses.replace(data, targets=None)
+        wide_tdf = 0.0
         for steps in (RESEED_STEPS, RESEED_STEPS[3:]):
             # The depth is searched again too: a wrong depth alone can lose the labels.
             wide.root, wide_tdf = ops.translate_pelvis(free, wide.positions - wide.root, wide.root,
                                                        [], 0.0, False, max_step=RESEED_DEPTH_STEP)
             free = dataclasses.replace(free, root=wide.root.copy())
             ops.solve_posture(wide, free, self.weights, self.offsets, steps, False)
-        if (np.nansum(ops.residuals(wide.positions, data))
-                < 0.7 * np.nansum(ops.residuals(pose.positions, data))):
-            data = dataclasses.replace(data, root=wide.root.copy())
-            terms = ops.solve_posture(wide.copy(), data, self.weights, self.offsets, (), False)
-            return wide, terms, wide_tdf, data
-        return pose, terms, tdf, data
+        return wide, wide_tdf
 
     def _keep(self, pose: Pose, data: FrameData, message: str) -> FrameFit:
         terms = self.ops.solve_posture(pose.copy(), data, self.weights, self.offsets, (), False)
@@ -241,8 +290,9 @@ class FrameSolver:
 def iter_reconstruct(points_2d: np.ndarray, confidence: np.ndarray, *, camera: Camera,
                      skeleton: Skeleton, first_root: np.ndarray, first_rotations: np.ndarray,
                      weights: Weights | None = None, mode: str = "mtp",
-                     cancel: threading.Event | None = None,
-                     engine: str = "compiled") -> Iterator[tuple[int, FrameFit]]:
+                     cancel: threading.Event | None = None, engine: str = "compiled",
+                     reseed_turns: tuple[float, ...] | None = None
+                     ) -> Iterator[tuple[int, FrameFit]]:
     """Yield ``(frame_index, FrameFit)`` for every frame, solving them in order.
 
     Parameters
@@ -262,9 +312,12 @@ def iter_reconstruct(points_2d: np.ndarray, confidence: np.ndarray, *, camera: C
         The compiled engine solves :data:`BATCH_FRAMES` frames a call
         (:meth:`FrameSolver.steps`) and yields them one by one; a cancel is seen before
         each frame either way.
+    reseed_turns : degrees, the turns about the spine that mtp+'s re-seed also starts from;
+        None for :data:`RESEED_TURNS_DEG`, () for none
     """
     pts, conf, root, rot = check_inputs(points_2d, confidence, first_root, first_rotations)
-    solver = FrameSolver(camera, skeleton, weights or DEFAULT_WEIGHTS, mode, engine)
+    solver = FrameSolver(camera, skeleton, weights or DEFAULT_WEIGHTS, mode, engine,
+                         reseed_turns)
     yield 0, solver.start(solver.ops.first_pose(root, rot, skeleton.offsets), pts[0], conf[0])
     batch = BATCH_FRAMES if engine == "compiled" else 1
     for start in range(1, pts.shape[0], batch):
