@@ -243,14 +243,14 @@ def solve_frames(prev: Pose, depths: list[float], labels: np.ndarray, visible: n
                  min_labels: int, reseed_px: float, coarse_steps: tuple[float, ...],
                  reseed_steps: tuple[tuple[float, ...], tuple[float, ...]],
                  reseed_depth_step: float, reseed_turns: tuple[float, ...], turn_share: float,
-                 few_labels: str,
-                 diverged: str) -> tuple[list, Pose]:
+                 few_labels: str, diverged: str) -> tuple[list, Pose]:
     """Return the FrameFits of M frames solved one after the other from ``prev``, and the last
     Pose, in one compiled pass (sequence.FrameSolver.step without velocity prediction).
 
     depths : the pelvis depths (m) of the frames before (the depth trend's history)
     labels (M, 17, 2) px, NaN where missing; visible (M, 17); camera (3,) focal px, cx, cy;
-    ``reseed_turns`` (degrees) the turns about the spine the re-seed also starts from;
+    ``reseed_turns`` (degrees) the turns about the spine the re-seed also starts from, each
+    taken only if its labels fit ``turn_share`` times better than the plain search's;
     ``few_labels`` the message of a frame with fewer than ``min_labels`` labels (formatted
     with their number), ``diverged`` that of a frame whose solve diverged.
     """

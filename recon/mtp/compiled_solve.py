@@ -779,8 +779,8 @@ def _finite_in_front(root, pos):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def solve_frames_kernel(labels, visible, cam, offsets, parents, wvec, modes, settings, coarse,
-                        reseeds, turns, turn_share, neck, depth_grids, bones, topo, tolerance, depths,
-                        n_depths, root, euler, local, pos, table, residual, status):
+                        reseeds, turns, turn_share, neck, depth_grids, bones, topo, tolerance,
+                        depths, n_depths, root, euler, local, pos, table, residual, status):
     """Solve frames 1..M one after the other from frame 0 (sequence.FrameSolver.step, no
     velocity prediction); write each one's FrameFit arrays.
 
@@ -792,10 +792,11 @@ def solve_frames_kernel(labels, visible, cam, offsets, parents, wvec, modes, set
     "mtp+"); ``settings`` (min labels, re-seed px, depth trend weight, depth step, re-seed
     depth step, trend frames, trend gain); ``coarse`` and each of ``reseeds``: (steps (S,),
     root_deltas (S, 27, 3, 3)); ``turns`` (T,) degrees: the re-seed also searches from the
-    solve turned about its spine by each (joint ``neck`` to the pelvis; the best label fit
-    of them all is kept); ``depth_grids``: (units, counts) of the depth step and of
-    the re-seed's (compiled.depth_grids). depths (N + M,): the pelvis depths of the N =
-    ``n_depths`` frames before, the solved ones written after them.
+    solve turned about its spine by each (joint ``neck`` to the pelvis), a turned one taken
+    only if its labels fit ``turn_share`` times better than the plain search's, the best of
+    them kept if it fits clearly better than the solve; ``depth_grids``: (units, counts) of
+    the depth step and of the re-seed's (compiled.depth_grids). depths (N + M,): the pelvis
+    depths of the N = ``n_depths`` frames before, the solved ones written after them.
     """
     has_targets, use_trend, plus = modes
     min_labels, reseed_px, w_trend, max_step, reseed_step, trend_frames, trend_gain = settings

@@ -31,12 +31,14 @@ MIN_LABELS = 4
 RESEED_PX = 8.0
 RESEED_DEPTH_STEP = 0.3
 RESEED_STEPS = (32.0, 16.0, 8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
-RESEED_TURNS_DEG = (45.0, -45.0, 90.0, -90.0)  # the re-seed also starts from the solve turned
-    # about its spine by these: a turn away from the camera (zombie walk from azimuth -20,
-    # 27 to -160 degrees in 14 frames) left the solve facing the camera with the labels lost,
-    # where a search from its own pose could not turn it (benchmarks/video_to_bvh.py --moved)
-RESEED_TURN_SHARE = 0.7  # ... taken only if its labels fit this much better than the search
-                         # from the solve itself
+# The re-seed also starts from the solve turned about its spine by these (degrees): a turn
+# away from the camera (the zombie walk from azimuth -20, 27 to -160 degrees in 14 frames)
+# left the solve facing the camera with its labels lost, where a search from its own pose
+# could not turn it (benchmarks/video_to_bvh.py --moved; the README, "mtp+'s re-seed also
+# turns the body about its spine").
+RESEED_TURNS_DEG = (45.0, -45.0, 90.0, -90.0)
+RESEED_TURN_SHARE = 0.7  # a turned start is taken only if its labels fit this many times
+                         # better than the search from the solve itself
 BATCH_FRAMES = 100  # frames the compiled engine solves per call (iter_reconstruct)
 FEW_LABELS = "only {} labels seen; the posture follows the trend"
 DIVERGED = "the solve diverged; the previous posture is kept"
@@ -214,8 +216,7 @@ class FrameSolver:
             self.weights, self.mode, min_labels=MIN_LABELS, reseed_px=RESEED_PX,
             coarse_steps=COARSE_STEPS, reseed_steps=(RESEED_STEPS, RESEED_STEPS[3:]),
             reseed_depth_step=RESEED_DEPTH_STEP, reseed_turns=self.reseed_turns,
-            turn_share=RESEED_TURN_SHARE,
-            few_labels=FEW_LABELS, diverged=DIVERGED)
+            turn_share=RESEED_TURN_SHARE, few_labels=FEW_LABELS, diverged=DIVERGED)
         self.history = [last]    # the frame before it only serves velocity prediction
         self.depths += [float(f.root[2]) for f in fits]
         return fits
@@ -237,8 +238,9 @@ class FrameSolver:
         When a label ends up far from its projection, the predictors are holding the
         posture on a wrong branch; the wide search finds the labels again. It starts
         from the solve and from the solve turned about its spine by each of
-        ``reseed_turns`` (:data:`RESEED_TURNS_DEG` by default); the best label fit of them is kept if it fits clearly
-        better than the solve.
+        ``reseed_turns`` (:data:`RESEED_TURNS_DEG` by default); a turned start counts only
+        if its labels fit :data:`RESEED_TURN_SHARE` times better than the plain search's,
+        and the best of them is kept if it fits clearly better than the solve.
         """
         ops = self.ops
         worst = np.nanmax(np.where(data.visible, ops.residuals(pose.positions, data), np.nan))
