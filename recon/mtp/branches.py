@@ -403,8 +403,10 @@ def choose_branches(start: np.ndarray, points: np.ndarray, confidence: np.ndarra
     return _on_best_paths(x, rays, seen, skeleton)
 
 
-W_PRIOR_AGAIN = 0.2     # the prior's weight in the second choice (eval --all-shared --seeds 3:
-                        # 0 / 0.03 / 0.1 / 0.2 / 0.3 gave true 49.2 / 48.9 / 48.2 / 48.1 / 48.1 mm)
+W_PRIOR_AGAIN = 0.1     # the prior's weight in the second choice (eval --all-shared --seeds 3,
+                        # true / auto-init: 0.2 gave 38.0 / 74.5 mm, 0.1 37.5 / 73.4; with the
+                        # focal told 20 % short 43.6 against 42.4, where 0.2 mirrored the jog in
+                        # place's elbow for 50 frames; README, "The focal length told wrong")
 
 
 def choose_branches_again(positions: np.ndarray, skeleton: Skeleton) -> np.ndarray:
