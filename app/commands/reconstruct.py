@@ -74,7 +74,9 @@ def add_solver_arguments(p) -> None:
     p.add_argument("--height", type=float, default=None,
                    help="body height for --auto-init, m (default: 1.75, and with mode mtp+ the "
                         "body is shrunk where the clip's jumps fall faster than gravity)")
-    p.add_argument("--focal-px", type=float, help="focal length, px (default: 60 degree FOV)")
+    p.add_argument("--focal-px", type=float,
+                   help="focal length, px (default: 60 degree FOV); if unsure, guess long: "
+                        "one told too short costs more than one told too long")
     p.add_argument("--weights", type=Path, metavar="W.toml", help="DF weights (default: shipped)")
     p.add_argument("--mode", choices=MODES, default=DEFAULT_MODE,
                    help=f"solver mode (default {DEFAULT_MODE})")

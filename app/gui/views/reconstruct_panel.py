@@ -19,6 +19,11 @@ MODES = ("mtp+", "mtp", "independent")
 _MODE_TEXT = {"": f"default ({DEFAULT_MODE})", "mtp+": "mtp+ (ours)", "mtp": "mtp (the paper)",
               "independent": "independent frames (baseline)"}
 
+FOCAL_TIP = ("The focal length of the camera that shot the video, in pixels: half the image\n"
+             "width over tan(half the horizontal field of view). Not sure? Guess it long (a\n"
+             "narrower field of view): told 20 % too short it cost about five times what 20 %\n"
+             "too long did (benchmarks/focal_sweep.py).")
+
 
 class ReconstructPanel(QWidget):
     """Mode and focal length, the Reconstruct button, and the per-frame plots."""
@@ -36,6 +41,7 @@ class ReconstructPanel(QWidget):
         self.focal_spin.setSpecialValueText("default (60 deg field of view)")
         self.focal_spin.setSuffix(" px")
         self.focal_spin.setKeyboardTracking(False)
+        self.focal_spin.setToolTip(FOCAL_TIP)
         self.passes_spin = QSpinBox()
         self.passes_spin.setRange(-1, 10)
         self.passes_spin.setSpecialValueText("default")
