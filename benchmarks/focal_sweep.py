@@ -27,17 +27,18 @@ SHOWN = (("2D mean px", "residual_2d_mean_px", 1.0, 2), ("MPJPE mm", "mpjpe_mm",
          ("PA-MPJPE mm", "pa_mpjpe_mm", 1.0, 1), ("root mm", "root_error_mm", 1.0, 0),
          ("flips %", "flip_rate", 100.0, 1))
 """(column, metric, scale, decimals)"""
+CELL = 22
+"""Characters of a table cell: a mean with its seeds' range."""
 
 
-def sweep(errors: list[float], seeds: list[int], modes: tuple[str, ...],
-          inits: tuple[str, ...], clips: list[Path]) -> dict:
-    """Return {(error, mode, init): [mean metrics of each seed]} over ``clips``."""
-    rows: dict[tuple[float, str, str], list[dict]] = {}
-    for error in errors:
-        for seed in seeds:
-            conditions = EvalConditions(focal_error=error, seed=seed, modes=modes, inits=inits)
-            for row in mean_rows(list(iter_evaluate(clips, conditions))):
-                rows.setdefault((error, row.mode, row.init), []).append(row.metrics)
+def sweep(error: float, seeds: list[int], modes: tuple[str, ...], inits: tuple[str, ...],
+          clips: list[Path]) -> dict[tuple[str, str], list[dict]]:
+    """Return {(mode, init): [mean metrics over ``clips`` of each seed]} at one focal error."""
+    rows: dict[tuple[str, str], list[dict]] = {}
+    for seed in seeds:
+        conditions = EvalConditions(focal_error=error, seed=seed, modes=modes, inits=inits)
+        for row in mean_rows(list(iter_evaluate(clips, conditions))):
+            rows.setdefault((row.mode, row.init), []).append(row.metrics)
     return rows
 
 
@@ -49,7 +50,7 @@ def format_row(label: str, per_seed: list[dict]) -> str:
         cell = f"{np.nanmean(values):.{digits}f}"
         if len(values) > 1:
             cell += f" ({np.nanmin(values):.{digits}f}-{np.nanmax(values):.{digits}f})"
-        cells.append(f"{cell:>{max(len(name), 20) + 2}}")
+        cells.append(f"{cell:>{CELL}}")
     return label + "".join(cells)
 
 
@@ -71,12 +72,11 @@ def main(argv: list[str] | None = None) -> int:
     modes, inits = tuple(args.modes.split(",")), tuple(args.inits.split(","))
     print(f"{len(clips)} clips x seeds {seeds[0]}-{seeds[-1]}; mean over them "
           f"(min-max of the seeds' means)")
-    print(f"{'error':>6} {'mode':>5} {'init':>5}" + "".join(
-        f"{name:>{max(len(name), 20) + 2}}" for name, *_ in SHOWN))
+    print(f"{'error':>6} {'mode':>5} {'init':>5}" + "".join(f"{name:>{CELL}}"
+                                                              for name, *_ in SHOWN))
     for error in errors:
-        rows = sweep([error], seeds, modes, inits, clips)
-        for (e, mode, init), per_seed in rows.items():
-            print(format_row(f"{e:>+6.2f} {mode:>5} {init:>5}", per_seed))
+        for (mode, init), per_seed in sweep(error, seeds, modes, inits, clips).items():
+            print(format_row(f"{error:>+6.2f} {mode:>5} {init:>5}", per_seed))
         sys.stdout.flush()
     return 0
 
