@@ -42,6 +42,7 @@ RESEED_TURN_SHARE = 0.7  # a turned start is taken only if its labels fit this m
 BATCH_FRAMES = 100  # frames the compiled engine solves per call (iter_reconstruct)
 FEW_LABELS = "only {} labels seen; the posture follows the trend"
 DIVERGED = "the solve diverged; the previous posture is kept"
+NECK = JOINTS.index("neck")
 _LIMITS = limits_array()
 
 
@@ -66,7 +67,7 @@ def turned_root(pose: Pose, degrees: float, offsets: np.ndarray) -> Pose:
     """Return a copy of ``pose`` turned by ``degrees`` about its spine (the unit vector from
     the pelvis to the neck) through the pelvis: Rodrigues' rotation times the root's matrix
     (the pose itself where the spine has no length)."""
-    axis = pose.positions[JOINTS.index("neck")] - pose.positions[0]
+    axis = pose.positions[NECK] - pose.positions[0]
     length = np.sqrt((axis[0] * axis[0] + axis[1] * axis[1]) + axis[2] * axis[2])
     local = pose.local.copy()
     if length > 0:
