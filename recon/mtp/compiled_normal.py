@@ -247,32 +247,6 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _merge(c, v, tc, tv, m):
-    # Add v to column c of a row's entries tc, tv (m of them); returns the new m.
-    for i in range(m):
-        if tc[i] == c:
-            tv[i] += v
-            return m
-    tc[m] = c
-    tv[m] = v
-    return m + 1
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _drop_cancelled(tc, tv, t):
-    # Keep the entries above CANCELLED times the row's largest; returns how many.
-    largest = 0.0
-    for i in range(t):
-        largest = max(largest, abs(tv[i]))
-    m = 0
-    for i in range(t):
-        if abs(tv[i]) > CANCELLED * largest:
-            tc[m], tv[m] = tc[i], tv[i]
-            m += 1
-    return m
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
 def normal_band(indptr, cols, vals, scale, shear, depth_col, block, band, diag, single):
     """Write ``(J T)^T (J T)`` into band (V, k + 1), ``band[c, i - c]`` = entry (i, c) for
     c <= i <= c + k, and add the diagonal of ``J^T J`` in double precision into diag (V,);
@@ -293,41 +267,79 @@ def normal_band(indptr, cols, vals, scale, shear, depth_col, block, band, diag, 
     :data:`CANCELLED` times their row's largest are left out (two thirds of the
     accelerations' products), and then no product is more than k = 2 x 51 apart (in
     positions, 150); any that were would be left out too.
+
+    A row's entries are merged by column in their order (a repeated column adds to the
+    first), its depth shares merged after them, the cancelled ones dropped, and every
+    pair added in that order: the same sums in the same order as before this loop was
+    written out by hand (2026-12-25: 20 to 15 ms on 01_01 x2000's band, the same bits;
+    its helpers called, or inlined by numba, cost the difference).
     """
     k = band.shape[1] - 1
+    n_rows = band.shape[0]
     oc, ov = np.empty(32, np.int64), np.empty(32)
     tc, tv = np.empty(64, np.int64), np.empty(64)
     zeroed = 0                                     # band rows zeroed so far
     for row in range(indptr.shape[0] - 1):
+        p0, p1 = indptr[row], indptr[row + 1]
         last = 0
-        for p in range(indptr[row], indptr[row + 1]):
-            last = max(last, cols[p])
-        zeroed = _zero_rows(band, zeroed, min((last // block + 1) * block, band.shape[0]))
-        if indptr[row + 1] - indptr[row] == 1:     # the pull: a diagonal, for add_damping
-            c, v = cols[indptr[row]], vals[indptr[row]]
+        for p in range(p0, p1):
+            if cols[p] > last:
+                last = cols[p]
+        if last >= zeroed:                         # a new frame's rows: zero them
+            zeroed = _zero_rows(band, zeroed, min((last // block + 1) * block, n_rows))
+        if p1 - p0 == 1:                           # the pull: a diagonal, for add_damping
+            c, v = cols[p0], vals[p0]
             diag[c] += v * v
             single[c] += v * v
             continue
-        m = 0
-        for p in range(indptr[row], indptr[row + 1]):
-            m = _merge(cols[p], vals[p], oc, ov, m)
-        for i in range(m):
+        m = 0                                      # the row's entries, merged by column
+        for p in range(p0, p1):
+            c, v = cols[p], vals[p]
+            i = 0
+            while i < m and oc[i] != c:
+                i += 1
+            if i < m:
+                ov[i] += v
+            else:
+                oc[m], ov[m] = c, v
+                m += 1
+        for i in range(m):                         # J T: each entry scaled ...
             c, v = oc[i], ov[i]
             diag[c] += v * v
             tc[i], tv[i] = c, v * scale[c]
         t = m
-        for i in range(m):
-            if shear[oc[i]] != 0.0:
-                t = _merge(depth_col[oc[i]], ov[i] * shear[oc[i]], tc, tv, t)
-        t = _drop_cancelled(tc, tv, t)
-        # every pair once, by entry (columns unsorted: a comparison of them would mispredict)
+        for i in range(m):                         # ... and its share of the pelvis depth
+            s = shear[oc[i]]
+            if s != 0.0:
+                c, v = depth_col[oc[i]], ov[i] * s
+                q = 0
+                while q < t and tc[q] != c:
+                    q += 1
+                if q < t:
+                    tv[q] += v
+                else:
+                    tc[t], tv[t] = c, v
+                    t += 1
+        largest = 0.0                              # entries under CANCELLED x the largest
+        for i in range(t):                         # are rounding: dropped
+            largest = max(largest, abs(tv[i]))
+        n = 0
         for i in range(t):
-            band[tc[i], 0] += tv[i] * tv[i]
-            for j in range(i + 1, t):
-                lo, hi = min(tc[i], tc[j]), max(tc[i], tc[j])
-                if hi - lo <= k:
-                    band[lo, hi - lo] += tv[i] * tv[j]
-    _zero_rows(band, zeroed, band.shape[0])
+            if abs(tv[i]) > CANCELLED * largest:
+                tc[n], tv[n] = tc[i], tv[i]
+                n += 1
+        # every pair once, by entry (columns unsorted: a comparison of them would mispredict)
+        for i in range(n):
+            ci, vi = tc[i], tv[i]
+            band[ci, 0] += vi * vi
+            for j in range(i + 1, n):
+                cj = tc[j]
+                if ci < cj:
+                    if cj - ci <= k:
+                        band[ci, cj - ci] += vi * tv[j]
+                elif ci - cj <= k:
+                    band[cj, ci - cj] += vi * tv[j]
+    _zero_rows(band, zeroed, n_rows)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -387,6 +387,42 @@ def test_refinement_matches_the_sparse_reference(monkeypatch):
                                rtol=0, atol=1e-9)
 
 
+def test_normal_band_merges_repeated_columns_and_matches_the_dense_product():
+    # Rows of the kinds normal_band must handle: a repeated column (merged), entries in
+    # up to three frames with their pelvis depth's shares, and single-entry pulls.
+    rng = np.random.default_rng(5)
+    n_frames, nv = 4, 51
+    x = rng.normal(size=(n_frames, 17, 3))
+    x[:, :, 2] = 3.0 + rng.uniform(size=(n_frames, 17))
+    normal = cn.DampedNormal((np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(0)), x)
+    rows = []
+    for frame in range(n_frames):
+        for _ in range(40):          # rows whose last column is in this frame, by frame
+            first = max(0, frame - 2) * nv
+            row = list(rng.integers(first, (frame + 1) * nv, size=rng.integers(2, 7)))
+            row.append(frame * nv + rng.integers(nv))
+            if rng.uniform() < 0.3:
+                row.append(row[0])   # a repeated column
+            rows.append(row)
+        rows += [[c] for c in range(frame * nv, (frame + 1) * nv)]      # the pulls
+    indptr = np.cumsum([0] + [len(r) for r in rows]).astype(np.int64)
+    cols = np.concatenate(rows).astype(np.int64)
+    vals = rng.normal(size=cols.size)
+    band = np.full((x.size, normal.k + 1), np.nan, np.float32)   # anything: it is zeroed
+    diag, single = np.zeros(x.size), np.zeros(x.size)
+    cn.normal_band(indptr, cols, vals, normal.scale.ravel(), normal.shear.ravel(),
+                   normal._depth_col, nv, band, diag, single)
+    jac = sp.csr_matrix((vals, cols, indptr), shape=(len(rows), x.size)).toarray()
+    pulls = np.diff(indptr) == 1
+    t = np.column_stack([normal.from_band(e) for e in np.eye(x.size)])
+    moved = (jac[~pulls] @ t).T @ (jac[~pulls] @ t)
+    np.testing.assert_allclose(diag, np.diag(jac.T @ jac), rtol=1e-12)
+    np.testing.assert_allclose(single, np.diag(jac[pulls].T @ jac[pulls]), rtol=1e-12)
+    for d in range(normal.k + 1):
+        np.testing.assert_allclose(band[:x.size - d, d], np.diag(moved, -d), rtol=1e-5,
+                                   atol=1e-5 * np.abs(moved).max())
+
+
 def test_damped_normal_band_is_assembled_again_after_a_factorization():
     clip, start, points, confidence, kwargs = _every_term()
     system = _system(clip, start, points, confidence, kwargs)
