@@ -213,12 +213,16 @@ def _group_lengths(samples: np.ndarray, defaults: np.ndarray) -> tuple[np.ndarra
     return lengths, stats
 
 
-MIN_SHIN_OVER_THIGH = 0.9
+MIN_SHIN_OVER_THIGH = 1.0
 """A measured shin shorter than this times the thigh is raised to it. Each measurement is a
 lower bound, and a shin that never lies parallel to the image (knees kept bent towards the
 camera) is measured short: the shared 14_14 clips' shins by 17 %, which the scaling to the body
 height then passed on to every other bone. People's shins are about as long as their thighs
-(Winter's segment lengths: 0.246 and 0.245 of the body height; the shared mocap 0.95-1.23)."""
+(Winter's segment lengths: 0.246 and 0.245 of the body height; the shared mocap 0.95-1.23).
+At 0.9 the 14_14 clips' shins still came out 7-10 % short (measured 0.90-0.93 x the thigh
+against the truth's 0.98), and a squat's auto-init turned the body 45 degrees to make up for
+them (``monocap eval --all-shared --modes mtp+ --inits auto``, seeds 0-2: 73.4 mm at 0.9, 72.7
+at 0.95, 70.9 at 1.0)."""
 
 
 MIN_FOREARM_OVER_UPPER_ARM = 0.65
