@@ -303,16 +303,32 @@ def _diagnose(clip: Path, conditions: EvalConditions, cache: Path | None) -> dic
     return summary
 
 
+def _clip_path(clip: Path) -> Path:
+    """Return ``clip`` if it is a file, else the shared clip whose name starts with it
+    (``02_01`` or ``02_01_walk``); exit with the shared clips' names if none or several do."""
+    if clip.is_file():
+        return clip
+    shared = sorted(MOCAP.rglob("*.bvh"))
+    found = [c for c in shared if c.stem.startswith(clip.stem)]
+    if len(found) == 1:
+        return found[0]
+    what = "matches several shared clips" if found else "is neither a file nor a shared clip"
+    print(f"flip_diagnosis.py: {clip} {what}; give a .bvh path or one of: "
+          + ", ".join(c.stem for c in (found or shared)), file=sys.stderr)
+    sys.exit(2)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("clips", nargs="*", type=Path)
+    ap.add_argument("clips", nargs="*", type=Path,
+                    help="mocap .bvh files, or the start of a shared clip's name (02_01); default: every shared clip")
     ap.add_argument("--cache", type=Path, default=None,
                     help="keep the per-frame solve of each clip here (rerun the later stages only)")
     ap.add_argument("--noise-px", type=float, default=1.0, help="label noise, px (1)")
     ap.add_argument("--focal-error", type=float, default=0.2,
                     help="the reconstructor's focal is the true one times 1 + this (0.2)")
     args = ap.parse_args()
-    clips = args.clips or sorted(MOCAP.rglob("*.bvh"))
+    clips = [_clip_path(c) for c in args.clips] or sorted(MOCAP.rglob("*.bvh"))
     conditions = EvalConditions(modes=("mtp+",), inits=("true",), noise_px=args.noise_px,
                                 focal_error=args.focal_error)
     start, cpu = time.perf_counter(), time.process_time()
