@@ -2,9 +2,9 @@
 
 Each shared clip is synthesized as ``monocap eval`` does (20 fps, camera unseen, 1 px
 noise, the reconstructor's focal 20 % off) and its proportions are estimated from the
-whole track. The height given is the truth's (its ankle-to-head height, as
-``default_skeleton`` relates that to body height), so that the table shows the error
-of the proportions, not of the height. Torso bones are measured as their offset in
+whole track. The height given is the truth's (the one at which ``default_skeleton``'s
+thighs and shins are the truth's, as the estimate is sized), so that the table shows the
+error of the proportions, not of the height. Torso bones are measured as their offset in
 frames facing the camera, so their depth part (e.g. a chest joint set forward of the
 spine) is missing from the length. Prints per clip and bone group the mean |error| in
 mm of the estimate and, for comparison, of the default proportions at that height.
@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from recon.evaluate import EvalConditions, recon_camera, scene_from_bvh  # noqa: E402
 from recon.mtp.proportions import BONE_GROUPS, estimate_proportions  # noqa: E402
-from recon.skeleton import JOINT_INDEX, default_skeleton  # noqa: E402
+from recon.skeleton import JOINT_INDEX, default_skeleton, height_from_legs  # noqa: E402
 from recon.synth import synthesize  # noqa: E402
 
 MOCAP = ROOT.parent / "shared" / "mocap"
@@ -36,8 +36,9 @@ SHORT = {"waist": "waist", "chest": "chest", "neck": "neck", "head": "head",
 
 
 def truth_height(truth_skeleton) -> float:
-    """Return the body height whose default skeleton is as tall as ``truth_skeleton``."""
-    return truth_skeleton.height / default_skeleton(1.0).height
+    """Return the body height whose default skeleton has ``truth_skeleton``'s legs (the
+    estimate is sized by them, ``recon.skeleton.LEG_BONES``)."""
+    return height_from_legs(truth_skeleton)
 
 
 def group_errors_mm(lengths: np.ndarray, truth: np.ndarray) -> np.ndarray:

@@ -33,7 +33,7 @@ import numpy as np
 from . import metrics
 from .mtp import pose_prior
 from .camera import Camera
-from .skeleton import Skeleton, default_skeleton
+from .skeleton import Skeleton, height_from_legs
 from .tracks import Tracks
 
 MODES: tuple[str, ...] = ("independent", "mtp", "mtp+")
@@ -224,8 +224,8 @@ def auto_init_height(scene: Scene, height: float | None) -> float | None:
     if scene.truth_skeleton is None:
         raise EvaluationError(f"{scene.name}: height 0 asks for the truth's height, but the "
                               "scene has no truth skeleton; give a height in metres")
-    # default_skeleton relates body height (floor to head top) to the ankle-to-head height.
-    return float(scene.truth_skeleton.height / default_skeleton(1.0).height)
+    # auto-init sizes its skeleton by the legs (recon.skeleton.LEG_BONES)
+    return height_from_legs(scene.truth_skeleton)
 
 
 def first_frame_for(init: str, scene: Scene, camera: Camera, height: float | None,

@@ -186,6 +186,27 @@ def default_skeleton(height: float = 1.75) -> Skeleton:
     return Skeleton(_REST_OFFSET_FRACTIONS * height)
 
 
+LEG_BONES: tuple[str, ...] = ("l_knee", "l_ankle", "r_knee", "r_ankle")
+"""The thighs and shins (named by their end joints), by which a body height sizes a skeleton
+(:func:`height_from_legs`). The hip, knee and ankle centres sit alike on every mocap
+skeleton; the head joint, and with it the ankle-to-head :attr:`Skeleton.height`, does not:
+the shared CMU skeletons' head bone is half the default's, so their ankle-to-head height
+says 1.44-1.58 m where their legs say 1.63-1.72 m
+(``benchmarks/proportions.py``, its ``H m`` column)."""
+
+
+def leg_length(bone_lengths: np.ndarray) -> float:
+    """Return the lengths of the thighs and shins of ``bone_lengths`` (17,), summed over both
+    sides, metres."""
+    return float(np.sum(np.asarray(bone_lengths)[[JOINT_INDEX[j] for j in LEG_BONES]]))
+
+
+def height_from_legs(skeleton: Skeleton) -> float:
+    """Return the body height (m) at which :func:`default_skeleton`'s legs are as long as
+    ``skeleton``'s (:data:`LEG_BONES`)."""
+    return leg_length(skeleton.bone_lengths) / leg_length(default_skeleton(1.0).bone_lengths)
+
+
 def rest_positions(skeleton: Skeleton) -> np.ndarray:
     """Return rest-pose joint positions, shape (17, 3), metres, root at its rest offset."""
     pos = np.zeros((len(JOINTS), 3))

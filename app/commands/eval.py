@@ -94,8 +94,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--height", type=float, default=None,
                    help="body height for auto-init, m (default: 1.75 as a guess, which mtp+ "
                         "shrinks where the clip's jumps fall faster than gravity, as "
-                        "monocap reconstruct without --height); 0: each clip's true height, "
-                        "as an operator who measured the subject would give")
+                        "monocap reconstruct without --height); 0: each clip's true height (the "
+                        "one whose default thighs and shins are the truth's, as auto-init "
+                        "sizes the skeleton), as an operator who measured the subject would "
+                        "give")
     p.add_argument("--pose-prior", choices=POSE_PRIORS, default="held-out",
                    help="the branch choice's prior of natural limb postures: held-out (default) "
                         "the shipped one fitted without the clip evaluated where it was fitted "

@@ -72,8 +72,9 @@ def add_first_frame_arguments(p) -> None:
 def add_solver_arguments(p) -> None:
     """Add the options of the solve and of the BVH (shared with ``monocap run``)."""
     p.add_argument("--height", type=float, default=None,
-                   help="body height for --auto-init, m (default: 1.75, and with mode mtp+ the "
-                        "body is shrunk where the clip's jumps fall faster than gravity)")
+                   help="body height for --auto-init, m: the skeleton's thighs and shins are "
+                        "sized to it (default: 1.75, and with mode mtp+ the body is shrunk "
+                        "where the clip's jumps fall faster than gravity)")
     p.add_argument("--focal-px", type=float,
                    help="focal length, px (default: 60 degree FOV); if unsure, guess long: "
                         "one told too short costs more than one told too long")

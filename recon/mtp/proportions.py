@@ -16,7 +16,9 @@ the bones themselves, alternating two steps from the default proportions:
 
 The overall scale is unobservable from one camera (a subject twice as big and twice
 as far projects the same), so after each round the skeleton is scaled to the given
-body height, as :func:`recon.skeleton.default_skeleton` relates height to bones.
+body height: its thighs and shins to those of :func:`recon.skeleton.default_skeleton`
+at that height (:data:`recon.skeleton.LEG_BONES`: the head joint, which sets the
+ankle-to-head height, sits differently on different skeletons).
 Labels with confidence below 1 (gap fills, see ``recon.tracks``) are skipped; a
 bone measured in too few frames keeps its default proportion, with the reason.
 
@@ -42,7 +44,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera import Camera
-from ..skeleton import JOINT_INDEX, JOINTS, PARENTS, Skeleton, default_skeleton, rest_positions
+from ..skeleton import (JOINT_INDEX, JOINTS, PARENTS, Skeleton, default_skeleton, leg_length,
+                        rest_positions)
 from .init import skeleton_from_bone_lengths
 
 BONE_GROUPS: dict[str, tuple[str, ...]] = {
@@ -354,13 +357,18 @@ def _skeleton(lengths: np.ndarray, torso: dict[str, np.ndarray], height: float) 
     offsets[0] = 0.0
     offsets[0, 1] = -rest_positions(Skeleton(offsets))[[13, 16], 1].min()
     skeleton = Skeleton(offsets)
-    return skeleton.scaled(default_skeleton(height).height / skeleton.height)
+    return skeleton.scaled(_height_scale(skeleton.bone_lengths, height))
+
+
+def _height_scale(lengths: np.ndarray, height: float) -> float:
+    """Return the factor that gives bone lengths (17,) the legs of the default skeleton at
+    ``height`` (:data:`recon.skeleton.LEG_BONES`)."""
+    return leg_length(default_skeleton(height).bone_lengths) / leg_length(lengths)
 
 
 def _to_height(lengths: np.ndarray, height: float) -> np.ndarray:
-    """Return ``lengths`` scaled so that their skeleton is as tall as the default at ``height``."""
-    target = default_skeleton(height).height
-    return lengths * (target / skeleton_from_bone_lengths(lengths).height)
+    """Return ``lengths`` scaled to the legs of the default skeleton at ``height``."""
+    return lengths * _height_scale(lengths, height)
 
 
 def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,

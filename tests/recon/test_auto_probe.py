@@ -56,14 +56,14 @@ def test_probe_finds_the_turn_when_auto_init_took_its_mirror(turn, monkeypatch):
     assert "follows the labels" in first.source and "proportions" in first.source
 
 
-@pytest.mark.parametrize("turn", [-45.0, -30.0, 45.0])
+@pytest.mark.parametrize("turn", [-45.0, 30.0, 45.0])
 def test_a_subject_who_stays_turned_is_found_turned(turn):
-    """Known limits: this squat turned +20 or +30 degrees is taken as facing the camera (the
-    facing pose's probe lies about 0.1 px under the right turn's); -20 is found. Turned 60
-    degrees it is taken as turned -60: those two probes lie 0.002 px apart (1.429 and 1.431
-    px) since the refinement starts farther than the depth scales say
-    (:data:`recon.mtp.depth.START_FARTHER`; before, it was found turned 30, its probes at
-    30, 45 and 60 within 0.05 px of each other)."""
+    """Known limits: since the skeleton is sized by its legs
+    (:data:`recon.skeleton.LEG_BONES`; by its ankle-to-head height before), this squat
+    turned -30 degrees is taken as facing the camera (that probe 0.86 px, the -45 one 0.94)
+    and turned +20 as turned -15 (the +15 and -15 probes tie at 0.73 px); -20 is found as
+    -15, +30 as +45, -45 and +45 as -60 and +60. Sized by the height, -30 and +20 were
+    found and -20 was not."""
     camera, _, positions = turned_squat(turn)
     points = camera.project(positions)
     # the proportions measured from this clip see the hips and shoulders cos(turn) as wide

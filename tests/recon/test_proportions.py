@@ -10,7 +10,8 @@ from recon.kinematics import forward_kinematics
 from recon.mtp.proportions import (BONE_GROUPS, MIN_FOREARM_OVER_UPPER_ARM, MIN_SHIN_OVER_THIGH,
                                    ProportionsError, estimate_proportions,
                                    projected_bone_lengths)
-from recon.skeleton import JOINT_INDEX, Skeleton, default_skeleton, rest_positions
+from recon.skeleton import (JOINT_INDEX, Skeleton, default_skeleton, height_from_legs,
+                            rest_positions)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mtp_synthetic import make_clip  # noqa: E402
@@ -39,7 +40,7 @@ def _observe(skeleton, seed=3, noise_px=1.0, depth_ramp=0.0, n_frames=160):
     positions = forward_kinematics(skeleton, root, clip.rotations)
     rng = np.random.default_rng(seed)
     points = clip.camera.project(positions) + rng.normal(scale=noise_px, size=(n_frames, 17, 2))
-    height = skeleton.height / default_skeleton(1.0).height
+    height = height_from_legs(skeleton)
     return points, np.ones((n_frames, 17)), clip.camera, height
 
 
@@ -85,12 +86,32 @@ def test_a_subject_walking_away_is_not_sized_by_its_nearest_frames(subject):
     assert max(errors.values()) < 30.0, errors
 
 
+def test_the_size_comes_from_the_legs_whatever_the_head(subject):
+    """Two subjects alike but for the head joint (mocap skeletons put it differently: the
+    shared CMU ones' head bone is half the default's) get the same legs at the same height;
+    by the ankle-to-head height the short-headed one's legs came out 4 % longer."""
+    offsets = subject.offsets.copy()
+    offsets[JOINT_INDEX["head"]] *= 0.4
+    low_head = Skeleton(offsets)
+    height = height_from_legs(subject)
+    legs = [JOINT_INDEX[j] for j in ("l_knee", "l_ankle")]
+    got = []
+    for body in (subject, low_head):
+        points, conf, camera, _ = _observe(body)
+        est = estimate_proportions(points, conf, camera, height).skeleton
+        assert height_from_legs(est) == pytest.approx(height)
+        got.append(est.bone_lengths)
+    np.testing.assert_allclose(got[1][legs], got[0][legs], rtol=0.01)
+    head = JOINT_INDEX["head"]
+    assert got[1][head] == pytest.approx(0.4 * got[0][head], rel=0.25)
+
+
 def test_the_height_fixes_the_scale_and_left_equals_right(subject):
     points, conf, camera, height = _observe(subject, n_frames=80)
     small = estimate_proportions(points, conf, camera, height).skeleton
     tall = estimate_proportions(points, conf, camera, 1.1 * height).skeleton
     np.testing.assert_allclose(tall.bone_lengths, 1.1 * small.bone_lengths, rtol=1e-6)
-    assert small.height == pytest.approx(default_skeleton(height).height)
+    assert height_from_legs(small) == pytest.approx(height)      # sized by its legs
     lengths = small.bone_length_dict()
     for joint in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle"):
         assert lengths[f"l_{joint}"] == pytest.approx(lengths[f"r_{joint}"])
@@ -163,7 +184,7 @@ def test_a_subject_never_facing_the_camera_keeps_the_default_torso_directions(su
     quarter = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # 90 deg about y
     side_on = (positions - clip.root[:, None]) @ quarter.T + clip.root[:, None]
     points = clip.camera.project(side_on)
-    height = subject.height / default_skeleton(1.0).height
+    height = height_from_legs(subject)
     est = estimate_proportions(points, np.ones((80, 17)), clip.camera, height)
     shoulder = {b.group: b for b in est.bones}["shoulder"]
     assert shoulder.source.startswith("measured length, default direction")

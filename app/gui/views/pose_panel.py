@@ -12,7 +12,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog
                                QVBoxLayout, QWidget)
 
 from recon.camera import CAMERA_FROM_UPRIGHT
-from recon.skeleton import JOINTS, default_skeleton
+from recon.skeleton import JOINTS, height_from_legs
 
 from ..posing import (Pose, angle_bounds, default_pose, drag_joint, fit_to_labels,
                       place_on_labels)
@@ -350,9 +350,8 @@ class PosePanel(QWidget):
     def _on_height(self, height: float) -> None:
         self.height_measured_box.setChecked(True)    # the operator typed it: taken as told
         pose = self.pose()
-        current = pose.skeleton.height
-        if abs(current - default_skeleton(height).height) > 1e-6:
-            scale = default_skeleton(height).height / current
+        scale = height / height_from_legs(pose.skeleton)   # sized by the legs, as auto-init
+        if abs(scale - 1.0) > 1e-9:
             self.set_pose(Pose(pose.offsets * scale, pose.root_position, pose.euler_deg))
 
     def _on_model_changed(self, names: set) -> None:
@@ -400,6 +399,5 @@ def world_from_camera_points(points_camera: np.ndarray) -> np.ndarray:
 
 
 def _body_height(pose: Pose) -> float:
-    """Return the body height (floor to crown) whose default skeleton matches ``pose``'s size."""
-    ratio = default_skeleton(1.75).height / 1.75
-    return float(pose.skeleton.height / ratio)
+    """Return the body height (floor to crown) whose default skeleton has ``pose``'s legs."""
+    return height_from_legs(pose.skeleton)
