@@ -207,8 +207,9 @@ def _run(args: argparse.Namespace) -> int:
     weights = load_weights(args.weights) if args.weights is not None else None
     first, proportions = first_frame_and_proportions(args, tracks, camera, weights)
     if proportions is not None:
-        print(f"monocap reconstruct: auto-init {proportions.summary()}, scaled to "
-              f"{proportions.height} m (the report's first_frame.proportions lists them)",
+        print(f"monocap reconstruct: auto-init {proportions.summary()}, the legs sized "
+              f"to a body {proportions.height} m tall (the report's first_frame.proportions "
+              "lists them)",
               file=sys.stderr)
         if args.height is None:
             print(f"monocap reconstruct: {proportions.height} m is the default height: one "

@@ -114,6 +114,9 @@ class PosePanel(QWidget):
         form = QFormLayout()
         form.addRow("Joint", self.joint_box)
         height_row = QHBoxLayout()
+        self.height_spin.setToolTip("The subject's height, floor to the top of the head: the "
+                                    "skeleton's thighs and shins are sized to it (the head "
+                                    "label's place varies, the knees' and ankles' do not)")
         height_row.addWidget(self.height_spin, 1)
         height_row.addWidget(self.height_measured_box)
         form.addRow("Body height", height_row)
