@@ -347,8 +347,9 @@ def torso_offsets(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
     return out, n, ""
 
 
-def _skeleton(lengths: np.ndarray, torso: dict[str, np.ndarray], height: float) -> Skeleton:
-    """Return the skeleton of ``lengths`` with the measured torso offsets, ``height`` tall."""
+def _skeleton(lengths: np.ndarray, torso: dict[str, np.ndarray]) -> Skeleton:
+    """Return the skeleton of ``lengths`` (sized by :func:`_to_height`) with the measured torso
+    offsets (which leave the legs, and so the size, as they were)."""
     offsets = skeleton_from_bone_lengths(lengths).offsets.copy()
     for name, offset in torso.items():
         offsets[JOINT_INDEX[name]] = offset
@@ -356,19 +357,13 @@ def _skeleton(lengths: np.ndarray, torso: dict[str, np.ndarray], height: float) 
             offsets[JOINT_INDEX[_MIRROR[name]]] = offset * [-1.0, 1.0, 1.0]
     offsets[0] = 0.0
     offsets[0, 1] = -rest_positions(Skeleton(offsets))[[13, 16], 1].min()
-    skeleton = Skeleton(offsets)
-    return skeleton.scaled(_height_scale(skeleton.bone_lengths, height))
-
-
-def _height_scale(lengths: np.ndarray, height: float) -> float:
-    """Return the factor that gives bone lengths (17,) the legs of the default skeleton at
-    ``height`` (:data:`recon.skeleton.LEG_BONES`)."""
-    return leg_length(default_skeleton(height).bone_lengths) / leg_length(lengths)
+    return Skeleton(offsets)
 
 
 def _to_height(lengths: np.ndarray, height: float) -> np.ndarray:
-    """Return ``lengths`` scaled to the legs of the default skeleton at ``height``."""
-    return lengths * _height_scale(lengths, height)
+    """Return bone lengths (17,) scaled to the legs of the default skeleton at ``height``
+    (:data:`recon.skeleton.LEG_BONES`)."""
+    return lengths * (leg_length(default_skeleton(height).bone_lengths) / leg_length(lengths))
 
 
 def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
@@ -394,7 +389,7 @@ def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: 
         lengths, stats = _limb_floors(lengths, stats)
         lengths = _to_height(lengths, height)
     torso, n_frontal, torso_note = torso_offsets(points_2d, confidence, camera, scales)
-    skeleton = _skeleton(lengths, torso, height)
+    skeleton = _skeleton(lengths, torso)
     final = skeleton.bone_lengths
     bones = []
     for group, n, spread, source in stats:
