@@ -20,8 +20,9 @@ the proportions add.
 
     python benchmarks/auto_init_split.py [CLIP.bvh ...] [--seeds 1] [--seed 0]
 
-Measured (the fourth session of 2026-12-25, seed 0, about a minute): true 35.7 mm; auto
-49.8; truth's size 45.7; truth's proportions 44.4; truth's skeleton 39.7.
+Measured (the fourth session of 2026-12-25, seed 0, about a minute; seeds 0-2 after the /):
+true 35.7 / 37.5 mm; auto 49.3 / 52.2; truth's size 45.7 / 47.7; truth's proportions 44.7 /
+49.7; truth's skeleton 39.7 / 44.2.
 """
 
 from __future__ import annotations

@@ -32,8 +32,11 @@ GRAVITY = 9.81
 """m/s^2."""
 FLIGHT_QUANTILE = 0.10
 """Quantile of the flight frames' downward accelerations taken as the free fall."""
-MIN_SHRINK = 1.05
-"""Ratios up to this leave the body's size alone."""
+MIN_SHRINK = 1.15
+"""Ratios up to this leave the body's size alone: the modelled centre of mass of the truth
+itself falls at up to 1.11 g in the shared forward jumps, so a body of the right size can
+measure 1.13 (1.05 until the fourth session of 2026-12-25, when auto-init's body was sized
+by the ankle-to-head height and came out 11-22 % too big)."""
 WINDOW_S = 0.25
 """The accelerations are those of parabolas fitted over up to this long, an odd count of
 frames: 3 at 8-15 fps, 5 at 16-23, 7 at 24-31, 15 at 60."""
