@@ -225,7 +225,8 @@ height then passed on to every other bone. People's shins are about as long as t
 At 0.9 the 14_14 clips' shins still came out 7-10 % short (measured 0.90-0.93 x the thigh
 against the truth's 0.98), and a squat's auto-init turned the body 45 degrees to make up for
 them (``monocap eval --all-shared --modes mtp+ --inits auto``, seeds 0-2: 73.4 mm at 0.9, 72.7
-at 0.95, 70.9 at 1.0)."""
+at 0.95, 70.9 at 1.0, sized by the ankle-to-head height; sized by the legs, seed 0: 54.9 at 0.9,
+55.8 at 0.95, 49.8 at 1.0, 50.6 at 1.05)."""
 
 
 MIN_FOREARM_OVER_UPPER_ARM = 0.65
