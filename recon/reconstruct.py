@@ -46,11 +46,7 @@ __all__ = ["Reconstruction", "ReconstructionCancelled", "reconstruct", "iter_rec
 
 MAX_TILT_DEG = 35.0
 FLOOR_SPAN_M = 1.0  # standing ankles this far apart in depth level the world by the floor
-W_LEAN = 0.1    # "mtp+": the trunk's depth lean against its reference (lean_reference); 3
-                # held a bow towards the camera upright and zigzagged the spine to keep
-                # the neck's labels (eval --all-shared --seeds 3, true first frame, seeds
-                # 0-2 / 3-5: 3 gave 37.5 / 37.0 mm, 1 37.6, 0.3 36.7 / 36.2, 0.1 36.4 / 35.6,
-                # none 39.0; auto-init 52.2 / 53.5 at 3, 51.4 / 53.5 at 0.1)
+W_LEAN = 3.0    # "mtp+": the trunk's depth lean against its reference (lean_reference)
 LEAN_FIRST_SHARE = 0.5  # "mtp+": the share of an operator's frame 0 in the trunk lean's reference
 W_FLOOR = 1.0   # "mtp+": a standing ankle's height above the floor
 W_STILL = 1.0   # "mtp+": a standing ankle's displacement between frames
