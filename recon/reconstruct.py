@@ -199,7 +199,7 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
                           weights: Weights, still: np.ndarray | None = None,
                           on_step=None, iterations: int = GAUSS_NEWTON_STEPS,
                           huber: float = 0.0, first_pull: float = FIRST_PULL,
-                          lean: float | None = None) -> np.ndarray:
+                          lean: float | np.ndarray | None = None) -> np.ndarray:
     """Return positions (F, 17, 3) refined over the clip (:mod:`recon.mtp.positions`).
 
     The floor is found from ``start`` and the standing ankles ``still`` (F, 2)
@@ -208,7 +208,8 @@ def refine_clip_positions(start: np.ndarray, tracks: Tracks, camera: Camera, ske
     ``iterations`` Gauss-Newton steps; the accelerations weigh ``weights.w_smooth`` times
     ``tracks.fps`` / :data:`SMOOTH_FPS`; ``huber`` (px) makes large accelerations of seen
     joints cost linearly, ``first_pull`` is frame 0's pull to its start relative to the
-    other frames' and ``lean`` (m) the trunk lean's reference, None for ``start``'s median
+    other frames' and ``lean`` (m) the trunk lean's reference, one or (F,) one per frame,
+    None for ``start``'s median
     (:func:`recon.mtp.positions.refine_positions`).
     """
     still = standing_ankles(tracks) if still is None else still

@@ -10,7 +10,8 @@ Variables (V = 51 F) are ordered frame by frame, joint by joint, axis by axis: c
 ``51 frame + 3 joint + axis``, as :meth:`recon.mtp.positions._System.var`.
 
 ``weights`` (14,): focal px, cx, cy, bone, acceleration, log-depth acceleration, lean,
-lean median m, floor, still, twist, pull, floor level m, frame 0's pull
+lean median m (the clip's median of ``lean_ref``, each frame's reference, which
+:func:`evaluate` takes), floor, still, twist, pull, floor level m, frame 0's pull
 (:data:`WEIGHT_NAMES`).
 """
 
@@ -120,10 +121,10 @@ def _accelerations(x, kk, weights, accel_scale, r, indptr, cols, vals, jac, row,
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _lean(x, fr, neck, weights, r, indptr, cols, vals, jac, row, k):
+def _lean(x, fr, neck, weights, lean_ref, r, indptr, cols, vals, jac, row, k):
     w = weights[W_LEAN]
     base = fr * x.shape[1] * 3
-    r[row] = w * (x[fr, neck, 2] - x[fr, 0, 2] - weights[W_LEAN_MEDIAN])
+    r[row] = w * (x[fr, neck, 2] - x[fr, 0, 2] - lean_ref[fr])
     indptr[row] = k
     k = _put(k, base + neck * 3 + 2, w, cols, vals, jac)
     k = _put(k, base + PELVIS_DEPTH, -w, cols, vals, jac)
@@ -206,7 +207,7 @@ def _pull(x, start, fr, weights, r, indptr, cols, vals, jac, row, k):
 @njit(cache=True, nogil=True, error_model="numpy")
 def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, neck, floor_rows,
              floor_ptr, floor_target, still_rows, still_ptr, up, weights, terms, accel_scale,
-             twist_scale, r, indptr, cols, vals, jac):
+             twist_scale, lean_ref, r, indptr, cols, vals, jac):
     """Fill residuals r (R,) and, if ``jac``, the Jacobian rows; return (R, entries).
 
     The rows come frame by frame (every term whose last frame is that one), so that
@@ -219,7 +220,7 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
     ``*_ptr`` (F + 1,) each frame's first of those rows (still rows: by their next frame);
     up (3,); terms (3,) 0/1: lean, twist, floor (the still steps only with it);
     accel_scale (F - 2, 17) each joint's acceleration rows' scale (the robust reweighting),
-    twist_scale (F,) each frame's twist row's.
+    twist_scale (F,) each frame's twist row's; lean_ref (F,) m each frame's lean reference.
     Without ``jac`` only r is filled (``cols``, ``vals`` may be empty).
     """
     row, k = 0, 0
@@ -232,7 +233,8 @@ def evaluate(x, start, points, seen, seen_ptr, pairs, lengths, twist_joints, nec
             row, k = _accelerations(x, fr - 2, weights, accel_scale, r, indptr, cols, vals,
                                     jac, row, k)
         if terms[0]:
-            row, k = _lean(x, fr, neck, weights, r, indptr, cols, vals, jac, row, k)
+            row, k = _lean(x, fr, neck, weights, lean_ref, r, indptr, cols, vals, jac,
+                           row, k)
         if terms[1]:
             row, k = _twist(x, fr, twist_joints, weights, twist_scale, r, indptr, cols, vals,
                             jac, row, k)

@@ -135,8 +135,10 @@ class _System:
         self.pull = PULL * self.scale
         self.w_accel = w_smooth * self.f          # px per unit of position / pelvis depth
         self.w_lean = w_lean * self.scale
-        self.lean = (float(np.median(start[:, NECK, 2] - start[:, 0, 2])) if lean is None
-                     else float(lean))
+        lean = (np.median(start[:, NECK, 2] - start[:, 0, 2]) if lean is None
+                else np.asarray(lean, float))
+        self.lean_ref = np.ascontiguousarray(np.broadcast_to(lean, (self.n,)), dtype=float)
+        self.lean = float(np.median(self.lean_ref))
         self.floor, self.still = floor, still
         self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
         self.w_twist = w_twist * self.scale * TWIST_ARM_M
@@ -188,7 +190,7 @@ class _System:
             offset = self._accel_terms(x, rows, cols, vals, res, offset)
         # trunk lean in depth
         if self.w_lean > 0:
-            res.append(self.w_lean * (x[:, NECK, 2] - x[:, 0, 2] - self.lean))
+            res.append(self.w_lean * (x[:, NECK, 2] - x[:, 0, 2] - self.lean_ref))
             rr = offset + np.arange(self.n)
             k = np.arange(self.n)
             rows += [rr, rr]
@@ -366,7 +368,7 @@ class _System:
                     self.lengths, self.twist_joints, NECK, floor_rows,
                     self._frame_pointers(floor_rows[:, 0]), floor_target, self.still_rows,
                     self.still_ptr, self.up, self.weights, self.terms, self.accel_scale,
-                    self.twist_scale, r,
+                    self.twist_scale, self.lean_ref, r,
                     indptr, cols, vals, jacobian)
         if not jacobian:
             return r[:rows]
@@ -495,7 +497,8 @@ def refine_positions(start: np.ndarray, points: np.ndarray, confidence: np.ndarr
     skeleton : Skeleton, its bone lengths and rigid pelvis and chest
     w_smooth, w_bone : weights of accelerations and rigid distances against 1 px
     w_lean : weight of the neck's depth from the pelvis against ``lean``
-    lean : m, that depth's reference; None for its median over ``start``
+    lean : m, that depth's reference, one for the clip or (F,) one per frame; None for its
+        median over ``start``
     floor : (up (3,), level m) of :func:`recon.mtp.floor.floor_plane`, or None
     still : ndarray (F, 2), bool, the standing ankles (:func:`recon.mtp.floor.standing`)
     w_twist : weight of the shoulder line's twist in depth from the hip line's

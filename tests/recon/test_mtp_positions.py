@@ -607,3 +607,28 @@ def test_mtp_plus_smooths_as_hard_per_second_at_any_frame_rate(monkeypatch):
         first = first_frame_from_3d(clip.positions[0], clip.points_2d[0], clip.camera)
         rc.reconstruct(tracks, first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+")
         assert seen and np.allclose(seen, want, rtol=1e-12)
+
+
+def test_a_lean_reference_per_frame_is_followed_frame_by_frame():
+    clip, start, points, confidence, kwargs = _every_term()
+    neck = JOINTS.index("neck")
+    lean = lambda x: x[:, neck, 2] - x[:, 0, 2]          # noqa: E731
+    per_frame = lean(clip.positions) + np.linspace(-0.05, 0.05, len(start))
+    visible = (confidence > 0) & np.isfinite(points).all(axis=-1)
+    system = _System(start, np.nan_to_num(points), visible, clip.camera, clip.skeleton,
+                     kwargs["w_smooth"], kwargs["w_bone"], kwargs["w_lean"], kwargs["floor"],
+                     kwargs["still"], kwargs["w_floor"], kwargs["w_still"], kwargs["w_twist"],
+                     lean=per_frame)
+    r_ref, _ = system.build(start)
+    r = system.evaluate(start, jacobian=False)
+    np.testing.assert_allclose(np.sort(r), np.sort(r_ref), rtol=1e-12, atol=1e-10)
+    # the same reference in every frame is the clip's one reference, to the bit
+    args = (points, confidence, clip.camera, clip.skeleton)
+    one = refine_positions(start, *args, **kwargs, lean=0.1)
+    every = refine_positions(start, *args, **kwargs, lean=np.full(len(start), 0.1))
+    assert np.array_equal(one, every)
+    # a reference that changes over the clip is followed where the labels hardly see it
+    held = refine_positions(start, *args, **{**kwargs, "w_lean": 3.0}, lean=per_frame)
+    flat = refine_positions(start, *args, **{**kwargs, "w_lean": 3.0},
+                            lean=float(np.median(per_frame)))
+    assert np.abs(lean(held) - per_frame).mean() < 0.5 * np.abs(lean(flat) - per_frame).mean()
