@@ -9,10 +9,9 @@ without the sparse product. ``tests/recon/test_mtp_positions.py`` compares the t
 Variables (V = 51 F) are ordered frame by frame, joint by joint, axis by axis: column
 ``51 frame + 3 joint + axis``, as :meth:`recon.mtp.positions._System.var`.
 
-``weights`` (14,): focal px, cx, cy, bone, acceleration, log-depth acceleration, lean,
-lean median m (the clip's median of ``lean_ref``, each frame's reference, which
-:func:`evaluate` takes), floor, still, twist, pull, floor level m, frame 0's pull
-(:data:`WEIGHT_NAMES`).
+``weights`` (13,): focal px, cx, cy, bone, acceleration, log-depth acceleration, lean,
+floor, still, twist, pull, floor level m, frame 0's pull (:data:`WEIGHT_NAMES`); the lean's
+reference is :func:`evaluate`'s ``lean_ref``, one per frame.
 """
 
 from __future__ import annotations
@@ -23,10 +22,10 @@ import numpy as np
 from numba import njit
 from scipy.sparse import csr_matrix, diags
 
-WEIGHT_NAMES = ("focal", "cx", "cy", "bone", "accel", "depth_accel", "lean", "lean_median",
-                "floor", "still", "twist", "pull", "level", "first_pull")
-(W_F, W_CX, W_CY, W_BONE, W_ACCEL, W_DEPTH, W_LEAN, W_LEAN_MEDIAN, W_FLOOR, W_STILL, W_TWIST,
- W_PULL, W_LEVEL, W_FIRST_PULL) = range(len(WEIGHT_NAMES))
+WEIGHT_NAMES = ("focal", "cx", "cy", "bone", "accel", "depth_accel", "lean", "floor", "still",
+                "twist", "pull", "level", "first_pull")
+(W_F, W_CX, W_CY, W_BONE, W_ACCEL, W_DEPTH, W_LEAN, W_FLOOR, W_STILL, W_TWIST, W_PULL, W_LEVEL,
+ W_FIRST_PULL) = range(len(WEIGHT_NAMES))
 PELVIS_DEPTH = 2   # the pelvis depth's column in its frame's block (joint 0, axis 2)
 _ACCEL_COEF = (1.0, -2.0, 1.0)
 CANCELLED = 1e-9   # an entry of J T this much under its row's largest is rounding (normal_band)

@@ -138,7 +138,6 @@ class _System:
         lean = (np.median(start[:, NECK, 2] - start[:, 0, 2]) if lean is None
                 else np.asarray(lean, float))
         self.lean_ref = np.ascontiguousarray(np.broadcast_to(lean, (self.n,)), dtype=float)
-        self.lean = float(np.median(self.lean_ref))
         self.floor, self.still = floor, still
         self.w_floor, self.w_still = w_floor * self.scale, w_still * self.scale
         self.w_twist = w_twist * self.scale * TWIST_ARM_M
@@ -323,7 +322,7 @@ class _System:
         up, level = self.floor if self.on_floor else (np.zeros(3), 0.0)
         self.up = np.asarray(up, float)
         self.weights = np.array([self.f, self.c[0], self.c[1], self.w_bone, self.w_accel,
-                                 DEPTH_ACCEL, self.w_lean, self.lean, self.w_floor,
+                                 DEPTH_ACCEL, self.w_lean, self.w_floor,
                                  self.w_still, self.w_twist, self.pull, level,
                                  self.pull * self.first_pull])
         self.terms = np.array([self.w_lean > 0, self.w_twist > 0, self.on_floor], np.int64)
