@@ -92,12 +92,13 @@ def missing_xcb_libraries() -> list[str]:
     except ImportError:
         return []
     qt = Path(PySide6.__file__).parent / "Qt"
-    files = [qt / "plugins" / "platforms" / "libqxcb.so", *sorted((qt / "lib").glob("libQt6XcbQpa.so*"))]
+    files = [qt / "plugins" / "platforms" / "libqxcb.so",
+             *sorted((qt / "lib").glob("libQt6XcbQpa.so*"))]
     ldd = shutil.which("ldd")
+    if ldd is None:
+        return []
     missing: list[str] = []
     for path in (f for f in files if f.is_file()):
-        if ldd is None:
-            break
         try:
             out = subprocess.run([ldd, str(path)], capture_output=True, text=True,
                                  timeout=10).stdout
