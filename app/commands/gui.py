@@ -69,8 +69,8 @@ def display_problem(environ, platform: str, missing_libraries) -> str | None:
     packages = " ".join(debian_package(name) for name in missing)
     return (f"Qt cannot open a window on X11: its xcb plugin needs {', '.join(missing)}, "
             f"not installed here. Install {'it' if len(missing) == 1 else 'them'} (Debian or "
-            f"Ubuntu: sudo apt-get install {packages}), or run under Wayland "
-            f"(QT_QPA_PLATFORM=wayland).")
+            f"Ubuntu: sudo apt-get install {packages}); the command line does the same work "
+            f"without a window (monocap run VIDEO -o OUT.bvh).")
 
 
 def debian_package(soname: str) -> str:

@@ -23,6 +23,7 @@ def test_missing_x11_libraries_are_named_with_their_packages():
                                   lambda: ["libxcb-icccm.so.4", "libxkbcommon-x11.so.0"])
     assert "libxcb-icccm.so.4, libxkbcommon-x11.so.0" in problem
     assert "sudo apt-get install libxcb-icccm4 libxkbcommon-x11-0" in problem
+    assert "Wayland" not in problem       # reached only where Qt found no Wayland session
 
 
 @pytest.mark.parametrize("environ, platform", [
