@@ -2,6 +2,7 @@
 
     python benchmarks/azimuth_sweep.py [--azimuths -150,-120,...,180] [--modes mtp+]
                                        [--inits true,auto] [--seed 0] [--worst 8]
+                                       [--elevation DEG]
 
 Issue 3's conditions (20 fps, the reconstructor's focal 20 % off, 1 px noise) with the
 camera at each azimuth in turn (0: in front of the subject as it faces at frame 0,
@@ -39,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--modes", default="mtp+")
     parser.add_argument("--inits", default="true,auto")
     parser.add_argument("--seed", type=int, default=0, help="label noise seed")
+    parser.add_argument("--elevation", type=float, default=None,
+                        help="camera elevation, degrees (synth's default, 5)")
     parser.add_argument("--worst", type=int, default=8, help="clip runs to list, worst first")
     args = parser.parse_args(argv)
     clips = sorted(MOCAP.glob("*/*.bvh"))
@@ -49,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     per_key: dict[tuple[str, str], list[dict]] = {}
     runs = []
     for azimuth in (float(a) for a in args.azimuths.split(",")):
-        conditions = EvalConditions(azimuth=azimuth, modes=modes, inits=inits, seed=args.seed)
+        conditions = EvalConditions(azimuth=azimuth, elevation=args.elevation, modes=modes,
+                                    inits=inits, seed=args.seed)
         results = list(iter_evaluate(clips, conditions))
         runs += [(azimuth, r) for r in results]
         for row in mean_rows(results):

@@ -34,6 +34,7 @@ smoothness terms: positive limits = the limit prior prefers the wrong branch,
 positive smoothness = the truth's path is rougher (its states noisier).
 
     python benchmarks/flip_diagnosis.py [CLIP.bvh ...] [--cache DIR] [--noise-px 1] [--focal-error 0.2]
+        [--elevation DEG] [--azimuth DEG]
 
 What it found (December 2026, all 9 clips, seed 0):
 
@@ -327,10 +328,15 @@ def main() -> None:
     ap.add_argument("--noise-px", type=float, default=1.0, help="label noise, px (1)")
     ap.add_argument("--focal-error", type=float, default=0.2,
                     help="the reconstructor's focal is the true one times 1 + this (0.2)")
+    ap.add_argument("--elevation", type=float, default=None,
+                    help="camera elevation, degrees (synth's default, 5)")
+    ap.add_argument("--azimuth", type=float, default=None,
+                    help="camera azimuth, degrees (synth's default, 0)")
     args = ap.parse_args()
     clips = [_clip_path(c) for c in args.clips] or sorted(MOCAP.rglob("*.bvh"))
     conditions = EvalConditions(modes=("mtp+",), inits=("true",), noise_px=args.noise_px,
-                                focal_error=args.focal_error)
+                                focal_error=args.focal_error, elevation=args.elevation,
+                                azimuth=args.azimuth)
     start, cpu = time.perf_counter(), time.process_time()
     table = {c.stem: diagnose(c, conditions, args.cache) for c in clips}
     print("\nmean over clips:")

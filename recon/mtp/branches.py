@@ -79,11 +79,20 @@ def ray_sphere(rays: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarra
     return centre[..., None, :] + radius * unit_vectors(off)
 
 
+AXES = "legs: hip line, pelvis to chest; arms: shoulder line, chest to neck"
+"""The body axes of :func:`body_axes`, which the pose prior's file names (it was fitted in them)."""
+
+
 def body_axes(x: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return the subject's left, up and forward unit vectors (F, 3) from positions (F, 17, 3)."""
+    """Return the subject's left, up and forward unit vectors (F, 3) from positions (F, 17, 3).
+
+    The legs' axes: the hip line, and up from the pelvis to the chest (the waist leans
+    with the lumbar curve). The arms': the shoulder line, and up from the chest to the
+    neck (:data:`AXES`).
+    """
     if kind == "leg":
         left = x[:, JI["l_hip"]] - x[:, JI["r_hip"]]
-        up = x[:, JI["chest"]] - x[:, JI["pelvis"]]     # the waist leans with the lumbar curve
+        up = x[:, JI["chest"]] - x[:, JI["pelvis"]]
     else:
         left = x[:, JI["l_shoulder"]] - x[:, JI["r_shoulder"]]
         up = x[:, JI["neck"]] - x[:, JI["chest"]]

@@ -150,9 +150,12 @@ def save_prior(path: str | Path, mixtures: dict[str, dict[str, Mixture]],
     """Write sets of mixtures per kind, and the clips they were fitted to, as npz.
 
     ``mixtures`` maps a set's name to its mixtures per kind: ``"all"`` for the one fitted
-    to every clip, a clip's name for the one fitted without that clip.
+    to every clip, a clip's name for the one fitted without that clip. The file also names
+    the body axes the features were read in (:data:`recon.mtp.branches.AXES`).
     """
-    arrays = {"clips": np.array(clips), "sets": np.array(list(mixtures))}
+    from .branches import AXES                  # here: the branch choice imports this module
+    arrays = {"clips": np.array(clips), "sets": np.array(list(mixtures)),
+              "axes": np.array(AXES)}
     for name, per_kind in mixtures.items():
         for kind, mix in per_kind.items():
             arrays[f"{name}/{kind}/weights"] = mix.weights
@@ -161,8 +164,24 @@ def save_prior(path: str | Path, mixtures: dict[str, dict[str, Mixture]],
     np.savez_compressed(path, **arrays)
 
 
+def prior_axes(path: str | Path) -> str:
+    """Return the body axes a prior file's features were read in ("" if it does not say)."""
+    with np.load(path) as data:
+        return str(data["axes"]) if "axes" in data.files else ""
+
+
 def read_prior(path: str | Path) -> tuple[dict[str, dict[str, Mixture]], list[str]]:
-    """Return (sets of mixtures per kind, clip names) from a file :func:`save_prior` wrote."""
+    """Return (sets of mixtures per kind, clip names) from a file :func:`save_prior` wrote.
+
+    A file fitted in other body axes than the branch choice's (:data:`recon.mtp.branches.AXES`)
+    would score every posture wrongly: it is refused, with the command that refits it.
+    """
+    from .branches import AXES
+    axes = prior_axes(path)
+    if axes != AXES:
+        raise ValueError(f"{path}: the pose prior was fitted in the body axes "
+                         f"{axes or 'of an older version'!r}, not {AXES!r}; refit it with "
+                         f"python benchmarks/build_pose_prior.py -o {path}")
     with np.load(path) as data:
         sets = {str(name): {kind: Mixture(data[f"{name}/{kind}/weights"],
                                           data[f"{name}/{kind}/means"],

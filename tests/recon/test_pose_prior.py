@@ -132,3 +132,15 @@ def test_a_prior_set_in_one_thread_does_not_leak_into_another():
         worker.join()
         assert pose_prior.active_prior() is None
     assert seen == [pose_prior.shipped_prior()]
+
+
+def test_a_prior_fitted_in_other_body_axes_is_refused(tmp_path, monkeypatch):
+    sets, clips = pose_prior.read_prior(pose_prior.PRIOR_PATH)
+    assert pose_prior.prior_axes(pose_prior.PRIOR_PATH) == branches.AXES
+    path = tmp_path / "prior.npz"
+    pose_prior.save_prior(path, {"all": sets["all"]}, clips)
+    again, _ = pose_prior.read_prior(path)          # the same axes: read back as written
+    np.testing.assert_array_equal(again["all"]["arm"].means, sets["all"]["arm"].means)
+    monkeypatch.setattr(branches, "AXES", "arms: shoulder line, pelvis to neck")
+    with pytest.raises(ValueError, match="build_pose_prior.py"):
+        pose_prior.read_prior(path)
