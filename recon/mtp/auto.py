@@ -228,21 +228,59 @@ def _track_residual(pose: Pose, points, confidence, camera, skeleton, weights) -
     return float(res.mean()) if res.size else np.inf
 
 
+BORROW_FRAMES = 3       # a label missing in frame 0 is taken from the first of the next this
+                        # many frames that has it (0.15 s at 20 fps) ...
+BORROWED_CONFIDENCE = 0.5  # ... at most at this confidence
+
+
+def borrowed_frame0(points: np.ndarray, conf: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                   dict[str, int]]:
+    """Return copies of points (F, 17, 2) and confidence (F, 17) whose frame 0 has each label
+    it misses from the first of the next :data:`BORROW_FRAMES` frames that has it (at most
+    at :data:`BORROWED_CONFIDENCE`), and {joint name: the frame it came from}.
+
+    A label hidden for a moment at the start (or dropped at random, ``eval --drop-rate``)
+    would otherwise stop auto-init; in 0.15 s a joint moves a few pixels, which the solve
+    of frame 0 weighs down and the tracking of the next frames corrects.
+    """
+    points, conf = points.copy(), conf.copy()
+    seen = (conf > 0) & np.isfinite(points).all(axis=-1)
+    borrowed = {}
+    for j in np.flatnonzero(~seen[0]):
+        later = np.flatnonzero(seen[1:BORROW_FRAMES + 1, j])
+        if later.size:
+            k = int(later[0]) + 1
+            points[0, j], conf[0, j] = points[k, j], min(conf[k, j], BORROWED_CONFIDENCE)
+            borrowed[JOINTS[j]] = k
+    return points, conf, borrowed
+
+
+def borrowed_note(borrowed: dict[str, int]) -> str:
+    """Return the first frame's note on labels taken from later frames ("" for none)."""
+    if not borrowed:
+        return ""
+    return "; frame 0's " + ", ".join(f"{name} from frame {k}"
+                                      for name, k in borrowed.items())
+
+
 def _frame0(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera):
     """Return (points, confidence, frame 0's labels (17, 2) NaN where unseen, the solve's
-    data arguments) after checking that frame 0 has enough labels."""
+    data arguments, the labels borrowed by :func:`borrowed_frame0`) after checking that
+    frame 0 has enough labels."""
     points = np.asarray(points_2d, float)
     conf = np.asarray(confidence, float)
     if points.ndim != 3 or points.shape[1:] != (17, 2) or conf.shape != points.shape[:2]:
         raise FirstFrameError(f"auto-init needs points (F, 17, 2) and confidence (F, 17), "
                               f"got {points.shape} and {conf.shape}")
+    points, conf, borrowed = borrowed_frame0(points, conf)
     seen = (conf[0] > 0) & np.isfinite(points[0]).all(axis=1)
     if seen.sum() < 8 or not seen[0]:
         missing = [n for n, s in zip(JOINTS, seen) if not s]
-        raise FirstFrameError(f"auto-init needs the pelvis and at least 8 labels in frame 0; "
-                              f"missing: {missing}. Give --first-frame or --first-frame-3d")
+        raise FirstFrameError(f"auto-init needs the pelvis and at least 8 labels in frame 0 "
+                              f"(or in one of the next {BORROW_FRAMES} frames); missing: "
+                              f"{missing}. Give --first-frame or --first-frame-3d")
     labels = np.where(seen[:, None], points[0], np.nan)
-    return points, conf, labels, (camera, points[0], conf[0])
+    return points, conf, labels, (camera, points[0], conf[0]), borrowed
 
 
 def _turned_pose(labels, data_args, points, conf, camera, skeleton, yaw: float, depth: float,
@@ -267,14 +305,15 @@ def turned_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Ca
     take that width for the real one. Arguments as for :func:`solve_first_frame`, with
     ``skeleton`` the subject's (unwidened) bone lengths.
     """
-    points, conf, labels, data_args = _frame0(points_2d, confidence, camera)
+    points, conf, labels, data_args, borrowed = _frame0(points_2d, confidence, camera)
     sized = widened(skeleton, 1.0 / np.cos(np.radians(min(abs(turn_deg), MAX_WIDEN_DEG))))
     pose, ambiguous = _turned_pose(labels, data_args, points, conf, camera, sized,
                                    _facing_yaw(labels) + turn_deg,
                                    _depth_guess(labels, camera, height), seed)
     return FirstFrame(sized, pose.root, rotvecs_from_matrices(pose.local), tuple(ambiguous),
                       source=f"auto-init, height {height} m, turned {turn_deg:+.0f} degrees "
-                             f"from the camera", turned_deg=float(turn_deg),
+                             f"from the camera{borrowed_note(borrowed)}",
+                      turned_deg=float(turn_deg),
                       solved_from_labels=True)
 
 
@@ -292,7 +331,7 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
     skeleton : Skeleton or None, the subject's bone lengths if known (else the default
         proportions at ``height``)
     """
-    points, conf, labels, data_args = _frame0(points_2d, confidence, camera)
+    points, conf, labels, data_args, borrowed = _frame0(points_2d, confidence, camera)
     skeleton = default_skeleton(height) if skeleton is None else skeleton
     weights = DEFAULT_WEIGHTS
     facing = _facing_yaw(labels)
@@ -316,5 +355,5 @@ def solve_first_frame(points_2d: np.ndarray, confidence: np.ndarray, camera: Cam
                           f"camera (over the first {frames} frames it tracks the labels to "
                           f"{score:.2f} px, facing the camera to {facing_score:.2f} px)")
     return FirstFrame(skeleton, pose.root, rotvecs_from_matrices(pose.local),
-                      tuple(ambiguous), source=source, turned_deg=turned,
-                      solved_from_labels=True)
+                      tuple(ambiguous), source=source + borrowed_note(borrowed),
+                      turned_deg=turned, solved_from_labels=True)

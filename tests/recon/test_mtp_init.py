@@ -70,11 +70,32 @@ def test_auto_init_lands_near_the_truth_and_names_ambiguities():
 
 
 def test_auto_init_needs_labels():
-    clip = make_clip(2, seed=4)
+    clip = make_clip(6, seed=4)
     conf = clip.confidence.copy()
-    conf[0, :10] = 0
-    with pytest.raises(FirstFrameError, match="missing"):
+    conf[:4, :10] = 0               # missing in frame 0 and in the 3 frames it may borrow from
+    with pytest.raises(FirstFrameError, match=r"missing: \['pelvis', 'waist'"):
         auto_init(clip.points_2d, conf, clip.camera)
+
+
+def test_auto_init_borrows_a_label_missing_in_frame_0_from_the_next_frames():
+    from recon.mtp.auto import BORROWED_CONFIDENCE, borrowed_frame0
+    clip = make_clip(8, seed=3, amplitude_deg=10)
+    points, conf = clip.points_2d.copy(), clip.confidence.copy()
+    conf[0, 0] = 0                       # the pelvis hidden in frame 0 ...
+    points[0, 0] = np.nan
+    conf[:3, 6] = 0                      # ... and the left elbow in frames 0-2
+    filled, filled_conf, borrowed = borrowed_frame0(points, conf)
+    assert borrowed == {"pelvis": 1, "l_elbow": 3}
+    np.testing.assert_array_equal(filled[0, [0, 6]], [points[1, 0], points[3, 6]])
+    assert filled_conf[0, 0] == BORROWED_CONFIDENCE and np.isnan(points[0, 0]).all()  # a copy
+    np.testing.assert_array_equal(filled[1:], points[1:])
+    ff = auto_init(points, conf, clip.camera, 1.75)
+    assert "frame 0's pelvis from frame 1, l_elbow from frame 3" in ff.source
+    # the borrowed labels are 2 and 9 px from where frame 0 has them: the torso lands
+    # within 10 cm of the truth (5 cm with every label, above)
+    rel, truth = ff.positions() - ff.root, clip.positions[0] - clip.root[0]
+    assert np.linalg.norm(rel[:5] - truth[:5], axis=1).mean() < 0.1
+    assert abs(ff.root[2] - clip.root[0, 2]) < 0.3
 
 
 @pytest.mark.parametrize("turn", [-30.0, 30.0])
