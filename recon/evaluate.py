@@ -296,19 +296,52 @@ def _failed_frames(rec) -> int:
     return int(sum(1 for fit in fits if not fit))
 
 
+@dataclass(frozen=True)
+class Skipped:
+    """Runs that :func:`iter_evaluate` could not make: a clip that cannot be synthesized
+    under the conditions (``init`` "all"), or one init whose first frame cannot be made."""
+
+    clip: str
+    init: str
+    runs: int
+    reason: str
+
+
+def _skippable_errors() -> tuple[type, ...]:
+    """Return the errors of a clip that these conditions cannot evaluate (not of the code)."""
+    from .bvh import BvhError
+    from .mtp.init import FirstFrameError
+    from .retarget import RetargetError
+    from .synth import SynthError
+    return (BvhError, EvaluationError, FirstFrameError, RetargetError, SynthError)
+
+
 def iter_evaluate(clips: list[str | Path], conditions: EvalConditions, *, weights=None,
-                  cancel: threading.Event | None = None) -> Iterator[RunResult]:
+                  cancel: threading.Event | None = None,
+                  skipped: list[Skipped] | None = None) -> Iterator[RunResult]:
     """Yield one :class:`RunResult` per clip, mode and init, clip by clip.
 
     Each clip is synthesized once; its runs follow in the order of
     ``conditions.modes`` x ``conditions.inits``; the first frame of each init is
     made once per clip and shared by the modes (``seconds`` counts reconstruction
     only, then). Stops early when ``cancel`` is set.
+
+    A clip that cannot be synthesized under the conditions (the camera in its path, a
+    skeleton that cannot be read) or whose first frame cannot be made (auto-init without
+    enough labels) raises, unless ``skipped`` is a list: then a :class:`Skipped` is
+    appended to it and the evaluation goes on with the other runs.
     """
+    errors = _skippable_errors() if skipped is not None else ()
+    per_init = len(conditions.modes)
     for clip in clips:
         if cancel is not None and cancel.is_set():
             return
-        scene = scene_from_bvh(clip, conditions)
+        try:
+            scene = scene_from_bvh(clip, conditions)
+        except errors as exc:
+            skipped.append(Skipped(Path(clip).stem, "all", per_init * len(conditions.inits),
+                                   str(exc)))
+            continue
         camera = recon_camera(scene, conditions)
         first_frames = {}
         for mode in conditions.modes:
@@ -316,9 +349,15 @@ def iter_evaluate(clips: list[str | Path], conditions: EvalConditions, *, weight
                 if cancel is not None and cancel.is_set():
                     return
                 if init not in first_frames:
-                    first_frames[init] = first_frame_for(init, scene, camera,
-                                                         conditions.height,
-                                                         conditions.pose_prior)
+                    try:
+                        first_frames[init] = first_frame_for(init, scene, camera,
+                                                             conditions.height,
+                                                             conditions.pose_prior)
+                    except errors as exc:
+                        first_frames[init] = None
+                        skipped.append(Skipped(scene.name, init, per_init, str(exc)))
+                if first_frames[init] is None:
+                    continue
                 yield run_once(scene, mode, init, conditions, weights=weights,
                                first_frame=first_frames[init], cancel=cancel)
 

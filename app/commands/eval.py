@@ -153,35 +153,72 @@ def run(args: argparse.Namespace) -> int:
     weights = load_weights_arg(args.weights)
     seeds = [conditions.seed + k for k in range(args.seeds)]
     per_clip = len(conditions.modes) * len(conditions.inits)
-    results = []
+    results, skipped, clip_rows = [], [], []
     cancel = threading.Event()
     bar = tqdm(total=len(clips) * per_clip * len(seeds), desc="eval", unit="run",
                file=sys.stderr)
+
+    def flush() -> None:              # the finished clip's table
+        if clip_rows:
+            last = clip_rows[-1]
+            title = f"\n{last.clip} ({last.metrics['frames']:.0f} frames)"
+            if last.out_of_view > 0:
+                title += (f": {100 * last.out_of_view:.1f} % of its labels outside the "
+                          "picture (the camera loses the subject there; move it back "
+                          "with --distance)")
+            tqdm.write(format_table(title, clip_rows), file=sys.stdout)
+            clip_rows.clear()
+
     try:
         for seed in seeds:
             seeded = dataclasses.replace(conditions, seed=seed)
-            for result in iter_evaluate(clips, seeded, weights=weights, cancel=cancel):
+            here = []
+            for result in iter_evaluate(clips, seeded, weights=weights, cancel=cancel,
+                                        skipped=here):
                 if len(seeds) > 1:  # each (clip, seed) is a row of its own
                     result = dataclasses.replace(result, clip=f"{result.clip} seed {seed}")
+                if clip_rows and clip_rows[-1].clip != result.clip:
+                    flush()
                 results.append(result)
+                clip_rows.append(result)
+                _report_skips(here, skipped, seed if len(seeds) > 1 else None, bar)
                 bar.set_postfix_str(f"{result.clip} {result.mode}/{result.init}")
                 bar.update()
-                if len(results) % per_clip == 0:
-                    title = f"\n{result.clip} ({result.metrics['frames']:.0f} frames)"
-                    if result.out_of_view > 0:
-                        title += (f": {100 * result.out_of_view:.1f} % of its labels outside the "
-                                  "picture (the camera loses the subject there; move it back "
-                                  "with --distance)")
-                    tqdm.write(format_table(title, results[-per_clip:]), file=sys.stdout)
+            _report_skips(here, skipped, seed if len(seeds) > 1 else None, bar)
+        flush()
     finally:
         cancel.set()
         bar.close()
+    if not results:
+        print(f"monocap eval: error: no run could be made: {len(skipped)} clip(s) or inits "
+              "skipped (above)", file=sys.stderr)
+        return 2
     over = f"{len(clips)} clip(s)" + (f" x {len(seeds)} seeds" if len(seeds) > 1 else "")
     title = f"\nmean over {over}, each counting once (2D max: the largest)"
+    if skipped:
+        title += f"; {sum(k.runs for k in skipped)} skipped run(s) left out"
     print(format_table(title, mean_rows(results), show_targets=True))
     if args.json is not None:
         command = shlex.join(["monocap"] + sys.argv[1:])
         data = results_to_json(results, conditions, clips, command) | {
             "code": code_version(), "seeds": seeds}
+        data["skipped"] = [dataclasses.asdict(k) for k in skipped]
         write_text_atomic(args.json, json.dumps(data, indent=1) + "\n")
+    if skipped:
+        runs = sum(k.runs for k in skipped)
+        print(f"monocap eval: {runs} run(s) skipped and left out of the means: "
+              + "; ".join(f"{k.clip} ({k.init})" for k in skipped), file=sys.stderr)
+        return 1
     return 0
+
+
+def _report_skips(new: list, skipped: list, seed: int | None, bar) -> None:
+    """Move the runs iter_evaluate skipped from ``new`` to ``skipped``, saying why on stderr."""
+    for k in new:
+        if seed is not None:
+            k = dataclasses.replace(k, clip=f"{k.clip} seed {seed}")
+        skipped.append(k)
+        what = "every run" if k.init == "all" else f"the {k.init} first frame's runs"
+        tqdm.write(f"monocap eval: skipped {what} of {k.clip}: {k.reason}", file=sys.stderr)
+        bar.update(k.runs)
+    new.clear()

@@ -76,3 +76,35 @@ def test_eval_seeds_runs_every_clip_under_each_seed_and_averages_them(monkeypatc
 def test_eval_rejects_zero_seeds(tmp_path):
     with pytest.raises(SystemExit):
         cli.main(["eval", "x.bvh", "--seeds", "0"])
+
+
+def test_eval_goes_on_past_a_clip_it_cannot_evaluate_and_exits_1(monkeypatch, tmp_path,
+                                                                  capsys):
+    from recon import evaluate
+    from recon.synth import CameraInPathError
+    stand = StandIns(monkeypatch, error_m=0.05)
+
+    def synthesize(path, **kwargs):
+        if path.name == "b.bvh":
+            raise CameraInPathError(f"{path}: at frame 7 the subject is behind or within 0.1 m "
+                                    "of the camera; increase --distance")
+        return stand.parts
+
+    monkeypatch.setattr(evaluate, "_synthesize", synthesize)
+    clips = [tmp_path / f"{n}.bvh" for n in "abc"]
+    for c in clips:
+        c.write_text("HIERARCHY\n")
+    out = tmp_path / "eval.json"
+    code = cli.main(["eval", *map(str, clips), "--modes", "mtp", "--inits", "true",
+                     "--json", str(out)])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "a (24 frames)" in captured.out and "c (24 frames)" in captured.out
+    assert "1 skipped run(s) left out" in captured.out
+    assert "skipped every run of b: " in captured.err and "increase --distance" in captured.err
+    data = json.loads(out.read_text())
+    assert [r["clip"] for r in data["runs"]] == ["a", "c"]
+    assert data["skipped"][0]["clip"] == "b" and data["skipped"][0]["runs"] == 1
+    # nothing left to evaluate: an error
+    assert cli.main(["eval", str(clips[1]), "--modes", "mtp", "--inits", "true"]) == 2
+    assert "no run could be made" in capsys.readouterr().err

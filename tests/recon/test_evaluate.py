@@ -206,3 +206,33 @@ def test_auto_init_is_sized_from_the_track_at_the_given_or_the_true_height(monke
         evaluate.first_frame_for("auto", no_truth, camera, 0.0)
     with pytest.raises(EvaluationError, match="0 for the truth's"):
         EvalConditions(height=0.3)
+
+
+def test_a_clip_the_conditions_cannot_evaluate_is_skipped_when_asked(monkeypatch):
+    from recon.mtp.init import FirstFrameError
+    from recon.synth import CameraInPathError
+    stand = StandIns(monkeypatch)
+
+    def synthesize(path, **kwargs):
+        if path == "behind.bvh":
+            raise CameraInPathError("behind.bvh: at frame 7 the subject is behind the camera")
+        return stand.parts
+
+    def first_frame(init, scene, camera, height, prior="held-out"):
+        if init == "auto" and scene.name == "hidden":
+            raise FirstFrameError("auto-init needs the pelvis and at least 8 labels")
+        return (init, camera, height)
+
+    monkeypatch.setattr(evaluate, "_synthesize", synthesize)
+    monkeypatch.setattr(evaluate, "first_frame_for", first_frame)
+    cond = EvalConditions(modes=("independent", "mtp"), inits=("true", "auto"))
+    skipped = []
+    runs = list(iter_evaluate(["a.bvh", "behind.bvh", "hidden.bvh"], cond, skipped=skipped))
+    assert [(r.clip, r.init) for r in runs] == (
+        [("a", i) for i in ("true", "auto")] * 2 + [("hidden", "true")] * 2)
+    assert [(k.clip, k.init, k.runs) for k in skipped] == [("behind", "all", 4),
+                                                          ("hidden", "auto", 2)]
+    assert "behind the camera" in skipped[0].reason and "pelvis" in skipped[1].reason
+    # without the list the evaluation stops there, as before
+    with pytest.raises(CameraInPathError):
+        list(iter_evaluate(["a.bvh", "behind.bvh"], cond))
