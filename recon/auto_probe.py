@@ -124,10 +124,11 @@ def iter_probe_auto_init(tracks: Tracks, camera: Camera, height: float | None = 
         # by, it changed which turn won (a squat turned -30 degrees was found at -60), and
         # it would cost a quarter of each probe; and without the re-seed's turned starts:
         # they let a wrong turn find the labels again, which blurs the very residual the
-        # probe is judged by (jumping jacks from azimuth -50: 51 to 127 mm with them)
+        # probe is judged by (jumping jacks from azimuth -50: 51 to 127 mm with them); nor
+        # the refinement again from nearer: it too would bring a wrong turn nearer its labels
         rec = reconstruct(start, first_frame=candidate, focal_px=camera.focal_px,
                           weights=weights, mode="mtp+", cancel=cancel, choose_again=False,
-                          reseed_turns=())
+                          reseed_turns=(), retry_nearer=False)
         residual = label_residual_px(rec.positions_camera, start, camera)
         probes.append(Probe(turn, residual))
         if residual < best_residual:

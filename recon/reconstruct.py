@@ -72,6 +72,17 @@ TRIAL_STEPS = 4  # Gauss-Newton steps of the mirrored body tried after a swing (
                  # about a tenth of its speed where it runs, as on recon_speed.py's clip. Tried
                  # only away from walks: 41.5 / 41.6 / 37.8, and that clip still tries it)
 CHUNK_FRAMES = 100  # frames re-solved per compiled call between cancel checks and progress
+NEARER_RESIDUAL_PX = 1.5  # "mtp+": a refined clip that misses its labels by this much on average
+NEARER_FACTORS = (0.95, 0.9, 0.85)  # (px) is refined again from these shares of its start's
+NEARER_GAIN = 0.8   # depth in turn, while each cuts the mean residual below this share of the last.
+# The depth scales put a body too far from some views (recon.mtp.depth: 2-10 % from 20 degrees
+# up and the side), and a body too far cannot reach its labels, while one too near reaches them
+# by tilting its bones: below the right depth the residual stops falling, and the gain stops
+# the steps there; it also keeps noisier labels (2 px: every clip tried again) from a nearer
+# start that fits their noise. Keeping instead the farthest start within 5 % of the lowest
+# residual of the tries (seven steps of the camera from 20 degrees up, seed 0): 38.3 mm against
+# 36.8 (41.7 shipped before). In front (eval's view) the refined clips miss their labels by
+# 1.0-1.25 px, and it never runs.
 
 
 class ReconstructionCancelled(Exception):
@@ -233,9 +244,40 @@ def lean_reference(start: np.ndarray, given_first: bool) -> float:
     return (1.0 - LEAN_FIRST_SHARE) * median + LEAN_FIRST_SHARE * float(lean[0])
 
 
+def _mean_residual(fits: list[FrameFit]) -> float:
+    """Return the mean distance (px) of the fits' projections from their labels."""
+    res = np.concatenate([f.residual_px.ravel() for f in fits])
+    res = res[np.isfinite(res)]
+    return float(res.mean()) if res.size else 0.0
+
+
+def _refine_clip_nearer(fits: list[FrameFit], tracks: Tracks, camera: Camera,
+                        first_frame: FirstFrame, weights: Weights, still: np.ndarray,
+                        cancel=None, progress=None, done: int = 0, total_steps: int = 0,
+                        passes: int = REBRANCH_PASSES
+                        ) -> tuple[list[FrameFit], np.ndarray, np.ndarray, float]:
+    """Return :func:`_refine_clip`'s result and the factor of its start's depth: 1, or where
+    the refined clip misses its labels by :data:`NEARER_RESIDUAL_PX` on average, the last of
+    :data:`NEARER_FACTORS` (each refined again from that much nearer, without progress) that
+    cut the mean residual below :data:`NEARER_GAIN` of the one before."""
+    best = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel, progress,
+                        done, total_steps, passes)
+    residual, nearer = _mean_residual(best[0]), 1.0
+    if residual <= NEARER_RESIDUAL_PX:
+        return (*best, nearer)
+    for factor in NEARER_FACTORS:
+        trial = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel,
+                             None, done, total_steps, passes, nearer=factor)
+        trial_residual = _mean_residual(trial[0])
+        if trial_residual >= NEARER_GAIN * residual:
+            break
+        best, residual, nearer = trial, trial_residual, factor
+    return (*best, nearer)
+
+
 def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_frame: FirstFrame,
                  weights: Weights, still: np.ndarray, cancel=None, progress=None, done: int = 0,
-                 total_steps: int = 0, passes: int = REBRANCH_PASSES
+                 total_steps: int = 0, passes: int = REBRANCH_PASSES, nearer: float = 1.0
                  ) -> tuple[list[FrameFit], np.ndarray, np.ndarray]:
     """Return the fits after the whole-clip refinement of "mtp+" (:mod:`recon.mtp.positions`),
     which frames (F,) had their torso turned back by the walk (:mod:`recon.mtp.facing`) or
@@ -245,7 +287,8 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
 
     It counts as ``len(fits)`` steps of ``progress`` from ``done`` on: its Gauss-Newton
     steps the first :data:`REFINE_SHARE` of them, the skeleton's re-solve the rest.
-    ``passes`` branch choices on the refined clip follow the first refinement.
+    ``passes`` branch choices on the refined clip follow the first refinement; ``nearer``
+    times the depth scales' depth is the refinement's start (:func:`_refine_clip_nearer`).
     """
     n = len(fits)
     solve_steps = int(REFINE_SHARE * n)
@@ -263,7 +306,8 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
 
     start = np.array([f.positions for f in fits])
     # The per-frame solve loses depth towards the camera (recon.mtp.depth).
-    start = moved_in_depth(start, tracks.points, tracks.confidence, camera, first_frame.skeleton)
+    start = nearer * moved_in_depth(start, tracks.points, tracks.confidence, camera,
+                                    first_frame.skeleton)
     given = not first_frame.solved_from_labels  # an operator's pose, not auto-init's guess
     if given:                                   # it is frame 0 (_held_first)
         start[0] = first_frame.positions()
@@ -407,7 +451,8 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
                 cancel: threading.Event | None = None,
                 progress: Callable[[int, int], None] | None = None,
                 choose_again: bool = True,
-                reseed_turns: tuple[float, ...] | None = None) -> Reconstruction:
+                reseed_turns: tuple[float, ...] | None = None,
+                retry_nearer: bool = True) -> Reconstruction:
     """Return the 3D motion reconstructed from 2D tracks.
 
     Parameters
@@ -430,6 +475,8 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     reseed_turns : degrees, the turns about the spine that mtp+'s per-frame re-seed also
         starts from (:data:`recon.mtp.sequence.RESEED_TURNS_DEG` if None); auto-init's
         probes leave them out
+    retry_nearer : mtp+ refines the clip again from nearer where it misses its labels
+        (:func:`_refine_clip_nearer`); auto-init's probes leave that out
     """
     check_mode(mode)
     tracks = tracks.without_below(min_confidence)
@@ -449,10 +496,13 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
         fits = _held_first(fits, tracks, camera, first_frame, weights)
     still = standing_ankles(tracks)
     turned = twisted = np.zeros(n, dtype=bool)
+    nearer = 1.0
     if _refines(mode, weights):
-        fits, turned, twisted = _refine_clip(fits, tracks, camera, first_frame, weights, still,
-                                             cancel, progress, n * (1 + filter_passes),
-                                             total_steps, REBRANCH_PASSES if choose_again else 0)
+        refine = _refine_clip_nearer if retry_nearer else _refine_clip
+        out = refine(fits, tracks, camera, first_frame, weights, still, cancel, progress,
+                     n * (1 + filter_passes), total_steps,
+                     REBRANCH_PASSES if choose_again else 0)
+        (fits, turned, twisted), nearer = out[:3], (out[3] if retry_nearer else 1.0)
         fits = _held_first(fits, tracks, camera, first_frame, weights)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions, still=still)
@@ -471,6 +521,8 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
                           turned=turned, twisted=twisted)
     report["first_frame"].update(size_scale=scale,
                                  free_fall_ratio=None if np.isnan(ratio) else ratio)
+    if _refines(mode, weights):
+        report["refined_nearer"] = nearer
     return Reconstruction(motion, positions, fits, report, rotation, scale, ratio)
 
 

@@ -15,6 +15,9 @@ Schema (``schema_version`` 1)::
                                                # given (null in the other modes)
       "summary": {"frames", "failed_frames", "residual_mean_px", "residual_max_px",
                   "flagged_frames", "torso_turned_frames", "trunk_twisted_frames"},
+      "refined_nearer": 1.0,   # mtp+: the refinement's start, as a share of the depth the
+                               # depth scales gave (below 1 where the clip at their depth
+                               # missed its labels; recon.reconstruct._refine_clip_nearer)
       "flagged_frames": [{"frame": 41, "residual_max_px": 9.1, "jump_px": 7.9}, ...],
       "torso_turned": [{"first": 102, "last": 165}, ...],  # mtp+: runs of frames whose
                                                # torso was turned the other way: by the walk

@@ -140,3 +140,46 @@ def test_an_operators_first_frame_is_frame_0_of_the_output(scene, mode):
     guessed = dataclasses.replace(first, solved_from_labels=True)
     moved = reconstruct(tracks, first_frame=guessed, focal_px=clip.camera.focal_px, mode=mode)
     assert np.abs(moved.positions_camera[0] - first.positions()).max() > 1e-4
+
+
+def test_a_clip_that_misses_its_labels_is_refined_again_from_nearer(monkeypatch):
+    from types import SimpleNamespace
+    import recon.reconstruct as rc
+    calls = []
+    residual = {1.0: 3.0, 0.95: 2.0, 0.9: 1.8, 0.85: 0.5}
+
+    def refine_clip(fits, tracks, camera, first, weights, still, cancel, progress, done,
+                    total, passes, nearer=1.0):
+        calls.append((nearer, progress))
+        fit = SimpleNamespace(residual_px=np.full(17, residual[nearer]))
+        return [fit], f"turned {nearer}", f"twisted {nearer}"
+
+    monkeypatch.setattr(rc, "_refine_clip", refine_clip)
+    args = ([], None, None, None, None, None, None, "progress", 0, 0, 2)
+    fits, turned, twisted, nearer = rc._refine_clip_nearer(*args)
+    # 2.0 is under 0.8 x 3.0, 1.8 not under 0.8 x 2.0: the steps stop there, at 0.95
+    assert nearer == 0.95 and turned == "turned 0.95" and fits[0].residual_px[0] == 2.0
+    assert calls == [(1.0, "progress"), (0.95, None), (0.9, None)]   # the retries silent
+    calls.clear()
+    residual[1.0] = rc.NEARER_RESIDUAL_PX              # on its labels: no retry at all
+    assert rc._refine_clip_nearer(*args)[3] == 1.0 and calls == [(1.0, "progress")]
+    calls.clear()
+    residual.update({1.0: 1.6, 0.95: 1.55})             # nearer hardly better: kept as it was
+    assert rc._refine_clip_nearer(*args)[3] == 1.0 and len(calls) == 2
+
+
+def test_a_body_started_too_far_is_brought_back_to_its_labels(scene, monkeypatch):
+    import recon.reconstruct as rc
+    clip, tracks, first = scene
+    scales = rc.moved_in_depth
+    # depth scales that put the body 30 % too far (seen from above and the side: 2-10 %)
+    monkeypatch.setattr(rc, "moved_in_depth", lambda *a, **k: 1.3 * scales(*a, **k))
+    kw = dict(first_frame=first, focal_px=clip.camera.focal_px, mode="mtp+", filter_passes=1)
+    far = reconstruct(tracks, retry_nearer=False, **kw)
+    rec = reconstruct(tracks, **kw)
+    assert far.report["summary"]["residual_mean_px"] > rc.NEARER_RESIDUAL_PX
+    assert rec.report["refined_nearer"] < 1.0 and far.report["refined_nearer"] == 1.0
+    residual = lambda r: r.report["summary"]["residual_mean_px"]
+    assert residual(rec) < rc.NEARER_GAIN * residual(far)
+    assert mpjpe_mm(rec.positions_camera, clip.positions) < mpjpe_mm(far.positions_camera,
+                                                                     clip.positions)
