@@ -254,16 +254,17 @@ def _mean_residual(fits: list[FrameFit]) -> float:
 def _refine_clip_nearer(fits: list[FrameFit], tracks: Tracks, camera: Camera,
                         first_frame: FirstFrame, weights: Weights, still: np.ndarray,
                         cancel=None, progress=None, done: int = 0, total_steps: int = 0,
-                        passes: int = REBRANCH_PASSES
+                        passes: int = REBRANCH_PASSES, retry: bool = True
                         ) -> tuple[list[FrameFit], np.ndarray, np.ndarray, float]:
     """Return :func:`_refine_clip`'s result and the factor of its start's depth: 1, or where
-    the refined clip misses its labels by :data:`NEARER_RESIDUAL_PX` on average, the last of
-    :data:`NEARER_FACTORS` (each refined again from that much nearer, without progress) that
-    cut the mean residual below :data:`NEARER_GAIN` of the one before."""
+    the refined clip misses its labels by :data:`NEARER_RESIDUAL_PX` on average (and
+    ``retry``), the last of :data:`NEARER_FACTORS` (each refined again from that much
+    nearer, without progress) that cut the mean residual below :data:`NEARER_GAIN` of the
+    one before."""
     best = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel, progress,
                         done, total_steps, passes)
     residual, nearer = _mean_residual(best[0]), 1.0
-    if residual <= NEARER_RESIDUAL_PX:
+    if not retry or residual <= NEARER_RESIDUAL_PX:
         return (*best, nearer)
     for factor in NEARER_FACTORS:
         trial = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel,
@@ -498,11 +499,10 @@ def reconstruct(tracks: Tracks, *, first_frame: FirstFrame, focal_px: float | No
     turned = twisted = np.zeros(n, dtype=bool)
     nearer = 1.0
     if _refines(mode, weights):
-        refine = _refine_clip_nearer if retry_nearer else _refine_clip
-        out = refine(fits, tracks, camera, first_frame, weights, still, cancel, progress,
-                     n * (1 + filter_passes), total_steps,
-                     REBRANCH_PASSES if choose_again else 0)
-        (fits, turned, twisted), nearer = out[:3], (out[3] if retry_nearer else 1.0)
+        fits, turned, twisted, nearer = _refine_clip_nearer(
+            fits, tracks, camera, first_frame, weights, still, cancel, progress,
+            n * (1 + filter_passes), total_steps, REBRANCH_PASSES if choose_again else 0,
+            retry=retry_nearer)
         fits = _held_first(fits, tracks, camera, first_frame, weights)
     positions = np.array([f.positions for f in fits])
     rotation = world_from_camera(positions, still=still)
