@@ -35,7 +35,7 @@ from .mtp.positions import ACCEL_HUBER, FIRST_PULL, GAUSS_NEWTON_STEPS, refine_p
 from .mtp.init import FirstFrame
 from .mtp.report import build_report
 from .mtp.sequence import REFINE_STEPS, iter_reconstruct, refine_frames
-from .mtp.solve import FrameFit, check_mode
+from .mtp.solve import FrameFit, check_mode, mean_residual
 from .mtp.twist import choose_twist, mirrored_upper, twists
 from .mtp.weights import DEFAULT_WEIGHTS, Weights
 from .skeleton import JOINT_INDEX, rest_positions
@@ -244,13 +244,6 @@ def lean_reference(start: np.ndarray, given_first: bool) -> float:
     return (1.0 - LEAN_FIRST_SHARE) * median + LEAN_FIRST_SHARE * float(lean[0])
 
 
-def _mean_residual(fits: list[FrameFit]) -> float:
-    """Return the mean distance (px) of the fits' projections from their labels."""
-    res = np.concatenate([f.residual_px.ravel() for f in fits])
-    res = res[np.isfinite(res)]
-    return float(res.mean()) if res.size else 0.0
-
-
 def _refine_clip_nearer(fits: list[FrameFit], tracks: Tracks, camera: Camera,
                         first_frame: FirstFrame, weights: Weights, still: np.ndarray,
                         cancel=None, progress=None, done: int = 0, total_steps: int = 0,
@@ -263,13 +256,13 @@ def _refine_clip_nearer(fits: list[FrameFit], tracks: Tracks, camera: Camera,
     one before."""
     best = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel, progress,
                         done, total_steps, passes)
-    residual, nearer = _mean_residual(best[0]), 1.0
+    residual, nearer = mean_residual(best[0]), 1.0
     if not retry or residual <= NEARER_RESIDUAL_PX:
         return (*best, nearer)
     for factor in NEARER_FACTORS:
         trial = _refine_clip(fits, tracks, camera, first_frame, weights, still, cancel,
                              None, done, total_steps, passes, nearer=factor)
-        trial_residual = _mean_residual(trial[0])
+        trial_residual = mean_residual(trial[0])
         if trial_residual >= NEARER_GAIN * residual:
             break
         best, residual, nearer = trial, trial_residual, factor

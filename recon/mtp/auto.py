@@ -34,7 +34,7 @@ from ..skeleton import JOINT_INDEX, JOINTS, Skeleton, default_skeleton, limits_a
 from .deviation import TERM_NAMES
 from .init import FirstFrame, FirstFrameError
 from .sequence import ENGINES, FrameSolver, frame_data
-from .solve import Pose
+from .solve import Pose, mean_residual
 from .weights import DEFAULT_WEIGHTS
 
 # The compiled engine: the same results as the numpy functions (recon.mtp.compiled), faster.
@@ -223,9 +223,7 @@ def widened(skeleton: Skeleton, factor: float) -> Skeleton:
 def _track_residual(pose: Pose, points, confidence, camera, skeleton, weights) -> float:
     """Return the mean 2D residual (px) of the MTP tracking the clip's start from ``pose``."""
     fits = _track(pose, TURN_LOOKAHEAD_FRAMES, points, confidence, camera, skeleton, weights)
-    res = np.concatenate([f.residual_px.ravel() for f in fits])
-    res = res[np.isfinite(res)]
-    return float(res.mean()) if res.size else np.inf
+    return mean_residual(fits, empty=np.inf)
 
 
 BORROW_FRAMES = 3       # a label missing in frame 0 is taken from the first of the next this

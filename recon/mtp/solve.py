@@ -123,6 +123,14 @@ class FrameFit:
         return self.ok
 
 
+def mean_residual(fits, empty: float = 0.0) -> float:
+    """Return the mean distance (px) of ``fits``' projections from their labels (the
+    finite ``residual_px`` of every :class:`FrameFit`), or ``empty`` where none is seen."""
+    res = np.concatenate([f.residual_px.ravel() for f in fits])
+    res = res[np.isfinite(res)]
+    return float(res.mean()) if res.size else float(empty)
+
+
 def _point_vectors(level: Level, pose: Pose, offsets: np.ndarray) -> np.ndarray:
     """Return (J, P, 3): each point of the level in its joint's LCS."""
     pj = np.maximum(level.point_joint, 0)
