@@ -86,8 +86,23 @@ def check_size(info: VideoInfo, expected_size: tuple[int, int] | None = EXPECTED
     w, h = expected_size
     name = Path(info.path).name
     raise VideoError(f"video {info.path} is {info.width}x{info.height} pixels; Monocap "
-                     f"tracks {w}x{h} video. Scale it first, e.g. `ffmpeg -i {name} -vf "
-                     f"scale={w}:{h} -c:v libx264 {Path(name).stem}_{w}x{h}.mp4`")
+                     f"tracks {w}x{h} video. {resize_hint(name, info.width, info.height, w, h)}")
+
+
+def resize_hint(name: str, width: int, height: int, w: int, h: int) -> str:
+    """Return how to bring a ``width`` x ``height`` video called ``name`` to ``w`` x ``h``.
+
+    A picture of the same shape is scaled. Any other (16:9, portrait) is scaled to fit
+    and padded with black bars: stretched, its pixels would no longer be square, and the
+    reconstruction's camera (square pixels, centred) would see every body distorted.
+    """
+    out = f"{Path(name).stem}_{w}x{h}.mp4"
+    if width > 0 and height > 0 and abs(width * h - height * w) <= 0.01 * width * h:
+        return f"Scale it first, e.g. `ffmpeg -i {name} -vf scale={w}:{h} -c:v libx264 {out}`"
+    return (f"Its shape is not {w}:{h}: scale it to fit and pad it with black bars, e.g. "
+            f"`ffmpeg -i {name} -vf \"scale={w}:{h}:force_original_aspect_ratio=decrease,"
+            f"pad={w}:{h}:(ow-iw)/2:(oh-ih)/2,setsar=1\" -c:v libx264 {out}` (stretching it "
+            f"to {w}x{h} would distort the body)")
 
 
 def read_video_info(path: str | os.PathLike,

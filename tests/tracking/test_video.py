@@ -111,3 +111,11 @@ def test_wrong_size_says_the_size_and_the_fix(tmp_path):
     with pytest.raises(VideoError, match="320x240.*640x480.*scale=640:480"):
         list(iter_frames(tmp_path / "small.avi"))
     assert len(list(iter_frames(tmp_path / "small.avi", expected_size=None))) == 12
+
+
+def test_wrong_shape_is_padded_not_stretched(tmp_path):
+    write_noise_video(tmp_path / "wide.avi", size=(640, 360))
+    with pytest.raises(VideoError, match="640x360.*not 640:480.*force_original_aspect_ratio"
+                                         "=decrease,pad=640:480") as error:
+        list(iter_frames(tmp_path / "wide.avi"))
+    assert "scale=640:480 " not in str(error.value)
