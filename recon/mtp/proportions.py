@@ -274,43 +274,83 @@ _MIRROR = {"l_shoulder": "r_shoulder", "l_hip": "r_hip"}
 
 
 def _trunk_axes(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return per-frame image axes (F, 2): up the trunk, and towards the subject's left."""
+    """Return per-frame image axes (F, 2): up the trunk, and towards the subject's left.
+
+    NaN in frames without the neck or pelvis label; the left is told by whichever of the
+    shoulder and hip pairs is seen (NaN where neither is).
+    """
     j = JOINT_INDEX
-    up = pts[:, j["neck"]] - pts[:, j["pelvis"]]
-    up = up / np.linalg.norm(up, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore"):
+        up = pts[:, j["neck"]] - pts[:, j["pelvis"]]
+        up = up / np.linalg.norm(up, axis=1, keepdims=True)
     side = np.stack([-up[:, 1], up[:, 0]], axis=1)
-    width = ((pts[:, j["l_shoulder"]] - pts[:, j["r_shoulder"]])
-             + (pts[:, j["l_hip"]] - pts[:, j["r_hip"]]))
+    pairs = np.stack([pts[:, j["l_shoulder"]] - pts[:, j["r_shoulder"]],
+                      pts[:, j["l_hip"]] - pts[:, j["r_hip"]]])         # (2, F, 2)
+    seen = np.isfinite(pairs).all(axis=2)
+    width = np.where(seen[..., None], pairs, 0.0).sum(axis=0)
     facing = np.sign(np.sum(width * side, axis=1, keepdims=True))
-    return up, side * np.where(facing == 0, 1.0, facing)
+    facing = np.where(seen.any(axis=0)[:, None], np.where(facing == 0, 1.0, facing), np.nan)
+    return up, side * facing
 
 
 def _frontal_frames(pts: np.ndarray, scales: np.ndarray, side: np.ndarray) -> np.ndarray:
-    """Return a mask (F,) of frames whose trunk is upright and faces the camera or away."""
+    """Return a mask (F,) of frames whose trunk is upright and faces the camera or away.
+
+    The trunk's height (pelvis to neck) must be seen, and be :data:`FRONTAL_FRACTION` of
+    its 95th percentile or more; so must the shoulder + hip width, or where one of the two
+    pairs is missing, the other pair's width against its own 95th percentile (a label
+    missing here and there leaves the frame's other evidence).
+    """
     j = JOINT_INDEX
     with np.errstate(invalid="ignore"):
-        width = scales * (np.abs(np.sum((pts[:, j["l_shoulder"]] - pts[:, j["r_shoulder"]])
-                                        * side, axis=1))
-                          + np.abs(np.sum((pts[:, j["l_hip"]] - pts[:, j["r_hip"]]) * side, axis=1)))
         trunk = scales * np.linalg.norm(pts[:, j["neck"]] - pts[:, j["pelvis"]], axis=1)
-    ok = np.isfinite(width) & np.isfinite(trunk)
-    if not ok.any():
-        return ok
-    w95, t95 = np.percentile(width[ok], 95), np.percentile(trunk[ok], 95)
+        shoulders, hips = (scales * np.abs(np.sum((pts[:, j["l_" + n]] - pts[:, j["r_" + n]])
+                                                  * side, axis=1)) for n in ("shoulder", "hip"))
+    both = shoulders + hips
+    ok = np.isfinite(trunk) & (np.isfinite(shoulders) | np.isfinite(hips))
+    if not np.isfinite(both[ok]).any():
+        return np.zeros(len(pts), dtype=bool)
+    keep = np.zeros(len(pts), dtype=bool)
     with np.errstate(invalid="ignore"):
-        return ok & (width >= FRONTAL_FRACTION * w95) & (trunk >= FRONTAL_FRACTION * t95)
+        ok &= trunk >= FRONTAL_FRACTION * np.percentile(trunk[ok], 95)
+        for width, alone in ((both, np.ones(len(pts), dtype=bool)),
+                             (shoulders, ~np.isfinite(hips)), (hips, ~np.isfinite(shoulders))):
+            seen = np.isfinite(width) & alone
+            if seen.any():
+                p95 = np.percentile(width[np.isfinite(width)], 95)
+                keep |= seen & (width >= FRONTAL_FRACTION * p95)
+    return ok & keep
+
+
+def _frontal_width(pts: np.ndarray, side: np.ndarray, frontal: np.ndarray) -> float:
+    """Return the median over the ``frontal`` frames (F,) that show the shoulders, neck and
+    pelvis of the half shoulder width (along ``side`` (F, 2)) over the pelvis-to-neck height
+    (0 if none do): the default proportions' is :data:`_DEFAULT_WIDTH`."""
+    j = JOINT_INDEX
+    with np.errstate(invalid="ignore"):
+        shoulders = pts[:, j["l_shoulder"]] - pts[:, j["r_shoulder"]]
+        ratio = (0.5 * np.abs(np.sum(shoulders * side, axis=1))
+                 / np.linalg.norm(pts[:, j["neck"]] - pts[:, j["pelvis"]], axis=1))
+    ratio = ratio[frontal & np.isfinite(ratio)]
+    return float(np.median(ratio)) if ratio.size else 0.0
 
 
 def torso_offsets(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
-                  scales: np.ndarray) -> tuple[dict[str, np.ndarray], int, str]:
-    """Return the torso bones' rest offsets {joint: (3,)} in metres, the frames used, and
-    why the offsets are missing ("" when they are not).
+                  scales: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, int], str]:
+    """Return the torso bones' rest offsets {joint: (3,)} in metres, the frames each was
+    measured in {joint: n}, and why any is missing ("" when none is).
 
     Measured in the frames where the subject faces the camera (or away) upright: each
     bone's image offset in the trunk's axes (up, the subject's left) times the frame's
-    scale, median over those frames; depth 0 (it is unseen there). The spine is held
-    on the body's midline. Empty when fewer than :data:`MIN_FRAMES` frames qualify, or
-    when even those show the shoulders narrow (:data:`MIN_WIDTH_FRACTION`).
+    scale, median over those of the frames where its two labels are seen; depth 0 (it is
+    unseen there). The spine is held on the body's midline. A bone seen so in fewer than
+    :data:`MIN_FRAMES` frames is left out (it keeps the default direction); all are when
+    the shoulders look narrow even there (:data:`MIN_WIDTH_FRACTION`).
+
+    Each bone takes its own frames: with 10 % of the labels missing at random, a frame
+    shows all eleven torso labels about one time in three, and 02_01 walk's 57 frames had
+    9 such frontal frames, too few; its default shoulders, 8 cm above its own, left the
+    neck's label 6 px off and the clip 179 mm off with auto-init (31 mm without the drops).
 
     Parameters
     ----------
@@ -322,30 +362,40 @@ def torso_offsets(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
     pts = np.where(((conf >= 1.0) & np.isfinite(pts).all(axis=2))[..., None], pts, np.nan)
     pts = pts / camera.focal_px
     up, side = _trunk_axes(pts)
-    frontal = _frontal_frames(pts, scales, side)
-    torso = [JOINT_INDEX[n] for n in ("pelvis",) + TORSO_BONES + tuple(_MIRROR.values())]
-    frontal &= np.isfinite(pts[:, torso]).all(axis=(1, 2))
-    n = int(frontal.sum())
-    if n < MIN_FRAMES:
-        return {}, n, f"only {n} frames face the camera upright, fewer than {MIN_FRAMES}"
-    out = {}
+    frontal = _frontal_frames(pts, scales, side) & np.isfinite(side).all(axis=1)
+    out: dict[str, np.ndarray] = {}
+    counts: dict[str, int] = {}
     for name in TORSO_BONES:
         j = JOINT_INDEX[name]
         rows = [(j, 1.0)] + ([(JOINT_INDEX[_MIRROR[name]], -1.0)] if name in _MIRROR else [])
-        samples = []
+        samples, frames = [], np.zeros(len(pts), dtype=bool)
         for child, sign in rows:
-            d = (pts[frontal, child] - pts[frontal, PARENTS[child]]) * scales[frontal, None]
+            d = (pts[:, child] - pts[:, PARENTS[child]]) * scales[:, None]
+            use = frontal & np.isfinite(d).all(axis=1)
+            frames |= use
             # The trunk's image axes are the rest pose's +Y (up) and +X (left).
-            samples.append(np.stack([sign * np.sum(d * side[frontal], axis=1),
-                                     np.sum(d * up[frontal], axis=1)], axis=1))
-        lat, vert = np.median(np.concatenate(samples), axis=0)
+            samples.append(np.stack([sign * np.sum(d[use] * side[use], axis=1),
+                                     np.sum(d[use] * up[use], axis=1)], axis=1))
+        samples = np.concatenate(samples)
+        counts[name] = int(frames.sum())
+        if counts[name] < MIN_FRAMES:
+            continue
+        lat, vert = np.median(samples, axis=0)
         out[name] = np.array([0.0 if name in _SPINE else lat, vert, 0.0])
-    width = out["l_shoulder"][0] / sum(out[b][1] for b in ("waist", "chest", "neck"))
+    missing = [name for name in TORSO_BONES if name not in out]
+    if len(missing) == len(TORSO_BONES):
+        most = max(counts.values())
+        return {}, counts, (f"only {most} frames face the camera upright with the torso's "
+                            f"labels seen, fewer than {MIN_FRAMES}")
+    width = _frontal_width(pts, side, frontal)
     if not width >= MIN_WIDTH_FRACTION * _DEFAULT_WIDTH:
         # Its widest frames are still turned: the clip never shows the subject's front.
-        return {}, n, (f"the shoulders never look wider than {width / _DEFAULT_WIDTH:.0%} of "
-                       "the default's against the trunk: the subject never faces the camera")
-    return out, n, ""
+        return {}, counts, (f"the shoulders never look wider than {width / _DEFAULT_WIDTH:.0%}"
+                            " of the default's against the trunk: the subject never faces "
+                            "the camera")
+    note = "" if not missing else (
+        f"{', '.join(missing)} seen facing the camera in fewer than {MIN_FRAMES} frames")
+    return out, counts, note
 
 
 def _skeleton(lengths: np.ndarray, torso: dict[str, np.ndarray]) -> Skeleton:
@@ -396,7 +446,8 @@ def estimate_proportions(points_2d: np.ndarray, confidence: np.ndarray, camera: 
     for group, n, spread, source in stats:
         first = BONE_GROUPS[group][0]
         if first in torso:
-            source, n = f"measured (offset from {n_frontal} frames facing the camera)", n_frontal
+            source, n = (f"measured (offset from {n_frontal[first]} frames facing the camera)",
+                         n_frontal[first])
         elif first in TORSO_BONES and source == "measured":
             source = f"measured length, default direction: {torso_note}"
         bones.append(BoneEstimate(group, float(final[JOINT_INDEX[first]]),

@@ -79,6 +79,19 @@ def test_torso_offsets_put_the_shoulders_where_the_labels_are(subject):
         assert np.abs(got[:2] - want[:2]).max() < 0.02, (name, got, want)
 
 
+def test_torso_offsets_are_measured_with_labels_missing_at_random(subject):
+    """Each torso bone is measured from the frontal frames that show its own labels: with
+    a label in five missing, one frame in twelve shows all eleven torso labels at once."""
+    points, conf, camera, height = _observe(subject, n_frames=120)
+    drop = np.random.default_rng(5).random(conf.shape) < 0.2
+    points[drop], conf[drop] = np.nan, 0.0
+    est = estimate_proportions(points, conf, camera, height, fps=20.0)
+    assert {b.group: b for b in est.bones}["shoulder"].source.startswith("measured (offset")
+    for name in ("l_shoulder", "r_shoulder", "neck"):
+        got, want = est.skeleton.offsets[JOINT_INDEX[name]], subject.offsets[JOINT_INDEX[name]]
+        assert np.abs(got[:2] - want[:2]).max() < 0.02, (name, got, want)
+
+
 def test_a_subject_walking_away_is_not_sized_by_its_nearest_frames(subject):
     points, conf, camera, height = _observe(subject, depth_ramp=2.0)
     errors = _group_errors_mm(estimate_proportions(points, conf, camera, height).skeleton,
