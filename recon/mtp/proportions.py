@@ -368,18 +368,17 @@ def torso_offsets(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
     for name in TORSO_BONES:
         j = JOINT_INDEX[name]
         rows = [(j, 1.0)] + ([(JOINT_INDEX[_MIRROR[name]], -1.0)] if name in _MIRROR else [])
-        samples, frames = [], np.zeros(len(pts), dtype=bool)
-        for child, sign in rows:
-            d = (pts[:, child] - pts[:, PARENTS[child]]) * scales[:, None]
-            use = frontal & np.isfinite(d).all(axis=1)
-            frames |= use
-            # The trunk's image axes are the rest pose's +Y (up) and +X (left).
-            samples.append(np.stack([sign * np.sum(d[use] * side[use], axis=1),
-                                     np.sum(d[use] * up[use], axis=1)], axis=1))
-        samples = np.concatenate(samples)
-        counts[name] = int(frames.sum())
+        # a left and right pair only where both are seen: a frame hiding one shoulder (an
+        # arm across the body, a turn) is not a fair sample of where the other one sits
+        d = [(pts[:, child] - pts[:, PARENTS[child]]) * scales[:, None] for child, _ in rows]
+        use = frontal & np.all([np.isfinite(x).all(axis=1) for x in d], axis=0)
+        counts[name] = int(use.sum())
         if counts[name] < MIN_FRAMES:
             continue
+        # The trunk's image axes are the rest pose's +Y (up) and +X (left).
+        samples = np.concatenate([np.stack([sign * np.sum(x[use] * side[use], axis=1),
+                                            np.sum(x[use] * up[use], axis=1)], axis=1)
+                                  for x, (_, sign) in zip(d, rows)])
         lat, vert = np.median(samples, axis=0)
         out[name] = np.array([0.0 if name in _SPINE else lat, vert, 0.0])
     missing = [name for name in TORSO_BONES if name not in out]
