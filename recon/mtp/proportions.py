@@ -350,7 +350,8 @@ def torso_offsets(points_2d: np.ndarray, confidence: np.ndarray, camera: Camera,
     Each bone takes its own frames: with 10 % of the labels missing at random, a frame
     shows all eleven torso labels about one time in three, and 02_01 walk's 57 frames had
     9 such frontal frames, too few; its default shoulders, 8 cm above its own, left the
-    neck's label 6 px off and the clip 179 mm off with auto-init (31 mm without the drops).
+    neck's label 6 px off and the clip 178.6 mm off with auto-init, 55.0 measured bone by
+    bone (``monocap eval --all-shared --modes mtp+ --inits auto --drop-rate 0.1``, seed 0).
 
     Parameters
     ----------
