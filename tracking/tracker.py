@@ -363,7 +363,8 @@ class FrameTracker:
 
 def iter_track(video_path: str | os.PathLike, markers: MarkerSet | None = None,
                max_gap: int = 10, cancel: threading.Event | None = None,
-               expected_size: tuple[int, int] | None = EXPECTED_SIZE
+               expected_size: tuple[int, int] | None = EXPECTED_SIZE,
+               start: int = 0, stop: int | None = None
                ) -> Iterator[tuple[int, FrameDetections]]:
     """Yield ``(frame_index, FrameDetections)`` for every frame of a video, streaming it.
 
@@ -374,6 +375,8 @@ def iter_track(video_path: str | os.PathLike, markers: MarkerSet | None = None,
     max_gap : frames a joint may stay missing before its prediction is dropped
     cancel : set it to stop after the current frame
     expected_size : (width, height) the video must have; None accepts any
+    start, stop : track frames ``start`` to ``stop - 1`` (None: to the end); frame
+        ``start`` is the one where every label must show
 
     Raises
     ------
@@ -381,7 +384,8 @@ def iter_track(video_path: str | os.PathLike, markers: MarkerSet | None = None,
     TrackingError : labels missing in the first frame (named)
     """
     tracker = FrameTracker(markers if markers is not None else load_markers(), max_gap)
-    for index, frame in iter_frames(video_path, expected_size, cancel, prefetch=PREFETCH_FRAMES):
+    for index, frame in iter_frames(video_path, expected_size, cancel, stop,
+                                    prefetch=PREFETCH_FRAMES, start=start):
         yield index, tracker.step(frame, index)
 
 

@@ -134,7 +134,7 @@ def iter_frames(path: str | os.PathLike,
                 expected_size: tuple[int, int] | None = EXPECTED_SIZE,
                 cancel: threading.Event | None = None,
                 stop: int | None = None,
-                prefetch: int = 0) -> Iterator[tuple[int, np.ndarray]]:
+                prefetch: int = 0, start: int = 0) -> Iterator[tuple[int, np.ndarray]]:
     """Yield ``(frame_index, frame)`` for every frame, decoding one at a time.
 
     Parameters
@@ -143,6 +143,8 @@ def iter_frames(path: str | os.PathLike,
     expected_size : (width, height) the frames must have; None accepts any size
     cancel : set it to stop after the current frame
     stop : stop before this frame index (None: the whole video)
+    start : the first frame index yielded; the frames before it are skipped (grabbed, not
+        decoded to images: seeking is not frame-exact in every container)
     prefetch : when > 0, a background thread decodes up to this many frames ahead, so
         that decoding (which releases the GIL) overlaps the caller's work on two cores
 
@@ -157,7 +159,7 @@ def iter_frames(path: str | os.PathLike,
     try:
         info = _info_from_capture(path, capture)
         check_size(info, expected_size)
-        frames = _decoded(capture, info, stop)
+        frames = _decoded(capture, info, stop, start)
         if prefetch > 0:
             frames = _prefetched(frames, prefetch)
         try:
@@ -171,10 +173,18 @@ def iter_frames(path: str | os.PathLike,
         capture.release()
 
 
-def _decoded(capture: cv2.VideoCapture, info: VideoInfo,
-             stop: int | None) -> Iterator[tuple[int, np.ndarray]]:
-    """Yield the frames of an open capture, checking each one's size and the end."""
+def _decoded(capture: cv2.VideoCapture, info: VideoInfo, stop: int | None,
+             start: int = 0) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield the frames of an open capture from ``start`` on, checking each one's size and
+    the end."""
     index = 0
+    while index < start:
+        if not capture.grab():
+            if index == 0:
+                _check_end(info, index)
+            raise VideoError(f"video {info.path} has {index} frames; it cannot start at frame "
+                             f"{start}: give a start frame below {index}")
+        index += 1
     while stop is None or index < stop:
         ok, frame = capture.read()
         if not ok:

@@ -37,6 +37,7 @@ def add_parser(subparsers) -> None:
                    help="marker set (default: the shipped set)")
     p.add_argument("--max-gap", type=int, default=10, metavar="N",
                    help="fill tracking gaps of up to N frames (10)")
+    track.add_frame_range_arguments(p)
     reconstruct.add_first_frame_arguments(p)
     reconstruct.add_solver_arguments(p)
     p.set_defaults(run=run)
@@ -53,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
                                 "does not exist; create it first")
     tracks_path = args.tracks_out or _beside(args.output, ".tracks.csv")
     track.run(argparse.Namespace(video=args.video, output=tracks_path, markers=args.markers,
-                                 max_gap=args.max_gap))
+                                 max_gap=args.max_gap, start_frame=args.start_frame,
+                                 end_frame=args.end_frame))
     recon_args = argparse.Namespace(**vars(args))
     recon_args.tracks = tracks_path
     recon_args.report = args.report or _beside(args.output, ".report.json")

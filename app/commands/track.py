@@ -13,7 +13,7 @@ from recon.skeleton import JOINTS
 from recon.tracks import Tracks, write_tracks
 from tracking.flags import TrackFlag
 from tracking.markers import load_markers
-from tracking.tracker import TrackResult, finish_tracks, iter_track
+from tracking.tracker import TrackingError, TrackResult, finish_tracks, iter_track
 from tracking.video import read_video_info
 
 DESCRIPTION = """\
@@ -24,7 +24,9 @@ colour, prediction, bone lengths and one-to-one assignment tell them apart. A la
 is hidden has confidence 0 and empty x, y; gaps of up to --max-gap frames are filled and
 get a confidence between 0 and 1 (lower for longer gaps); detections that jump away for a
 frame or two and come back are rejected as spikes. Every label must be visible in the
-first frame. Make a marker set for your own labels with `monocap calibrate`."""
+first frame tracked: where the video starts before the subject stands in view with every
+label showing, --start-frame skips the frames before (and --end-frame the ones after).
+Make a marker set for your own labels with `monocap calibrate`."""
 
 
 def add_parser(subparsers) -> None:
@@ -39,7 +41,29 @@ def add_parser(subparsers) -> None:
                    help="marker set (default: the shipped set, tracking/data/markers.toml)")
     p.add_argument("--max-gap", type=int, default=10, metavar="N",
                    help="fill gaps of up to N frames (10); 0 fills none")
+    add_frame_range_arguments(p)
     p.set_defaults(run=run)
+
+
+def add_frame_range_arguments(p) -> None:
+    """Add ``--start-frame`` and ``--end-frame`` (the frames of the video to track)."""
+    p.add_argument("--start-frame", type=int, default=0, metavar="N",
+                   help="track from frame N (0-based; default 0): the tracks, and the BVH, "
+                        "start there, and every label must show in it")
+    p.add_argument("--end-frame", type=int, default=None, metavar="M",
+                   help="stop before frame M (default: the video's end)")
+
+
+def check_frame_range(args: argparse.Namespace, frame_count: int) -> None:
+    """Raise ValueError unless ``--start-frame`` / ``--end-frame`` name frames of the video."""
+    start, end = args.start_frame, args.end_frame
+    if start < 0:
+        raise ValueError(f"--start-frame must be 0 or more, got {start}")
+    if end is not None and end <= start:
+        raise ValueError(f"--end-frame ({end}) must be after --start-frame ({start})")
+    if frame_count and start >= frame_count:
+        raise ValueError(f"--start-frame {start} is past the video's end: it has {frame_count} "
+                         f"frames (0 to {frame_count - 1})")
 
 
 def tracks_from_result(result: TrackResult) -> Tracks:
@@ -70,13 +94,25 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--max-gap must be 0 or more, got {args.max_gap}")
     markers = load_markers(args.markers)
     info = read_video_info(args.video)
+    start, end = getattr(args, "start_frame", 0), getattr(args, "end_frame", None)
+    check_frame_range(argparse.Namespace(start_frame=start, end_frame=end), info.frame_count)
     detections = []
-    frames = iter_track(args.video, markers, max_gap=args.max_gap)
-    with tqdm(frames, total=info.frame_count or None, unit="frame", desc="track",
+    frames = iter_track(args.video, markers, max_gap=args.max_gap, start=start, stop=end)
+    known = [n for n in (end, info.frame_count) if n]
+    last = min(known) if known else None
+    with tqdm(frames, total=(last - start) if last else None, unit="frame", desc="track",
               file=sys.stderr, disable=None) as bar:
-        for _, found in bar:
-            detections.append(found)
+        try:
+            for _, found in bar:
+                detections.append(found)
+        except TrackingError as error:
+            if "labels missing in frame" not in str(error):
+                raise
+            raise TrackingError(f"{error}. If the subject comes into view later, start "
+                                f"there: --start-frame N") from None
     result = finish_tracks(detections, info, markers.joints, args.max_gap)
     write_tracks(args.output, tracks_from_result(result))
-    print(f"wrote {args.output}: {summary(result)}", file=sys.stderr)
+    span = ("" if start == 0 and end is None
+            else f" (video frames {start} to {start + result.n_frames - 1})")
+    print(f"wrote {args.output}{span}: {summary(result)}", file=sys.stderr)
     return 0

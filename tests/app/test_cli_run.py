@@ -38,6 +38,21 @@ def test_run_turns_a_video_into_bvh_tracks_and_report(tmp_path):
     assert np.all(positions[:, head, 1] > positions[:, hips, 1])   # stands up, Y up
 
 
+def test_run_starts_where_the_subject_is_in_view(tmp_path):
+    video = tmp_path / "late.mp4"
+    out = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 20.0, (640, 480))
+    for _ in range(3):                                    # an empty room first
+        out.write(np.full((480, 640, 3), 90, np.uint8))
+    cap = cv2.VideoCapture(str(SAMPLE))
+    for _ in range(20):
+        out.write(cap.read()[1])
+    out.release()
+    cap.release()
+    assert main(["run", str(video), "-o", str(tmp_path / "late.bvh")]) == 2
+    assert main(["run", str(video), "-o", str(tmp_path / "late.bvh"), "--start-frame", "3"]) == 0
+    assert read_bvh(tmp_path / "late.bvh").motion.shape[0] == 20
+
+
 def test_run_on_a_missing_video_fails_clearly_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "x.bvh"
     assert main(["run", str(tmp_path / "nope.mp4"), "-o", str(out)]) == 2

@@ -42,6 +42,25 @@ def test_track_names_labels_missing_in_the_first_frame(tmp_path, capsys):
     assert "head" in capsys.readouterr().err
 
 
+def test_track_from_a_start_frame_where_the_subject_is_in_view(tmp_path, capsys):
+    visible = np.ones((20, 17), bool)
+    visible[:4] = False                       # nobody in view for the first 4 frames
+    truth = figure_video(tmp_path / "v.mp4", visible=visible)
+    assert main(["track", str(tmp_path / "v.mp4"), "-o", str(tmp_path / "t.csv")]) == 2
+    assert "--start-frame N" in capsys.readouterr().err
+    assert main(["track", str(tmp_path / "v.mp4"), "-o", str(tmp_path / "t.csv"),
+                 "--start-frame", "4", "--end-frame", "15"]) == 0
+    assert "video frames 4 to 14" in capsys.readouterr().err
+    tracks = read_tracks(tmp_path / "t.csv")
+    order = [MARKERS.joints.index(j) for j in JOINTS]
+    assert tracks.n_frames == 11
+    assert np.linalg.norm(tracks.points - truth[4:15, order], axis=2).max() < 1.0
+    assert main(["track", str(tmp_path / "v.mp4"), "-o", str(tmp_path / "u.csv"),
+                 "--start-frame", "20"]) == 2
+    assert "past the video's end: it has 20 frames" in capsys.readouterr().err
+    assert not (tmp_path / "u.csv").exists()
+
+
 def test_track_fills_a_short_gap_at_lower_confidence(tmp_path):
     visible = np.ones((20, 17), bool)
     visible[8:10, MARKERS.joints.index("chest")] = False

@@ -51,6 +51,16 @@ def test_frames_are_those_opencvs_default_capture_decodes(tmp_path, fourcc, suff
     capture.release()
 
 
+def test_a_start_frame_skips_the_frames_before_it(tmp_path):
+    write_noise_video(tmp_path / "v.avi")
+    every = list(iter_frames(tmp_path / "v.avi"))
+    later = list(iter_frames(tmp_path / "v.avi", start=5, stop=9, prefetch=2))
+    assert [i for i, _ in later] == [5, 6, 7, 8]
+    assert all(np.array_equal(f, every[i][1]) for i, f in later)
+    with pytest.raises(VideoError, match="has 12 frames; it cannot start at frame 30"):
+        list(iter_frames(tmp_path / "v.avi", start=30))
+
+
 def test_stopping_early_ends_the_decoder_thread(tmp_path):
     write_noise_video(tmp_path / "v.avi", n_frames=30)
     frames = iter_frames(tmp_path / "v.avi", prefetch=2)
