@@ -193,8 +193,9 @@ class MainWindow(QMainWindow):
     def _on_tab_changed(self, _index: int) -> None:
         if self.mode == "pose":
             self.pose_panel.ensure_pose()
-            if self.workspace.frame_index != 0:
-                self.workspace.set_frame(0)  # the first frame is the one posed
+            start = self.workspace.track_start
+            if self.workspace.frame_index != start:
+                self.workspace.set_frame(start)  # the first frame is the one posed
         self.refresh_frame()
 
     def _on_image_clicked(self, x: float, y: float) -> None:
@@ -209,10 +210,10 @@ class MainWindow(QMainWindow):
         key = (id(ws.video), index)
         if not view.is_showing(key):
             view.show_image(ws.frame_rgb(index), key)
-        tracks = ws.tracks
+        tracks, k = ws.tracks, ws.tracks_index(index)   # k: the tracks' frame on screen
         # While calibrating, the labels themselves must be visible to be clicked.
-        if tracks is not None and index < tracks.n_frames and mode != "calibrate":
-            view.show_labels(tracks.points[index], tracks.confidence[index], ws.colours)
+        if tracks is not None and 0 <= k < tracks.n_frames and mode != "calibrate":
+            view.show_labels(tracks.points[k], tracks.confidence[k], ws.colours)
         else:
             view.show_labels(None, None, ws.colours)
         if mode == "calibrate":
@@ -221,15 +222,15 @@ class MainWindow(QMainWindow):
                              self.calibrate_panel.current_joint, colours)
         else:
             view.show_clicks({})
-        if mode == "pose" and index == 0:
+        if mode == "pose" and k == 0:
             view.show_pose(self.pose_panel.pose().projected(ws.camera), self.pose_panel.joint)
         else:
             view.show_pose(None)
         review = ws.review
         if mode in ("reconstruct", "review", "export") and review is not None \
-                and index < review.motion.n_frames:
+                and 0 <= k < review.motion.n_frames:
             with np.errstate(all="ignore"):
-                view.show_fit(ws.camera.project(review.positions_camera[index]))
+                view.show_fit(ws.camera.project(review.positions_camera[k]))
         else:
             view.show_fit(None)
 

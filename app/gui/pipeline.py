@@ -123,8 +123,9 @@ class Pipeline:
 
     # --- tracking --------------------------------------------------------------------
     def track_job(self, video_path: str, markers_path: str | None,
-                  out_path: str | os.PathLike, max_gap: int = 10) -> Job:
-        """Return a job that tracks the video's labels and writes the tracks CSV."""
+                  out_path: str | os.PathLike, max_gap: int = 10, start: int = 0) -> Job:
+        """Return a job that tracks the video's labels from frame ``start`` on and writes the
+        tracks CSV (whose frame 0 is then that video frame)."""
         def job(cancel: threading.Event):
             from tracking.markers import load_markers
             from tracking.tracker import finish_tracks, iter_track
@@ -132,10 +133,13 @@ class Pipeline:
             markers = load_markers(markers_path)
             info = read_video_info(video_path)
             total = info.frame_count
+            if total and start >= total:
+                raise ValueError(f"the tracking cannot start at frame {start}: the video has "
+                                 f"{total} frames (0 to {total - 1})")
             detections = []
-            for index, found in iter_track(video_path, markers, max_gap, cancel):
+            for index, found in iter_track(video_path, markers, max_gap, cancel, start=start):
                 detections.append(found)
-                yield Progress(index + 1, max(total, index + 1),
+                yield Progress(index + 1 - start, max(total, index + 1) - start,
                                f"frame {index + 1} of {total}")
             if cancel.is_set():
                 return None

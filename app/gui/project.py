@@ -10,7 +10,9 @@ nothing that was on screen.
 File format (JSON)::
 
     {"schema_version": 1, "video_path": "kick.mp4", "markers_path": null,
-     "tracks_path": "kick.monocap/tracks.csv", "calibration_frame": 0,
+     "tracks_path": "kick.monocap/tracks.csv", "track_start": 0,  # the video frame the
+                                                       # tracks (and BVH) start at
+     "calibration_frame": 0,
      "calibration_points": {"pelvis": [321.0, 240.0], ...},
      "pose": {"offsets": [[...17 x 3...]], "root_position": [x, y, z],
               "euler_deg": [[...17 x 3...]]},
@@ -52,6 +54,7 @@ class Project:
     video_path: str | None = None
     markers_path: str | None = None
     tracks_path: str | None = None
+    track_start: int = 0
     calibration_frame: int = 0
     calibration_points: dict = field(default_factory=dict)
     pose: Pose | None = None
@@ -72,6 +75,9 @@ class Project:
         unknown = set(self.calibration_points) - set(JOINTS)
         if unknown:
             raise ProjectError(f"calibration points for unknown joints {sorted(unknown)}")
+        if not (isinstance(self.track_start, int) and self.track_start >= 0):
+            raise ProjectError(f"track_start must be a frame number, 0 or more, got "
+                               f"{self.track_start!r}")
         if self.bvh_units not in ("cm", "m"):
             raise ProjectError(f"BVH units must be 'cm' or 'm', got {self.bvh_units!r}")
 

@@ -81,6 +81,16 @@ class Workspace(QObject):
         """The frame on screen."""
         return self.model.project.current_frame
 
+    @property
+    def track_start(self) -> int:
+        """The video frame that is the tracks' (and the reconstruction's) frame 0."""
+        return self.model.project.track_start
+
+    def tracks_index(self, frame: int | None = None) -> int:
+        """Return the tracks' frame of video frame ``frame`` (default: the one on screen);
+        negative before the tracks start."""
+        return (self.frame_index if frame is None else int(frame)) - self.track_start
+
     def frame_rgb(self, index: int) -> np.ndarray | None:
         """Return frame ``index`` as RGB, or None without a video; errors go to ``error``."""
         if self.video is None:

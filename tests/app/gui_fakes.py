@@ -83,9 +83,10 @@ class FakePipeline(Pipeline):
         Path(out_path).write_text(json.dumps({"frame": frame_index, "points": points}))
         return str(out_path), ["labels 'red'/'orange' were narrowed to meet halfway"]
 
-    def track_job(self, video_path, markers_path, out_path, max_gap=10):
+    def track_job(self, video_path, markers_path, out_path, max_gap=10, start=0):
         def job(cancel: threading.Event):
             self.calls.append("track")
+            self.track_start = start
             for k in range(N_FRAMES):
                 if cancel.is_set():
                     return None

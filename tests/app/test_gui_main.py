@@ -94,6 +94,29 @@ def test_pose_tab_overlays_the_skeleton_on_frame_zero(qtbot, tmp_path, config):
     assert not window.frame_view.pose.isVisible()
 
 
+def test_tracking_from_a_later_frame_moves_the_first_frame_there(qtbot, tmp_path, config):
+    """A video that opens before the subject is in view is tracked from the frame the
+    operator picks: the labels, the posed first frame and the project follow it."""
+    pipeline = FakePipeline()
+    window = MainWindow(pipeline=pipeline, dialogs=False)
+    qtbot.addWidget(window)
+    window.open_path(write_video(tmp_path / "clip.mp4"))
+    window.workspace.set_frame(4)
+    window.track_panel.here_button.click()
+    with qtbot.waitSignal(window.workspace.tracks_changed, timeout=5000):
+        window.track_panel.start()
+    assert pipeline.track_start == 4 and window.model.project.track_start == 4
+    assert "video frames 4 to" in window.track_panel.summary.text()
+    window.workspace.set_frame(3)
+    assert len(window.frame_view.labels.data) == 0            # before the tracks start
+    window.workspace.set_frame(5)
+    assert len(window.frame_view.labels.data) == 17
+    window.tabs.setCurrentIndex(2)                            # the posed frame: video frame 4
+    assert window.workspace.frame_index == 4 and window.frame_view.pose.isVisible()
+    window.model.save()
+    assert read_project(tmp_path / "clip.monocap.json").track_start == 4
+
+
 def test_gui_command_is_registered_and_takes_a_path():
     args = build_parser().parse_args(["gui", "clip.mp4"])
     assert args.path == "clip.mp4" and callable(args.run)

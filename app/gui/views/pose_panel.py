@@ -24,6 +24,8 @@ _AXES = ("x", "y", "z")
 UNDO_BURST_S = 0.6
 """Changes closer together than this (a drag, a slider moving) undo as one step."""
 UNDO_DEPTH = 50
+_HELP = ("{frame} is posed. Drag a joint in the video to turn its parent, or pick a joint "
+         "and use the sliders. Drag the pelvis to move the body.")
 
 
 class PosePanel(QWidget):
@@ -124,10 +126,14 @@ class PosePanel(QWidget):
         for i, b in enumerate((self.place_button, self.fit_button, self.from_3d_button,
                                self.reset_button, self.write_button, self.undo_button)):
             buttons.addWidget(b, i // 2, i % 2)
-        help_text = QLabel("Frame 0 is posed. Drag a joint in the video to turn its parent, "
-                           "or pick a joint and use the sliders. Drag the pelvis to move the "
-                           "body.")
+        help_text = QLabel(_HELP.format(frame="Frame 0"))
         help_text.setWordWrap(True)
+        self.help_text = help_text
+        # the tracks may start later in the video (the Track tab's start frame)
+        ws = self.workspace
+        ws.tracks_changed.connect(lambda: help_text.setText(_HELP.format(
+            frame=f"Video frame {ws.track_start}, where the tracks start,"
+            if ws.track_start else "Frame 0")))
         layout = QVBoxLayout(self)
         layout.addWidget(help_text)
         layout.addLayout(form)

@@ -71,9 +71,11 @@ class ReconstructPanel(QWidget):
         self.mode_box.currentIndexChanged.connect(self._on_settings)
         for widget in (self.focal_spin, self.passes_spin, self.cutoff_spin):
             widget.valueChanged.connect(self._on_settings)
-        self.plots.frame_requested.connect(workspace.set_frame)
+        self.plots.frame_requested.connect(
+            lambda k: workspace.set_frame(k + workspace.track_start))
         workspace.review_changed.connect(self._show_review)
-        workspace.frame_changed.connect(self.plots.set_frame_index)
+        workspace.frame_changed.connect(
+            lambda index: self.plots.set_frame_index(workspace.tracks_index(index)))
         workspace.model.changed.connect(self._on_model_changed)
         workspace.runner.busy_changed.connect(
             lambda busy: self.controls.start_button.setEnabled(not busy))

@@ -50,7 +50,7 @@ class ReviewView(QWidget):
             self.orbit.show_skeleton(None)
             self.info.setText("No reconstruction yet: run Reconstruct.")
             return
-        frame = int(np.clip(self.workspace.frame_index, 0, len(pos) - 1))
+        frame = int(np.clip(self.workspace.tracks_index(), 0, len(pos) - 1))
         path = pos[:, 0]
         target = path[frame] if self.follow.isChecked() else np.nanmean(path, axis=0)
         floor_y = float(np.nanmin(pos[:, [13, 16], 1]))

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from PySide6.QtWidgets import (QFormLayout, QHeaderView, QLabel, QSpinBox, QTableWidget,
-                               QTableWidgetItem, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QFormLayout, QHBoxLayout, QHeaderView, QLabel, QPushButton,
+                               QSpinBox, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
 from recon.skeleton import JOINTS
 
@@ -13,7 +13,12 @@ from .common import TaskControls
 
 
 class TrackPanel(QWidget):
-    """Track button, gap setting and a summary of the tracks in the project."""
+    """Track button, start frame, gap setting and a summary of the tracks in the project.
+
+    The start frame is where the tracks (and so the posed first frame, the reconstruction
+    and the BVH) begin: a video that opens before the subject stands in view, every label
+    showing, is tracked from a later frame.
+    """
 
     def __init__(self, workspace: Workspace, parent: QWidget | None = None):
         super().__init__(parent)
@@ -22,6 +27,18 @@ class TrackPanel(QWidget):
         self.max_gap.setRange(0, 60)
         self.max_gap.setValue(10)
         self.max_gap.setSuffix(" frames")
+        self.start_frame = QSpinBox()
+        self.start_frame.setRange(0, 10 ** 6)
+        self.start_frame.setValue(workspace.track_start)
+        self.start_frame.setToolTip("The first frame tracked: every label must show in it. "
+                                    "The tracks, the posed first frame and the BVH start here.")
+        self.here_button = QPushButton("Current frame")
+        self.here_button.setToolTip("Start the tracking at the frame on screen")
+        self.here_button.clicked.connect(
+            lambda: self.start_frame.setValue(self.workspace.frame_index))
+        start_row = QHBoxLayout()
+        start_row.addWidget(self.start_frame, 1)
+        start_row.addWidget(self.here_button)
         self.controls = TaskControls("Track")
         self.summary = QLabel()
         self.summary.setWordWrap(True)
@@ -32,6 +49,7 @@ class TrackPanel(QWidget):
         self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
         self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         form = QFormLayout()
+        form.addRow("Start at frame", start_row)
         form.addRow("Fill gaps up to", self.max_gap)
         layout = QVBoxLayout(self)
         layout.addLayout(form)
@@ -53,12 +71,16 @@ class TrackPanel(QWidget):
         folder = self.workspace.outputs()
         if folder is None:
             return
+        start = self.start_frame.value()
         job = self.workspace.pipeline.track_job(project.video_path, project.markers_path,
-                                                folder / "tracks.csv", self.max_gap.value())
-        self.workspace.runner.run(job, self.controls, self._on_result, "Tracking")
+                                                folder / "tracks.csv", self.max_gap.value(),
+                                                start)
+        self.workspace.runner.run(job, self.controls,
+                                  lambda path: self._on_result(path, start), "Tracking")
 
-    def _on_result(self, tracks_path) -> None:
+    def _on_result(self, tracks_path, start: int = 0) -> None:
         if tracks_path is not None:
+            self.workspace.model.update(track_start=start)
             self.workspace.take_output(tracks_path=str(tracks_path))
 
     def _refresh(self) -> None:
@@ -76,6 +98,9 @@ class TrackPanel(QWidget):
                 self.table.setItem(row, col, QTableWidgetItem(f"{share:.1f}"))
         detected = float(np.mean(tracks.confidence >= 1)) * 100
         filled = float(np.mean((tracks.confidence > 0) & (tracks.confidence < 1))) * 100
-        self.summary.setText(f"{tracks.n_frames} frames at {tracks.fps:g} fps: "
+        start = self.workspace.track_start
+        self.start_frame.setValue(start)
+        first = f"video frames {start} to {start + tracks.n_frames - 1}, " if start else ""
+        self.summary.setText(f"{tracks.n_frames} frames ({first}{tracks.fps:g} fps): "
                              f"{detected:.1f} % of labels detected, {filled:.1f} % filled, "
                              f"{100 - detected - filled:.1f} % missing.")
