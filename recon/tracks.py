@@ -11,6 +11,8 @@ Format (CSV, ASCII)::
     ...
 
 * The three ``#`` lines come first, in this order; further ``#`` lines are comments.
+  ``# start_frame=N`` (written by ``monocap track --start-frame N``) says that frame 0 of
+  the tracks is frame N of the video (:func:`read_start_frame`).
 * One row per frame and joint; frames numbered from 0; ``joint`` is a canonical name
   (:data:`recon.skeleton.JOINTS`).
 * ``x``, ``y`` are pixels (origin top-left, x right, y down; see :mod:`recon.camera`).
@@ -169,10 +171,30 @@ def read_tracks(path: str | os.PathLike) -> Tracks:
     return Tracks(points, conf, int(width), int(height), fps)
 
 
-def write_tracks(path: str | os.PathLike, tracks: Tracks) -> None:
-    """Write ``tracks`` to ``path`` as a tracks CSV, atomically."""
+def read_start_frame(path: str | os.PathLike) -> int:
+    """Return the video frame that is frame 0 of the tracks file ``path`` (its
+    ``# start_frame=N`` comment; 0 without one)."""
+    with open(path, encoding="ascii", errors="replace") as lines:
+        for line in lines:
+            if not line.startswith("#"):
+                break
+            key, _, value = line[1:].strip().partition("=")
+            if key.strip() == "start_frame":
+                try:
+                    return max(int(value), 0)
+                except ValueError:
+                    raise TracksError(f"{path}: '# start_frame=' must be a frame number, "
+                                      f"got {value.strip()!r}") from None
+    return 0
+
+
+def write_tracks(path: str | os.PathLike, tracks: Tracks, start_frame: int = 0) -> None:
+    """Write ``tracks`` to ``path`` as a tracks CSV, atomically; a ``start_frame`` above 0
+    (the video frame of the tracks' frame 0) is written as a ``# start_frame=`` comment."""
     with atomic_text(path) as out:
         out.write(f"# width={tracks.width}\n# height={tracks.height}\n# fps={tracks.fps:g}\n")
+        if start_frame:
+            out.write(f"# start_frame={int(start_frame)}\n")
         out.write(HEADER + "\n")
         for f in range(tracks.n_frames):
             for j, name in enumerate(JOINTS):

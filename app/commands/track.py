@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
             raise TrackingError(f"{error}. If the subject comes into view later, start "
                                 f"there: --start-frame N") from None
     result = finish_tracks(detections, info, markers.joints, args.max_gap)
-    write_tracks(args.output, tracks_from_result(result))
+    write_tracks(args.output, tracks_from_result(result), start_frame=start)
     span = ("" if start == 0 and end is None
             else f" (video frames {start} to {start + result.n_frames - 1})")
     print(f"wrote {args.output}{span}: {summary(result)}", file=sys.stderr)

@@ -12,7 +12,7 @@ from PySide6.QtWidgets import (QApplication, QFileDialog, QMainWindow, QMessageB
                                QTabWidget)
 
 from recon.skeleton import JOINTS
-from recon.tracks import read_tracks
+from recon.tracks import read_start_frame, read_tracks
 
 from .pipeline import Pipeline
 from .project import ProjectModel, open_or_create, remember_last_project
@@ -156,9 +156,11 @@ class MainWindow(QMainWindow):
             return False
         try:
             read_tracks(path)
+            start = read_start_frame(path)     # tracked from a later frame of the video
         except (ValueError, OSError) as exc:
             self.show_error(str(exc))
             return False
+        self.model.update(track_start=start)
         self.workspace.take_output(tracks_path=str(Path(path).resolve()))
         return True
 

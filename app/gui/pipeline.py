@@ -145,7 +145,7 @@ class Pipeline:
                 return None
             yield Progress(total, total, "filling gaps")
             result = finish_tracks(detections, info, markers.joints, max_gap)
-            write_tracks(out_path, tracks_in_canonical_order(result))
+            write_tracks(out_path, tracks_in_canonical_order(result), start_frame=start)
             return os.fspath(out_path)
         return job
 

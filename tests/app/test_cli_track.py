@@ -4,7 +4,7 @@ import numpy as np
 
 from app.cli import main
 from recon.skeleton import JOINTS
-from recon.tracks import read_tracks
+from recon.tracks import read_start_frame, read_tracks
 from tracking.markers import load_markers
 from tracking.synthetic import figure_positions, write_disc_video
 
@@ -51,6 +51,7 @@ def test_track_from_a_start_frame_where_the_subject_is_in_view(tmp_path, capsys)
     assert main(["track", str(tmp_path / "v.mp4"), "-o", str(tmp_path / "t.csv"),
                  "--start-frame", "4", "--end-frame", "15"]) == 0
     assert "video frames 4 to 14" in capsys.readouterr().err
+    assert read_start_frame(tmp_path / "t.csv") == 4
     tracks = read_tracks(tmp_path / "t.csv")
     order = [MARKERS.joints.index(j) for j in JOINTS]
     assert tracks.n_frames == 11

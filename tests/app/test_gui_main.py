@@ -148,6 +148,10 @@ def test_imported_tracks_replace_tracking(qtbot, tmp_path, config):
     assert window.import_tracks(tmp_path / "true.csv")
     assert window.workspace.tracks.n_frames == 12
     assert read_project(tmp_path / "clip.monocap.json").tracks_path == str(tmp_path / "true.csv")
+    assert window.workspace.track_start == 0
+    # tracks made from a later frame (monocap track --start-frame 3) keep their place
+    write_tracks(tmp_path / "late.csv", tracks_of_pose(default_pose(), Camera.default()), 3)
+    assert window.import_tracks(tmp_path / "late.csv") and window.workspace.track_start == 3
 
 
 def test_closing_during_tracking_stops_it_and_saves(qtbot, tmp_path, config):
