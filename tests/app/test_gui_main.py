@@ -57,6 +57,33 @@ def test_work_survives_a_restart(qtbot, tmp_path, config):
     second.close()
 
 
+def test_an_auto_pose_cut_short_by_closing_runs_again_on_reopening(qtbot, tmp_path, config):
+    """The Pose tab's first pose is the limbs fitted to the labels until the auto pose
+    replaces it; a session closed before that keeps the fitted limbs only as a start."""
+    video = write_video(tmp_path / "clip.mp4")
+    first = MainWindow(pipeline=FakePipeline(), dialogs=False)
+    qtbot.addWidget(first)
+    first.open_path(video)
+    with qtbot.waitSignal(first.workspace.tracks_changed, timeout=5000):
+        first.track_panel.start()
+    first.pose_panel.set_pose(default_pose(), auto_pending=True)   # the auto pose not yet in
+    first.close()
+    assert read_project(tmp_path / "clip.monocap.json").pose_auto_pending
+    pipeline = FakePipeline()
+    second = MainWindow(pipeline=pipeline, dialogs=False)
+    qtbot.addWidget(second)
+    second.open_path(video)
+    second.tabs.setCurrentIndex(1)
+    second.tabs.setCurrentIndex(2)
+    qtbot.waitUntil(lambda: not second.model.project.pose_auto_pending, timeout=5000)
+    assert "auto_pose" in pipeline.calls
+    solved = second.model.project.pose.euler_deg[JOINT_INDEX["l_elbow"], 1]
+    assert solved == pytest.approx(-45)                   # the fake auto pose's elbow
+    second.pose_panel.sliders[0].setValue(20)             # the operator's own changes ...
+    assert not second.model.project.pose_auto_pending     # ... are never replaced
+    second.close()
+
+
 def test_autosave_timer_writes_the_project(qtbot, tmp_path, config):
     video = write_video(tmp_path / "clip.mp4")
     window = MainWindow(pipeline=FakePipeline(), dialogs=False)

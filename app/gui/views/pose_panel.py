@@ -187,7 +187,12 @@ class PosePanel(QWidget):
         ``--auto-init``), 2.1-4.2 px mean residual against 0.6-0.7
         (``benchmarks/first_pose.py``).
         """
-        if self.workspace.model.project.pose is not None:
+        project = self.workspace.model.project
+        if project.pose is not None:
+            # an auto pose the last session did not finish (closed meanwhile) runs again
+            if (project.pose_auto_pending and self.workspace.tracks is not None
+                    and not self.workspace.runner.busy):
+                self.auto_pose(replacing=project.pose)
             return
         pose = default_pose()
         tracks = self.workspace.tracks
@@ -196,7 +201,7 @@ class PosePanel(QWidget):
                 pose = fit_to_labels(pose, self.workspace.camera, tracks.points[0])
             except ValueError:
                 pass  # labels too sparse: the operator poses by hand
-        self.set_pose(pose)
+        self.set_pose(pose, auto_pending=tracks is not None)
         if tracks is None:
             return
         if self.workspace.runner.busy:    # not started behind the operator's back: no error
@@ -205,18 +210,20 @@ class PosePanel(QWidget):
             return
         self.auto_pose(replacing=self.workspace.model.project.pose)
 
-    def set_pose(self, pose: Pose) -> None:
+    def set_pose(self, pose: Pose, auto_pending: bool = False) -> None:
         """Store ``pose`` in the project (autosaved) without echoing into this panel.
 
         The pose it replaces goes on the undo list, except within a burst of changes
-        (a drag, a slider moving), which undoes as one step.
+        (a drag, a slider moving), which undoes as one step. ``auto_pending``: ``pose`` is
+        a start that the auto pose is about to replace (the project remembers it, so that
+        a session closed before the auto pose ended runs it again).
         """
         now = time.monotonic()
         if now - self._last_change_s > UNDO_BURST_S:
             self._undo.append(self.pose())
             del self._undo[:-UNDO_DEPTH]
         self._last_change_s = now
-        self._store(pose)
+        self._store(pose, auto_pending)
 
     def undo(self) -> None:
         """Go back to the pose before the last change."""
@@ -224,9 +231,9 @@ class PosePanel(QWidget):
             self._store(self._undo.pop())
             self._last_change_s = float("-inf")
 
-    def _store(self, pose: Pose) -> None:
+    def _store(self, pose: Pose, auto_pending: bool = False) -> None:
         with self.workspace.model.changed.blocked(self._on_model_changed):
-            self.workspace.model.update(pose=pose)
+            self.workspace.model.update(pose=pose, pose_auto_pending=auto_pending)
         self.undo_button.setEnabled(bool(self._undo))
         self._refresh_values()
 
