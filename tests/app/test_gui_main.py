@@ -33,13 +33,19 @@ def test_main_window_boots_on_a_video_and_quits(qtbot, tmp_path, config):
     assert (tmp_path / "clip.monocap.json").is_file()
 
 
+def tracked_window(qtbot, video):
+    """Return a main window on ``video`` whose (fake) tracking has run."""
+    window = MainWindow(pipeline=FakePipeline(), dialogs=False)
+    qtbot.addWidget(window)
+    window.open_path(video)
+    with qtbot.waitSignal(window.workspace.tracks_changed, timeout=5000):
+        window.track_panel.start()
+    return window
+
+
 def test_work_survives_a_restart(qtbot, tmp_path, config):
     video = write_video(tmp_path / "clip.mp4")
-    first = MainWindow(pipeline=FakePipeline(), dialogs=False)
-    qtbot.addWidget(first)
-    first.open_path(video)
-    with qtbot.waitSignal(first.workspace.tracks_changed, timeout=5000):
-        first.track_panel.start()
+    first = tracked_window(qtbot, video)
     first.tabs.setCurrentIndex(2)
     first.pose_panel.select_joint(JOINT_INDEX["r_knee"])
     first.pose_panel.sliders[0].setValue(70)
@@ -61,11 +67,7 @@ def test_an_auto_pose_cut_short_by_closing_runs_again_on_reopening(qtbot, tmp_pa
     """The Pose tab's first pose is the limbs fitted to the labels until the auto pose
     replaces it; a session closed before that keeps the fitted limbs only as a start."""
     video = write_video(tmp_path / "clip.mp4")
-    first = MainWindow(pipeline=FakePipeline(), dialogs=False)
-    qtbot.addWidget(first)
-    first.open_path(video)
-    with qtbot.waitSignal(first.workspace.tracks_changed, timeout=5000):
-        first.track_panel.start()
+    first = tracked_window(qtbot, video)
     first.pose_panel.set_pose(default_pose(), auto_pending=True)   # the auto pose not yet in
     first.close()
     assert read_project(tmp_path / "clip.monocap.json").pose_auto_pending
