@@ -178,17 +178,15 @@ def _decoded(capture: cv2.VideoCapture, info: VideoInfo, stop: int | None,
     """Yield the frames of an open capture from ``start`` on, checking each one's size and
     the end."""
     index = 0
-    while index < start:
-        if not capture.grab():
-            if index == 0:
-                _check_end(info, index)
-            raise VideoError(f"video {info.path} has {index} frames; it cannot start at frame "
-                             f"{start}: give a start frame below {index}")
+    while index < start and capture.grab():
         index += 1
     while stop is None or index < stop:
         ok, frame = capture.read()
         if not ok:
             _check_end(info, index)
+            if index <= start and start > 0:
+                raise VideoError(f"video {info.path} has {index} frames; it cannot start at "
+                                 f"frame {start}: give a start frame below {index}")
             return
         if frame.shape[1] != info.width or frame.shape[0] != info.height:
             raise VideoError(f"frame {index} of {info.path} is {frame.shape[1]}x"

@@ -54,16 +54,13 @@ def add_frame_range_arguments(p) -> None:
                    help="stop before frame M (default: the video's end)")
 
 
-def check_frame_range(args: argparse.Namespace, frame_count: int) -> None:
-    """Raise ValueError unless ``--start-frame`` / ``--end-frame`` name frames of the video."""
-    start, end = args.start_frame, args.end_frame
+def check_frame_range(start: int, end: int | None) -> None:
+    """Raise ValueError unless ``--start-frame`` / ``--end-frame`` make a range (a start
+    past the video's end is told by the video reader, which counts the frames)."""
     if start < 0:
         raise ValueError(f"--start-frame must be 0 or more, got {start}")
     if end is not None and end <= start:
         raise ValueError(f"--end-frame ({end}) must be after --start-frame ({start})")
-    if frame_count and start >= frame_count:
-        raise ValueError(f"--start-frame {start} is past the video's end: it has {frame_count} "
-                         f"frames (0 to {frame_count - 1})")
 
 
 def tracks_from_result(result: TrackResult) -> Tracks:
@@ -94,8 +91,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--max-gap must be 0 or more, got {args.max_gap}")
     markers = load_markers(args.markers)
     info = read_video_info(args.video)
-    start, end = getattr(args, "start_frame", 0), getattr(args, "end_frame", None)
-    check_frame_range(argparse.Namespace(start_frame=start, end_frame=end), info.frame_count)
+    start, end = args.start_frame, args.end_frame
+    check_frame_range(start, end)
     detections = []
     frames = iter_track(args.video, markers, max_gap=args.max_gap, start=start, stop=end)
     known = [n for n in (end, info.frame_count) if n]

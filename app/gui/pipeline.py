@@ -133,9 +133,6 @@ class Pipeline:
             markers = load_markers(markers_path)
             info = read_video_info(video_path)
             total = info.frame_count
-            if total and start >= total:
-                raise ValueError(f"the tracking cannot start at frame {start}: the video has "
-                                 f"{total} frames (0 to {total - 1})")
             detections = []
             for index, found in iter_track(video_path, markers, max_gap, cancel, start=start):
                 detections.append(found)

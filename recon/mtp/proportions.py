@@ -308,8 +308,8 @@ def _frontal_frames(pts: np.ndarray, scales: np.ndarray, side: np.ndarray) -> np
                                                   * side, axis=1)) for n in ("shoulder", "hip"))
     both = shoulders + hips
     ok = np.isfinite(trunk) & (np.isfinite(shoulders) | np.isfinite(hips))
-    if not np.isfinite(both[ok]).any():
-        return np.zeros(len(pts), dtype=bool)
+    if not ok.any():
+        return ok
     keep = np.zeros(len(pts), dtype=bool)
     with np.errstate(invalid="ignore"):
         ok &= trunk >= FRONTAL_FRACTION * np.percentile(trunk[ok], 95)

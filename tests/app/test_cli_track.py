@@ -58,7 +58,7 @@ def test_track_from_a_start_frame_where_the_subject_is_in_view(tmp_path, capsys)
     assert np.linalg.norm(tracks.points - truth[4:15, order], axis=2).max() < 1.0
     assert main(["track", str(tmp_path / "v.mp4"), "-o", str(tmp_path / "u.csv"),
                  "--start-frame", "20"]) == 2
-    assert "past the video's end: it has 20 frames" in capsys.readouterr().err
+    assert "has 20 frames; it cannot start at frame 20" in capsys.readouterr().err
     assert not (tmp_path / "u.csv").exists()
 
 
