@@ -16,6 +16,7 @@ File format (JSON)::
      "calibration_points": {"pelvis": [321.0, 240.0], ...},
      "pose": {"offsets": [[...17 x 3...]], "root_position": [x, y, z],
               "euler_deg": [[...17 x 3...]]},
+     "pose_frame": 0,                                  # the video frame the pose is set on
      "pose_auto_pending": false,                       # true: the pose is the limbs fitted
                                                        # to the labels, the auto pose unfinished
      "pose_path": ..., "height_measured": false,       # false: the body height is a guess,
@@ -60,6 +61,7 @@ class Project:
     calibration_frame: int = 0
     calibration_points: dict = field(default_factory=dict)
     pose: Pose | None = None
+    pose_frame: int = 0
     pose_auto_pending: bool = False
     pose_path: str | None = None
     height_measured: bool = False

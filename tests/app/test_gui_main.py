@@ -146,6 +146,32 @@ def test_tracking_from_a_later_frame_moves_the_first_frame_there(qtbot, tmp_path
     assert read_project(tmp_path / "clip.monocap.json").track_start == 4
 
 
+def test_tracking_again_from_another_frame_poses_that_frame(qtbot, tmp_path, config):
+    pipeline = FakePipeline()
+    window = MainWindow(pipeline=pipeline, dialogs=False)
+    qtbot.addWidget(window)
+    window.open_path(write_video(tmp_path / "clip.mp4"))
+    with qtbot.waitSignal(window.workspace.tracks_changed, timeout=5000):
+        window.track_panel.start()
+    window.tabs.setCurrentIndex(2)
+    qtbot.waitUntil(lambda: not window.model.project.pose_auto_pending, timeout=5000)
+    window.pose_panel.sliders[0].setValue(30)                # the operator's pose of frame 0
+    operators = window.model.project.pose
+    window.tabs.setCurrentIndex(1)
+    window.track_panel.start_frame.setValue(2)
+    with qtbot.waitSignal(window.workspace.tracks_changed, timeout=5000):
+        window.track_panel.start()
+    window.reconstruct_panel.start()                         # not from frame 0's pose
+    assert "set on video frame 0, but the tracks now start at frame 2" in window.last_error
+    window.tabs.setCurrentIndex(2)
+    qtbot.waitUntil(lambda: not window.model.project.pose_auto_pending, timeout=5000)
+    assert window.model.project.pose_frame == 2 and pipeline.calls.count("auto_pose") == 2
+    assert "Undo brings back the pose set on frame 0" in window.pose_panel.status.text()
+    window.pose_panel.undo()
+    window.pose_panel.undo()
+    assert window.model.project.pose.to_dict() == operators.to_dict()
+
+
 def test_gui_command_is_registered_and_takes_a_path():
     args = build_parser().parse_args(["gui", "clip.mp4"])
     assert args.path == "clip.mp4" and callable(args.run)

@@ -40,6 +40,7 @@ class PosePanel(QWidget):
         super().__init__(parent)
         self.workspace = workspace
         self._replacing: Pose | None = None   # the automatic pose an auto pose may replace
+        self._note = ""                       # said with the auto pose's result
         self.joint_box = QComboBox()
         self.joint_box.addItems(JOINTS)
         self.sliders: list[QSlider] = []
@@ -180,7 +181,9 @@ class PosePanel(QWidget):
     def ensure_pose(self) -> None:
         """Give the project a first pose if it has none: fitted to the labels at once if there
         are any, then solved from them as ``monocap run`` does (the auto pose, in the worker),
-        unless the operator changes it meanwhile.
+        unless the operator changes it meanwhile. A pose set on another video frame than
+        the one the tracks now start at (tracked again from another start frame) is posed
+        again the same way; Undo brings it back.
 
         The limbs fitted to a T-pose are only a start: reconstructed from them the sample
         videos came out at 133-140 mm against 62-89 from the auto pose (the CLI's
@@ -188,7 +191,8 @@ class PosePanel(QWidget):
         (``benchmarks/first_pose.py``).
         """
         project = self.workspace.model.project
-        if project.pose is not None:
+        moved = project.pose is not None and project.pose_frame != self.workspace.track_start
+        if project.pose is not None and not moved:
             # an auto pose the last session did not finish (closed meanwhile) runs again
             if (project.pose_auto_pending and self.workspace.tracks is not None
                     and not self.workspace.runner.busy):
@@ -201,7 +205,11 @@ class PosePanel(QWidget):
                 pose = fit_to_labels(pose, self.workspace.camera, tracks.points[0])
             except ValueError:
                 pass  # labels too sparse: the operator poses by hand
-        self.set_pose(pose, auto_pending=tracks is not None)
+        self.set_pose(pose, auto_pending=tracks is not None, burst=False)
+        self._note = (f" The tracks now start at video frame {self.workspace.track_start}: "
+                      f"the first frame was posed again (Undo brings back the pose set on "
+                      f"frame {project.pose_frame})." if moved else "")
+        self.status.setText(f"Limbs fitted to the labels.{self._note}")
         if tracks is None:
             return
         if self.workspace.runner.busy:    # not started behind the operator's back: no error
@@ -210,19 +218,20 @@ class PosePanel(QWidget):
             return
         self.auto_pose(replacing=self.workspace.model.project.pose)
 
-    def set_pose(self, pose: Pose, auto_pending: bool = False) -> None:
+    def set_pose(self, pose: Pose, auto_pending: bool = False, burst: bool = True) -> None:
         """Store ``pose`` in the project (autosaved) without echoing into this panel.
 
         The pose it replaces goes on the undo list, except within a burst of changes
         (a drag, a slider moving), which undoes as one step. ``auto_pending``: ``pose`` is
         a start that the auto pose is about to replace (the project remembers it, so that
-        a session closed before the auto pose ended runs it again).
+        a session closed before the auto pose ended runs it again). ``burst=False``: an
+        automatic change, always its own undo step.
         """
         now = time.monotonic()
-        if now - self._last_change_s > UNDO_BURST_S:
+        if not burst or now - self._last_change_s > UNDO_BURST_S:
             self._undo.append(self.pose())
             del self._undo[:-UNDO_DEPTH]
-        self._last_change_s = now
+        self._last_change_s = now if burst else float("-inf")
         self._store(pose, auto_pending)
 
     def undo(self) -> None:
@@ -233,7 +242,8 @@ class PosePanel(QWidget):
 
     def _store(self, pose: Pose, auto_pending: bool = False) -> None:
         with self.workspace.model.changed.blocked(self._on_model_changed):
-            self.workspace.model.update(pose=pose, pose_auto_pending=auto_pending)
+            self.workspace.model.update(pose=pose, pose_auto_pending=auto_pending,
+                                        pose_frame=self.workspace.track_start)
         self.undo_button.setEnabled(bool(self._undo))
         self._refresh_values()
 
@@ -283,10 +293,12 @@ class PosePanel(QWidget):
         if replacing is not None and self.workspace.model.project.pose is not replacing:
             self.status.setText("Kept the pose you set; 'Auto pose' solves it from the labels.")
             return
-        self.set_pose(solved)
+        self.set_pose(solved, burst=False)
         check = (f"uncertain front/back: {', '.join(uncertain)}; check them" if uncertain
                  else "check each limb's front/back")
-        self.status.setText(f"Pose solved from the labels; {check} in the side view below.")
+        self.status.setText(f"Pose solved from the labels; {check} in the side view below."
+                            + self._note)
+        self._note = ""
 
     def pose_from_3d(self, path: str) -> bool:
         """Take the first frame from 3D joint positions in a JSON file (see the pipeline);

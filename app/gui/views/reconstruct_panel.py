@@ -91,6 +91,12 @@ class ReconstructPanel(QWidget):
         if project.pose is None:
             self.workspace.error.emit("pose the first frame first (the Pose tab)")
             return
+        if project.pose_frame != project.track_start:
+            self.workspace.error.emit(
+                f"the first-frame pose was set on video frame {project.pose_frame}, but the "
+                f"tracks now start at frame {project.track_start}: pose that frame first "
+                "(the Pose tab poses it again when it opens)")
+            return
         folder = self.workspace.outputs()
         if folder is None:
             return
