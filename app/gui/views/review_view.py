@@ -55,12 +55,13 @@ class ReviewView(QWidget):
         target = path[frame] if self.follow.isChecked() else np.nanmean(path, axis=0)
         floor_y = float(np.nanmin(pos[:, [13, 16], 1]))
         self.orbit.show_skeleton(pos[frame], target, path, floor_y)
-        self.info.setText(frame_summary(self.workspace.review, frame))
+        self.info.setText(frame_summary(self.workspace.review, frame, self.workspace.track_start))
 
 
-def frame_summary(review, frame: int) -> str:
-    """Return one line on how well ``frame`` of a reconstruction fits its labels."""
-    text = f"frame {frame}"
+def frame_summary(review, frame: int, start: int = 0) -> str:
+    """Return one line on how well ``frame`` of a reconstruction fits its labels; ``start``:
+    the video frame of the reconstruction's frame 0."""
+    text = f"frame {frame}" + (f" (video frame {frame + start})" if start else "")
     residual = review.residual_px[frame]
     if np.isfinite(residual).any():
         worst = int(np.nanargmax(residual))
