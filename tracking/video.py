@@ -99,10 +99,16 @@ def resize_hint(name: str, width: int, height: int, w: int, h: int) -> str:
     out = f"{Path(name).stem}_{w}x{h}.mp4"
     if width > 0 and height > 0 and abs(width * h - height * w) <= 0.01 * width * h:
         return f"Scale it first, e.g. `ffmpeg -i {name} -vf scale={w}:{h} -c:v libx264 {out}`"
-    return (f"Its shape is not {w}:{h}: scale it to fit and pad it with black bars, e.g. "
+    hint = (f"Its shape is not {w}:{h}: scale it to fit and pad it with black bars, e.g. "
             f"`ffmpeg -i {name} -vf \"scale={w}:{h}:force_original_aspect_ratio=decrease,"
             f"pad={w}:{h}:(ow-iw)/2:(oh-ih)/2,setsar=1\" -c:v libx264 {out}` (stretching it "
             f"to {w}x{h} would distort the body)")
+    shown = round(width * min(w / width, h / height)) if width > 0 and height > 0 else w
+    if shown < w - 1:   # portrait: the picture no longer spans the width
+        hint += (f". The picture is then {shown} px wide, so give the reconstruction its focal "
+                 f"length in those pixels (`--focal-px`, or the Reconstruct tab's focal "
+                 f"length): the default assumes 60 degrees across {w} px")
+    return hint
 
 
 def read_video_info(path: str | os.PathLike,

@@ -128,4 +128,7 @@ def test_wrong_shape_is_padded_not_stretched(tmp_path):
     with pytest.raises(VideoError, match="640x360.*not 640:480.*force_original_aspect_ratio"
                                          "=decrease,pad=640:480") as error:
         list(iter_frames(tmp_path / "wide.avi"))
-    assert "scale=640:480 " not in str(error.value)
+    assert "scale=640:480 " not in str(error.value) and "--focal-px" not in str(error.value)
+    write_noise_video(tmp_path / "tall.avi", size=(360, 640), n_frames=2)
+    with pytest.raises(VideoError, match="pad=640:480.*then 270 px wide.*--focal-px"):
+        list(iter_frames(tmp_path / "tall.avi"))
