@@ -4,13 +4,15 @@ The Pose tab, opened on tracks with no pose yet, fits the limbs of a T-pose to f
 labels at once and then runs the auto pose (``--auto-init``) itself
 (:meth:`app.gui.views.pose_panel.PosePanel.ensure_pose`). This prints, per sample video
 (its committed ``*_tracks.csv`` and ``*_truth.json``), what mode mtp+ makes of each of the
-two as the GUI passes them (the operator's pose, a guessed height): the 2D residual (mean
+two as the GUI passes them (a guessed height; the fitted limbs as an operator's pose, held,
+the auto pose as solved, as `monocap run` reconstructs auto-init's): the 2D residual (mean
 and max over the seen labels, px), MPJPE (mm) and the flip rate.
 
     python benchmarks/first_pose.py [NAME ...]     # default: every sample video
 
-Measured (the tenth session of 2026-12-24): the fitted limbs 133-140 mm and 2.1-4.2 px mean
-residual, the auto pose 62-89 mm and 0.6-0.7 px.
+Measured (the seventh session of 2026-12-25): the fitted limbs 127-144 mm and 2.1-4.0 px
+mean residual, the auto pose 43.3-51.2 mm and 0.5-0.7 px (held as an operator's pose, as
+the GUI passed it before: 33.0-56.1 mm; the tenth session of 2026-12-24: 133-140 and 62-89).
 """
 
 from __future__ import annotations
@@ -38,10 +40,12 @@ SAMPLES = ROOT / "sample_videos"
 HEIGHT = 1.75   # the Pose tab's default body height
 
 
-def scores(tracks, camera, pose, truth: np.ndarray) -> str:
-    """Return one cell: residual mean / max px, MPJPE mm, flips %, of ``pose`` as frame 0."""
+def scores(tracks, camera, pose, truth: np.ndarray, solved: bool = False) -> str:
+    """Return one cell: residual mean / max px, MPJPE mm, flips %, of ``pose`` as frame 0
+    (``solved``: the auto pose as solved, as the GUI passes it)."""
     first = FirstFrame(pose.skeleton, pose.root_position, pose.rotvecs(),
-                       source="pose set in the GUI", height_guessed=True)
+                       source="pose set in the GUI", height_guessed=True,
+                       solved_from_labels=solved)
     rec = reconstruct(tracks, first_frame=first, focal_px=camera.focal_px, mode="mtp+",
                       min_confidence=DEFAULT_MIN_CONFIDENCE)
     metrics = summarize(np.asarray(rec.positions_camera), truth, tracks.fps)
@@ -66,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         auto = pose_from_first_frame(probe_auto_init(tracks, camera, HEIGHT,
                                                      min_confidence=DEFAULT_MIN_CONFIDENCE)[0])
         print(f"{name:<8} {scores(tracks, camera, fitted, positions):>34} "
-              f"{scores(tracks, camera, auto, positions):>34}")
+              f"{scores(tracks, camera, auto, positions, solved=True):>34}")
         sys.stdout.flush()
     return 0
 

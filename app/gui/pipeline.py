@@ -208,14 +208,17 @@ class Pipeline:
     def reconstruct_job(self, tracks_path: str, pose: Pose, focal_px: float | None,
                         mode: str | None, out_path: str | os.PathLike,
                         report_path: str | os.PathLike, height_guessed: bool = False,
-                        **options) -> Job:
+                        solved: bool = False, **options) -> Job:
         """Return a job that reconstructs the motion and saves it (and the report).
 
         The first frame is ``pose`` itself, skeleton offsets included, so the
         reconstruction starts from exactly what the operator sees (a pose file keeps
         only bone lengths). With ``height_guessed`` (the operator did not give the body
         height) mode mtp+ may shrink the body where the clip's jumps fall faster than
-        gravity, as ``monocap run`` without ``--height`` (:mod:`recon.mtp.gravity`).
+        gravity, as ``monocap run`` without ``--height`` (:mod:`recon.mtp.gravity`). With
+        ``solved`` (the auto pose as solved, unedited) mtp+ lets frame 0 follow its labels
+        after the first branch choice, as it does auto-init's: the GUI and ``monocap run``
+        then make the same motion; an operator's pose is held exactly as posed.
         ``options`` go to :func:`recon.reconstruct.reconstruct` (``filter_passes``,
         ``cutoff_hz``); None values keep its defaults.
         """
@@ -224,7 +227,8 @@ class Pipeline:
             from recon.reconstruct import reconstruct
             tracks = read_tracks(tracks_path)
             first = FirstFrame(pose.skeleton, pose.root_position, pose.rotvecs(),
-                               source="pose set in the GUI", height_guessed=height_guessed)
+                               source="auto pose in the GUI" if solved else "pose set in the GUI",
+                               height_guessed=height_guessed, solved_from_labels=solved)
             # "default" is the CLI's default, so that both give the same motion
             kwargs = {"first_frame": first, "focal_px": focal_px, "mode": mode or DEFAULT_MODE,
                       "min_confidence": DEFAULT_MIN_CONFIDENCE}

@@ -17,6 +17,7 @@ File format (JSON)::
      "pose": {"offsets": [[...17 x 3...]], "root_position": [x, y, z],
               "euler_deg": [[...17 x 3...]]},
      "pose_frame": 0,                                  # the video frame the pose is set on
+     "pose_solved": false,                             # true: the auto pose as solved, unedited
      "pose_auto_pending": false,                       # true: the pose is the limbs fitted
                                                        # to the labels, the auto pose unfinished
      "pose_path": ..., "height_measured": false,       # false: the body height is a guess,
@@ -62,6 +63,7 @@ class Project:
     calibration_points: dict = field(default_factory=dict)
     pose: Pose | None = None
     pose_frame: int = 0
+    pose_solved: bool = False
     pose_auto_pending: bool = False
     pose_path: str | None = None
     height_measured: bool = False

@@ -115,11 +115,11 @@ class FakePipeline(Pipeline):
         return str(path)
 
     def reconstruct_job(self, tracks_path, pose, focal_px, mode, out_path, report_path,
-                        height_guessed=False, **options):
+                        height_guessed=False, solved=False, **options):
         def job(cancel: threading.Event):
             self.calls.append("reconstruct")
             self.options = dict(options, mode=mode, focal_px=focal_px,
-                                height_guessed=height_guessed)
+                                height_guessed=height_guessed, solved=solved)
             for k in range(N_FRAMES):
                 if cancel.is_set():
                     return None

@@ -196,6 +196,33 @@ def test_auto_pose_probes_the_turns_and_can_be_cancelled():
     assert cancel_after_first_step(Pipeline().auto_pose_job(tracks, CAMERA, 1.75)) is None
 
 
+def test_the_auto_pose_unedited_gives_the_command_lines_motion(tmp_path):
+    """The Pose tab's auto pose, reconstructed as solved (``solved``), is `monocap run`'s
+    auto-init; the same pose held as an operator's is another reconstruction."""
+    from app.commands.reconstruct import DEFAULT_MIN_CONFIDENCE
+    from recon.auto_probe import probe_auto_init
+    from recon.reconstruct import reconstruct
+    poses = walking_poses(24, seed=2)
+    truth = np.array([p.positions() for p in poses])
+    noise = np.random.default_rng(4).normal(0.0, 1.0, (24, 17, 2))
+    tracks = Tracks(CAMERA.project(truth) + noise, np.ones((24, 17)), 640, 480, 20.0)
+    write_tracks(tmp_path / "tracks.csv", tracks)
+    tracks = read_tracks(tmp_path / "tracks.csv")
+    first = probe_auto_init(tracks, CAMERA, None, min_confidence=DEFAULT_MIN_CONFIDENCE)[0]
+    cli = reconstruct(tracks, first_frame=first, mode="mtp+",
+                      min_confidence=DEFAULT_MIN_CONFIDENCE).positions_camera
+    pose = pose_from_first_frame(first)
+    out = {}
+    for solved in (True, False):
+        review, _ = run_job(Pipeline().reconstruct_job(
+            str(tmp_path / "tracks.csv"), pose, None, None, tmp_path / f"rec{solved}.npz",
+            tmp_path / f"report{solved}.json", height_guessed=True, solved=solved))
+        out[solved] = review.positions_camera
+    # the same to float32 and the pose's Euler round trip (1e-7 m), the held one not
+    assert np.abs(out[True] - np.asarray(cli)).max() < 1e-6
+    assert np.abs(out[False] - np.asarray(cli)).max() > 1e-3
+
+
 def test_default_mode_is_the_command_lines(tmp_path):
     from app.commands.reconstruct import DEFAULT_MODE
     poses = walking_poses(6)

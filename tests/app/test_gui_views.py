@@ -172,6 +172,9 @@ def test_pose_place_and_auto_pose_use_the_tracks(qtbot, workspace, model, tmp_pa
     assert model.project.pose.euler_deg[JOINT_INDEX["l_elbow"], 1] == pytest.approx(-45)
     assert "uncertain front/back: l_arm" in panel.status.text()
     assert panel.spins[0].value() == pytest.approx(model.project.pose.euler_deg[0, 0])
+    assert model.project.pose_solved            # reconstructed as `monocap run` would
+    panel.sliders[0].setValue(12)
+    assert not model.project.pose_solved        # the operator's now: held as posed
 
 
 def test_the_first_pose_is_solved_from_the_labels_unless_the_operator_poses_first(
@@ -228,7 +231,8 @@ def test_reconstruct_panel_runs_and_plots_the_residual(qtbot, workspace, model, 
         panel.controls.start_button.click()
     assert model.project.reconstruction_path.endswith("reconstruction.npz")
     assert workspace.pipeline.options == {"mode": "mtp", "focal_px": None, "filter_passes": 2,
-                                          "cutoff_hz": None, "height_guessed": True}
+                                          "cutoff_hz": None, "height_guessed": True,
+                                          "solved": False}
     x, y = panel.plots.mean_curve.getData()
     assert len(x) == 12 and np.allclose(y, np.abs(np.sin(np.arange(12))))
     assert list(panel.plots.failed.getData()[0]) == [3]

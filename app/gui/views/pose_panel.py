@@ -186,8 +186,8 @@ class PosePanel(QWidget):
         again the same way; Undo brings it back.
 
         The limbs fitted to a T-pose are only a start: reconstructed from them the sample
-        videos came out at 133-140 mm against 62-89 from the auto pose (the CLI's
-        ``--auto-init``), 2.1-4.2 px mean residual against 0.6-0.7
+        videos come out at 127-144 mm against 43-51 from the auto pose (the CLI's
+        ``--auto-init``), 2.1-4.0 px mean residual against 0.5-0.7
         (``benchmarks/first_pose.py``).
         """
         project = self.workspace.model.project
@@ -218,21 +218,24 @@ class PosePanel(QWidget):
             return
         self.auto_pose(replacing=self.workspace.model.project.pose)
 
-    def set_pose(self, pose: Pose, auto_pending: bool = False, burst: bool = True) -> None:
+    def set_pose(self, pose: Pose, auto_pending: bool = False, burst: bool = True,
+                 solved: bool = False) -> None:
         """Store ``pose`` in the project (autosaved) without echoing into this panel.
 
         The pose it replaces goes on the undo list, except within a burst of changes
         (a drag, a slider moving), which undoes as one step. ``auto_pending``: ``pose`` is
         a start that the auto pose is about to replace (the project remembers it, so that
         a session closed before the auto pose ended runs it again). ``burst=False``: an
-        automatic change, always its own undo step.
+        automatic change, always its own undo step. ``solved``: ``pose`` is the auto pose as
+        solved, which Reconstruct treats as ``monocap run`` treats auto-init's first frame
+        (any change makes it the operator's, held exactly as posed).
         """
         now = time.monotonic()
         if not burst or now - self._last_change_s > UNDO_BURST_S:
             self._undo.append(self.pose())
             del self._undo[:-UNDO_DEPTH]
         self._last_change_s = now if burst else float("-inf")
-        self._store(pose, auto_pending)
+        self._store(pose, auto_pending, solved)
 
     def undo(self) -> None:
         """Go back to the pose before the last change."""
@@ -240,9 +243,10 @@ class PosePanel(QWidget):
             self._store(self._undo.pop())
             self._last_change_s = float("-inf")
 
-    def _store(self, pose: Pose, auto_pending: bool = False) -> None:
+    def _store(self, pose: Pose, auto_pending: bool = False, solved: bool = False) -> None:
         with self.workspace.model.changed.blocked(self._on_model_changed):
             self.workspace.model.update(pose=pose, pose_auto_pending=auto_pending,
+                                        pose_solved=solved,
                                         pose_frame=self.workspace.track_start)
         self.undo_button.setEnabled(bool(self._undo))
         self._refresh_values()
@@ -293,7 +297,7 @@ class PosePanel(QWidget):
         if replacing is not None and self.workspace.model.project.pose is not replacing:
             self.status.setText("Kept the pose you set; 'Auto pose' solves it from the labels.")
             return
-        self.set_pose(solved, burst=False)
+        self.set_pose(solved, burst=False, solved=True)
         check = (f"uncertain front/back: {', '.join(uncertain)}; check them" if uncertain
                  else "check each limb's front/back")
         self.status.setText(f"Pose solved from the labels; {check} in the side view below."

@@ -110,7 +110,7 @@ class ReconstructPanel(QWidget):
         job = self.workspace.pipeline.reconstruct_job(
             project.tracks_path, project.pose, project.focal_px, project.mode,
             folder / "reconstruction.npz", folder / "report.json",
-            height_guessed=not project.height_measured,
+            height_guessed=not project.height_measured, solved=project.pose_solved,
             filter_passes=project.filter_passes, cutoff_hz=project.cutoff_hz)
         self.workspace.runner.run(job, self.controls, self._on_result, "Reconstruction")
 
