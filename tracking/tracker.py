@@ -105,6 +105,10 @@ class TrackingError(ValueError):
     """The video cannot be tracked with this marker set; the message says what to change."""
 
 
+class LabelsMissingError(TrackingError):
+    """Labels missing in the first frame tracked, where every label must show (named)."""
+
+
 @dataclass(frozen=True)
 class FrameDetections:
     """What the tracker found in one frame, before spikes and gaps are handled.
@@ -254,7 +258,7 @@ class FrameTracker:
                 problems.append(f"label {self.markers.labels[k].name!r} ({names}): "
                                 f"{len(blobs[k])} of {ids.size} found")
         if problems:
-            raise TrackingError(
+            raise LabelsMissingError(
                 f"labels missing in frame {index}, where every label must be visible: "
                 + "; ".join(problems) + ". Start the video where all labels show, or "
                 "recalibrate the colours with `monocap calibrate`")

@@ -13,7 +13,7 @@ from recon.skeleton import JOINTS
 from recon.tracks import Tracks, write_tracks
 from tracking.flags import TrackFlag
 from tracking.markers import load_markers
-from tracking.tracker import TrackingError, TrackResult, finish_tracks, iter_track
+from tracking.tracker import LabelsMissingError, TrackResult, finish_tracks, iter_track
 from tracking.video import read_video_info
 
 DESCRIPTION = """\
@@ -102,11 +102,9 @@ def run(args: argparse.Namespace) -> int:
         try:
             for _, found in bar:
                 detections.append(found)
-        except TrackingError as error:
-            if "labels missing in frame" not in str(error):
-                raise
-            raise TrackingError(f"{error}. If the subject comes into view later, start "
-                                f"there: --start-frame N") from None
+        except LabelsMissingError as error:
+            raise LabelsMissingError(f"{error}. If the subject comes into view later, start "
+                                     f"there: --start-frame N") from None
     result = finish_tracks(detections, info, markers.joints, args.max_gap)
     write_tracks(args.output, tracks_from_result(result), start_frame=start)
     span = ("" if start == 0 and end is None

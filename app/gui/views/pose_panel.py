@@ -127,14 +127,10 @@ class PosePanel(QWidget):
         for i, b in enumerate((self.place_button, self.fit_button, self.from_3d_button,
                                self.reset_button, self.write_button, self.undo_button)):
             buttons.addWidget(b, i // 2, i % 2)
-        help_text = QLabel(_HELP.format(frame="Frame 0"))
+        help_text = QLabel(self._help())
         help_text.setWordWrap(True)
-        self.help_text = help_text
         # the tracks may start later in the video (the Track tab's start frame)
-        ws = self.workspace
-        ws.tracks_changed.connect(lambda: help_text.setText(_HELP.format(
-            frame=f"Video frame {ws.track_start}, where the tracks start,"
-            if ws.track_start else "Frame 0")))
+        self.workspace.tracks_changed.connect(lambda: help_text.setText(self._help()))
         layout = QVBoxLayout(self)
         layout.addWidget(help_text)
         layout.addLayout(form)
@@ -177,6 +173,11 @@ class PosePanel(QWidget):
         """The project's pose, or a T-pose if there is none yet."""
         pose = self.workspace.model.project.pose
         return pose if pose is not None else default_pose()
+
+    def _help(self) -> str:
+        start = self.workspace.track_start
+        return _HELP.format(frame=f"Video frame {start}, where the tracks start," if start
+                            else "Frame 0")
 
     def ensure_pose(self) -> None:
         """Give the project a first pose if it has none: fitted to the labels at once if there
