@@ -111,6 +111,13 @@ def resize_hint(name: str, width: int, height: int, w: int, h: int) -> str:
     return hint
 
 
+def frames_to_track(info: VideoInfo, start: int = 0, stop: int | None = None) -> int | None:
+    """Return how many frames ``start`` to ``stop`` (None: the end) of the video are, or None
+    when neither the container nor ``stop`` says how many it has."""
+    known = [n for n in (info.frame_count, stop) if n]
+    return max(min(known) - start, 0) if known else None
+
+
 def read_video_info(path: str | os.PathLike,
                     expected_size: tuple[int, int] | None = EXPECTED_SIZE) -> VideoInfo:
     """Return the size, frame rate and frame count of a video; check its size."""

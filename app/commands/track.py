@@ -14,7 +14,7 @@ from recon.tracks import Tracks, write_tracks
 from tracking.flags import TrackFlag
 from tracking.markers import load_markers
 from tracking.tracker import LabelsMissingError, TrackResult, finish_tracks, iter_track
-from tracking.video import read_video_info
+from tracking.video import frames_to_track, read_video_info
 
 DESCRIPTION = """\
 Track the colour labels of VIDEO (640x480) and write the 2D tracks CSV (the format is in
@@ -95,9 +95,7 @@ def run(args: argparse.Namespace) -> int:
     check_frame_range(start, end)
     detections = []
     frames = iter_track(args.video, markers, max_gap=args.max_gap, start=start, stop=end)
-    known = [n for n in (end, info.frame_count) if n]
-    last = min(known) if known else None
-    with tqdm(frames, total=(last - start) if last else None, unit="frame", desc="track",
+    with tqdm(frames, total=frames_to_track(info, start, end), unit="frame", desc="track",
               file=sys.stderr, disable=None) as bar:
         try:
             for _, found in bar:

@@ -123,24 +123,27 @@ class Pipeline:
 
     # --- tracking --------------------------------------------------------------------
     def track_job(self, video_path: str, markers_path: str | None,
-                  out_path: str | os.PathLike, max_gap: int = 10, start: int = 0) -> Job:
-        """Return a job that tracks the video's labels from frame ``start`` on and writes the
-        tracks CSV (whose frame 0 is then that video frame)."""
+                  out_path: str | os.PathLike, max_gap: int = 10, start: int = 0,
+                  stop: int | None = None) -> Job:
+        """Return a job that tracks the video's labels from frame ``start`` on (to ``stop``,
+        not included; None: the end) and writes the tracks CSV (whose frame 0 is then
+        video frame ``start``)."""
         def job(cancel: threading.Event):
             from tracking.markers import load_markers
             from tracking.tracker import finish_tracks, iter_track
-            from tracking.video import read_video_info
+            from tracking.video import frames_to_track, read_video_info
             markers = load_markers(markers_path)
             info = read_video_info(video_path)
-            total = info.frame_count
+            count = frames_to_track(info, start, stop) or 0
             detections = []
-            for index, found in iter_track(video_path, markers, max_gap, cancel, start=start):
+            for index, found in iter_track(video_path, markers, max_gap, cancel, start=start,
+                                           stop=stop):
                 detections.append(found)
-                yield Progress(index + 1 - start, max(total, index + 1) - start,
-                               f"frame {index + 1} of {total}")
+                done = index + 1 - start
+                yield Progress(done, max(count, done), f"frame {index + 1} of {start + count}")
             if cancel.is_set():
                 return None
-            yield Progress(total, total, "filling gaps")
+            yield Progress(len(detections), len(detections), "filling gaps")
             result = finish_tracks(detections, info, markers.joints, max_gap)
             write_tracks(out_path, tracks_in_canonical_order(result), start_frame=start)
             return os.fspath(out_path)

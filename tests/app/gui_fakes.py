@@ -83,10 +83,10 @@ class FakePipeline(Pipeline):
         Path(out_path).write_text(json.dumps({"frame": frame_index, "points": points}))
         return str(out_path), ["labels 'red'/'orange' were narrowed to meet halfway"]
 
-    def track_job(self, video_path, markers_path, out_path, max_gap=10, start=0):
+    def track_job(self, video_path, markers_path, out_path, max_gap=10, start=0, stop=None):
         def job(cancel: threading.Event):
             self.calls.append("track")
-            self.track_start = start
+            self.track_start, self.track_stop = start, stop
             for k in range(N_FRAMES):
                 if cancel.is_set():
                     return None

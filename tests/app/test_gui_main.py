@@ -135,6 +135,7 @@ def test_tracking_from_a_later_frame_moves_the_first_frame_there(qtbot, tmp_path
     with qtbot.waitSignal(window.workspace.tracks_changed, timeout=5000):
         window.track_panel.start()
     assert pipeline.track_start == 4 and window.model.project.track_start == 4
+    assert pipeline.track_stop is None                       # "the video's end"
     assert "video frames 4 to" in window.track_panel.summary.text()
     window.workspace.set_frame(3)
     assert len(window.frame_view.labels.data) == 0            # before the tracks start

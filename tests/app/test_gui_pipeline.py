@@ -127,6 +127,18 @@ def test_tracking_job_writes_the_tracks_of_a_label_video(tmp_path):
     assert tracks.n_frames == 20 and np.nanmedian(error) < 1.0
 
 
+def test_tracking_job_tracks_the_frames_asked_for(tmp_path):
+    from recon.tracks import read_start_frame
+    centres = disc_video(tmp_path / "clip.mp4")
+    job = Pipeline().track_job(str(tmp_path / "clip.mp4"), None, tmp_path / "tracks.csv",
+                               start=5, stop=15)
+    _, steps = run_job(job)
+    assert steps[0].total == 10 and steps[-1].done == 10
+    tracks = read_tracks(tmp_path / "tracks.csv")
+    assert tracks.n_frames == 10 and read_start_frame(tmp_path / "tracks.csv") == 5
+    assert np.nanmedian(np.linalg.norm(tracks.points - centres[5:15], axis=2)) < 1.0
+
+
 def test_tracking_job_stops_when_cancelled(tmp_path):
     disc_video(tmp_path / "clip.mp4")
     job = Pipeline().track_job(str(tmp_path / "clip.mp4"), None, tmp_path / "tracks.csv")

@@ -39,6 +39,18 @@ class TrackPanel(QWidget):
         start_row = QHBoxLayout()
         start_row.addWidget(self.start_frame, 1)
         start_row.addWidget(self.here_button)
+        self.end_frame = QSpinBox()           # 0: to the video's end
+        self.end_frame.setRange(0, 10 ** 6)
+        self.end_frame.setSpecialValueText("the video's end")
+        self.end_frame.setToolTip("Track up to this frame, not including it (a subject who "
+                                  "walks out of view at the end)")
+        self.end_here_button = QPushButton("Current frame")
+        self.end_here_button.setToolTip("Stop the tracking before the frame on screen")
+        self.end_here_button.clicked.connect(
+            lambda: self.end_frame.setValue(self.workspace.frame_index))
+        end_row = QHBoxLayout()
+        end_row.addWidget(self.end_frame, 1)
+        end_row.addWidget(self.end_here_button)
         self.controls = TaskControls("Track")
         self.summary = QLabel()
         self.summary.setWordWrap(True)
@@ -50,6 +62,7 @@ class TrackPanel(QWidget):
         self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         form = QFormLayout()
         form.addRow("Start at frame", start_row)
+        form.addRow("End before frame", end_row)
         form.addRow("Fill gaps up to", self.max_gap)
         layout = QVBoxLayout(self)
         layout.addLayout(form)
@@ -71,10 +84,14 @@ class TrackPanel(QWidget):
         folder = self.workspace.outputs()
         if folder is None:
             return
-        start = self.start_frame.value()
+        start, end = self.start_frame.value(), self.end_frame.value() or None
+        if end is not None and end <= start:
+            self.workspace.error.emit(f"the tracking must end after it starts: end before "
+                                      f"frame {end}, start at frame {start}")
+            return
         job = self.workspace.pipeline.track_job(project.video_path, project.markers_path,
                                                 folder / "tracks.csv", self.max_gap.value(),
-                                                start)
+                                                start, end)
         self.workspace.runner.run(job, self.controls,
                                   lambda path: self._on_result(path, start), "Tracking")
 
