@@ -27,30 +27,14 @@ class TrackPanel(QWidget):
         self.max_gap.setRange(0, 60)
         self.max_gap.setValue(10)
         self.max_gap.setSuffix(" frames")
-        self.start_frame = QSpinBox()
-        self.start_frame.setRange(0, 10 ** 6)
+        self.start_frame, self.here_button, start_row = self._frame_row(
+            "The first frame tracked: every label must show in it. The tracks, the posed "
+            "first frame and the BVH start here.", "Start the tracking at the frame on screen")
         self.start_frame.setValue(workspace.track_start)
-        self.start_frame.setToolTip("The first frame tracked: every label must show in it. "
-                                    "The tracks, the posed first frame and the BVH start here.")
-        self.here_button = QPushButton("Current frame")
-        self.here_button.setToolTip("Start the tracking at the frame on screen")
-        self.here_button.clicked.connect(
-            lambda: self.start_frame.setValue(self.workspace.frame_index))
-        start_row = QHBoxLayout()
-        start_row.addWidget(self.start_frame, 1)
-        start_row.addWidget(self.here_button)
-        self.end_frame = QSpinBox()           # 0: to the video's end
-        self.end_frame.setRange(0, 10 ** 6)
-        self.end_frame.setSpecialValueText("the video's end")
-        self.end_frame.setToolTip("Track up to this frame, not including it (a subject who "
-                                  "walks out of view at the end)")
-        self.end_here_button = QPushButton("Current frame")
-        self.end_here_button.setToolTip("Stop the tracking before the frame on screen")
-        self.end_here_button.clicked.connect(
-            lambda: self.end_frame.setValue(self.workspace.frame_index))
-        end_row = QHBoxLayout()
-        end_row.addWidget(self.end_frame, 1)
-        end_row.addWidget(self.end_here_button)
+        self.end_frame, self.end_here_button, end_row = self._frame_row(
+            "Track up to this frame, not including it (a subject who walks out of view at "
+            "the end)", "Stop the tracking before the frame on screen")
+        self.end_frame.setSpecialValueText("the video's end")      # 0: to the video's end
         self.controls = TaskControls("Track")
         self.summary = QLabel()
         self.summary.setWordWrap(True)
@@ -74,6 +58,19 @@ class TrackPanel(QWidget):
         workspace.runner.busy_changed.connect(
             lambda busy: self.controls.start_button.setEnabled(not busy))
         self._refresh()
+
+    def _frame_row(self, tip: str, button_tip: str) -> tuple[QSpinBox, QPushButton, QHBoxLayout]:
+        """Return a frame number box, its *Current frame* button and the row holding both."""
+        spin = QSpinBox()
+        spin.setRange(0, 10 ** 6)
+        spin.setToolTip(tip)
+        button = QPushButton("Current frame")
+        button.setToolTip(button_tip)
+        button.clicked.connect(lambda: spin.setValue(self.workspace.frame_index))
+        row = QHBoxLayout()
+        row.addWidget(spin, 1)
+        row.addWidget(button)
+        return spin, button, row
 
     def start(self) -> None:
         """Track the project's video into ``tracks.csv`` in its output folder."""
