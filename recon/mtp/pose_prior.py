@@ -167,7 +167,11 @@ def save_prior(path: str | Path, mixtures: dict[str, dict[str, Mixture]],
 def prior_axes(path: str | Path) -> str:
     """Return the body axes a prior file's features were read in ("" if it does not say)."""
     with np.load(path) as data:
-        return str(data["axes"]) if "axes" in data.files else ""
+        return _axes(data)
+
+
+def _axes(data) -> str:
+    return str(data["axes"]) if "axes" in data.files else ""
 
 
 def read_prior(path: str | Path) -> tuple[dict[str, dict[str, Mixture]], list[str]]:
@@ -177,12 +181,12 @@ def read_prior(path: str | Path) -> tuple[dict[str, dict[str, Mixture]], list[st
     would score every posture wrongly: it is refused, with the command that refits it.
     """
     from .branches import AXES
-    axes = prior_axes(path)
-    if axes != AXES:
-        raise ValueError(f"{path}: the pose prior was fitted in the body axes "
-                         f"{axes or 'of an older version'!r}, not {AXES!r}; refit it with "
-                         f"python benchmarks/build_pose_prior.py -o {path}")
     with np.load(path) as data:
+        axes = _axes(data)
+        if axes != AXES:
+            raise ValueError(f"{path}: the pose prior was fitted in the body axes "
+                             f"{axes or 'of an older version'!r}, not {AXES!r}; refit it "
+                             f"with python benchmarks/build_pose_prior.py -o {path}")
         sets = {str(name): {kind: Mixture(data[f"{name}/{kind}/weights"],
                                           data[f"{name}/{kind}/means"],
                                           data[f"{name}/{kind}/covariances"])
