@@ -22,7 +22,7 @@ What it found (the tenth session of 2026-12-24, at e27039e, seed 0, the true fir
 35.5 of the 37.3 mm per joint is depth; chest 36, neck 38, head 48 mm, the shoulders 40-41 and
 the wrists 56-63 follow the trunk; the truth leans -11 to +34 degrees over the clips, mtp+ -8
 to +21, 11.8 degrees off on average on the forward jumps; the centre of mass stands as far from
-the standing ankles in mtp+ as in the truth (see the README, "Where the error is").
+the standing ankles in mtp+ as in the truth (see `docs/recon_measured.md`, "Where the error is").
 """
 
 from __future__ import annotations

@@ -415,7 +415,8 @@ def choose_branches(start: np.ndarray, points: np.ndarray, confidence: np.ndarra
 W_PRIOR_AGAIN = 0.1     # the prior's weight in the second choice (eval --all-shared --seeds 3,
                         # true / auto-init: 0.2 gave 38.0 / 74.5 mm, 0.1 37.5 / 73.4; with the
                         # focal told 20 % short 43.6 against 42.4, where 0.2 mirrored the jog in
-                        # place's elbow for 50 frames; README, "The focal length told wrong")
+                        # place's elbow for 50 frames; docs/recon_measured.md, "The focal length
+                        # told wrong")
 
 
 def choose_branches_again(positions: np.ndarray, skeleton: Skeleton) -> np.ndarray:

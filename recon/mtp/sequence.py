@@ -34,8 +34,8 @@ RESEED_STEPS = (32.0, 16.0, 8.0, 4.0, 2.0, 1.0, 0.5, 0.25)
 # The re-seed also starts from the solve turned about its spine by these (degrees): a turn
 # away from the camera (the zombie walk from azimuth -20, 27 to -160 degrees in 14 frames)
 # left the solve facing the camera with its labels lost, where a search from its own pose
-# could not turn it (benchmarks/video_to_bvh.py --moved; the README, "mtp+'s re-seed also
-# turns the body about its spine").
+# could not turn it (benchmarks/video_to_bvh.py --moved; docs/recon_measured.md, "mtp+'s
+# re-seed also turns the body about its spine").
 RESEED_TURNS_DEG = (45.0, -45.0, 90.0, -90.0)
 RESEED_TURN_SHARE = 0.7  # a turned start is taken only if its labels fit this many times
                          # better than the search from the solve itself
