@@ -67,6 +67,23 @@ def test_true_motion_is_within_the_limits():
     assert pen.max() < 1e-6
 
 
+def test_posture_costs_charge_a_limb_on_its_wrong_branch():
+    """A knee put on its other branch (bent forwards, the thigh behind) costs more under the
+    limits and the shipped prior than the true motion; without a prior, the prior's part is 0."""
+    camera, _, truth = _high_knees()
+    wrong = _other_branch(truth, camera, np.arange(truth.shape[0]))
+    prior, limits = branches.posture_costs(truth)
+    wrong_prior, wrong_limits = branches.posture_costs(wrong)
+    assert limits < 1e-6 < wrong_limits
+    assert wrong_prior > prior + 1.0
+    nan_frames = truth.copy()
+    nan_frames[::2, JI["l_wrist"]] = np.nan            # frames with a NaN are left out
+    assert np.isclose(branches.posture_costs(nan_frames)[1], 0.0)
+    with using_prior(None):
+        assert branches.posture_costs(wrong)[0] == 0.0
+        assert branches.posture_costs(wrong)[1] == wrong_limits
+
+
 def test_a_persisting_wrong_branch_is_put_back():
     camera, skeleton, truth = _high_knees()
     frames = np.arange(8, 40)
