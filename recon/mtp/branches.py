@@ -145,32 +145,40 @@ def prior_penalty(root: np.ndarray, mid: np.ndarray, end: np.ndarray, axes, kind
     return weight * np.minimum(below, PRIOR_CAP)
 
 
-def posture_costs(x: np.ndarray) -> tuple[float, float]:
-    """Return how unnatural the postures of positions x (F, 17, 3) are: (the pose prior's
-    negative log density, the joint-limit penalty), each of the four limbs'
-    (:data:`LIMBS`) in the body's own axes (:func:`body_axes`), summed over the limbs and
-    averaged over the frames without a NaN.
+def frame_posture_costs(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return how unnatural each frame's posture of positions x (F, 17, 3) is: (the pose
+    prior's negative log density (F,), the joint-limit penalty (F,)), each of the four limbs'
+    (:data:`LIMBS`) in the body's own axes (:func:`body_axes`), summed over the limbs; NaN
+    in a frame with a NaN joint.
 
     The prior is the active one (:func:`recon.mtp.pose_prior.active_prior`); without one
-    its part is 0. The limits are :func:`limit_penalty`'s. Both are uncapped: this scores
-    a whole reconstruction (:mod:`recon.auto_probe`), not one frame's branches.
+    its part is 0. The limits are :func:`limit_penalty`'s. Both are uncapped: they score
+    whole reconstructions (:mod:`recon.auto_probe`), not one frame's branches.
     """
     x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x).all(axis=(1, 2))]
-    if not len(x):
-        return 0.0, 0.0
     mixtures = pose_prior.active_prior()
-    prior = limits = 0.0
-    for root, mid, end, kind in LIMBS:
-        side = 1.0 if root.startswith("l_") else -1.0
-        axes = body_axes(x, kind)
-        joints = x[:, JI[root]], x[:, JI[mid]], x[:, JI[end]]
-        limits += float(np.mean(limit_penalty(*joints, axes, kind, side)))
-        if mixtures is not None:
-            prior -= float(np.mean(mixtures[kind].logpdf(
-                pose_prior.limb_features(*joints, axes, side))))
+    prior, limits = np.zeros(len(x)), np.zeros(len(x))
+    with np.errstate(invalid="ignore"):
+        for root, mid, end, kind in LIMBS:
+            side = 1.0 if root.startswith("l_") else -1.0
+            axes = body_axes(x, kind)
+            joints = x[:, JI[root]], x[:, JI[mid]], x[:, JI[end]]
+            limits += limit_penalty(*joints, axes, kind, side)
+            if mixtures is not None:
+                prior -= mixtures[kind].logpdf(pose_prior.limb_features(*joints, axes, side))
+    bad = ~np.isfinite(x).all(axis=(1, 2))
+    prior[bad] = limits[bad] = np.nan
     return prior, limits
 
+
+def posture_costs(x: np.ndarray) -> tuple[float, float]:
+    """Return :func:`frame_posture_costs` of positions x (F, 17, 3) averaged over the frames
+    without a NaN joint; (0, 0) if there is none."""
+    prior, limits = frame_posture_costs(x)
+    ok = np.isfinite(prior) & np.isfinite(limits)
+    if not ok.any():
+        return 0.0, 0.0
+    return float(np.mean(prior[ok])), float(np.mean(limits[ok]))
 
 def viterbi(unary: np.ndarray, transition: np.ndarray) -> np.ndarray:
     """Return the state path (F,) minimising unary (F, S) plus transition (F-1, S, S) costs.

@@ -200,3 +200,33 @@ def test_mtp_plus_tries_the_mirrored_body_after_a_swing_only_from_an_operators_f
     auto = dataclasses.replace(given, solved_from_labels=True)
     rc.reconstruct(tracks, first_frame=auto, focal_px=clip.camera.focal_px, mode="mtp+")
     assert calls == []
+
+
+def test_the_better_fit_counts_the_posture(monkeypatch):
+    """Two clips of one motion, apart in frames 10-19: there the other one fits its labels
+    exactly and the kept one is 1 px off, but the other one's limbs are bent the wrong ways
+    (a joint-limit penalty of 50 a frame, which the posture cost weighs). By the labels alone
+    the other one wins there; with its posture the kept one stays."""
+    from recon.mtp import better_fit
+
+    clip = make_clip(30, seed=3)
+    frames = np.arange(10, 20)
+    other = clip.positions.copy()
+    kept = other.copy()
+    kept[frames, :, :2] += kept[frames, :, 2:] / clip.camera.focal_px   # 1 px off its labels
+    points = clip.camera.project(other)
+    seen = np.ones(points.shape[:2], bool)
+
+    def posture(x):
+        limits = np.zeros(len(x))
+        if x is other:
+            limits[frames] = 50.0
+        return np.zeros(len(x)), limits
+
+    monkeypatch.setattr(better_fit, "frame_posture_costs", posture)
+    choose = lambda: better_fit.choose_better_fit(kept, other, points, seen,  # noqa: E731
+                                                  clip.camera, tuple(range(17)), 0)
+    out, took = choose()
+    assert not took.any() and np.array_equal(out, kept)
+    monkeypatch.setattr(better_fit, "W_POSTURE_LIMITS", 0.0)
+    assert choose()[1][frames].all()
