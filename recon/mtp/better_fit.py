@@ -54,10 +54,10 @@ def choose_better_fit(kept: np.ndarray, other: np.ndarray, points: np.ndarray,
     Two states per frame, by a first-order :func:`recon.mtp.branches.viterbi`: each costs
     its squared label residual (:func:`label_cost`, px^2), its posture (:data:`W_POSTURE_PRIOR`
     and :data:`W_POSTURE_LIMITS` times :func:`recon.mtp.branches.frame_posture_costs`; 0 in a
-    frame with a NaN joint) and ``extra`` (F, 2), ``other`` :data:`W_OTHER` more; a change of state between frames costs :data:`W_SWITCH` per
-    :data:`APART_M` squared that the two clips' ``joints`` (from ``anchor``) lie apart
-    there, so the path changes where they meet. With ``hold_first`` frame 0 keeps
-    ``kept`` (an operator's frame 0).
+    frame with a NaN joint) and ``extra`` (F, 2), ``other`` :data:`W_OTHER` more; a change of
+    state between frames costs :data:`W_SWITCH` per :data:`APART_M` squared that the two
+    clips' ``joints`` (from ``anchor``) lie apart there, so the path changes where they meet.
+    With ``hold_first`` frame 0 keeps ``kept`` (an operator's frame 0).
 
     Parameters
     ----------

@@ -152,8 +152,9 @@ def frame_posture_costs(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     in a frame with a NaN joint.
 
     The prior is the active one (:func:`recon.mtp.pose_prior.active_prior`); without one
-    its part is 0. The limits are :func:`limit_penalty`'s. Both are uncapped: they score
-    whole reconstructions (:mod:`recon.auto_probe`), not one frame's branches.
+    its part is 0. The limits are :func:`limit_penalty`'s. Both are uncapped: they compare
+    refined clips (:mod:`recon.auto_probe`, :mod:`recon.mtp.better_fit`), not a frame's
+    candidate branches, whose prior :func:`prior_penalty` caps.
     """
     x = np.asarray(x, dtype=float)
     mixtures = pose_prior.active_prior()
@@ -179,6 +180,7 @@ def posture_costs(x: np.ndarray) -> tuple[float, float]:
     if not ok.any():
         return 0.0, 0.0
     return float(np.mean(prior[ok])), float(np.mean(limits[ok]))
+
 
 def viterbi(unary: np.ndarray, transition: np.ndarray) -> np.ndarray:
     """Return the state path (F,) minimising unary (F, S) plus transition (F-1, S, S) costs.
