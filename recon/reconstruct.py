@@ -330,7 +330,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
                                         again_pull, lean)
         if round_ != 1:
             continue
-        swing = given and swings(before, tracks.fps)
+        swing = swings(before, tracks.fps)
         twist = twists(before, tracks.fps)
         if not (swing or twist):
             continue
@@ -345,9 +345,11 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
 
         if swing:
             # A torso that swung through the image plane may have come out mirrored: the
-            # whole body mirrored and refined alike, each frame takes the better fit. Only
-            # from an operator's frame 0 (auto-init's turn is itself a guess: over 12
-            # azimuths auto-init lost 1.1 mm with it, the true first frame gained 0.4).
+            # whole body mirrored and refined alike, each frame takes the better fit (an
+            # operator's frame 0 held). From auto-init's frame 0 too since the better fit
+            # counts the posture (eval --inits auto, seeds 0-2 / 3-5: 52.3 / 53.9 to 51.2 /
+            # 52.7 mm; 12 azimuths 60.6 to 59.8; before it, over 12 azimuths auto-init lost
+            # 1.1 mm with the trial, the true first frame gained 0.4).
             refined, swung = choose_better_fit(refined, tried(mirrored(before, rays, seen),
                                                               TRIAL_STEPS),
                                                tracks.points, seen, camera, TORSO_JOINTS,

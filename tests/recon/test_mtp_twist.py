@@ -172,7 +172,7 @@ def test_swings_tells_a_turn_through_the_image_plane_in_a_few_frames():
     assert not swings(to(np.linspace(40.0, -40.0, 40)), clip.fps)   # 2 degrees a frame, 41 deg/s
 
 
-def test_mtp_plus_tries_the_mirrored_body_after_a_swing_only_from_an_operators_frame(
+def test_mtp_plus_tries_the_mirrored_body_after_a_swing_holding_only_an_operators_frame(
         monkeypatch):
     import dataclasses
     import recon.reconstruct as rc
@@ -197,9 +197,10 @@ def test_mtp_plus_tries_the_mirrored_body_after_a_swing_only_from_an_operators_f
     runs = rec.report["torso_turned"]
     assert any(r["first"] <= 25 and r["last"] >= 30 for r in runs)
     calls.clear()
+    # from auto-init's frame 0 too, which is a guess: not held there
     auto = dataclasses.replace(given, solved_from_labels=True)
     rc.reconstruct(tracks, first_frame=auto, focal_px=clip.camera.focal_px, mode="mtp+")
-    assert calls == []
+    assert len(calls) == 1 and calls[0][0] is False and calls[0][1] > 0.05
 
 
 def test_the_better_fit_counts_the_posture(monkeypatch):
