@@ -28,7 +28,9 @@ W_POSTURE_PRIOR = 0.2   # px^2 per frame per unit of the limbs' negative log den
                         # pose prior (eighth session of 2026-12-25, eval --all-shared --modes
                         # mtp+ --inits true, seeds 0-2 / 3-5: without 37.5 / 37.0 mm, flips 16.4
                         # / 15.2 %; 0.2 37.1 / 36.8, 15.6 / 14.9 %; 0.5 37.3 / -; 1.0 37.1 / -,
-                        # each with W_POSTURE_LIMITS 20 times it)
+                        # each with W_POSTURE_LIMITS 20 times it; with the swing's trial from
+                        # auto-init too, seeds 0-2 true / auto: 0.1 37.2 / 51.7, 0.2 37.1 / 51.2,
+                        # 0.5 37.3 / 51.2)
 W_POSTURE_LIMITS = 4.0  # px^2 per frame per unit of the limbs' joint-limit penalty
 
 
