@@ -171,6 +171,15 @@ def test_tracking_again_from_another_frame_poses_that_frame(qtbot, tmp_path, con
     window.pose_panel.undo()
     window.pose_panel.undo()
     assert window.model.project.pose.to_dict() == operators.to_dict()
+    # put back as it was: frame 0's pose, which Reconstruct still refuses
+    assert window.model.project.pose_frame == 0
+    assert "set on video frame 0, but the tracks start at frame 2" in \
+        window.pose_panel.status.text()
+    window.last_error = None
+    window.reconstruct_panel.start()
+    assert "set on video frame 0, but the tracks now start at frame 2" in window.last_error
+    window.pose_panel.sliders[0].setValue(20)                # changed: now frame 2's pose
+    assert window.model.project.pose_frame == 2
 
 
 def test_gui_command_is_registered_and_takes_a_path():

@@ -175,6 +175,9 @@ def test_pose_place_and_auto_pose_use_the_tracks(qtbot, workspace, model, tmp_pa
     assert model.project.pose_solved            # reconstructed as `monocap run` would
     panel.sliders[0].setValue(12)
     assert not model.project.pose_solved        # the operator's now: held as posed
+    panel.undo()                                # the auto pose again, as solved
+    assert model.project.pose_solved and model.project.pose.euler_deg[0, 0] != 12
+    assert panel.status.text() == "Undone."
 
 
 def test_the_first_pose_is_solved_from_the_labels_unless_the_operator_poses_first(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 from PySide6.QtCore import Qt, Signal
@@ -24,6 +25,17 @@ _AXES = ("x", "y", "z")
 UNDO_BURST_S = 0.6
 """Changes closer together than this (a drag, a slider moving) undo as one step."""
 UNDO_DEPTH = 50
+
+
+class _Undone(NamedTuple):
+    """What Undo puts back: a pose, the video frame it was set on, and whether it was the
+    auto pose as solved (which Reconstruct releases to its labels, as auto-init's)."""
+
+    pose: Pose
+    frame: int
+    solved: bool
+
+
 _HELP = ("{frame} is posed. Drag a joint in the video to turn its parent, or pick a joint "
          "and use the sliders. Drag the pelvis to move the body.")
 
@@ -75,7 +87,7 @@ class PosePanel(QWidget):
                                           "fall faster than gravity"}
         for button, tip in tips.items():
             button.setToolTip(tip)
-        self._undo: list[Pose] = []
+        self._undo: list[_Undone] = []
         self._last_change_s = float("-inf")
         self.status = QLabel()
         self.status.setWordWrap(True)
@@ -233,22 +245,36 @@ class PosePanel(QWidget):
         """
         now = time.monotonic()
         if not burst or now - self._last_change_s > UNDO_BURST_S:
-            self._undo.append(self.pose())
+            project = self.workspace.model.project
+            self._undo.append(_Undone(self.pose(), project.pose_frame, project.pose_solved))
             del self._undo[:-UNDO_DEPTH]
         self._last_change_s = now if burst else float("-inf")
         self._store(pose, auto_pending, solved)
 
     def undo(self) -> None:
-        """Go back to the pose before the last change."""
-        if self._undo:
-            self._store(self._undo.pop())
-            self._last_change_s = float("-inf")
+        """Go back to the pose before the last change, as it was: set on the video frame it
+        was set on (a pose of another frame than the tracks' first, which Reconstruct
+        refuses, says so), and the auto pose as solved still the auto pose."""
+        if not self._undo:
+            return
+        undone = self._undo.pop()
+        self._store(undone.pose, solved=undone.solved, frame=undone.frame)
+        self._last_change_s = float("-inf")
+        start = self.workspace.track_start
+        self.status.setText(
+            "Undone." if undone.frame == start else
+            f"Undone: this pose was set on video frame {undone.frame}, but the tracks start at "
+            f"frame {start}, and Reconstruct needs a pose of frame {start}: any change to "
+            "this one makes it that frame's.")
 
-    def _store(self, pose: Pose, auto_pending: bool = False, solved: bool = False) -> None:
+    def _store(self, pose: Pose, auto_pending: bool = False, solved: bool = False,
+               frame: int | None = None) -> None:
+        """Store ``pose`` in the project as set on video frame ``frame`` (None: the frame the
+        tracks start at, the one on screen)."""
+        frame = self.workspace.track_start if frame is None else frame
         with self.workspace.model.changed.blocked(self._on_model_changed):
             self.workspace.model.update(pose=pose, pose_auto_pending=auto_pending,
-                                        pose_solved=solved,
-                                        pose_frame=self.workspace.track_start)
+                                        pose_solved=solved, pose_frame=frame)
         self.undo_button.setEnabled(bool(self._undo))
         self._refresh_values()
 
