@@ -17,7 +17,15 @@ The fit is closed-form and vectorised over frames (no iterations):
   parent); a limb bent up to 15 degrees the wrong way may be hyperextended (negative
   hinge angle) rather than twisted a half turn, whichever keeps the twist continuous;
 * each joint aims from its *fitted* position at the *observed* child, so errors do
-  not accumulate down the chains.
+  not accumulate down the chains;
+* ``on_rays`` (positions in camera coordinates, as mtp+ refines them): each aimed child is
+  first moved along its ray from the camera so that it lies a bone's length from its fitted
+  parent, so that it projects where the positions do (a bone a few millimetres longer or
+  shorter than the skeleton's otherwise moves its child's image by as much, and the joints
+  below with it); those moves, smoothed over :data:`RAY_SMOOTH_S`, are the ones taken (eval
+  --all-shared --modes mtp+, seed 0, true first frame: 2D 0.84 / 7.03 to 0.81 / 5.9 px,
+  MPJPE 35.3 to 34.7 mm, flips 13.4 to 12.5 %; unsmoothed the same, but jitter 4.77 to 5.75
+  m/s2, truth 4.89).
 
 The fit is exact when the positions come from a rigid skeleton with our DOF; the
 error left is the data's own bone-length and shape variation (:func:`fit_errors`).
@@ -29,6 +37,7 @@ import math
 
 import numpy as np
 from numba import njit
+from scipy.ndimage import gaussian_filter1d
 
 from .kinematics import rotvecs_from_matrices, unit_vectors
 from .motion import Motion
@@ -42,6 +51,12 @@ _HYPER_COS = np.cos(np.radians(15.0))
 """Bends the wrong way up to this angle are read as hyperextension, not as a twist."""
 _HYPER_DOT = -0.5
 """... when they point this far from the parent's bend direction (cosine; -0.5 = 120 deg)."""
+RAY_SMOOTH_S = 0.1
+"""With ``on_rays``: the std of the Gaussian that smooths each joint's move along its ray over
+time, seconds (eval --seeds 3, true / auto-init: 1.5 frames at 20 fps 36.5 / 50.9 mm, jitter
+4.87 / 5.01 m/s2; 3 frames 36.6 / 50.9, 4.82 / 4.96)."""
+RAY_MOVE_M = 0.05
+"""With ``on_rays``: the largest move of a joint along its ray, metres."""
 
 
 class FitError(ValueError):
@@ -146,9 +161,14 @@ def _check_limb_axes(skeleton: Skeleton) -> None:
 class _Fitter:
     """World rotations and fitted positions, filled root to leaves."""
 
-    def __init__(self, skeleton: Skeleton, p: np.ndarray) -> None:
+    def __init__(self, skeleton: Skeleton, p: np.ndarray, on_rays: bool = False,
+                 along: dict[int, np.ndarray] | None = None) -> None:
         self.o = skeleton.offsets
         self.p = p
+        self.on_rays = on_rays
+        # with on_rays: each aimed joint's move along its ray (F,), m; given, or found
+        self.along = {} if along is None else along
+        self.given_along = along is not None
         n = p.shape[0]
         self.world = np.broadcast_to(np.eye(3), (n, len(JOINTS), 3, 3)).copy()
         self.q = np.zeros_like(p)
@@ -166,20 +186,34 @@ class _Fitter:
         seen = np.stack([self.p[:, _J[c]] - self.q[:, j] for c in children], axis=1)
         return _kabsch(rest, seen)
 
+    def target(self, joint: int, origin: np.ndarray) -> np.ndarray:
+        """Return the point (F, 3) that the bone from ``origin`` (F, 3) to ``joint`` aims at:
+        the observed joint; with :attr:`on_rays` that point moved along its ray from the
+        camera's centre (the origin) by :attr:`along`, given, or found (:func:`_ray_move`)
+        and kept there."""
+        seen = self.p[:, joint]
+        if not self.on_rays:
+            return seen
+        if not self.given_along:
+            self.along[joint] = _ray_move(seen, origin, float(np.linalg.norm(self.o[joint])))
+        dist = np.maximum(np.linalg.norm(seen, axis=-1, keepdims=True), 1e-12)
+        return seen * (1.0 + self.along[joint][:, None] / dist)
+
     def aim(self, joint: str, child: str, start: np.ndarray) -> None:
         """Set ``joint``'s rotation: ``start`` turned least to point at the observed child."""
         j, c = _J[joint], _J[child]
         now = start @ unit_vectors(self.o[c])
-        self.world[:, j] = _least_turn(now, unit_vectors(self.p[:, c] - self.q[:, j])) @ start
+        self.world[:, j] = _least_turn(now, unit_vectors(self.target(c, self.q[:, j])
+                                                         - self.q[:, j])) @ start
 
     def hinge(self, upper: str, middle: str, lower: str, arm: bool, sign: float) -> None:
         """Fit a 3-DOF joint and its 1-DOF child so the lower bone lies in the hinge plane."""
         u_i, m_i, l_i = _J[upper], _J[middle], _J[lower]
         parent_rot = self.world[:, PARENTS[u_i]]
         rest_dir = np.array([sign, 0.0, 0.0]) if arm else np.array([0.0, -1.0, 0.0])
-        u = unit_vectors(self.p[:, m_i] - self.q[:, u_i])
+        u = unit_vectors(self.target(m_i, self.q[:, u_i]) - self.q[:, u_i])
         elbow = self.q[:, u_i] + np.linalg.norm(self.o[m_i]) * u
-        f = unit_vectors(self.p[:, l_i] - elbow)
+        f = unit_vectors(self.target(l_i, elbow) - elbow)
         bend_sign = 1.0 if arm else -1.0        # forearms bend to local +Z, shins to -Z
         fallback = _least_turn(parent_rot @ rest_dir, u) @ parent_rot
         b_fb = bend_sign * fallback[..., 2]
@@ -205,6 +239,19 @@ class _Fitter:
         self.place(middle)
         self.world[:, m_i] = rot @ hinge
         self.place(lower)
+
+
+def _ray_move(seen: np.ndarray, origin: np.ndarray, length: float) -> np.ndarray:
+    """Return how far (F,), m, each point ``seen`` (F, 3) moves along its ray from (0, 0, 0)
+    to lie ``length`` from ``origin`` (F, 3): to the nearer of the two such points (where the
+    ray passes farther, to its point nearest to ``origin``), at most :data:`RAY_MOVE_M`."""
+    dist = np.linalg.norm(seen, axis=-1)
+    ray = seen / np.maximum(dist, 1e-12)[:, None]
+    middle = np.sum(ray * origin, axis=-1)
+    half = np.sqrt(np.maximum(middle ** 2 - np.sum(origin * origin, axis=-1) + length ** 2, 0.0))
+    near, far = middle - half, middle + half
+    s = np.where(np.abs(near - dist) <= np.abs(far - dist), near, far)
+    return np.clip(s - dist, -RAY_MOVE_M, RAY_MOVE_M)
 
 
 def _bend_directions(u: np.ndarray, w: np.ndarray, b_fb: np.ndarray,
@@ -298,7 +345,7 @@ def continuous_rotvecs(rotvecs: np.ndarray) -> np.ndarray:
 
 
 def motion_from_positions(positions: np.ndarray, fps: float,
-                          skeleton: Skeleton | None = None) -> Motion:
+                          skeleton: Skeleton | None = None, on_rays: bool = False) -> Motion:
     """Return the motion of our skeleton that best reproduces joint positions.
 
     Parameters
@@ -309,6 +356,10 @@ def motion_from_positions(positions: np.ndarray, fps: float,
     skeleton : Skeleton, optional
         Rest offsets to fit; default :func:`skeleton_for_positions` (close to exact).
         Its arms must lie along +-X and legs along -Y.
+    on_rays : bool
+        The positions are in camera coordinates (the camera's centre at the origin), and
+        each bone aims where its child, moved along its ray, lies a bone's length from the
+        fitted parent (module docstring): the fitted joints project closer to the positions'.
 
     Returns
     -------
@@ -320,12 +371,24 @@ def motion_from_positions(positions: np.ndarray, fps: float,
         raise FitError(f"fps must be positive, got {fps}")
     skeleton = skeleton_for_positions(p) if skeleton is None else skeleton
     _check_limb_axes(skeleton)
-    fit = _Fitter(skeleton, p)
+    fit = _fit(_Fitter(skeleton, p, on_rays))
+    if on_rays:
+        # The moves along the rays, found frame by frame, jitter: near the image plane a
+        # bone a millimetre short of its length needs centimetres of depth. Smoothed over
+        # time they keep most of what they gain (module docstring).
+        sigma = RAY_SMOOTH_S * fps
+        along = {j: gaussian_filter1d(a, sigma, mode="nearest") for j, a in fit.along.items()}
+        fit = _fit(_Fitter(skeleton, p, on_rays, along))
+    return Motion(skeleton, p[:, 0].copy(), _local_rotvecs(fit.world), float(fps))
+
+
+def _fit(fit: _Fitter) -> _Fitter:
+    """Return ``fit`` with every joint's world rotation and position filled, root to leaves."""
     fit.world[:, 0] = fit.kabsch("pelvis", ("waist", "l_hip", "r_hip"))
     for joint in ("waist", "l_hip", "r_hip"):
         fit.place(joint)
-    chest_guess = _kabsch(skeleton.offsets[[_J["neck"], _J["l_shoulder"], _J["r_shoulder"]]],
-                          np.stack([p[:, _J[c]] - p[:, _J["chest"]]
+    chest_guess = _kabsch(fit.o[[_J["neck"], _J["l_shoulder"], _J["r_shoulder"]]],
+                          np.stack([fit.p[:, _J[c]] - fit.p[:, _J["chest"]]
                                     for c in ("neck", "l_shoulder", "r_shoulder")], axis=1))
     fit.aim("waist", "chest", chest_guess)
     fit.place("chest")
@@ -337,7 +400,7 @@ def motion_from_positions(positions: np.ndarray, fps: float,
     for side, sign in _ARMS:
         fit.hinge(f"{side}_shoulder", f"{side}_elbow", f"{side}_wrist", True, sign)
         fit.hinge(f"{side}_hip", f"{side}_knee", f"{side}_ankle", False, sign)
-    return Motion(skeleton, p[:, 0].copy(), _local_rotvecs(fit.world), float(fps))
+    return fit
 
 
 def _local_rotvecs(world: np.ndarray) -> np.ndarray:

@@ -230,8 +230,9 @@ def test_the_auto_pose_unedited_gives_the_command_lines_motion(tmp_path):
             str(tmp_path / "tracks.csv"), pose, None, None, tmp_path / f"rec{solved}.npz",
             tmp_path / f"report{solved}.json", height_guessed=True, solved=solved))
         out[solved] = review.positions_camera
-    # the same to float32 and the pose's Euler round trip (1e-7 m), the held one not
-    assert np.abs(out[True] - np.asarray(cli)).max() < 1e-6
+    # the same to float32 and the pose's Euler round trip (1e-7 m; 1e-6 in the joints that
+    # the skeleton's fit along the rays moves, near a ray's tangent), the held one not
+    assert np.abs(out[True] - np.asarray(cli)).max() < 1e-5
     assert np.abs(out[False] - np.asarray(cli)).max() > 1e-3
 
 

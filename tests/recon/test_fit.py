@@ -159,3 +159,38 @@ def test_compiled_bend_directions_are_the_python_pass_bit_for_bit():
     b_fb = unit_vectors(np.cross(u, rng.normal(size=(400, 3))))
     np.testing.assert_array_equal(fit._bend_directions(u, w, b_fb, along),
                                   _bend_directions_in_python(u, w, b_fb, along))
+
+
+def test_a_move_along_the_ray_puts_the_point_a_bone_length_away():
+    origin = np.array([[0.1, 0.0, 4.0], [0.1, 0.0, 4.0], [0.0, 0.0, 4.0]])
+    seen = np.array([[0.38, 0.0, 4.12], [0.38, 0.0, 3.88], [2.0, 0.0, 4.0]])
+    move = fit._ray_move(seen, origin, 0.3)
+    moved = seen * (1 + move / np.linalg.norm(seen, axis=1))[:, None]
+    # reachable: 0.3 m from the origin, on the nearer of the two points (the same side)
+    assert np.allclose(np.linalg.norm(moved[:2] - origin[:2], axis=1), 0.3, atol=1e-9)
+    assert moved[0, 2] > 4.1 and moved[1, 2] < 3.9 and np.all(np.abs(move[:2]) < 0.02)
+    assert abs(move[2]) == pytest.approx(fit.RAY_MOVE_M)   # far off its length: capped
+
+
+def test_the_fit_on_rays_keeps_the_joints_images_where_bone_lengths_are_off():
+    # Positions in camera coordinates whose bones are up to 2 % off the skeleton's, as a
+    # soft refinement leaves them: the plain fit moves the children's images with the
+    # length errors; fitted along the rays they stay where the positions project.
+    positions = generated_positions(seed=3) + [0.0, -1.0, 4.0]
+    skeleton = skeleton_for_positions(positions)
+    rng = np.random.default_rng(3)
+    wobbly = positions.copy()
+    for j in range(1, 17):
+        par = fit.PARENTS[j]
+        scale = 1 + 0.02 * np.sin(np.linspace(0, 3, len(positions)) + rng.uniform(0, 6))
+        wobbly[:, j:] += ((positions[:, j] - positions[:, par]) * (scale[:, None] - 1))[:, None]
+    image = lambda x: x[..., :2] / x[..., 2:]            # normalised image coordinates
+    errors = {}
+    for on_rays in (False, True):
+        motion = motion_from_positions(wobbly, 20.0, skeleton, on_rays=on_rays)
+        fitted = forward_kinematics(skeleton, motion.root_positions,
+                                    matrices_from_rotvecs(motion.local_rotations))
+        errors[on_rays] = np.linalg.norm(image(fitted) - image(wobbly), axis=-1).mean()
+    assert errors[True] < 0.6 * errors[False]
+    exact = motion_from_positions(positions, 20.0, skeleton, on_rays=True)   # nothing to move
+    assert fit_errors(exact, positions).max() < 1e-6
