@@ -18,14 +18,16 @@ The fit is closed-form and vectorised over frames (no iterations):
   hinge angle) rather than twisted a half turn, whichever keeps the twist continuous;
 * each joint aims from its *fitted* position at the *observed* child, so errors do
   not accumulate down the chains;
-* ``on_rays`` (positions in camera coordinates, as mtp+ refines them): each aimed child is
-  first moved along its ray from the camera so that it lies a bone's length from its fitted
-  parent, so that it projects where the positions do (a bone a few millimetres longer or
-  shorter than the skeleton's otherwise moves its child's image by as much, and the joints
-  below with it); those moves, smoothed over :data:`RAY_SMOOTH_S`, are the ones taken (eval
-  --all-shared --modes mtp+, seed 0, true first frame: 2D 0.84 / 7.03 to 0.81 / 5.9 px,
-  MPJPE 35.3 to 34.7 mm, flips 13.4 to 12.5 %; unsmoothed the same, but jitter 4.77 to 5.75
-  m/s2, truth 4.89).
+* ``on_rays`` (positions in camera coordinates, as mtp+ refines them): each child that a
+  joint aims at, or that the pelvis's and chest's Wahba fits turn to, is first moved along
+  its ray from the camera so that it lies a bone's length from its fitted parent, so that it
+  projects where the positions do (a bone a few millimetres longer or shorter than the
+  skeleton's otherwise moves its child's image by as much, and the joints below with it);
+  those moves, smoothed over :data:`RAY_SMOOTH_S`, are the ones taken (eval --all-shared
+  --modes mtp+, seed 0, true first frame, the aimed children only: 2D 0.84 / 7.03 to 0.81 /
+  5.9 px, MPJPE 35.3 to 34.7 mm, flips 13.4 to 12.6 %; unsmoothed the same, but jitter 4.77
+  to 5.75 m/s2, truth 4.89; the Wahba fits' children too: seeds 0-2 / 3-5, 36.6 / 36.2 to 36.4
+  / 36.0 mm, auto-init 50.9 / 52.5 to 50.6 / 52.3).
 
 The fit is exact when the positions come from a rigid skeleton with our DOF; the
 error left is the data's own bone-length and shape variation (:func:`fit_errors`).
@@ -183,7 +185,8 @@ class _Fitter:
     def kabsch(self, joint: str, children: tuple[str, ...]) -> np.ndarray:
         j = _J[joint]
         rest = self.o[[_J[c] for c in children]]
-        seen = np.stack([self.p[:, _J[c]] - self.q[:, j] for c in children], axis=1)
+        seen = np.stack([self.target(_J[c], self.q[:, j]) - self.q[:, j] for c in children],
+                        axis=1)
         return _kabsch(rest, seen)
 
     def target(self, joint: int, origin: np.ndarray) -> np.ndarray:
