@@ -27,7 +27,10 @@ The fit is closed-form and vectorised over frames (no iterations):
   --modes mtp+, seed 0, true first frame, the aimed children only: 2D 0.84 / 7.03 to 0.81 /
   5.9 px, MPJPE 35.3 to 34.7 mm, flips 13.4 to 12.6 %; unsmoothed the same, but jitter 4.77
   to 5.75 m/s2, truth 4.89; the Wahba fits' children too: seeds 0-2 / 3-5, 36.6 / 36.2 to 36.4
-  / 36.0 mm, auto-init 50.9 / 52.5 to 50.6 / 52.3).
+  / 36.0 mm, auto-init 50.9 / 52.5 to 50.6 / 52.3). A standing ankle's move is held at its
+  median through the stance (``still``): smoothed only, it slid the standing feet by 1-3 cm/s
+  more than the positions do (the arm stretches 3.0 to 4.4 cm/s, the squats 5.9 to 7.5; held,
+  4.0 and 6.9), at the same MPJPE.
 
 The fit is exact when the positions come from a rigid skeleton with our DOF; the
 error left is the data's own bone-length and shape variation (:func:`fit_errors`).
@@ -348,7 +351,8 @@ def continuous_rotvecs(rotvecs: np.ndarray) -> np.ndarray:
 
 
 def motion_from_positions(positions: np.ndarray, fps: float,
-                          skeleton: Skeleton | None = None, on_rays: bool = False) -> Motion:
+                          skeleton: Skeleton | None = None, on_rays: bool = False,
+                          still: np.ndarray | None = None) -> Motion:
     """Return the motion of our skeleton that best reproduces joint positions.
 
     Parameters
@@ -363,6 +367,9 @@ def motion_from_positions(positions: np.ndarray, fps: float,
         The positions are in camera coordinates (the camera's centre at the origin), and
         each bone aims where its child, moved along its ray, lies a bone's length from the
         fitted parent (module docstring): the fitted joints project closer to the positions'.
+    still : ndarray (F, 2), bool, or None
+        With ``on_rays``: the standing ankles (left, right), whose moves along their rays are
+        held through each stance, so that the fit slides no standing foot in depth.
 
     Returns
     -------
@@ -381,8 +388,21 @@ def motion_from_positions(positions: np.ndarray, fps: float,
         # time they keep most of what they gain (module docstring).
         sigma = RAY_SMOOTH_S * fps
         along = {j: gaussian_filter1d(a, sigma, mode="nearest") for j, a in fit.along.items()}
+        if still is not None:
+            _held_in_stance(along, fit.along, np.asarray(still, dtype=bool))
         fit = _fit(_Fitter(skeleton, p, on_rays, along))
     return Motion(skeleton, p[:, 0].copy(), _local_rotvecs(fit.world), float(fps))
+
+
+def _held_in_stance(along: dict[int, np.ndarray], found: dict[int, np.ndarray],
+                    still: np.ndarray) -> None:
+    """Set each ankle's move along its ray (``along``, F) to its median over each run of frames
+    in which it stands (``still`` (F, 2), left and right), of the moves ``found``."""
+    for side, joint in enumerate((_J["l_ankle"], _J["r_ankle"])):
+        frames = np.flatnonzero(still[:, side])
+        for run in np.split(frames, np.flatnonzero(np.diff(frames) > 1) + 1):
+            if len(run):
+                along[joint][run] = np.median(found[joint][run])
 
 
 def _fit(fit: _Fitter) -> _Fitter:

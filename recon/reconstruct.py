@@ -370,7 +370,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # chose other turns (before the Wahba fits' children moved too, auto-init on seeds 3-5
     # 52.7 to 53.0 mm with it in the probes, 52.5 without).
     motion = motion_from_positions(refined, tracks.fps, first_frame.skeleton,
-                                   on_rays=passes > 0)
+                                   on_rays=passes > 0, still=still)
 
     def on_frame(k: int) -> None:
         if progress is not None:

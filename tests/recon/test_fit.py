@@ -194,3 +194,29 @@ def test_the_fit_on_rays_keeps_the_joints_images_where_bone_lengths_are_off():
     assert errors[True] < 0.6 * errors[False]
     exact = motion_from_positions(positions, 20.0, skeleton, on_rays=True)   # nothing to move
     assert fit_errors(exact, positions).max() < 1e-6
+
+
+def test_the_fit_on_rays_slides_no_standing_ankle():
+    # One posture held for 40 frames, its bones wobbling by up to 2 % as a refinement leaves
+    # them, the left ankle kept in place (it stands): fitted along the rays, that ankle moves
+    # from frame to frame unless its stance is given.
+    frame = generated_positions(seed=4)[60] + [0.0, -1.0, 4.0]
+    positions = np.repeat(frame[None], 40, axis=0)
+    skeleton = skeleton_for_positions(positions)
+    wobbly = positions.copy()
+    for j in range(1, 17):
+        par = fit.PARENTS[j]
+        scale = 1 + 0.02 * np.sin(np.linspace(0, 6, 40) + j)
+        wobbly[:, j:] += ((positions[:, j] - positions[:, par]) * (scale[:, None] - 1))[:, None]
+    ankle = JOINT_INDEX["l_ankle"]
+    wobbly[:, ankle] = positions[:, ankle]
+    still = np.zeros((40, 2), dtype=bool)
+    still[:, 0] = True
+    slide = {}
+    for given in (False, True):
+        motion = motion_from_positions(wobbly, 20.0, skeleton, on_rays=True,
+                                       still=still if given else None)
+        fitted = forward_kinematics(skeleton, motion.root_positions,
+                                    matrices_from_rotvecs(motion.local_rotations))
+        slide[given] = np.linalg.norm(np.diff(fitted[:, ankle], axis=0), axis=1).mean()
+    assert slide[True] < 0.75 * slide[False]
