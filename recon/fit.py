@@ -171,7 +171,7 @@ class _Fitter:
         self.o = skeleton.offsets
         self.p = p
         self.on_rays = on_rays
-        # with on_rays: each aimed joint's move along its ray (F,), m; given, or found
+        # with on_rays: each target's move along its ray (F,), m, by joint; given, or found
         self.along = {} if along is None else along
         self.given_along = along is not None
         n = p.shape[0]
@@ -206,7 +206,8 @@ class _Fitter:
         return seen * (1.0 + self.along[joint][:, None] / dist)
 
     def aim(self, joint: str, child: str, start: np.ndarray) -> None:
-        """Set ``joint``'s rotation: ``start`` turned least to point at the observed child."""
+        """Set ``joint``'s rotation: ``start`` turned least to point at the child's
+        :meth:`target`."""
         j, c = _J[joint], _J[child]
         now = start @ unit_vectors(self.o[c])
         self.world[:, j] = _least_turn(now, unit_vectors(self.target(c, self.q[:, j])
