@@ -77,6 +77,7 @@ from recon.mtp.depth import moved_in_depth  # noqa: E402
 from recon.mtp.branches import (LABEL_SMOOTHING, LIMBS, limb_problem, limb_rays,  # noqa: E402
                                  seen_labels, smoothed_labels, viterbi2)
 from recon.mtp.filter import default_cutoff  # noqa: E402
+from recon.mtp.floor import kept_standing  # noqa: E402
 from recon.mtp.weights import DEFAULT_WEIGHTS  # noqa: E402
 from recon import reconstruct as rc  # noqa: E402
 from recon.mtp.sequence import refine_frame  # noqa: E402
@@ -165,7 +166,10 @@ def stages(scene, camera, first, fits) -> dict[str, np.ndarray]:
     true_depth = out["solve"] * (truth_depth(scene, camera) / out["solve"][:, 0, 2])[:, None, None]
     oracle_depth = refine(rc.choose_branches(true_depth, t.points, t.confidence, camera,
                                              first.skeleton))
-    motion = motion_from_positions(out["again"], t.fps, first.skeleton)
+    # fitted along the rays, the standing ankles held, as mtp+ fits its refined clip
+    still = kept_standing(out["refine"], rc.standing_ankles(t))
+    motion = motion_from_positions(out["again"], t.fps, first.skeleton, on_rays=True,
+                                   still=still)
     final = [refine_frame(camera, first.skeleton, w, motion.root_positions[k],
                           motion.local_rotations[k], t.points[k], t.confidence[k], steps=())
              for k in range(t.n_frames)]
