@@ -418,6 +418,8 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("jitter m/s2", "jitter_m_s2", "{:.2f}"),
     ("truth m/s2", "jitter_truth_m_s2", "{:.2f}"),
     ("flips %", "flip_rate", "{:.1%}"),
+    ("slide m/s", "foot_slide_m_s", "{:.3f}"),
+    ("truth m/s", "foot_slide_truth_m_s", "{:.3f}"),
 )
 
 

@@ -20,6 +20,8 @@ import numpy as np
 from .skeleton import JOINT_INDEX
 
 FLIP_THRESHOLD_M = 0.05
+STANDING_M_S = 0.1
+"""An ankle of the truth slower than this (m/s) between two frames stands (:func:`foot_slide`)."""
 """Depth difference (metres) beyond which a child is clearly in front of or behind its parent."""
 
 FLIP_LIMBS: tuple[tuple[str, str], ...] = (
@@ -176,6 +178,34 @@ def root_error(pred_root: np.ndarray, truth_root: np.ndarray) -> float:
     return _finite_mean(1000.0 * np.linalg.norm(p @ rot.T + trans - t, axis=1))
 
 
+def foot_slide(pred: np.ndarray, truth: np.ndarray, fps: float,
+               standing_m_s: float = STANDING_M_S) -> tuple[float, float]:
+    """Return how fast the standing feet slide: the median speed (m/s) of the predicted
+    ankles, and of the truth's, over the steps between frames in which the truth's ankle
+    moves slower than ``standing_m_s`` (foot skating, which animators see at once).
+
+    Parameters
+    ----------
+    pred, truth : ndarray, shape (F, 17, 3), metres, the same coordinates
+    fps : float, frames per second
+
+    Returns
+    -------
+    (float, float), m/s; NaN where the truth never stands
+    """
+    p, t = _check_pair(pred, truth, 3, "foot_slide")
+    if not fps > 0:
+        raise MetricsError(f"foot_slide: fps must be positive, got {fps}")
+    ankles = [JOINT_INDEX["l_ankle"], JOINT_INDEX["r_ankle"]]
+    speed_t = np.linalg.norm(np.diff(t[:, ankles], axis=0), axis=2) * fps
+    speed_p = np.linalg.norm(np.diff(p[:, ankles], axis=0), axis=2) * fps
+    with np.errstate(invalid="ignore"):
+        standing = (speed_t < standing_m_s) & np.isfinite(speed_p)
+    if not standing.any():
+        return float("nan"), float("nan")
+    return float(np.median(speed_p[standing])), float(np.median(speed_t[standing]))
+
+
 def jitter(positions: np.ndarray, fps: float) -> float:
     """Return the mean acceleration magnitude of the joints, metres per second squared.
 
@@ -274,13 +304,15 @@ def summarize(positions_pred: np.ndarray, positions_truth: np.ndarray, fps: floa
     -------
     dict with keys ``residual_2d_mean_px``, ``residual_2d_max_px``, ``mpjpe_mm``,
     ``pa_mpjpe_mm``, ``root_error_mm``, ``jitter_m_s2``, ``jitter_truth_m_s2``,
-    ``jitter_ratio`` (prediction over truth), ``flip_rate`` (fraction) and ``frames``.
+    ``jitter_ratio`` (prediction over truth), ``flip_rate`` (fraction), ``foot_slide_m_s``
+    and ``foot_slide_truth_m_s`` (:func:`foot_slide`) and ``frames``.
     """
     res = np.full((1, 1), np.nan)
     if points_pred is not None and points_ref is not None:
         res = residual_2d(points_pred, points_ref)
     finite = np.isfinite(res)
     jit, jit_truth = jitter(positions_pred, fps), jitter(positions_truth, fps)
+    slide, slide_truth = foot_slide(positions_pred, positions_truth, fps)
     return {
         "frames": float(np.asarray(positions_pred).shape[0]),
         "residual_2d_mean_px": _finite_mean(res),
@@ -293,4 +325,6 @@ def summarize(positions_pred: np.ndarray, positions_truth: np.ndarray, fps: floa
         "jitter_truth_m_s2": jit_truth,
         "jitter_ratio": jit / jit_truth if jit_truth > 0 else float("nan"),
         "flip_rate": flip_rate(positions_pred, positions_truth),
+        "foot_slide_m_s": slide,
+        "foot_slide_truth_m_s": slide_truth,
     }

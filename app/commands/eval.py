@@ -26,7 +26,8 @@ For each clip: synthesize 2D tracks (a camera the reconstructor never sees), the
 reconstruct once per mode with the true first frame and once with --auto-init, and
 score the result against the truth: 2D residual against the noise-free projections
 (px), MPJPE (one rotation per clip, pelvis subtracted per frame) and PA-MPJPE (mm),
-root trajectory error (mm), jitter next to the truth's (m/s^2) and the limb-flip rate.
+root trajectory error (mm), jitter next to the truth's (m/s^2), the limb-flip rate and
+the foot slide (the ankles' median speed where the truth's stand, m/s, next to the truth's).
 Prints a table per clip and the mean over clips; --json writes every number."""
 
 

@@ -196,3 +196,16 @@ def test_summarize_collects_every_metric():
     assert out["jitter_ratio"] == pytest.approx(jitter(pred, 20.0) / jitter(truth, 20.0))
     assert 0.0 <= out["flip_rate"] <= 1.0 and out["frames"] == 8
     assert np.isnan(summarize(pred, truth, 20.0)["residual_2d_mean_px"])
+
+
+def test_foot_slide_is_the_predicted_ankles_speed_where_the_truths_stand():
+    from recon.metrics import foot_slide
+    rng = np.random.default_rng(0)
+    truth = np.repeat(rng.normal(size=(1, 17, 3)), 21, axis=0)
+    left, right = JOINT_INDEX["l_ankle"], JOINT_INDEX["r_ankle"]
+    truth[:, right, 0] += np.linspace(0.0, 2.0, 21)         # the right foot swings: 2 m/s
+    pred = truth.copy()
+    pred[:, left, 2] += np.linspace(0.0, 0.15, 21)          # the standing foot slides 0.15 m/s
+    slide, slide_truth = foot_slide(pred, truth, fps=20.0)
+    assert slide == pytest.approx(0.15) and slide_truth == pytest.approx(0.0)
+    assert np.isnan(foot_slide(truth, truth + np.linspace(0, 5, 21)[:, None, None], 20.0)[0])
