@@ -20,9 +20,9 @@ import numpy as np
 from .skeleton import JOINT_INDEX
 
 FLIP_THRESHOLD_M = 0.05
+"""Depth difference (metres) beyond which a child is clearly in front of or behind its parent."""
 STANDING_M_S = 0.1
 """An ankle of the truth slower than this (m/s) between two frames stands (:func:`foot_slide`)."""
-"""Depth difference (metres) beyond which a child is clearly in front of or behind its parent."""
 
 FLIP_LIMBS: tuple[tuple[str, str], ...] = (
     ("l_shoulder", "l_elbow"), ("l_elbow", "l_wrist"),

@@ -365,7 +365,7 @@ def _refine_clip(fits: list[FrameFit], tracks: Tracks, camera: Camera, first_fra
     # motion that the labels demand sometimes goes past them (clipping measured worse).
     # The skeleton fitted along the labels' rays (recon.fit): the joints project where the
     # refined ones do (eval --seeds 3, seeds 0-2 / 3-5, true first frame: 37.1 / 36.8 to 36.4
-    # / 36.0 mm, 2D max 7.60 / 7.87 to 6.64 / 6.84 px). Not in auto-init's probes (no branch
+    # / 36.1 mm, 2D max 7.60 / 7.87 to 6.64 / 6.76 px). Not in auto-init's probes (no branch
     # choice again, passes 0): their scores were set with the plain fit, and with this one
     # chose other turns (before the Wahba fits' children moved too, auto-init on seeds 3-5
     # 52.7 to 53.0 mm with it in the probes, 52.5 without).
